@@ -1,0 +1,33 @@
+# What one dog controller did for one control step.
+# header.stamp is the stamp of the mocap frame the step answers.
+std_msgs/Header header
+
+# Body name of the dog, e.g. dog_0.
+string dog
+
+# centralized | one_to_one | dual_subgradient
+string controller
+
+# Sheep whose constraints this dog holds (one_to_one); empty for the coupled controllers.
+string[] assigned_sheep
+
+# Barrier values h (eq. 3), one per (sheep, zone) pair; labels name them as "sheep_0/zone_0".
+string[] h_labels
+float64[] h
+
+# Solver outcome.
+uint8 STATUS_SOLVED = 0
+uint8 STATUS_MAX_ITER = 1
+uint8 STATUS_INFEASIBLE = 2
+uint8 STATUS_FAILED = 3
+uint8 qp_status
+string qp_status_text
+
+# Wall time of the solve, seconds, and iterations (solver or dual rounds).
+float64 solve_time
+uint32 iterations
+float64 residual
+
+# The world-frame velocity this dog commands, m/s, and whether it was speed-limited.
+float64 commanded_speed
+bool saturated
