@@ -1,0 +1,71 @@
+"""Dog-to-sheep assignment for approach 1: a minimum-cost matching (Hungarian method).
+
+Every dog runs this on the same mocap frame and gets the same answer: the algorithm is
+deterministic (ties go to the lower index), so no negotiation is needed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def hungarian(cost: np.ndarray) -> np.ndarray:
+    """Minimum-cost assignment of rows to columns for an (n, m) cost with n <= m.
+
+    Returns ``col`` (n,) with ``col[r]`` the column given to row r. Shortest augmenting path
+    with potentials (Jonker-Volgenant form), O(n^2 m); the inner scans are vectorized.
+    """
+    cost = np.asarray(cost, dtype=float)
+    n, m = cost.shape
+    if n > m:
+        raise ValueError(f"hungarian: {n} rows cannot each get one of {m} columns")
+    if not np.all(np.isfinite(cost)):
+        raise ValueError("hungarian: cost has non-finite entries")
+    u = np.zeros(n + 1)
+    v = np.zeros(m + 1)
+    row_of = np.zeros(m + 1, dtype=int)  # row_of[j] = 1-based row matched to column j; 0 = free
+    way = np.zeros(m + 1, dtype=int)
+    for i in range(1, n + 1):
+        row_of[0] = i
+        j0 = 0
+        minv = np.full(m + 1, np.inf)
+        used = np.zeros(m + 1, dtype=bool)
+        while True:
+            used[j0] = True
+            i0 = row_of[j0]
+            free = ~used[1:]
+            reduced = cost[i0 - 1] - u[i0] - v[1:]
+            better = free & (reduced < minv[1:])
+            minv[1:][better] = reduced[better]
+            way[1:][better] = j0
+            candidates = np.where(free, minv[1:], np.inf)
+            j1 = int(np.argmin(candidates)) + 1
+            delta = candidates[j1 - 1]
+            u[row_of[used]] += delta
+            v[used] -= delta
+            minv[1:][free] -= delta
+            j0 = j1
+            if row_of[j0] == 0:
+                break
+        while j0:
+            j1 = way[j0]
+            row_of[j0] = row_of[j1]
+            j0 = j1
+    col = np.empty(n, dtype=int)
+    for j in range(1, m + 1):
+        if row_of[j]:
+            col[row_of[j] - 1] = j - 1
+    return col
+
+
+def assign_sheep_to_dogs(x_D: np.ndarray, x_S: np.ndarray) -> np.ndarray:
+    """Approach 1's allocation: one unique sheep per dog, minimizing the summed dog-sheep distance.
+
+    Needs n_dogs >= n_sheep. Returns ``dog_of`` (m,): the dog that holds each sheep's constraint.
+    Dogs left over (n > m) hold none and stay still.
+    """
+    n, m = x_D.shape[0], x_S.shape[0]
+    if n < m:
+        raise ValueError(f"one_to_one needs at least as many dogs as sheep (dogs: {n}, sheep: {m})")
+    dist = np.linalg.norm(x_S[:, None, :] - x_D[None, :, :], axis=-1)  # (m, n)
+    return hungarian(dist)

@@ -1,0 +1,77 @@
+"""Sheep dynamics (Reynolds-Boids, eq. 1) and their analytic Jacobians.
+
+Arrays hold one agent per row: sheep positions ``x_S`` are (m, 2), dog positions ``x_D``
+are (n, 2), metres in the world frame. Nothing here loops over agents in Python.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_I2 = np.eye(2)
+
+
+@dataclass(frozen=True)
+class SheepGains:
+    """Gains of the sheep model, eq. (1)."""
+
+    k_S: float = 0.5  # inter-sheep cohesion/repulsion
+    k_G: float = 1.0  # attraction to the goal
+    k_D: float = 0.1  # repulsion from dogs
+    R_S: float = 0.4  # distance a sheep keeps from every other sheep, m
+
+
+def _pairs(x_S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """d[i, j] = x_Sj - x_Si and |d[i, j]|, with inf on the diagonal (no self-interaction)."""
+    d = x_S[None, :, :] - x_S[:, None, :]
+    dist = np.linalg.norm(d, axis=-1)
+    np.fill_diagonal(dist, np.inf)
+    return d, dist
+
+
+def sheep_dynamics(x_S: np.ndarray, x_D: np.ndarray, x_G: np.ndarray, gains: SheepGains) -> np.ndarray:
+    """f_i(x) for every sheep, eq. (1): cohesion/repulsion, goal attraction, dog repulsion. (m, 2)."""
+    d, dist = _pairs(x_S)
+    cohesion = gains.k_S * np.einsum("ij,ijk->ik", 1.0 - gains.R_S**3 / dist**3, d)
+    goal = gains.k_G * (np.asarray(x_G) - x_S)
+    e = x_S[:, None, :] - x_D[None, :, :]  # e[i, l] = x_Si - x_Dl
+    r = np.linalg.norm(e, axis=-1)
+    repulsion = gains.k_D * np.einsum("il,ilk->ik", 1.0 / r**3, e)
+    return cohesion + goal + repulsion
+
+
+def _cohesion_jacobian(d: np.ndarray, dist: np.ndarray, R_S: float) -> np.ndarray:
+    """G(d) = d/dd [(1 - R^3/|d|^3) d] = (1 - R^3/|d|^3) I + 3 R^3 d d^T / |d|^5, per pair."""
+    scale = 1.0 - R_S**3 / dist**3
+    outer = np.einsum("...a,...b->...ab", d, d)
+    return scale[..., None, None] * _I2 + (3.0 * R_S**3 / dist**5)[..., None, None] * outer
+
+
+def _repulsion_jacobian(e: np.ndarray) -> np.ndarray:
+    """Q(e) = d/de [e / |e|^3] = I / |e|^3 - 3 e e^T / |e|^5, per pair."""
+    r = np.linalg.norm(e, axis=-1)
+    outer = np.einsum("...a,...b->...ab", e, e)
+    return (1.0 / r**3)[..., None, None] * _I2 - (3.0 / r**5)[..., None, None] * outer
+
+
+def sheep_jacobians(x_S: np.ndarray, x_D: np.ndarray, gains: SheepGains) -> tuple[np.ndarray, np.ndarray]:
+    """Analytic Jacobians of eq. (1).
+
+    Returns ``J_S`` (m, m, 2, 2) with ``J_S[j, i] = J^S_ji = d f_i / d x_Sj`` (j = i included) and
+    ``J_D`` (n, m, 2, 2) with ``J_D[l, i] = J^D_li = d f_i / d x_Dl``. Each 2x2 block is
+    ``[a, b] = d f_i[a] / d x[b]``.
+    """
+    m = x_S.shape[0]
+    d, dist = _pairs(x_S)  # d[i, j] = x_Sj - x_Si
+    G = _cohesion_jacobian(d, dist, gains.R_S)  # G[i, j]; zero on the diagonal since d = 0 there
+    G[np.arange(m), np.arange(m)] = 0.0
+    e = x_S[:, None, :] - x_D[None, :, :]  # e[i, l]
+    Q = _repulsion_jacobian(e)  # Q[i, l]
+
+    J_S = gains.k_S * np.swapaxes(G, 0, 1).copy()  # J_S[j, i] = k_S G(d_ij), j != i
+    diag = -gains.k_S * G.sum(axis=1) - gains.k_G * _I2 + gains.k_D * Q.sum(axis=1)
+    J_S[np.arange(m), np.arange(m)] = diag
+    J_D = -gains.k_D * np.swapaxes(Q, 0, 1)  # J_D[l, i]
+    return J_S, J_D
