@@ -84,8 +84,9 @@ class CentralizedQP:
     def _make(nv: int, n_in: int, eps_abs: float, max_iter: int):
         qp = proxsuite.proxqp.dense.QP(nv, 0, n_in)
         qp.settings.eps_abs = eps_abs
-        qp.settings.eps_rel = 0.0
+        qp.settings.eps_rel = 0.0  # b is scaled to |b|_inf <= 1 before each solve
         qp.settings.max_iter = max_iter
+        qp.settings.max_iter_in = 200
         qp.settings.verbose = False
         qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         return qp
@@ -94,18 +95,23 @@ class CentralizedQP:
         if rows.A.shape[:2] != (self.M, self.n):
             raise ValueError(f"CentralizedQP built for {self.M} rows x {self.n} dogs, got {rows.A.shape[:2]}")
         t0 = time.perf_counter()
+        original = rows
+        rows = rows.normalized()  # same solution; the 1/d^3 spread of row scales would stall the solver
         C, b = rows.A_C, rows.b
         if not (np.all(np.isfinite(C)) and np.all(np.isfinite(b))):
             return ControlResult(np.zeros((self.n, 2)), QPStatus.FAILED, time.perf_counter() - t0, fallback=True,
                                  violation=np.inf, extra={"reason": "non-finite constraint data"})
+        # The problem is homogeneous in b: solve for b / s and scale back, so the solver's
+        # tolerances mean the same whether the answer is 0.1 m/s or 1e6 m/s.
+        s = max(1.0, float(np.max(np.abs(b), initial=0.0)))
         if self._ready:
-            self._qp.update(H=None, g=None, A=None, b=None, C=C, l=None, u=b)
+            self._qp.update(H=None, g=None, A=None, b=None, C=C, l=None, u=b / s)
         else:
-            self._qp.init(self._H, self._g, None, None, C, None, b)
+            self._qp.init(self._H, self._g, None, None, C, None, b / s)
             self._ready = True
         self._qp.solve()
         info = self._qp.results.info
-        x = np.asarray(self._qp.results.x)
+        x = np.asarray(self._qp.results.x) * s
         status = {
             proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: QPStatus.SOLVED,
             proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: QPStatus.MAX_ITER,
@@ -113,17 +119,17 @@ class CentralizedQP:
         }.get(info.status, QPStatus.FAILED)
         iterations = int(info.iter)
         u = x.reshape(self.n, 2)
-        viol = violation(rows, u) if np.all(np.isfinite(u)) else np.inf
-        ok = status == QPStatus.SOLVED and viol <= FEAS_TOL * max(1.0, float(np.max(np.abs(b), initial=0.0)))
+        finite = bool(np.all(np.isfinite(u)))
+        ok = status == QPStatus.SOLVED and finite and violation(rows, u) <= FEAS_TOL * s
         if not ok:
             if status == QPStatus.SOLVED:
                 status = QPStatus.FAILED
-            u, soft_iters = self._fallback(C, b)
+            u, soft_iters = self._fallback(C, b / s)
+            u = u * s
             iterations += soft_iters
-            viol = violation(rows, u)
             # Do not warm-start the next exact solve from an infeasible problem's iterate.
             self._ready = False
-        return ControlResult(u, status, time.perf_counter() - t0, iterations, viol, fallback=not ok)
+        return ControlResult(u, status, time.perf_counter() - t0, iterations, violation(original, u), fallback=not ok)
 
     def _fallback(self, C: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
         M, nv = self.M, 2 * self.n
@@ -341,6 +347,11 @@ def dual_round(
     return out, residual
 
 
+def dual_tolerance(tol: float, u: np.ndarray) -> float:
+    """The stopping threshold: ``tol`` m/s, relative to the largest speed once that exceeds 1 m/s."""
+    return tol * max(1.0, float(np.max(np.linalg.norm(u, axis=-1), initial=0.0)))
+
+
 @dataclass
 class DualSubgradient:
     """Algorithm 1 for all dogs in one process (the simulator, tests and benchmarks).
@@ -377,9 +388,9 @@ class DualSubgradient:
             if self.step == "diminishing":
                 gamma = dual_step(self.step, self.gamma0, t, rows)
             msgs, residual = dual_round(self.step, state, A_k, rows.b, self.W, msgs, gamma)
-            if residual <= self.tol:
+            if residual <= dual_tolerance(self.tol, state.u_out):
                 break
         self.msgs = msgs
-        status = QPStatus.SOLVED if residual <= self.tol else QPStatus.MAX_ITER
+        status = QPStatus.SOLVED if residual <= dual_tolerance(self.tol, state.u_out) else QPStatus.MAX_ITER
         return ControlResult(state.u_out.copy(), status, time.perf_counter() - t0, state.t,
                              violation(original, state.u_out), extra={"residual": residual})

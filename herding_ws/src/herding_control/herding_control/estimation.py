@@ -1,0 +1,24 @@
+"""Velocities of the other dogs by numerical differentiation of their positions (Assumption 2)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+class VelocityEstimator:
+    """Backward difference of successive positions: u_l ~ (x_l(t) - x_l(t')) / (t - t').
+
+    Zero until two frames have been seen. Frames with a non-increasing stamp are ignored.
+    """
+
+    def __init__(self, n: int):
+        self._x: np.ndarray | None = None
+        self._t: float | None = None
+        self.u = np.zeros((n, 2))
+
+    def update(self, t: float, x_D: np.ndarray) -> np.ndarray:
+        if self._t is not None and t > self._t and self._x is not None:
+            self.u = (x_D - self._x) / (t - self._t)
+        if self._t is None or t > self._t:
+            self._x, self._t = np.array(x_D, dtype=float), t
+        return self.u

@@ -1,0 +1,320 @@
+"""Scenario files (INTERFACES.md): load, check every key, and fill documented defaults.
+
+A scenario is refused before anything runs, with a message naming the file, the key and
+what is wrong. The result is a frozen ``Scenario`` that every node and the simulator share.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from herding_control.barrier import Zones
+from herding_control.dynamics import SheepGains
+
+CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
+KINEMATICS = ("single_integrator", "unicycle")
+DUAL_STEPS = ("diminishing", "accelerated")
+_NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+# Bodies closer than this at the start are "on top of each other" (1/d^3 couplings blow up).
+MIN_SEPARATION = 0.05
+# A goal or body further than this from the origin is not an arena coordinate (metres).
+MAX_COORDINATE = 1000.0
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be run; the message names the file and the key."""
+
+
+@dataclass(frozen=True)
+class Body:
+    name: str
+    position: tuple[float, float]
+    heading: float = 0.0
+
+
+@dataclass(frozen=True)
+class DualSettings:
+    """Approach 2 (Algorithm 1) settings."""
+
+    K_max: int = 500  # rounds per control step at most
+    tol: float = 1e-4  # stop when no dog's output moves more than this in a round, m/s
+    step: str = "accelerated"  # or the paper's 'diminishing' (gamma0 / t)
+    gamma0: float = 1.0
+    graph: tuple[tuple[str, str], ...] | None = None  # communication edges; None = complete graph
+    round_timeout: float = 0.05  # s to wait for a neighbour's round before using its last value
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    controller: str
+    duration: float
+    dt: float
+    gains: SheepGains
+    r: float  # barrier buffer, eq. (3)
+    p1: float | None  # None = auto from the initial state, eqs. (5), (7)
+    p2: float | None
+    goal: tuple[float, float]
+    zone_centers: tuple[tuple[float, float], ...]
+    zone_radii: tuple[float, ...]
+    sheep: tuple[Body, ...]
+    dogs: tuple[Body, ...]
+    kinematics: str = "single_integrator"
+    max_speed: float | None = None  # dogs' top speed, m/s; None = unlimited (the paper)
+    lookahead: float = 0.05  # near-identity map distance d for unicycles, m
+    sheep_max_speed: float | None = None  # sheep top speed, m/s; None = eq. (1) unsaturated
+    description: str = ""
+    dual: DualSettings = field(default_factory=DualSettings)
+    source: str = "<memory>"
+
+    @property
+    def zones(self) -> Zones:
+        return Zones.of(self.zone_centers, self.zone_radii)
+
+    @property
+    def x_S0(self) -> np.ndarray:
+        return np.array([b.position for b in self.sheep], dtype=float).reshape(-1, 2)
+
+    @property
+    def x_D0(self) -> np.ndarray:
+        return np.array([b.position for b in self.dogs], dtype=float).reshape(-1, 2)
+
+    @property
+    def x_G(self) -> np.ndarray:
+        return np.array(self.goal, dtype=float)
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.duration / self.dt))
+
+    def with_(self, **changes: Any) -> Scenario:
+        return replace(self, **changes)
+
+
+class _Reader:
+    """Reads one mapping, remembering which keys were used, and names keys in errors."""
+
+    def __init__(self, source: str, where: str, data: Any):
+        self.source, self.where = source, where
+        if not isinstance(data, dict):
+            self.fail(f"must be a mapping, got {type(data).__name__}")
+        self.data = data
+        self.used: set[str] = set()
+
+    def key(self, k: str) -> str:
+        return f"{self.where}.{k}" if self.where else k
+
+    def fail(self, msg: str, key: str | None = None) -> None:
+        where = key if key is not None else (self.where or "(top level)")
+        raise ScenarioError(f"{self.source}: key '{where}': {msg}")
+
+    def has(self, k: str) -> bool:
+        return k in self.data
+
+    def raw(self, k: str, default: Any = ..., required: bool = False) -> Any:
+        self.used.add(k)
+        if k not in self.data:
+            if required or default is ...:
+                self.fail("missing (required)", self.key(k))
+            return default
+        return self.data[k]
+
+    def number(self, k: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False,
+               allow_none: bool = False) -> float | None:
+        v = self.raw(k, default)
+        if v is None and allow_none:
+            return None
+        return _number(self, self.key(k), v, positive=positive, nonneg=nonneg)
+
+    def string(self, k: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
+        v = self.raw(k, default)
+        if not isinstance(v, str):
+            self.fail(f"must be a string, got {v!r}", self.key(k))
+        if choices and v not in choices:
+            self.fail(f"must be one of {', '.join(choices)}; got {v!r}", self.key(k))
+        return v
+
+    def point(self, k: str, default: Any = ...) -> tuple[float, float]:
+        v = self.raw(k, default)
+        return _point(self, self.key(k), v)
+
+    def done(self) -> None:
+        unknown = sorted(set(map(str, self.data)) - self.used)
+        if unknown:
+            self.fail(f"unknown key (known: {', '.join(sorted(self.used))})", self.key(unknown[0]))
+
+
+def _number(r: _Reader, key: str, v: Any, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        r.fail(f"must be a number, got {v!r}", key)
+    v = float(v)
+    if not math.isfinite(v):
+        r.fail(f"must be finite, got {v}", key)
+    if positive and v <= 0:
+        r.fail(f"must be > 0, got {v:g}", key)
+    if nonneg and v < 0:
+        r.fail(f"must be >= 0, got {v:g}", key)
+    return v
+
+
+def _point(r: _Reader, key: str, v: Any) -> tuple[float, float]:
+    if not isinstance(v, (list, tuple)) or len(v) != 2:
+        r.fail(f"must be a list [x, y] in metres, got {v!r}", key)
+    p = (_number(r, f"{key}[0]", v[0]), _number(r, f"{key}[1]", v[1]))
+    if max(abs(p[0]), abs(p[1])) > MAX_COORDINATE:
+        r.fail(f"{list(p)} is more than {MAX_COORDINATE:g} m from the origin", key)
+    return p
+
+
+def _bodies(top: _Reader, k: str, with_heading: bool) -> tuple[Body, ...]:
+    items = top.raw(k, required=True)
+    if not isinstance(items, list) or not items:
+        top.fail("must be a non-empty list", k)
+    out = []
+    for idx, item in enumerate(items):
+        r = _Reader(top.source, f"{k}[{idx}]", item)
+        name = r.string("name")
+        if not _NAME.match(name):
+            r.fail(f"{name!r} is not a valid ROS name (letters, digits, _; starts with a letter)", r.key("name"))
+        pos = r.point("position")
+        heading = r.number("heading", 0.0) if with_heading else 0.0
+        r.done()
+        out.append(Body(name, pos, float(heading)))
+    return tuple(out)
+
+
+def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
+    """Check a scenario mapping (as read from YAML) and build the Scenario."""
+    top = _Reader(source, "", data)
+    name = top.string("name")
+    controller = top.string("controller", choices=CONTROLLERS)
+    duration = top.number("duration", positive=True)
+    dt = top.number("dt", positive=True)
+    if dt > duration:
+        top.fail(f"dt = {dt:g} s is longer than duration = {duration:g} s", "dt")
+    description = top.string("description", "")
+
+    g = _Reader(source, "gains", top.raw("gains", {}))
+    defaults = SheepGains()
+    gains = SheepGains(
+        k_S=g.number("k_S", defaults.k_S, nonneg=True),
+        k_G=g.number("k_G", defaults.k_G, nonneg=True),
+        k_D=g.number("k_D", defaults.k_D, positive=True),
+        R_S=g.number("R_S", defaults.R_S, nonneg=True),
+    )
+    g.done()
+
+    b = _Reader(source, "barrier", top.raw("barrier", {}))
+    r = b.number("r", 0.1, nonneg=True)
+    poles = []
+    for p in ("p1", "p2"):
+        v = b.raw(p, "auto")
+        poles.append(None if v == "auto" else _number(b, b.key(p), v, positive=True))
+    b.done()
+
+    goal = top.point("goal")
+    zones_raw = top.raw("zones", required=True)
+    if not isinstance(zones_raw, list) or not zones_raw:
+        top.fail("must be a non-empty list of {center: [x, y], radius: R_p}", "zones")
+    centers, radii = [], []
+    for idx, z in enumerate(zones_raw):
+        zr = _Reader(source, f"zones[{idx}]", z)
+        centers.append(zr.point("center"))
+        radii.append(zr.number("radius", positive=True))
+        zr.done()
+
+    sheep = _bodies(top, "sheep", with_heading=False)
+    dogs = _bodies(top, "dogs", with_heading=True)
+
+    rb = _Reader(source, "robot", top.raw("robot", {}))
+    kinematics = rb.string("kinematics", "single_integrator", choices=KINEMATICS)
+    max_speed = rb.number("max_speed", None, positive=True, allow_none=True)
+    lookahead = rb.number("lookahead", 0.05, positive=True)
+    sheep_max_speed = rb.number("sheep_max_speed", None, positive=True, allow_none=True)
+    rb.done()
+
+    dr = _Reader(source, "dual", top.raw("dual", {}))
+    K_max = dr.number("K_max", 500, positive=True)
+    if K_max != int(K_max):
+        dr.fail(f"must be a whole number, got {K_max:g}", "dual.K_max")
+    graph_raw = dr.raw("graph", "complete")
+    dual = DualSettings(
+        K_max=int(K_max),
+        tol=dr.number("tol", 1e-4, positive=True),
+        step=dr.string("step", "accelerated", choices=DUAL_STEPS),
+        gamma0=dr.number("gamma0", 1.0, positive=True),
+        graph=_graph(dr, graph_raw, [d.name for d in dogs]),
+        round_timeout=dr.number("round_timeout", 0.05, positive=True),
+    )
+    dr.done()
+    top.done()
+
+    scenario = Scenario(
+        name=name, controller=controller, duration=duration, dt=dt, gains=gains, r=r,
+        p1=poles[0], p2=poles[1], goal=goal, zone_centers=tuple(centers), zone_radii=tuple(radii),
+        sheep=sheep, dogs=dogs, kinematics=kinematics, max_speed=max_speed, lookahead=lookahead,
+        sheep_max_speed=sheep_max_speed, description=description, dual=dual, source=source,
+    )
+    _check_geometry(scenario)
+    return scenario
+
+
+def _graph(r: _Reader, raw: Any, dogs: list[str]) -> tuple[tuple[str, str], ...] | None:
+    if raw == "complete":
+        return None
+    if not isinstance(raw, list) or not all(isinstance(e, list) and len(e) == 2 for e in raw):
+        r.fail("must be 'complete' or a list of [dog_a, dog_b] edges", "dual.graph")
+    for e in raw:
+        for d in e:
+            if d not in dogs:
+                r.fail(f"edge {e} names {d!r}, which is not a dog", "dual.graph")
+    return tuple((str(a), str(b)) for a, b in raw)
+
+
+def _check_geometry(s: Scenario) -> None:
+    src = s.source
+    names = [b.name for b in s.sheep + s.dogs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise ScenarioError(f"{src}: key 'sheep'/'dogs': duplicate body name {dup[0]!r}")
+    zones = s.zones
+    for i, body in enumerate(s.sheep):
+        gap = np.linalg.norm(np.asarray(body.position) - zones.x_P, axis=1) - (zones.R_p + s.r)
+        z = int(np.argmin(gap))
+        if gap[z] <= 0:
+            raise ScenarioError(
+                f"{src}: key 'sheep[{i}].position': {body.name} at {list(body.position)} starts inside "
+                f"zone {z} plus its buffer r = {s.r:g} m (the barrier needs h(0) > 0)")
+    bodies = list(s.sheep + s.dogs)
+    pos = np.array([b.position for b in bodies])
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.diag(np.full(len(bodies), np.inf))
+    i, j = np.unravel_index(np.argmin(dist), dist.shape)
+    if dist[i, j] < MIN_SEPARATION:
+        raise ScenarioError(
+            f"{src}: key 'sheep'/'dogs': {bodies[i].name} and {bodies[j].name} start "
+            f"{dist[i, j]:.3g} m apart (less than {MIN_SEPARATION:g} m: on top of each other)")
+    if s.controller == "one_to_one" and len(s.dogs) < len(s.sheep):
+        raise ScenarioError(
+            f"{src}: key 'controller': one_to_one gives every sheep its own dog, but there are "
+            f"{len(s.dogs)} dogs for {len(s.sheep)} sheep")
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and check a scenario file."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as e:
+        raise ScenarioError(f"{path}: cannot read scenario file: {e.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        raise ScenarioError(f"{path}: not valid YAML: {e}") from None
+    return parse_scenario(data, str(path))

@@ -1,0 +1,80 @@
+"""`herd`: run a scenario and write its outputs; list the scenario library."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+DEFAULT_SCENARIO = "paper_3v3"
+
+
+def _progress(duration: float):
+    if not sys.stderr.isatty():
+        return None
+    last = [0.0]
+
+    def show(t: float) -> None:
+        now = time.monotonic()
+        if now - last[0] > 0.2 or t >= duration:
+            last[0] = now
+            sys.stderr.write(f"\r  sim time {t:6.2f} / {duration:.2f} s")
+            if t >= duration:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+    return show
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from herding_control.scenario import ScenarioError, load_scenario
+    from herding_sim.catalog import resolve
+
+    try:
+        path = resolve(args.scenario)
+        scenario = load_scenario(path)
+    except (FileNotFoundError, ScenarioError) as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
+    from herding_sim.engine import simulate
+    from herding_sim.outputs import write_run
+
+    print(f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
+          f"{scenario.duration:g} s) -> {out}", file=sys.stderr)
+    run = simulate(scenario, progress=_progress(scenario.duration))
+    summary = write_run(run, out)
+    verdict = "BREACHED" if summary["breached"] else "no breach"
+    print(f"herd: {verdict}; min clearance {summary['min_zone_clearance']:.3f} m, min h {summary['min_h']:.3f}, "
+          f"dog path {summary['dog_path_length']:.2f} m, peak commanded speed {summary['max_commanded_speed']:.3g} m/s, "
+          f"{summary['steps']} steps in {summary['wall_time']:.1f} s", file=sys.stderr)
+    if run.ended != "completed":
+        print(f"herd: run ended early: {run.ended}: {'; '.join(run.notes)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def cmd_list(_args: argparse.Namespace) -> int:
+    from herding_sim.catalog import listing
+
+    for name, desc in listing():
+        print(f"{name:28s} {desc}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="herd", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    r = sub.add_parser("run", help="run a scenario headless and write its outputs")
+    r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="library name or path (default: %(default)s)")
+    r.add_argument("--out", help="output folder (default: runs/NAME-TIMESTAMP)")
+    r.set_defaults(func=cmd_run)
+    ls = sub.add_parser("list", help="list the scenario library")
+    ls.set_defaults(func=cmd_list)
+    args = parser.parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

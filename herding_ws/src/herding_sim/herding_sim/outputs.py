@@ -1,0 +1,145 @@
+"""What a run leaves in its folder: summary.json, trajectory.csv and the plots (PNG)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+
+DOG_COLOR = "tab:blue"
+SHEEP_COLOR = "tab:red"
+ZONE_COLOR = "tab:green"
+GOAL_COLOR = "darkred"
+
+
+def _json_safe(value):
+    if isinstance(value, dict):
+        return {k: _json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_safe(v) for v in value]
+    if isinstance(value, (np.floating, float)):
+        v = float(value)
+        return v if math.isfinite(v) else None
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, np.bool_):
+        return bool(value)
+    return value
+
+
+def write_summary(path: Path, summary: dict) -> None:
+    """Write summary.json atomically (a reader never sees half a file)."""
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(_json_safe(summary), indent=2, sort_keys=False) + "\n")
+    os.replace(tmp, path)
+
+
+def write_trajectory(path: Path, t, names, positions, yaws) -> None:
+    """trajectory.csv: ``t,body,x,y,yaw``, one row per body per frame.
+
+    ``positions`` (K, N, 2), ``yaws`` (K, N) for the N bodies in ``names``.
+    """
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", "body", "x", "y", "yaw"])
+        for k, tk in enumerate(t):
+            for j, name in enumerate(names):
+                x, y = positions[k][j]
+                w.writerow([f"{tk:.4f}", name, f"{x:.6f}", f"{y:.6f}", f"{yaws[k][j]:.6f}"])
+
+
+def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = "") -> list[Path]:
+    """The figures of a run: trajectories with zones and goal, h(t), each dog's speed."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    t = np.asarray(t)
+    x_S, x_D, h = np.asarray(x_S), np.asarray(x_D), np.asarray(h)
+    out = []
+
+    fig, ax = plt.subplots(figsize=(8, 6), dpi=120)
+    for z, (c, R) in enumerate(zip(scenario.zone_centers, scenario.zone_radii)):
+        ax.add_patch(Circle(c, R, color=ZONE_COLOR, alpha=0.35, lw=0, label="protected zone" if z == 0 else None))
+        ax.add_patch(Circle(c, R + scenario.r, fill=False, ls="--", color=ZONE_COLOR, lw=1,
+                            label="buffer r" if z == 0 else None))
+    ax.plot(*scenario.goal, marker="*", ms=16, color=GOAL_COLOR, ls="none", label="sheep goal")
+    for group, xs, color, names in ((x_S, x_S, SHEEP_COLOR, [b.name for b in scenario.sheep]),
+                                     (x_D, x_D, DOG_COLOR, [b.name for b in scenario.dogs])):
+        for j, name in enumerate(names):
+            ax.plot(xs[:, j, 0], xs[:, j, 1], color=color, lw=1.4, alpha=0.85)
+            ax.plot(*xs[0, j], marker="o", mfc="white", mec=color, ms=7, ls="none")
+            ax.plot(*xs[-1, j], marker="o", color=color, ms=7, ls="none")
+            ax.annotate(name, xs[-1, j], textcoords="offset points", xytext=(5, 4), fontsize=8, color=color)
+    ax.plot([], [], color=SHEEP_COLOR, label="sheep"), ax.plot([], [], color=DOG_COLOR, label="dogs")
+    ax.plot([], [], marker="o", mfc="white", mec="gray", ls="none", label="start")
+    ax.plot([], [], marker="o", color="gray", ls="none", label="end")
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="best", fontsize=8, framealpha=0.8)
+    ax.set_title(f"{scenario.name}: {scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep"
+                 f"{title_extra}", fontsize=10)
+    p = outdir / "trajectories.png"
+    fig.savefig(p, bbox_inches="tight")
+    plt.close(fig)
+    out.append(p)
+
+    fig, ax = plt.subplots(figsize=(8, 4), dpi=120)
+    Z = h.shape[2] if h.ndim == 3 else 1
+    for i, b in enumerate(scenario.sheep):
+        for z in range(Z):
+            ax.plot(t[: h.shape[0]], h[:, i, z], lw=1.3, label=f"{b.name} / zone {z}")
+    ax.axhline(0.0, color="k", lw=1)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("h (m$^2$), eq. (3)")
+    ax.set_title("barrier h(t) per sheep and zone (h < 0: inside the buffer)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    p = outdir / "h.png"
+    fig.savefig(p, bbox_inches="tight")
+    plt.close(fig)
+    out.append(p)
+
+    speeds = np.asarray(speeds)
+    if speeds.size:
+        fig, ax = plt.subplots(figsize=(8, 3.5), dpi=120)
+        for k, d in enumerate(scenario.dogs):
+            ax.plot(t[1: speeds.shape[0] + 1], speeds[:, k], lw=1.2, label=d.name)
+        if scenario.max_speed:
+            ax.axhline(scenario.max_speed, color="k", ls="--", lw=1, label="max_speed")
+        if speeds.max() > 0 and speeds.max() / max(np.median(speeds[speeds > 0]) if (speeds > 0).any() else 1, 1e-9) > 100:
+            ax.set_yscale("symlog", linthresh=0.1)
+        ax.set_xlabel("t (s)")
+        ax.set_ylabel("commanded speed (m/s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3)
+        p = outdir / "dog_speed.png"
+        fig.savefig(p, bbox_inches="tight")
+        plt.close(fig)
+        out.append(p)
+    return out
+
+
+def write_run(run, outdir: str | Path) -> dict:
+    """Write every output of an in-process run into ``outdir``; returns the summary."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    s = run.scenario
+    names = [b.name for b in s.sheep] + [b.name for b in s.dogs]
+    positions = [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D)]
+    yaws = [np.concatenate([np.zeros(len(s.sheep)), th]) for th in run.theta]
+    write_trajectory(outdir / "trajectory.csv", run.t, names, positions, yaws)
+    summary = run.summary()
+    plots = plot_run(outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked,
+                     "  (BREACHED)" if summary["breached"] else "")
+    summary["outputs"] = ["summary.json", "trajectory.csv"] + [p.name for p in plots]
+    write_summary(outdir / "summary.json", summary)
+    return summary

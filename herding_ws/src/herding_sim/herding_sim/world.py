@@ -1,0 +1,87 @@
+"""The continuous world the dogs act in: sheep by eq. (1), dogs as single integrators or
+unicycles, each dog's command held over a control period (zero-order hold)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from herding_control.dynamics import SheepGains, sheep_dynamics
+from herding_control.unicycle import saturate
+from herding_sim.integrate import dopri45
+
+RTOL = 1e-7
+ATOL = 1e-9
+
+
+@dataclass
+class WorldState:
+    x_S: np.ndarray  # (m, 2)
+    x_D: np.ndarray  # (n, 2)
+    theta: np.ndarray  # (n,) dog headings (unicycle); kept at their start for single integrators
+
+
+class World:
+    """Integrates the world over one period with the dogs' commands held.
+
+    For single integrators the command is a world velocity (n, 2); for unicycles it is
+    (v, omega) per dog, body frame (what a bridge sends as cmd_vel). Tracks, over every accepted
+    integrator step, the smallest distance of a sheep to a zone's edge (negative inside).
+    """
+
+    def __init__(self, x_S, x_D, theta, x_G, gains: SheepGains, zone_centers, zone_radii,
+                 kinematics: str = "single_integrator", sheep_max_speed: float | None = None):
+        self.state = WorldState(np.array(x_S, float).reshape(-1, 2), np.array(x_D, float).reshape(-1, 2),
+                                np.array(theta, float).reshape(-1))
+        self.x_G = np.asarray(x_G, float)
+        self.gains = gains
+        self.x_P = np.asarray(zone_centers, float).reshape(-1, 2)
+        self.R_p = np.asarray(zone_radii, float).reshape(-1)
+        self.kinematics = kinematics
+        self.sheep_max_speed = sheep_max_speed
+        self.min_clearance = self.clearance(self.state.x_S).min()
+        self.substeps = 0
+        self._h: float | None = None
+
+    def clearance(self, x_S: np.ndarray) -> np.ndarray:
+        """Distance of each sheep to each zone's edge (m, Z); negative inside the zone."""
+        return np.linalg.norm(x_S[:, None, :] - self.x_P[None], axis=-1) - self.R_p
+
+    def sheep_velocity(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
+        f = sheep_dynamics(x_S, x_D, self.x_G, self.gains)
+        return saturate(f, self.sheep_max_speed)[0]
+
+    def advance(self, T: float, command: np.ndarray) -> None:
+        """Integrate over T seconds. ``command``: (n, 2) velocities, or (n, 2) of (v, omega)."""
+        s = self.state
+        m, n = s.x_S.shape[0], s.x_D.shape[0]
+        command = np.asarray(command, float).reshape(n, 2)
+        unicycle = self.kinematics == "unicycle"
+
+        def fun(_t: float, y: np.ndarray) -> np.ndarray:
+            x_S = y[: 2 * m].reshape(m, 2)
+            x_D = y[2 * m: 2 * m + 2 * n].reshape(n, 2)
+            dy = np.empty_like(y)
+            dy[: 2 * m] = self.sheep_velocity(x_S, x_D).ravel()
+            if unicycle:
+                th = y[2 * m + 2 * n:]
+                v, w = command[:, 0], command[:, 1]
+                dy[2 * m: 2 * m + 2 * n] = np.stack([v * np.cos(th), v * np.sin(th)], axis=1).ravel()
+                dy[2 * m + 2 * n:] = w
+            else:
+                dy[2 * m: 2 * m + 2 * n] = command.ravel()
+                dy[2 * m + 2 * n:] = 0.0
+            return dy
+
+        def observe(y: np.ndarray) -> None:
+            c = self.clearance(y[: 2 * m].reshape(m, 2)).min()
+            if c < self.min_clearance:
+                self.min_clearance = float(c)
+
+        y0 = np.concatenate([s.x_S.ravel(), s.x_D.ravel(), s.theta])
+        y, steps, self._h = dopri45(fun, y0, T, RTOL, ATOL, h0=self._h, observe=observe)
+        self.substeps += steps
+        s.x_S = y[: 2 * m].reshape(m, 2).copy()
+        s.x_D = y[2 * m: 2 * m + 2 * n].reshape(n, 2).copy()
+        s.theta = np.arctan2(np.sin(y[2 * m + 2 * n:]), np.cos(y[2 * m + 2 * n:]))
