@@ -84,7 +84,10 @@ class HerdingRows:
         The feasible set and the min-norm solution do not change; the dual of Algorithm 1
         becomes well conditioned (unit diagonal curvature) instead of spanning the 1/d^3 range.
         """
-        norm = np.linalg.norm(self.A_C, axis=1)
+        C = self.A_C
+        peak = np.max(np.abs(C), axis=1, initial=0.0)
+        safe = np.where(peak > 0, peak, 1.0)
+        norm = peak * np.linalg.norm(C / safe[:, None], axis=1)  # no underflow when |A| ~ 1e-200
         s = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 1.0)
         return HerdingRows(self.A * s[:, None, None], self.b * s, self.h, self.sheep, self.zone, self.f)
 

@@ -1,20 +1,21 @@
 # Fig. 1(a) of the paper: two dogs v two sheep, approach 1 (one dog per sheep, eq. 14).
-# The paper gives no coordinates. These are chosen so that without dogs both sheep walk
-# through the zone on their way to the goal (tests/test_closed_loop.py checks that).
+# The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
+# closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
+# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
 name: paper_2v2
-description: "Fig. 1(a): 2 dogs v 2 sheep, approach 1, one zone, goal beyond the zone"
+description: "Fig. 1(a): 2 dogs v 2 sheep, approach 1, goal beyond the zone"
 controller: one_to_one
-duration: 20.0
+duration: 15.0
 dt: 0.05
 gains: {k_S: 0.5, k_G: 1.0, k_D: 0.1, R_S: 0.4}
 barrier: {r: 0.1, p1: auto, p2: auto}
-goal: [-3.0, 0.0]
+goal: [-1.5, 0.0]
 zones:
   - {center: [0.0, 0.0], radius: 0.6}
 sheep:
-  - {name: sheep_0, position: [2.0, 0.3]}
-  - {name: sheep_1, position: [2.2, -0.4]}
+  - {name: sheep_0, position: [1.5, 0.3]}
+  - {name: sheep_1, position: [1.6, -0.4]}
 dogs:
-  - {name: dog_0, position: [1.2, 1.2], heading: 0.0}
-  - {name: dog_1, position: [1.5, -1.2], heading: 0.0}
+  - {name: dog_0, position: [1.2, 0.5], heading: 0.0}
+  - {name: dog_1, position: [1.3, -0.6], heading: 0.0}
 robot: {kinematics: single_integrator, max_speed: null}
