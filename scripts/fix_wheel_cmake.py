@@ -18,7 +18,9 @@ from pathlib import Path
 
 import numpy
 
-_BUILDER = re.compile(r"/opt/python/cp3\d+-cp3\d+(?:/lib/python3\.\d+/site-packages/numpy/(?:_core|core)/include|/include/python3\.\d+)")
+_BUILDER = re.compile(
+    r"/opt/python/cp3\d+-cp3\d+(?:/lib/python3\.\d+/site-packages/numpy/(?:_core|core)/include|/include/python3\.\d+)"
+)
 
 
 def local_path(match: re.Match[str]) -> str:

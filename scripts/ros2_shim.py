@@ -13,7 +13,10 @@ import os
 import sys
 from pathlib import Path
 
-USAGE = "usage: ros2 run [--prefix PREFIX] PACKAGE EXECUTABLE [ARGS ...]\n(this venv's ros2 knows only `run`; install ROS 2 Jazzy for the rest)"
+USAGE = (
+    "usage: ros2 run [--prefix PREFIX] PACKAGE EXECUTABLE [ARGS ...]\n"
+    "(this venv's ros2 knows only `run`; install ROS 2 Jazzy for the rest)"
+)
 
 
 def find_executable(package: str, executable: str) -> Path:

@@ -13,8 +13,10 @@ R = 0.1
 
 def _flow_h(x_S, x_D, u_D, zones, tau):
     """h along the exact flow for time tau, dogs moving at u_D: RK4 with tiny steps."""
+
     def deriv(xs, xd):
         return sheep_dynamics(xs, xd, X_G, PAPER_GAINS)
+
     xs, xd = x_S.copy(), x_D.copy()
     steps = 20
     dt = tau / steps
@@ -46,8 +48,10 @@ def test_hd_and_hdd_match_derivatives_of_h_along_the_flow(rng, zones, m, n):
 
 def _flow_backward(x_S, x_D, u_D, zones, tau):
     """h along the flow run backwards in time for tau (central differences need both sides)."""
+
     def deriv(xs, xd):
         return -sheep_dynamics(xs, xd, X_G, PAPER_GAINS)
+
     xs, xd = x_S.copy(), x_D.copy()
     steps = 20
     dt = tau / steps

@@ -17,7 +17,9 @@ def test_sheep_dynamics_matches_eq1_term_by_term():
     expected0 = g.k_S * (1 - g.R_S**3) * np.array([0.0, 1.0]) + g.k_G * (x_G - x_S[0]) + g.k_D * np.array([1.0, 0.0])
     np.testing.assert_allclose(f[0], expected0, rtol=1e-14)
     e = x_S[1] - x_D[0]
-    expected1 = g.k_S * (1 - g.R_S**3) * np.array([0.0, -1.0]) + g.k_G * (x_G - x_S[1]) + g.k_D * e / np.linalg.norm(e) ** 3
+    expected1 = (
+        g.k_S * (1 - g.R_S**3) * np.array([0.0, -1.0]) + g.k_G * (x_G - x_S[1]) + g.k_D * e / np.linalg.norm(e) ** 3
+    )
     np.testing.assert_allclose(f[1], expected1, rtol=1e-14)
 
 
@@ -41,14 +43,18 @@ def test_jacobians_match_central_differences(rng, m, n):
             for c in range(2):
                 dx = np.zeros_like(x_S)
                 dx[j, c] = eps
-                fd = (sheep_dynamics(x_S + dx, x_D, x_G, PAPER_GAINS) - sheep_dynamics(x_S - dx, x_D, x_G, PAPER_GAINS)) / (2 * eps)
+                fd = (
+                    sheep_dynamics(x_S + dx, x_D, x_G, PAPER_GAINS) - sheep_dynamics(x_S - dx, x_D, x_G, PAPER_GAINS)
+                ) / (2 * eps)
                 np.testing.assert_allclose(J_S[j, :, :, c], fd, rtol=1e-6, atol=1e-6 * np.abs(J_S).max())
-        for l in range(n):
+        for dog in range(n):
             for c in range(2):
                 dx = np.zeros_like(x_D)
-                dx[l, c] = eps
-                fd = (sheep_dynamics(x_S, x_D + dx, x_G, PAPER_GAINS) - sheep_dynamics(x_S, x_D - dx, x_G, PAPER_GAINS)) / (2 * eps)
-                np.testing.assert_allclose(J_D[l, :, :, c], fd, rtol=1e-6, atol=1e-6 * np.abs(J_D).max())
+                dx[dog, c] = eps
+                fd = (
+                    sheep_dynamics(x_S, x_D + dx, x_G, PAPER_GAINS) - sheep_dynamics(x_S, x_D - dx, x_G, PAPER_GAINS)
+                ) / (2 * eps)
+                np.testing.assert_allclose(J_D[dog, :, :, c], fd, rtol=1e-6, atol=1e-6 * np.abs(J_D).max())
 
 
 def test_dog_jacobian_is_never_singular(rng):

@@ -46,9 +46,7 @@ def hd(x_S: np.ndarray, f: np.ndarray, zones: Zones) -> np.ndarray:
     return 2.0 * np.einsum("izk,ik->iz", rho, f)
 
 
-def hdd(
-    x_S: np.ndarray, f: np.ndarray, J_S: np.ndarray, J_D: np.ndarray, u_D: np.ndarray, zones: Zones
-) -> np.ndarray:
+def hdd(x_S: np.ndarray, f: np.ndarray, J_S: np.ndarray, J_D: np.ndarray, u_D: np.ndarray, zones: Zones) -> np.ndarray:
     """d2h/dt2, eq. (10). (m, Z).
 
     The paper prints ``J^S_ji f_i`` inside the sum; since dx_Sj/dt = f_j the term is
@@ -121,11 +119,7 @@ def herding_rows(
     h = np.einsum("izk,izk->iz", rho, rho) - (r + zones.R_p) ** 2
     A = -np.einsum("iza,liab->izlb", rho, J_D)  # (m, Z, n, 2)
     drift = np.einsum("jiab,jb->ia", J_S, f)  # sum_j J^S_ji f_j
-    b = (
-        np.einsum("ik,ik->i", f, f)[:, None]
-        + np.einsum("izk,ik->iz", rho, drift + alpha * f)
-        + 0.5 * beta * h
-    )
+    b = np.einsum("ik,ik->i", f, f)[:, None] + np.einsum("izk,ik->iz", rho, drift + alpha * f) + 0.5 * beta * h
     n = x_D.shape[0]
     return HerdingRows(
         A=A.reshape(m * Z, n, 2),

@@ -68,7 +68,7 @@ class CentralizedQP:
     least), or zero if that fails too; the status still says what happened.
     """
 
-    def __init__(self, n_dogs: int, n_rows: int, eps_abs: float = 1e-9, max_iter: int = 1000):
+    def __init__(self, n_dogs: int, n_rows: int, eps_abs: float = 1e-11, max_iter: int = 1000):
         self.n, self.M = n_dogs, n_rows
         nv = 2 * n_dogs
         self._H = 2.0 * np.eye(nv)
@@ -99,8 +99,14 @@ class CentralizedQP:
         rows = rows.normalized()  # same solution; the 1/d^3 spread of row scales would stall the solver
         C, b = rows.A_C, rows.b
         if not (np.all(np.isfinite(C)) and np.all(np.isfinite(b))):
-            return ControlResult(np.zeros((self.n, 2)), QPStatus.FAILED, time.perf_counter() - t0, fallback=True,
-                                 violation=np.inf, extra={"reason": "non-finite constraint data"})
+            return ControlResult(
+                np.zeros((self.n, 2)),
+                QPStatus.FAILED,
+                time.perf_counter() - t0,
+                fallback=True,
+                violation=np.inf,
+                extra={"reason": "non-finite constraint data"},
+            )
         # The problem is homogeneous in b: solve for b / s and scale back, so the solver's
         # tolerances mean the same whether the answer is 0.1 m/s or 1e6 m/s.
         s = max(1.0, float(np.max(np.abs(b), initial=0.0)))
@@ -148,7 +154,9 @@ class CentralizedQP:
             self._soft_ready = True
         self._soft.solve()
         x = np.asarray(self._soft.results.x)[:nv]
-        if self._soft.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or not np.all(np.isfinite(x)):
+        if self._soft.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or not np.all(
+            np.isfinite(x)
+        ):
             self._soft_ready = False
             return np.zeros((self.n, 2)), int(self._soft.results.info.iter)
         return x.reshape(self.n, 2), int(self._soft.results.info.iter)
@@ -216,12 +224,21 @@ def one_to_one(rows: HerdingRows, dog_of: np.ndarray, u_est: np.ndarray) -> Cont
     slot = np.arange(holder.size) - np.searchsorted(holder[order], holder[order])
     h_sorted = holder[order]
     a[h_sorted, slot] = rows.A[order, h_sorted]
-    others = np.einsum("rlk,lk->r", rows.A, u_est) - np.einsum("rk,rk->r", rows.A[np.arange(holder.size), holder], u_est[holder])
+    others = np.einsum("rlk,lk->r", rows.A, u_est) - np.einsum(
+        "rk,rk->r", rows.A[np.arange(holder.size), holder], u_est[holder]
+    )
     b[h_sorted, slot] = (rows.b - others)[order]  # b^H of eq. (13)
     u, feasible = min_norm_halfplanes(a, b)
     status = QPStatus.SOLVED if feasible.all() else QPStatus.INFEASIBLE
-    return ControlResult(u, status, time.perf_counter() - t0, 0, violation(rows, u), fallback=not feasible.all(),
-                         extra={"feasible": feasible})
+    return ControlResult(
+        u,
+        status,
+        time.perf_counter() - t0,
+        0,
+        violation(rows, u),
+        fallback=not feasible.all(),
+        extra={"feasible": feasible},
+    )
 
 
 def one_to_one_dog(rows: HerdingRows, k: int, dog_of: np.ndarray, u_est: np.ndarray) -> tuple[np.ndarray, bool]:
@@ -378,8 +395,9 @@ class DualSubgradient:
         if self.msgs is None or not self.warm_start or self.msgs.shape != (n, M):
             self.msgs = np.zeros((n, M))
         if not (np.all(np.isfinite(rows.A)) and np.all(np.isfinite(rows.b))):
-            return ControlResult(np.zeros((n, 2)), QPStatus.FAILED, time.perf_counter() - t0, fallback=True,
-                                 violation=np.inf)
+            return ControlResult(
+                np.zeros((n, 2)), QPStatus.FAILED, time.perf_counter() - t0, fallback=True, violation=np.inf
+            )
         A_k = np.swapaxes(rows.A, 0, 1)  # (n, M, 2)
         state = DualState(mu_prev=np.maximum(self.msgs, 0.0), u_out=np.zeros((n, 2)))
         msgs, residual = self.msgs, np.inf
@@ -392,5 +410,11 @@ class DualSubgradient:
                 break
         self.msgs = msgs
         status = QPStatus.SOLVED if residual <= dual_tolerance(self.tol, state.u_out) else QPStatus.MAX_ITER
-        return ControlResult(state.u_out.copy(), status, time.perf_counter() - t0, state.t,
-                             violation(original, state.u_out), extra={"residual": residual})
+        return ControlResult(
+            state.u_out.copy(),
+            status,
+            time.perf_counter() - t0,
+            state.t,
+            violation(original, state.u_out),
+            extra={"residual": residual},
+        )

@@ -23,10 +23,15 @@ class SheepGains:
     R_S: float = 0.4  # distance a sheep keeps from every other sheep, m
 
 
+def _norm(v: np.ndarray) -> np.ndarray:
+    """|v| over the last axis (length 2), without overflow for very large components."""
+    return np.hypot(v[..., 0], v[..., 1])
+
+
 def _pairs(x_S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """d[i, j] = x_Sj - x_Si and |d[i, j]|, with inf on the diagonal (no self-interaction)."""
     d = x_S[None, :, :] - x_S[:, None, :]
-    dist = np.linalg.norm(d, axis=-1)
+    dist = _norm(d)
     np.fill_diagonal(dist, np.inf)
     return d, dist
 
@@ -37,23 +42,26 @@ def sheep_dynamics(x_S: np.ndarray, x_D: np.ndarray, x_G: np.ndarray, gains: She
     cohesion = gains.k_S * np.einsum("ij,ijk->ik", 1.0 - gains.R_S**3 / dist**3, d)
     goal = gains.k_G * (np.asarray(x_G) - x_S)
     e = x_S[:, None, :] - x_D[None, :, :]  # e[i, l] = x_Si - x_Dl
-    r = np.linalg.norm(e, axis=-1)
-    repulsion = gains.k_D * np.einsum("il,ilk->ik", 1.0 / r**3, e)
+    r = _norm(e)
+    # e / |e|^3 written as e_hat / |e|^2: no overflow when a dog is very far away.
+    repulsion = gains.k_D * np.einsum("il,ilk->ik", (1.0 / r) ** 2, e / r[..., None])
     return cohesion + goal + repulsion
 
 
 def _cohesion_jacobian(d: np.ndarray, dist: np.ndarray, R_S: float) -> np.ndarray:
     """G(d) = d/dd [(1 - R^3/|d|^3) d] = (1 - R^3/|d|^3) I + 3 R^3 d d^T / |d|^5, per pair."""
     scale = 1.0 - R_S**3 / dist**3
-    outer = np.einsum("...a,...b->...ab", d, d)
-    return scale[..., None, None] * _I2 + (3.0 * R_S**3 / dist**5)[..., None, None] * outer
+    unit = d / dist[..., None]  # 0 on the diagonal (dist = inf there)
+    outer = np.einsum("...a,...b->...ab", unit, unit)
+    return scale[..., None, None] * _I2 + (3.0 * R_S**3 / dist**3)[..., None, None] * outer
 
 
 def _repulsion_jacobian(e: np.ndarray) -> np.ndarray:
     """Q(e) = d/de [e / |e|^3] = I / |e|^3 - 3 e e^T / |e|^5, per pair."""
-    r = np.linalg.norm(e, axis=-1)
-    outer = np.einsum("...a,...b->...ab", e, e)
-    return (1.0 / r**3)[..., None, None] * _I2 - (3.0 / r**5)[..., None, None] * outer
+    r = _norm(e)
+    unit = e / r[..., None]
+    outer = np.einsum("...a,...b->...ab", unit, unit)
+    return ((1.0 / r) ** 3)[..., None, None] * (_I2 - 3.0 * outer)
 
 
 def sheep_jacobians(x_S: np.ndarray, x_D: np.ndarray, gains: SheepGains) -> tuple[np.ndarray, np.ndarray]:

@@ -62,8 +62,9 @@ class HerdingController:
             self._qp = CentralizedQP(n, M)
         elif s.controller == "dual_subgradient":
             d = s.dual
-            self._dual = DualSubgradient(communication_weights(s), K_max=d.K_max, tol=d.tol, step=d.step,
-                                         gamma0=d.gamma0)
+            self._dual = DualSubgradient(
+                communication_weights(s), K_max=d.K_max, tol=d.tol, step=d.step, gamma0=d.gamma0
+            )
         else:
             raise ValueError(f"unknown controller {s.controller!r}")
 

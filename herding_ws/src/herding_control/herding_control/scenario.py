@@ -92,7 +92,7 @@ class Scenario:
 
     @property
     def steps(self) -> int:
-        return int(round(self.duration / self.dt))
+        return round(self.duration / self.dt)
 
     def with_(self, **changes: Any) -> Scenario:
         return replace(self, **changes)
@@ -126,8 +126,9 @@ class _Reader:
             return default
         return self.data[k]
 
-    def number(self, k: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False,
-               allow_none: bool = False) -> float | None:
+    def number(
+        self, k: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False, allow_none: bool = False
+    ) -> float | None:
         v = self.raw(k, default)
         if v is None and allow_none:
             return None
@@ -254,13 +255,35 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         round_timeout=dr.number("round_timeout", 0.05, positive=True),
     )
     dr.done()
+    if dual.graph is not None and dual.step == "accelerated":
+        dr.fail(
+            "the 'accelerated' step is exact only on the complete graph (it projects after the consensus "
+            "step); with a communication graph set dual.step: diminishing (the paper's rule)",
+            "dual.step",
+        )
     top.done()
 
     scenario = Scenario(
-        name=name, controller=controller, duration=duration, dt=dt, gains=gains, r=r,
-        p1=poles[0], p2=poles[1], goal=goal, zone_centers=tuple(centers), zone_radii=tuple(radii),
-        sheep=sheep, dogs=dogs, kinematics=kinematics, max_speed=max_speed, lookahead=lookahead,
-        sheep_max_speed=sheep_max_speed, description=description, dual=dual, source=source,
+        name=name,
+        controller=controller,
+        duration=duration,
+        dt=dt,
+        gains=gains,
+        r=r,
+        p1=poles[0],
+        p2=poles[1],
+        goal=goal,
+        zone_centers=tuple(centers),
+        zone_radii=tuple(radii),
+        sheep=sheep,
+        dogs=dogs,
+        kinematics=kinematics,
+        max_speed=max_speed,
+        lookahead=lookahead,
+        sheep_max_speed=sheep_max_speed,
+        description=description,
+        dual=dual,
+        source=source,
     )
     _check_geometry(scenario)
     return scenario
@@ -291,7 +314,8 @@ def _check_geometry(s: Scenario) -> None:
         if gap[z] <= 0:
             raise ScenarioError(
                 f"{src}: key 'sheep[{i}].position': {body.name} at {list(body.position)} starts inside "
-                f"zone {z} plus its buffer r = {s.r:g} m (the barrier needs h(0) > 0)")
+                f"zone {z} plus its buffer r = {s.r:g} m (the barrier needs h(0) > 0)"
+            )
     bodies = list(s.sheep + s.dogs)
     pos = np.array([b.position for b in bodies])
     dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.diag(np.full(len(bodies), np.inf))
@@ -299,11 +323,13 @@ def _check_geometry(s: Scenario) -> None:
     if dist[i, j] < MIN_SEPARATION:
         raise ScenarioError(
             f"{src}: key 'sheep'/'dogs': {bodies[i].name} and {bodies[j].name} start "
-            f"{dist[i, j]:.3g} m apart (less than {MIN_SEPARATION:g} m: on top of each other)")
+            f"{dist[i, j]:.3g} m apart (less than {MIN_SEPARATION:g} m: on top of each other)"
+        )
     if s.controller == "one_to_one" and len(s.dogs) < len(s.sheep):
         raise ScenarioError(
             f"{src}: key 'controller': one_to_one gives every sheep its own dog, but there are "
-            f"{len(s.dogs)} dogs for {len(s.sheep)} sheep")
+            f"{len(s.dogs)} dogs for {len(s.sheep)} sheep"
+        )
 
 
 def load_scenario(path: str | Path) -> Scenario:

@@ -7,7 +7,7 @@ import sys
 import time
 from pathlib import Path
 
-DEFAULT_SCENARIO = "paper_3v3"
+DEFAULT_SCENARIO = "paper_2v2"
 
 
 def _progress(duration: float):
@@ -41,14 +41,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     from herding_sim.engine import simulate
     from herding_sim.outputs import write_run
 
-    print(f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
-          f"{scenario.duration:g} s) -> {out}", file=sys.stderr)
+    print(
+        f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
+        f"{scenario.duration:g} s) -> {out}",
+        file=sys.stderr,
+    )
     run = simulate(scenario, progress=_progress(scenario.duration))
     summary = write_run(run, out)
     verdict = "BREACHED" if summary["breached"] else "no breach"
-    print(f"herd: {verdict}; min clearance {summary['min_zone_clearance']:.3f} m, min h {summary['min_h']:.3f}, "
-          f"dog path {summary['dog_path_length']:.2f} m, peak commanded speed {summary['max_commanded_speed']:.3g} m/s, "
-          f"{summary['steps']} steps in {summary['wall_time']:.1f} s", file=sys.stderr)
+    print(
+        f"herd: {verdict}; min clearance {summary['min_zone_clearance']:.3f} m, min h {summary['min_h']:.3f}, "
+        f"dog path {summary['dog_path_length']:.2f} m, peak commanded speed {summary['max_commanded_speed']:.3g} m/s, "
+        f"{summary['steps']} steps in {summary['wall_time']:.1f} s",
+        file=sys.stderr,
+    )
     if run.ended != "completed":
         print(f"herd: run ended early: {run.ended}: {'; '.join(run.notes)}", file=sys.stderr)
         return 1

@@ -17,7 +17,7 @@ from herding_control.estimation import VelocityEstimator
 from herding_control.herding import HerdingController
 from herding_control.scenario import Scenario
 from herding_control.unicycle import Khepera, saturate, si_to_unicycle, unicycle_to_wheels
-from herding_sim.integrate import IntegrationLimit
+from herding_sim.integrate import IntegrationError
 from herding_sim.world import World
 
 
@@ -38,6 +38,7 @@ class Run:
     path_length: float = 0.0
     min_clearance: float = np.inf
     substeps: int = 0
+    nonfinite_commands: int = 0
     wall_time: float = 0.0
     ended: str = "completed"
     notes: list[str] = field(default_factory=list)
@@ -77,6 +78,7 @@ class Run:
             "speed_saturated_steps": int((asked.max(axis=1) > s.max_speed).sum()) if asked.size and s.max_speed else 0,
             "qp_status_counts": {st.name.lower(): int((status == st).sum()) for st in QPStatus},
             "fallback_steps": int(np.sum(self.fallback)),
+            "nonfinite_command_steps": int(self.nonfinite_commands),
             "solve_time_median_us": float(np.median(self.solve_time) * 1e6) if self.solve_time else 0.0,
             "solve_time_p99_us": float(np.percentile(self.solve_time, 99) * 1e6) if self.solve_time else 0.0,
             "iterations_median": float(np.median(self.iterations)) if self.iterations else 0.0,
@@ -91,12 +93,17 @@ def simulate(scenario: Scenario, progress=None) -> Run:
     wall0 = time.perf_counter()
     run = Run(s)
     theta0 = np.array([d.heading for d in s.dogs], float)
-    world = World(s.x_S0, s.x_D0, theta0, s.x_G, s.gains, s.zone_centers, s.zone_radii,
-                  s.kinematics, s.sheep_max_speed)
+    world = World(s.x_S0, s.x_D0, theta0, s.x_G, s.gains, s.zone_centers, s.zone_radii, s.kinematics, s.sheep_max_speed)
     ctrl = HerdingController(s)
-    run.poles = {"p1": ctrl.poles.p1, "p2": ctrl.poles.p2, "alpha": ctrl.poles.alpha, "beta": ctrl.poles.beta,
-                 "p1_bound": ctrl.poles.p1_bound, "p2_bound": ctrl.poles.p2_bound,
-                 "problems": ctrl.poles.problems()}
+    run.poles = {
+        "p1": ctrl.poles.p1,
+        "p2": ctrl.poles.p2,
+        "alpha": ctrl.poles.alpha,
+        "beta": ctrl.poles.beta,
+        "p1_bound": ctrl.poles.p1_bound,
+        "p2_bound": ctrl.poles.p2_bound,
+        "problems": ctrl.poles.problems(),
+    }
     if ctrl.dog_of is not None:
         run.assignment = {s.sheep[i].name: s.dogs[k].name for i, k in enumerate(ctrl.dog_of)}
     estimator = VelocityEstimator(len(s.dogs))
@@ -117,12 +124,17 @@ def simulate(scenario: Scenario, progress=None) -> Run:
         t = k * s.dt
         st = world.state
         u_est = estimator.update(t, st.x_D)
-        result, _rows = ctrl.step(st.x_S, st.x_D, u_est)
+        # The faithful controllers can ask for speeds near the float range (runaway feedback);
+        # overflow then shows up as a non-finite command, which is recorded below.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            result, _rows = ctrl.step(st.x_S, st.x_D, u_est)
         u = result.u
         if not np.all(np.isfinite(u)):
-            run.notes.append(f"t={t:.3f}: non-finite command replaced by zero")
+            run.nonfinite_commands += 1
+            if run.nonfinite_commands == 1:
+                run.notes.append(f"t={t:.3f}: first non-finite command (replaced by zero; see nonfinite_command_steps)")
             u = np.where(np.isfinite(u), u, 0.0)
-        run.speed_asked.append(np.linalg.norm(u, axis=1))
+        run.speed_asked.append(np.hypot(u[:, 0], u[:, 1]))
         u_sent, _ = saturate(u, s.max_speed)
         if s.kinematics == "unicycle":
             v, w = si_to_unicycle(u_sent, st.theta, s.lookahead)
@@ -131,15 +143,17 @@ def simulate(scenario: Scenario, progress=None) -> Run:
             run.path_length += float(np.abs(v).sum() * s.dt)
         else:
             command = u_sent
-            run.path_length += float(np.linalg.norm(u_sent, axis=1).sum() * s.dt)
+            with np.errstate(over="ignore"):  # a runaway run's path length may be inf; recorded as such
+                run.path_length += float(np.hypot(u_sent[:, 0], u_sent[:, 1]).sum() * s.dt)
         run.u_cmd.append(u_sent.copy())
         run.status.append(int(result.status))
         run.solve_time.append(result.solve_time)
         run.iterations.append(result.iterations)
         run.fallback.append(bool(result.fallback))
         try:
-            world.advance(s.dt, command)
-        except IntegrationLimit as e:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                world.advance(s.dt, command)
+        except IntegrationError as e:
             run.ended = "integration_failed"
             run.notes.append(f"t={t:.3f}: integrator stopped: {e}")
             break

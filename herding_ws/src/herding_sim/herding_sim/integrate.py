@@ -26,7 +26,7 @@ _B = np.array([35 / 384, 0.0, 500 / 1113, 125 / 192, -2187 / 6784, 11 / 84, 0.0]
 _E = _B - np.array([5179 / 57600, 0.0, 7571 / 16695, 393 / 640, -92097 / 339200, 187 / 2100, 1 / 40])
 
 
-class IntegrationLimit(RuntimeError):
+class IntegrationError(RuntimeError):
     """The step size fell below what the tolerance allows in floating point."""
 
 
@@ -69,9 +69,9 @@ def dopri45(
             if observe is not None:
                 observe(y)
             if steps >= max_steps:
-                raise IntegrationLimit(f"more than {max_steps} steps for one period of {T:g} s")
-        factor = 0.9 * err ** -0.2 if err > 0 else 5.0
+                raise IntegrationError(f"more than {max_steps} steps for one period of {T:g} s")
+        factor = 0.9 * err**-0.2 if err > 0 else 5.0
         h *= min(5.0, max(0.2, factor))
         if h < 1e-14 * max(1.0, t):
-            raise IntegrationLimit(f"step size {h:.3g} s at t = {t:.6g} s")
+            raise IntegrationError(f"step size {h:.3g} s at t = {t:.6g} s")
     return y, steps, h

@@ -65,13 +65,16 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     out = []
 
     fig, ax = plt.subplots(figsize=(8, 6), dpi=120)
-    for z, (c, R) in enumerate(zip(scenario.zone_centers, scenario.zone_radii)):
+    for z, (c, R) in enumerate(zip(scenario.zone_centers, scenario.zone_radii, strict=True)):
         ax.add_patch(Circle(c, R, color=ZONE_COLOR, alpha=0.35, lw=0, label="protected zone" if z == 0 else None))
-        ax.add_patch(Circle(c, R + scenario.r, fill=False, ls="--", color=ZONE_COLOR, lw=1,
-                            label="buffer r" if z == 0 else None))
+        ax.add_patch(
+            Circle(c, R + scenario.r, fill=False, ls="--", color=ZONE_COLOR, lw=1, label="buffer r" if z == 0 else None)
+        )
     ax.plot(*scenario.goal, marker="*", ms=16, color=GOAL_COLOR, ls="none", label="sheep goal")
-    for group, xs, color, names in ((x_S, x_S, SHEEP_COLOR, [b.name for b in scenario.sheep]),
-                                     (x_D, x_D, DOG_COLOR, [b.name for b in scenario.dogs])):
+    for xs, color, names in (
+        (x_S, SHEEP_COLOR, [b.name for b in scenario.sheep]),
+        (x_D, DOG_COLOR, [b.name for b in scenario.dogs]),
+    ):
         for j, name in enumerate(names):
             ax.plot(xs[:, j, 0], xs[:, j, 1], color=color, lw=1.4, alpha=0.85)
             ax.plot(*xs[0, j], marker="o", mfc="white", mec=color, ms=7, ls="none")
@@ -84,9 +87,11 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8, framealpha=0.8)
-    ax.set_title(f"{scenario.name}: {scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep"
-                 f"{title_extra}", fontsize=10)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, framealpha=0.8)
+    ax.set_title(
+        f"{scenario.name}: {scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep{title_extra}",
+        fontsize=10,
+    )
     p = outdir / "trajectories.png"
     fig.savefig(p, bbox_inches="tight")
     plt.close(fig)
@@ -112,10 +117,13 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     if speeds.size:
         fig, ax = plt.subplots(figsize=(8, 3.5), dpi=120)
         for k, d in enumerate(scenario.dogs):
-            ax.plot(t[1: speeds.shape[0] + 1], speeds[:, k], lw=1.2, label=d.name)
+            ax.plot(t[1 : speeds.shape[0] + 1], speeds[:, k], lw=1.2, label=d.name)
         if scenario.max_speed:
             ax.axhline(scenario.max_speed, color="k", ls="--", lw=1, label="max_speed")
-        if speeds.max() > 0 and speeds.max() / max(np.median(speeds[speeds > 0]) if (speeds > 0).any() else 1, 1e-9) > 100:
+        if (
+            speeds.max() > 0
+            and speeds.max() / max(np.median(speeds[speeds > 0]) if (speeds > 0).any() else 1, 1e-9) > 100
+        ):
             ax.set_yscale("symlog", linthresh=0.1)
         ax.set_xlabel("t (s)")
         ax.set_ylabel("commanded speed (m/s)")
@@ -134,12 +142,13 @@ def write_run(run, outdir: str | Path) -> dict:
     outdir.mkdir(parents=True, exist_ok=True)
     s = run.scenario
     names = [b.name for b in s.sheep] + [b.name for b in s.dogs]
-    positions = [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D)]
+    positions = [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D, strict=True)]
     yaws = [np.concatenate([np.zeros(len(s.sheep)), th]) for th in run.theta]
     write_trajectory(outdir / "trajectory.csv", run.t, names, positions, yaws)
     summary = run.summary()
-    plots = plot_run(outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked,
-                     "  (BREACHED)" if summary["breached"] else "")
+    plots = plot_run(
+        outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked, "  (BREACHED)" if summary["breached"] else ""
+    )
     summary["outputs"] = ["summary.json", "trajectory.csv"] + [p.name for p in plots]
     write_summary(outdir / "summary.json", summary)
     return summary

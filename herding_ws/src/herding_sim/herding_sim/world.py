@@ -30,10 +30,21 @@ class World:
     integrator step, the smallest distance of a sheep to a zone's edge (negative inside).
     """
 
-    def __init__(self, x_S, x_D, theta, x_G, gains: SheepGains, zone_centers, zone_radii,
-                 kinematics: str = "single_integrator", sheep_max_speed: float | None = None):
-        self.state = WorldState(np.array(x_S, float).reshape(-1, 2), np.array(x_D, float).reshape(-1, 2),
-                                np.array(theta, float).reshape(-1))
+    def __init__(
+        self,
+        x_S,
+        x_D,
+        theta,
+        x_G,
+        gains: SheepGains,
+        zone_centers,
+        zone_radii,
+        kinematics: str = "single_integrator",
+        sheep_max_speed: float | None = None,
+    ):
+        self.state = WorldState(
+            np.array(x_S, float).reshape(-1, 2), np.array(x_D, float).reshape(-1, 2), np.array(theta, float).reshape(-1)
+        )
         self.x_G = np.asarray(x_G, float)
         self.gains = gains
         self.x_P = np.asarray(zone_centers, float).reshape(-1, 2)
@@ -61,17 +72,17 @@ class World:
 
         def fun(_t: float, y: np.ndarray) -> np.ndarray:
             x_S = y[: 2 * m].reshape(m, 2)
-            x_D = y[2 * m: 2 * m + 2 * n].reshape(n, 2)
+            x_D = y[2 * m : 2 * m + 2 * n].reshape(n, 2)
             dy = np.empty_like(y)
             dy[: 2 * m] = self.sheep_velocity(x_S, x_D).ravel()
             if unicycle:
-                th = y[2 * m + 2 * n:]
+                th = y[2 * m + 2 * n :]
                 v, w = command[:, 0], command[:, 1]
-                dy[2 * m: 2 * m + 2 * n] = np.stack([v * np.cos(th), v * np.sin(th)], axis=1).ravel()
-                dy[2 * m + 2 * n:] = w
+                dy[2 * m : 2 * m + 2 * n] = np.stack([v * np.cos(th), v * np.sin(th)], axis=1).ravel()
+                dy[2 * m + 2 * n :] = w
             else:
-                dy[2 * m: 2 * m + 2 * n] = command.ravel()
-                dy[2 * m + 2 * n:] = 0.0
+                dy[2 * m : 2 * m + 2 * n] = command.ravel()
+                dy[2 * m + 2 * n :] = 0.0
             return dy
 
         def observe(y: np.ndarray) -> None:
@@ -83,5 +94,5 @@ class World:
         y, steps, self._h = dopri45(fun, y0, T, RTOL, ATOL, h0=self._h, observe=observe)
         self.substeps += steps
         s.x_S = y[: 2 * m].reshape(m, 2).copy()
-        s.x_D = y[2 * m: 2 * m + 2 * n].reshape(n, 2).copy()
-        s.theta = np.arctan2(np.sin(y[2 * m + 2 * n:]), np.cos(y[2 * m + 2 * n:]))
+        s.x_D = y[2 * m : 2 * m + 2 * n].reshape(n, 2).copy()
+        s.theta = np.arctan2(np.sin(y[2 * m + 2 * n :]), np.cos(y[2 * m + 2 * n :]))

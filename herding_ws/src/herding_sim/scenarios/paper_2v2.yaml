@@ -3,7 +3,7 @@
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
 # goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
 name: paper_2v2
-description: "Fig. 1(a): 2 dogs v 2 sheep, approach 1, goal beyond the zone"
+description: "Fig. 1(a): 2 dogs v 2 sheep, approach 1, goal beyond the zone (default)"
 controller: one_to_one
 duration: 15.0
 dt: 0.05

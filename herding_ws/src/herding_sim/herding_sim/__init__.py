@@ -1,0 +1,1 @@
+"""The herding world: simulator, monitor, scenarios, outputs."""

@@ -1,0 +1,129 @@
+"""Closed loop, in-process: the paper's controllers on the scenario library.
+
+Every library scenario is one where the sheep breach without dogs (checked first). Some the
+faithful controllers hold; others they do not, and those are kept as recorded facts: the run
+completes, its numbers are finite, and the summary reports the breach. Coordinates were
+fixed before these tests were written; see docs/RESULTS.md for the numbers.
+"""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS
+from herding_control.scenario import Body, load_scenario
+from herding_sim.engine import simulate
+from herding_sim.outputs import write_run
+
+
+def _scenario(name, **changes):
+    return load_scenario(SCENARIOS / f"{name}.yaml").with_(**changes)
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
+def test_without_dogs_the_sheep_breach(path):
+    s = load_scenario(path)
+    far = tuple(Body(d.name, (60.0 + 3 * i, 60.0), 0.0) for i, d in enumerate(s.dogs))
+    run = simulate(s.with_(dogs=far))
+    assert run.ended == "completed"
+    assert run.summary()["breached"], f"{s.name}: sheep stay out even without dogs (clearance {run.min_clearance:.3f})"
+
+
+HELD = [
+    ("goal_in_zone_2v2", "centralized", 0.05),
+    ("goal_in_zone_2v2", "one_to_one", 0.05),
+    ("goal_in_zone_2v2", "dual_subgradient", 0.05),
+    ("goal_in_zone_3v3", "centralized", 0.05),
+    ("goal_in_zone_3v3", "dual_subgradient", 0.05),
+    ("goal_in_zone_3v3", "one_to_one", 0.01),
+    ("paper_2v2", "one_to_one", 0.05),
+    ("paper_4v4_two_zones", "one_to_one", 0.01),
+]
+
+
+@pytest.mark.parametrize("name,controller,dt", HELD, ids=[f"{n}-{c}-{d}" for n, c, d in HELD])
+def test_faithful_controllers_keep_every_sheep_out(name, controller, dt):
+    run = simulate(_scenario(name, controller=controller, dt=dt))
+    s = run.summary()
+    assert run.ended == "completed"
+    assert not s["breached"], f"min clearance {s['min_zone_clearance']:.3f} m"
+    assert s["min_zone_clearance"] > 0
+    assert s["fallback_steps"] == 0
+
+
+BREACHED = [
+    # Fewer dogs than sheep, goal beyond the zone: the centralized QP has no feasibility guarantee.
+    ("underactuated_2v4", "centralized", 0.05),
+    # Fast sheep, far dogs: the min-norm answer is a huge speed held for a whole period.
+    ("fast_sheep_2v2", "one_to_one", 0.05),
+    # Approach 1 at 20 Hz: b^H feeds the other dogs' last velocities back; the loop diverges.
+    ("goal_in_zone_3v3", "one_to_one", 0.05),
+    ("paper_3v3", "one_to_one", 0.05),
+]
+
+
+@pytest.mark.parametrize("name,controller,dt", BREACHED, ids=[f"{n}-{c}-{d}" for n, c, d in BREACHED])
+def test_recorded_breaches_complete_with_finite_numbers(name, controller, dt, tmp_path):
+    run = simulate(_scenario(name, controller=controller, dt=dt))
+    assert run.ended == "completed"
+    assert all(np.all(np.isfinite(x)) for x in run.x_S + run.x_D)
+    assert all(np.all(np.isfinite(u)) for u in run.u_cmd)
+    summary = write_run(run, tmp_path)
+    assert summary["breached"] is True
+    assert summary["min_zone_clearance"] < 0
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk["breached"] is True
+    for key in ("min_h", "min_zone_clearance", "sim_time", "wall_time", "steps"):
+        assert isinstance(on_disk[key], (int, float)) and math.isfinite(on_disk[key]), key
+
+
+def test_runaway_speeds_are_recorded_in_the_summary():
+    s = simulate(_scenario("fast_sheep_2v2")).summary()
+    assert s["steps_over_100_m_s"] > 0
+    assert s["max_commanded_speed"] is None or s["max_commanded_speed"] > 100
+
+
+def test_halving_the_integrator_tolerance_changes_no_reported_result(monkeypatch):
+    import herding_sim.world as world
+
+    base = simulate(_scenario("goal_in_zone_2v2")).summary()
+    monkeypatch.setattr(world, "RTOL", world.RTOL / 10)
+    monkeypatch.setattr(world, "ATOL", world.ATOL / 10)
+    fine = simulate(_scenario("goal_in_zone_2v2")).summary()
+    assert fine["breached"] == base["breached"]
+    assert fine["min_zone_clearance"] == pytest.approx(base["min_zone_clearance"], abs=1e-5)
+    assert fine["dog_path_length"] == pytest.approx(base["dog_path_length"], rel=1e-4)
+
+
+def test_unicycle_dogs_with_a_speed_limit_run_and_stay_finite():
+    s = _scenario("goal_in_zone_2v2").with_(kinematics="unicycle", max_speed=0.8)
+    run = simulate(s)
+    assert run.ended == "completed"
+    assert max(np.max(np.linalg.norm(u, axis=1)) for u in run.u_cmd) <= 0.8 + 1e-9
+    assert all(np.all(np.abs(th) <= np.pi) for th in run.theta)
+
+
+def test_run_writes_the_contract_outputs(tmp_path):
+    run = simulate(_scenario("paper_2v2", duration=2.0))
+    summary = write_run(run, tmp_path)
+    for f in ("summary.json", "trajectory.csv", "trajectories.png", "h.png", "dog_speed.png"):
+        assert (tmp_path / f).stat().st_size > 0, f
+    for key in (
+        "scenario",
+        "controller",
+        "breached",
+        "min_h",
+        "min_zone_clearance",
+        "dog_path_length",
+        "sim_time",
+        "wall_time",
+        "steps",
+    ):
+        assert key in summary
+    lines = (tmp_path / "trajectory.csv").read_text().splitlines()
+    assert lines[0] == "t,body,x,y,yaw"
+    bodies = len(run.scenario.sheep) + len(run.scenario.dogs)
+    assert len(lines) == 1 + bodies * len(run.t)
+    assert summary["steps"] == 40 and summary["sim_time"] == pytest.approx(2.0)

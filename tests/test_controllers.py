@@ -1,0 +1,213 @@
+"""The three controllers: closed forms against proxsuite, Algorithm 1 against eq. (12)."""
+
+import itertools
+
+import numpy as np
+import proxsuite
+import pytest
+
+from conftest import PAPER_GAINS, random_state
+from herding_control.assignment import assign_sheep_to_dogs, hungarian
+from herding_control.barrier import Zones, herding_rows
+from herding_control.controllers import (
+    CentralizedQP,
+    DualSubgradient,
+    QPStatus,
+    complete_graph,
+    metropolis_weights,
+    min_norm_halfplanes,
+    one_to_one,
+    one_to_one_dog,
+    violation,
+)
+
+X_G0 = np.array([0.0, 0.0])  # goal inside the zone: the constraints bite
+ZONE = Zones.of([[0.0, 0.0]], [0.6])
+
+
+def _active_rows(rng, m, n, zones=ZONE, min_active=1, alpha=3.0, beta=2.0):
+    """Random states where at least ``min_active`` rows are violated by u = 0."""
+    while True:
+        x_S, x_D = random_state(rng, m, n)
+        rows = herding_rows(x_S, x_D, X_G0, PAPER_GAINS, zones, 0.1, alpha, beta)
+        if (rows.b < 0).sum() >= min_active:
+            return rows
+
+
+def _proxsuite_min_norm(a, b):
+    qp = proxsuite.proxqp.dense.QP(a.shape[1], 0, a.shape[0])
+    qp.settings.eps_abs = 1e-12
+    qp.init(2 * np.eye(a.shape[1]), np.zeros(a.shape[1]), None, None, a, None, b)
+    qp.solve()
+    return np.asarray(qp.results.x)
+
+
+def test_min_norm_halfplanes_closed_form_equals_proxsuite(rng):
+    for R in (1, 2, 3):
+        a = rng.normal(size=(200, R, 2))
+        b = rng.normal(size=(200, R))
+        u, feasible = min_norm_halfplanes(a, b)
+        for k in np.flatnonzero(feasible)[:60]:
+            np.testing.assert_allclose(u[k], _proxsuite_min_norm(a[k], b[k]), atol=1e-6)
+        if R == 1:
+            assert feasible.all()  # one row with a != 0 is always feasible (Theorem 1)
+
+
+def test_min_norm_halfplanes_reports_an_empty_intersection_with_a_finite_answer():
+    a = np.array([[[1.0, 0.0], [-1.0, 0.0]]])  # x <= -1 and -x <= -1: no point
+    b = np.array([[-1.0, -1.0]])
+    u, feasible = min_norm_halfplanes(a, b)
+    assert not feasible[0]
+    assert np.all(np.isfinite(u))
+
+
+def test_approach_1_equals_proxsuite_on_each_dogs_qp(rng):
+    """eq. (14): the closed form of each dog's QP (its sheep's rows, b^H with the others' u)."""
+    zones = Zones.of([[0, 0], [2.5, 1.0]], [0.6, 0.4])
+    for _ in range(20):
+        rows = _active_rows(rng, 3, 3, zones)
+        dog_of = np.array([2, 0, 1])
+        u_est = rng.normal(size=(3, 2))
+        result = one_to_one(rows, dog_of, u_est)
+        for k in range(3):
+            mine = np.flatnonzero(dog_of[rows.sheep] == k)
+            expected = _proxsuite_min_norm(rows.A[mine, k], rows.b_H(k, u_est)[mine])
+            np.testing.assert_allclose(result.u[k], expected, atol=1e-6)
+            u_k, ok = one_to_one_dog(rows, k, dog_of, u_est)
+            assert ok
+            np.testing.assert_allclose(u_k, result.u[k], atol=1e-12)
+
+
+def test_hungarian_is_optimal_against_brute_force(rng):
+    for m, n in [(3, 3), (4, 5), (5, 5), (2, 6)]:
+        for _ in range(10):
+            cost = rng.uniform(size=(m, n))
+            col = hungarian(cost)
+            assert len(set(col)) == m
+            best = min(sum(cost[i, p[i]] for i in range(m)) for p in itertools.permutations(range(n), m))
+            assert cost[np.arange(m), col].sum() == pytest.approx(best)
+
+
+def test_assignment_refuses_fewer_dogs_than_sheep():
+    with pytest.raises(ValueError, match="at least as many dogs as sheep"):
+        assign_sheep_to_dogs(np.zeros((2, 2)), np.ones((3, 2)))
+
+
+def test_centralized_qp_meets_every_row_and_is_min_norm(rng):
+    for _ in range(20):
+        rows = _active_rows(rng, 3, 2, min_active=1)
+        qp = CentralizedQP(2, 3)
+        r = qp.solve(rows)
+        assert r.status == QPStatus.SOLVED and not r.fallback
+        assert r.violation <= 1e-6 * max(1.0, np.abs(rows.b).max())
+        expected = _proxsuite_min_norm(rows.A_C, rows.b)
+        np.testing.assert_allclose(r.u.ravel(), expected, rtol=1e-4, atol=1e-6 * np.abs(expected).max())
+        assert r.solve_time > 0
+
+
+def test_centralized_qp_is_warm_started_across_steps(rng):
+    rows = _active_rows(rng, 4, 3, min_active=2)
+    qp = CentralizedQP(3, 4)
+    first = qp.solve(rows)
+    again = qp.solve(rows)
+    assert again.status == QPStatus.SOLVED
+    assert again.iterations <= first.iterations
+    np.testing.assert_allclose(again.u, first.u, atol=1e-6)
+
+
+def test_infeasible_centralized_qp_says_so_and_gives_the_slack_fallback():
+    """Two sheep that need opposite pushes from one dog: no command meets both rows."""
+    x_S = np.array([[1.0, 0.0], [-1.0, 0.0]])
+    x_D = np.array([[0.0, 0.9]])
+    rows = herding_rows(x_S, x_D, X_G0, PAPER_GAINS, ZONE, 0.1, 1.0, 1.0)
+    # Make both rows demand motion the other's row forbids: A_1 = -A_0 direction, b < 0.
+    A = rows.A.copy()
+    A[1] = -A[0]
+    b = np.array([-1.0, -1.0])
+    bad = type(rows)(A, b, rows.h, rows.sheep, rows.zone, rows.f)
+    r = CentralizedQP(1, 2).solve(bad)
+    assert r.status == QPStatus.INFEASIBLE
+    assert r.fallback
+    assert np.all(np.isfinite(r.u))
+    assert r.violation > 0
+    # The fallback is the penalized least-violation command: here the two rows cancel, u ~ 0.
+    assert np.linalg.norm(r.u) < 1e-3
+
+
+def test_metropolis_weights_are_doubly_stochastic_and_refuse_a_disconnected_graph():
+    line = np.zeros((4, 4), dtype=bool)
+    for i in range(3):
+        line[i, i + 1] = line[i + 1, i] = True
+    W = metropolis_weights(line)
+    np.testing.assert_allclose(W.sum(axis=0), 1)
+    np.testing.assert_allclose(W.sum(axis=1), 1)
+    assert np.all(W >= 0) and np.allclose(W, W.T)
+    np.testing.assert_allclose(metropolis_weights(complete_graph(3)), np.full((3, 3), 1 / 3))
+    split = np.zeros((4, 4), dtype=bool)
+    split[0, 1] = split[1, 0] = split[2, 3] = split[3, 2] = True
+    with pytest.raises(ValueError, match="not connected"):
+        metropolis_weights(split)
+
+
+@pytest.mark.parametrize("n,m", [(2, 3), (3, 3), (2, 4)])
+def test_dual_subgradient_reaches_the_centralized_solution(rng, n, m):
+    """Algorithm 1's output within 1e-3 (relative) of eq. (12)'s solution, complete graph."""
+    for _ in range(5):
+        rows = _active_rows(rng, m, n, min_active=2)
+        ref = CentralizedQP(n, m).solve(rows)
+        assert ref.status == QPStatus.SOLVED
+        dual = DualSubgradient(metropolis_weights(complete_graph(n)), K_max=5000, tol=1e-7, step="accelerated")
+        r = dual.solve(rows)
+        err = np.linalg.norm(r.u - ref.u) / max(np.linalg.norm(ref.u), 1e-9)
+        assert err < 1e-3, f"relative error {err:.2e} after {r.iterations} rounds"
+
+
+def test_dual_subgradient_paper_rule_on_a_line_graph_closes_in(rng):
+    """Any connected graph: the paper's rule, with Metropolis weights, gets closer with rounds."""
+    rows = _active_rows(rng, 3, 3, min_active=2)
+    ref = CentralizedQP(3, 3).solve(rows)
+    line = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], dtype=bool)
+    errs = []
+    for K in (10, 1000, 10000):
+        d = DualSubgradient(metropolis_weights(line), K_max=K, tol=0.0, step="diminishing", warm_start=False)
+        errs.append(np.linalg.norm(d.solve(rows).u - ref.u) / np.linalg.norm(ref.u))
+    assert errs[2] < errs[1] < errs[0]
+
+
+def test_dual_subgradient_paper_rule_moves_toward_the_solution(rng):
+    """The paper's diminishing step converges, slowly: closer after more rounds."""
+    rows = _active_rows(rng, 3, 2, min_active=1)
+    ref = CentralizedQP(2, 3).solve(rows)
+    errs = []
+    for K in (10, 300, 3000):
+        d = DualSubgradient(
+            metropolis_weights(complete_graph(2)), K_max=K, tol=0.0, step="diminishing", warm_start=False
+        )
+        errs.append(np.linalg.norm(d.solve(rows).u - ref.u) / np.linalg.norm(ref.u))
+    assert errs[2] < errs[0]
+    assert errs[2] < 0.5
+
+
+def test_dual_warm_start_takes_fewer_rounds_than_cold(rng):
+    """Two nearby control steps: starting from the previous multipliers saves rounds."""
+    x_S, x_D = random_state(rng, 3, 2)
+    while True:
+        x_S, x_D = random_state(rng, 3, 2)
+        rows = herding_rows(x_S, x_D, X_G0, PAPER_GAINS, ZONE, 0.1, 3.0, 2.0)
+        if (rows.b < 0).sum() >= 1:
+            break
+    nxt = herding_rows(x_S + 0.002, x_D - 0.001, X_G0, PAPER_GAINS, ZONE, 0.1, 3.0, 2.0)
+    W = metropolis_weights(complete_graph(2))
+    warm = DualSubgradient(W, K_max=5000, tol=1e-6)
+    warm.solve(rows)
+    warm_r = warm.solve(nxt)
+    cold_r = DualSubgradient(W, K_max=5000, tol=1e-6, warm_start=False).solve(nxt)
+    assert warm_r.iterations < cold_r.iterations
+    np.testing.assert_allclose(warm_r.u, cold_r.u, rtol=1e-2, atol=1e-3)
+
+
+def test_violation_is_positive_exactly_when_a_row_fails(rng):
+    rows = _active_rows(rng, 2, 2)
+    assert violation(rows, np.zeros((2, 2))) > 0
+    ok = CentralizedQP(2, 2).solve(rows)
+    assert violation(rows, ok.u) <= 1e-6 * max(1.0, np.abs(rows.b).max())
