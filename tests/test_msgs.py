@@ -10,7 +10,8 @@ from rclpy.node import Node
 from herding_msgs.msg import WheelSpeeds, DualMultipliers, DogStatus
 rclpy.init()
 node = Node("msg_pub")
-pubs = {t.__name__: node.create_publisher(t, "/test/" + t.__name__, 10) for t in (WheelSpeeds, DualMultipliers, DogStatus)}
+types = (WheelSpeeds, DualMultipliers, DogStatus)
+pubs = {t.__name__: node.create_publisher(t, "/test/" + t.__name__, 10) for t in types}
 w = WheelSpeeds(left=0.1, right=-0.2, left_units=147, right_units=-295, saturated=True)
 w.header.frame_id = "dog_0"
 d = DualMultipliers(dog="dog_1", round=7, mu=[0.5, 0.0, 2.25], residual=1e-3)
@@ -38,7 +39,8 @@ def keep(name):
     def cb(msg):
         if name not in got:
             fields = {f: getattr(msg, f) for f in msg.get_fields_and_field_types() if f != "header"}
-            fields = {k: (list(v) if hasattr(v, "__len__") and not isinstance(v, str) else v) for k, v in fields.items()}
+            fields = {k: (v if isinstance(v, str) or not hasattr(v, "__len__") else list(v))
+                      for k, v in fields.items()}
             fields["stamp_sec"] = msg.header.stamp.sec
             fields["frame_id"] = msg.header.frame_id
             got[name] = fields
