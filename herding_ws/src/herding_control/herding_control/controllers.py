@@ -330,7 +330,8 @@ def dual_round(
     their rows of the consensus weights, ``msgs`` (n, M) the multipliers every dog sent in the
     previous round (a dog's own included; a missing neighbour's last value stands in).
     Returns the K dogs' messages for this round (K, M) and the largest change of a dog's
-    output (m/s), the stopping residual. ``state`` is updated in place.
+    output in this round (m/s, relative to that dog's speed once it exceeds 1 m/s; inf in round
+    1), the stopping residual. ``state`` is updated in place.
 
     'diminishing' is Algorithm 1 as printed, with doubly stochastic weights:
         v = sum_r w_kr mu_r;  u = -A_k^T v / 2;  mu_k = [v + gamma_t (A_k u - b / n)]_+
@@ -349,7 +350,7 @@ def dual_round(
         u = -0.5 * np.einsum("kmc,km->kc", A_k, v)
         out = np.maximum(v + gamma * (np.einsum("kmc,kc->km", A_k, u) - b / n_D), 0.0)
         new_u = state.u_out + (u - state.u_out) / t
-        residual = float(np.max(np.linalg.norm(u - state.u_out, axis=1))) if t > 1 else np.inf
+        change = u - state.u_out
     elif rule == "accelerated":
         mu = np.maximum(v, 0.0)
         mu_hat = mu + ((t - 1) / (t + 2)) * (mu - state.mu_prev) if t > 1 else mu
@@ -357,16 +358,15 @@ def dual_round(
         u_hat = -0.5 * np.einsum("kmc,km->kc", A_k, mu_hat)
         out = mu_hat + gamma * (np.einsum("kmc,kc->km", A_k, u_hat) - b / n_D)
         new_u = -0.5 * np.einsum("kmc,km->kc", A_k, mu)
-        residual = float(np.max(np.linalg.norm(new_u - state.u_out, axis=1))) if t > 1 else np.inf
+        change = new_u - state.u_out
     else:
         raise ValueError(f"unknown dual step rule {rule!r} (one of {', '.join(DUAL_RULES)})")
     state.u_out = new_u
-    return out, residual
-
-
-def dual_tolerance(tol: float, u: np.ndarray) -> float:
-    """The stopping threshold: ``tol`` m/s, relative to the largest speed once that exceeds 1 m/s."""
-    return tol * max(1.0, float(np.max(np.linalg.norm(u, axis=-1), initial=0.0)))
+    if t == 1:
+        return out, np.inf
+    # m/s, relative to the dog's own speed once that exceeds 1 m/s
+    scale = np.maximum(1.0, np.hypot(new_u[:, 0], new_u[:, 1]))
+    return out, float(np.max(np.hypot(change[:, 0], change[:, 1]) / scale))
 
 
 @dataclass
@@ -406,10 +406,10 @@ class DualSubgradient:
             if self.step == "diminishing":
                 gamma = dual_step(self.step, self.gamma0, t, rows)
             msgs, residual = dual_round(self.step, state, A_k, rows.b, self.W, msgs, gamma)
-            if residual <= dual_tolerance(self.tol, state.u_out):
+            if residual <= self.tol:
                 break
         self.msgs = msgs
-        status = QPStatus.SOLVED if residual <= dual_tolerance(self.tol, state.u_out) else QPStatus.MAX_ITER
+        status = QPStatus.SOLVED if residual <= self.tol else QPStatus.MAX_ITER
         return ControlResult(
             state.u_out.copy(),
             status,

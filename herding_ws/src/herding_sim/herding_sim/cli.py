@@ -38,27 +38,38 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"herd: {e}", file=sys.stderr)
         return 2
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    from herding_sim.engine import simulate
-    from herding_sim.outputs import write_run
-
     print(
         f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
-        f"{scenario.duration:g} s) -> {out}",
+        f"{scenario.duration:g} s, {args.engine}) -> {out}",
         file=sys.stderr,
     )
-    run = simulate(scenario, progress=_progress(scenario.duration))
-    summary = write_run(run, out)
-    verdict = "BREACHED" if summary["breached"] else "no breach"
+    if args.engine == "ros":
+        from herding_sim.launcher import run_graph
+
+        code, summary = run_graph(scenario, path, out, clock=args.clock)
+    else:
+        from herding_sim.engine import simulate
+        from herding_sim.outputs import write_run
+
+        run = simulate(scenario, progress=_progress(scenario.duration))
+        summary = write_run(run, out)
+        code = 0 if run.ended == "completed" else 1
+    if summary.get("breached") is None:
+        verdict = "no result"
+    else:
+        verdict = "BREACHED" if summary["breached"] else "no breach"
+    clearance = summary.get("min_zone_clearance")
     print(
-        f"herd: {verdict}; min clearance {summary['min_zone_clearance']:.3f} m, min h {summary['min_h']:.3f}, "
-        f"dog path {summary['dog_path_length']:.2f} m, peak commanded speed {summary['max_commanded_speed']:.3g} m/s, "
-        f"{summary['steps']} steps in {summary['wall_time']:.1f} s",
+        f"herd: {verdict}; min clearance {clearance if clearance is None else round(clearance, 3)} m, "
+        f"dog path {summary.get('dog_path_length') or 0:.2f} m, peak commanded speed "
+        f"{summary.get('max_commanded_speed') or 0:.3g} m/s, {summary.get('steps')} steps "
+        f"in {summary.get('wall_time') or 0:.1f} s; outputs in {out}",
         file=sys.stderr,
     )
-    if run.ended != "completed":
-        print(f"herd: run ended early: {run.ended}: {'; '.join(run.notes)}", file=sys.stderr)
-        return 1
-    return 0
+    if code != 0:
+        events = summary.get("events") or summary.get("notes") or []
+        print(f"herd: run ended {summary.get('ended')}: {'; '.join(events)}", file=sys.stderr)
+    return code
 
 
 def cmd_list(_args: argparse.Namespace) -> int:
@@ -75,6 +86,18 @@ def main(argv: list[str] | None = None) -> int:
     r = sub.add_parser("run", help="run a scenario headless and write its outputs")
     r.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="library name or path (default: %(default)s)")
     r.add_argument("--out", help="output folder (default: runs/NAME-TIMESTAMP)")
+    r.add_argument(
+        "--engine",
+        choices=("ros", "in_process"),
+        default="ros",
+        help="ros: the multi-process ROS 2 graph (default); in_process: the same core, one process",
+    )
+    r.add_argument(
+        "--clock",
+        choices=("lockstep", "realtime"),
+        default="lockstep",
+        help="simulator clock of the ROS graph (default: %(default)s)",
+    )
     r.set_defaults(func=cmd_run)
     ls = sub.add_parser("list", help="list the scenario library")
     ls.set_defaults(func=cmd_list)

@@ -1,0 +1,301 @@
+"""dog_node: one dog's controller as its own process.
+
+Subscribes to every body's mocap pose, and on each complete frame computes this dog's
+velocity with the scenario's controller (the same core as the in-process simulator), then
+publishes /<dog>/velocity_setpoint stamped with the frame's time, and /herding/status.
+
+- centralized: every dog solves the whole QP (eq. 12) from the same frame and applies its own
+  block: the centralized algorithm with no central computer.
+- one_to_one: the assignment is computed identically on every dog from the first frame.
+- dual_subgradient: Algorithm 1 in rounds over /herding/dual (see DualRounds).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+
+from herding_control.controllers import (
+    DualState,
+    QPStatus,
+    dual_round,
+    dual_step,
+    one_to_one_dog,
+)
+from herding_control.estimation import VelocityEstimator
+from herding_control.herding import HerdingController, communication_weights
+from herding_control.ros_common import (
+    COMMAND_QOS,
+    DUAL_QOS,
+    DUAL_TOPIC,
+    POSE_QOS,
+    STATUS_QOS,
+    STATUS_TOPIC,
+    WORLD_FRAME,
+    FrameAssembler,
+    ParameterError,
+    common_parameters,
+    declare,
+    pose_topic,
+    run_node,
+    setpoint_topic,
+    stamp_key,
+)
+from herding_control.scenario import CONTROLLERS, DUAL_STEPS, DualSettings
+from herding_control.unicycle import saturate
+from herding_msgs.msg import DogStatus, DualMultipliers
+
+
+class DualRounds:
+    """This dog's part of Algorithm 1 for one control step, driven by messages.
+
+    Round 0 sends the multipliers this dog ended the previous step with (warm start). A dog
+    computes round t+1 once it holds round t from every neighbour, or once ``round_timeout``
+    passed (then a missing neighbour's last value stands in, and the miss is counted). It stops
+    when every residual of a round it holds (its own and its neighbours') is under the
+    tolerance, or after K_max rounds.
+    """
+
+    def __init__(self, node: DogNode, key: int, stamp, rows_n, settings: DualSettings, started: float):
+        self.node, self.key, self.stamp, self.settings = node, key, stamp, settings
+        self.rows = rows_n
+        k = node.k
+        self.A_k = rows_n.A[:, k][None]  # (1, M, 2)
+        self.W_row = node.W[k : k + 1]
+        self.msgs = node.warm.copy()  # (n, M) last known message of every dog
+        self.state = DualState(mu_prev=np.maximum(self.msgs[k : k + 1], 0.0), u_out=np.zeros((1, 2)))
+        self.gamma = dual_step(settings.step, settings.gamma0, 1, rows_n)
+        self.round = 0
+        self.received: dict[int, dict[int, tuple[np.ndarray, float]]] = {}
+        self.residual_own = np.inf
+        self.round_started = time.monotonic()
+        self.started = started
+        self.misses = 0
+        self.done = False
+        self._send(self.msgs[k], np.inf)
+
+    def _send(self, mu: np.ndarray, residual: float) -> None:
+        m = DualMultipliers(dog=self.node.name, round=self.round, mu=mu.tolist(), residual=float(residual))
+        m.header.stamp = self.stamp
+        m.header.frame_id = WORLD_FRAME
+        self.node.dual_pub.publish(m)
+
+    def offer(self, sender: int, rnd: int, mu: np.ndarray, residual: float) -> None:
+        if rnd < self.round or mu.shape != self.msgs.shape[1:]:
+            return
+        self.received.setdefault(rnd, {})[sender] = (mu, residual)
+
+    def advance(self, timed_out: bool = False) -> None:
+        """Compute as many rounds as the held messages allow."""
+        while not self.done:
+            got = self.received.get(self.round, {})
+            missing = [r for r in self.node.neighbours if r not in got]
+            if missing and not timed_out:
+                return
+            self.misses += len(missing)
+            timed_out = False
+            residuals = [self.residual_own]
+            for r, (mu, res) in got.items():
+                self.msgs[r] = mu
+                residuals.append(res)
+            if missing:
+                residuals.append(np.inf)  # cannot stop on what it did not hear
+            if self.round >= 1 and max(residuals) <= self.settings.tol:
+                self._finish(QPStatus.SOLVED)
+                return
+            if self.round >= self.settings.K_max:
+                self._finish(QPStatus.MAX_ITER)
+                return
+            if self.settings.step == "diminishing":
+                self.gamma = dual_step("diminishing", self.settings.gamma0, self.round + 1, self.rows)
+            out, self.residual_own = dual_round(
+                self.settings.step, self.state, self.A_k, self.rows.b, self.W_row, self.msgs, self.gamma
+            )
+            self.received.pop(self.round, None)
+            self.round += 1
+            self.msgs[self.node.k] = out[0]
+            self.round_started = time.monotonic()
+            self._send(out[0], self.residual_own)
+
+    def _finish(self, status: QPStatus) -> None:
+        self.done = True
+        self.node.warm = self.msgs.copy()
+        residual = float(self.residual_own) if np.isfinite(self.residual_own) else -1.0
+        self.node.publish_command(
+            self.key, self.stamp, self.state.u_out[0], status, self.started, self.round, residual, self.rows
+        )
+
+
+class DogNode(Node):
+    def __init__(self) -> None:
+        super().__init__("dog_node")
+        common = common_parameters(self)
+        s = common.scenario
+        controller = declare(self, "controller", "", f"Override the scenario's controller ({' | '.join(CONTROLLERS)}).")
+        if controller and controller not in CONTROLLERS:
+            raise ParameterError(f"parameter 'controller': must be one of {', '.join(CONTROLLERS)}; got {controller!r}")
+        d = s.dual
+        step = declare(self, "dual.step", d.step, f"Algorithm 1 step rule ({' | '.join(DUAL_STEPS)}).")
+        if step not in DUAL_STEPS:
+            raise ParameterError(f"parameter 'dual.step': must be one of {', '.join(DUAL_STEPS)}; got {step!r}")
+        settings = DualSettings(
+            K_max=declare(
+                self, "dual.K_max", d.K_max, "Rounds per control step at most.", lo=1, hi=100000, integer=True
+            ),
+            tol=declare(
+                self, "dual.tol", d.tol, "Stop when no dog's output moves more than this (m/s).", lo=1e-12, hi=10.0
+            ),
+            step=step,
+            gamma0=declare(self, "dual.gamma0", d.gamma0, "Step scale of the multiplier update.", lo=1e-6, hi=100.0),
+            graph=d.graph,
+            round_timeout=declare(
+                self,
+                "dual.round_timeout",
+                d.round_timeout,
+                "Seconds to wait for a neighbour's round before using its last value.",
+                lo=1e-4,
+                hi=10.0,
+            ),
+        )
+        self.scenario = s.with_(controller=controller or s.controller, dual=settings)
+        self.name = common.name
+        self.sheep = [b.name for b in s.sheep]
+        self.dogs = [b.name for b in s.dogs]
+        if self.name not in self.dogs:
+            raise ParameterError(
+                f"parameter 'name': {self.name!r} is not a dog of the scenario ({', '.join(self.dogs)})"
+            )
+        self.k = self.dogs.index(self.name)
+        self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
+        self.ctrl: HerdingController | None = None
+        self.estimator = VelocityEstimator(len(self.dogs))
+        self.setpoint_pub = self.create_publisher(TwistStamped, setpoint_topic(self.name), COMMAND_QOS)
+        self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS)
+        for body in self.frames.names:
+            self.create_subscription(
+                PoseStamped, pose_topic(common.mocap_prefix, body), lambda m, b=body: self.on_pose(b, m), POSE_QOS
+            )
+        self.dual: DualRounds | None = None
+        self.future: dict[int, list[DualMultipliers]] = {}
+        if self.scenario.controller == "dual_subgradient":
+            self.W = communication_weights(self.scenario)
+            self.neighbours = [r for r in range(len(self.dogs)) if r != self.k and self.W[self.k, r] > 0]
+            self.warm = np.zeros((len(self.dogs), len(self.sheep) * len(s.zone_radii)))
+            self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
+            self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS)
+            self.create_timer(min(0.005, settings.round_timeout / 2), self.check_round_timeout)
+            self.dropped_dual = 0
+        self.get_logger().info(
+            f"{self.name}: {self.scenario.controller} on {s.name} ({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
+            f"poses from {common.mocap_prefix}"
+        )
+
+    # -- frames -------------------------------------------------------------------------
+    def on_pose(self, body: str, msg: PoseStamped) -> None:
+        before = self.frames.dropped_nonfinite
+        frame = self.frames.add(body, msg)
+        if self.frames.dropped_nonfinite > before:
+            self.get_logger().warning(f"dropped a non-finite pose of {body}", throttle_duration_sec=1.0)
+        if frame is not None:
+            self.on_frame(frame)
+
+    def on_frame(self, frame) -> None:
+        started = time.perf_counter()
+        m = len(self.sheep)
+        x_S, x_D = frame.x[:m], frame.x[m:]
+        if self.ctrl is None:
+            self.ctrl = HerdingController(self.scenario, x_S, x_D)
+            self.get_logger().info(
+                f"poles p1 = {self.ctrl.poles.p1:.4g}, p2 = {self.ctrl.poles.p2:.4g}"
+                + (f"; holds {self.assigned()}" if self.ctrl.dog_of is not None else "")
+            )
+        u_est = self.estimator.update(frame.t, x_D)
+        rows = self.ctrl.rows(x_S, x_D)
+        c = self.scenario.controller
+        if c == "centralized":
+            r = self.ctrl._qp.solve(rows)
+            self.publish_command(frame.key, frame.stamp, r.u[self.k], r.status, started, r.iterations, 0.0, rows)
+        elif c == "one_to_one":
+            u, feasible = one_to_one_dog(rows, self.k, self.ctrl.dog_of, u_est)
+            status = QPStatus.SOLVED if feasible else QPStatus.INFEASIBLE
+            self.publish_command(frame.key, frame.stamp, u, status, started, 0, 0.0, rows)
+        else:
+            if self.dual is not None and not self.dual.done:
+                self.get_logger().warning("a new frame arrived before the dual rounds finished; starting over")
+            self.dual = DualRounds(self, frame.key, frame.stamp, rows.normalized(), self.scenario.dual, started)
+            for msg in self.future.pop(frame.key, []):
+                self._offer(msg)
+            self.future = {k: v for k, v in self.future.items() if k > frame.key}
+            self.dual.advance()
+
+    def assigned(self) -> list[str]:
+        if self.ctrl is None or self.ctrl.dog_of is None:
+            return []
+        return [self.sheep[i] for i in np.flatnonzero(self.ctrl.dog_of == self.k)]
+
+    # -- dual rounds ----------------------------------------------------------------------
+    def on_dual(self, msg: DualMultipliers) -> None:
+        if msg.dog == self.name or msg.dog not in self.dogs:
+            return
+        key = stamp_key(msg.header.stamp)
+        current = self.dual.key if self.dual is not None else -1
+        if key > current:
+            self.future.setdefault(key, []).append(msg)  # a neighbour already on the next frame
+            return
+        if key < current or self.dual.done:
+            self.dropped_dual += 1  # late: a finished step's round
+            return
+        self._offer(msg)
+        self.dual.advance()
+
+    def _offer(self, msg: DualMultipliers) -> None:
+        r = self.dogs.index(msg.dog)
+        if r in self.neighbours:
+            self.dual.offer(r, msg.round, np.asarray(msg.mu, dtype=float), msg.residual)
+
+    def check_round_timeout(self) -> None:
+        d = self.dual
+        if d is not None and not d.done and time.monotonic() - d.round_started > self.scenario.dual.round_timeout:
+            d.advance(timed_out=True)
+
+    # -- output ---------------------------------------------------------------------------
+    def publish_command(self, key, stamp, u, status, started, iterations, residual, rows) -> None:
+        u = np.asarray(u, dtype=float)
+        if not np.all(np.isfinite(u)):
+            self.get_logger().error("non-finite command replaced by zero", throttle_duration_sec=1.0)
+            u = np.zeros(2)
+            status = QPStatus.FAILED
+        u_sent, saturated = saturate(u[None], self.scenario.max_speed)
+        msg = TwistStamped()
+        msg.header.stamp = stamp
+        msg.header.frame_id = WORLD_FRAME
+        msg.twist.linear.x, msg.twist.linear.y = float(u_sent[0, 0]), float(u_sent[0, 1])
+        self.setpoint_pub.publish(msg)
+        st = DogStatus(
+            dog=self.name,
+            controller=self.scenario.controller,
+            assigned_sheep=self.assigned(),
+            h_labels=[f"{self.sheep[i]}/zone_{z}" for i, z in zip(rows.sheep, rows.zone, strict=True)],
+            h=[float(v) for v in rows.h],
+            qp_status=int(status),
+            qp_status_text=QPStatus(status).name.lower(),
+            solve_time=time.perf_counter() - started,
+            iterations=int(iterations),
+            residual=float(residual),
+            commanded_speed=float(np.hypot(*u)),
+            saturated=bool(saturated[0]),
+        )
+        st.header.stamp = stamp
+        st.header.frame_id = WORLD_FRAME
+        self.status_pub.publish(st)
+
+
+def main() -> None:
+    run_node(DogNode)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,260 @@
+"""What every herding node shares: QoS, topic names, pose conversion, parameters, lifecycle.
+
+This module imports rclpy; the core modules never do.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+    qos_profile_sensor_data,
+)
+
+from herding_control.scenario import Scenario, ScenarioError, load_scenario
+
+# INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
+POSE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=qos_profile_sensor_data.reliability,
+    durability=qos_profile_sensor_data.durability,
+)
+COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Dual rounds: every round of every neighbour matters, so keep a deeper reliable queue.
+DUAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+
+DUAL_TOPIC = "/herding/dual"
+STATUS_TOPIC = "/herding/status"
+MARKERS_TOPIC = "/herding/markers"
+WORLD_FRAME = "world"
+
+
+def pose_topic(prefix: str, body: str) -> str:
+    return f"{prefix.rstrip('/')}/{body}/pose"
+
+
+def setpoint_topic(robot: str) -> str:
+    return f"/{robot}/velocity_setpoint"
+
+
+def cmd_vel_topic(robot: str) -> str:
+    return f"/{robot}/cmd_vel"
+
+
+def wheel_topic(robot: str) -> str:
+    return f"/{robot}/wheel_speeds"
+
+
+def stamp_to_sec(stamp) -> float:
+    return stamp.sec + stamp.nanosec * 1e-9
+
+
+def sec_to_stamp(t: float, stamp) -> None:
+    """Fill a builtin_interfaces/Time from seconds (rounded to the nanosecond)."""
+    ns = round(t * 1e9)
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
+
+
+def stamp_key(stamp) -> int:
+    """An exact key for a stamp (nanoseconds), for matching answers to frames."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def yaw_of(q) -> float:
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def set_yaw(q, yaw: float) -> None:
+    q.x, q.y, q.z, q.w = 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def pose_is_finite(msg: PoseStamped) -> bool:
+    p, q = msg.pose.position, msg.pose.orientation
+    return all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+
+
+def descriptor(
+    description: str,
+    *,
+    read_only: bool = False,
+    lo: float | None = None,
+    hi: float | None = None,
+    integer: bool = False,
+) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None or hi is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+class ParameterError(ValueError):
+    """A parameter the node cannot start with; the message names it."""
+
+
+def declare(node: Node, name: str, default: Any, description: str, **kw) -> Any:
+    """Declare a parameter with a descriptor (and range); an out-of-range value is refused by name."""
+    try:
+        return node.declare_parameter(name, default, descriptor(description, **kw)).value
+    except Exception as e:  # rclpy raises InvalidParameterValueException and friends
+        raise ParameterError(f"parameter '{name}': {e}") from None
+
+
+@dataclass
+class Common:
+    scenario: Scenario
+    name: str
+    mocap_prefix: str
+    frame_sync: str
+
+
+def common_parameters(node: Node, need_name: bool = True) -> Common:
+    """The parameters every node takes: ``scenario`` (file), ``name`` (body), ``mocap_prefix``."""
+    path = declare(node, "scenario", "", "Path of the scenario YAML file (INTERFACES.md).", read_only=True)
+    name = declare(node, "name", "", "Body this node serves, e.g. dog_0.", read_only=True)
+    prefix = declare(node, "mocap_prefix", "/vrpn_mocap", "Prefix of the mocap pose topics: PREFIX/<body>/pose.")
+    if not path:
+        raise ParameterError("parameter 'scenario': required (e.g. -p scenario:=paper_2v2.yaml)")
+    try:
+        scenario = load_scenario(path)
+    except ScenarioError as e:
+        raise ParameterError(f"parameter 'scenario': {e}") from None
+    if need_name:
+        bodies = [b.name for b in scenario.sheep + scenario.dogs]
+        if name not in bodies:
+            raise ParameterError(f"parameter 'name': {name!r} is not a body of {path} (bodies: {', '.join(bodies)})")
+    if not prefix.startswith("/"):
+        raise ParameterError(f"parameter 'mocap_prefix': must be an absolute topic prefix, got {prefix!r}")
+    sync = declare(
+        node,
+        "frame_sync",
+        "exact",
+        "How poses form a frame: exact (one stamp per frame, the simulator) | latest (per-body stamps).",
+    )
+    if sync not in FRAME_SYNC:
+        raise ParameterError(f"parameter 'frame_sync': must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
+    return Common(scenario, name, prefix, sync)
+
+
+def run_node(factory: Callable[[], Node]) -> None:
+    """The whole lifecycle of a node: init, build, spin, and a clean end on SIGINT or SIGTERM.
+
+    A ParameterError at construction ends the process with status 2 and a message naming it.
+    """
+    rclpy.init(args=sys.argv)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except ParameterError as e:
+        print(f"[FATAL] {e}", file=sys.stderr, flush=True)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    sys.exit(code)
+
+
+@dataclass
+class Frame:
+    """One complete mocap frame: every body's latest pose, all newer than the previous frame."""
+
+    key: int  # stamp in ns (the newest body stamp)
+    stamp: Any  # builtin_interfaces/Time of that stamp
+    t: float
+    x: np.ndarray  # (N, 2) in the order of the assembler's names
+    yaw: np.ndarray  # (N,)
+
+
+FRAME_SYNC = ("exact", "latest")
+
+
+class FrameAssembler:
+    """Collects PoseStamped per body and yields complete frames.
+
+    - ``exact`` (the simulator, or a driver that stamps a whole mocap frame once): a frame is
+      the set of poses that carry the same stamp, yielded once every body has one, in stamp
+      order, even when callbacks arrive interleaved across frames.
+    - ``latest`` (a driver whose bodies' stamps differ): a frame is every body's latest pose,
+      yielded once every body has a pose newer than the previous frame; the newest stamp names it.
+
+    Non-finite poses and poses not newer than the body's last one are dropped and counted.
+    """
+
+    MAX_PENDING = 64
+
+    def __init__(self, names: list[str], sync: str = "exact"):
+        if sync not in FRAME_SYNC:
+            raise ValueError(f"frame sync must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
+        self.names = list(names)
+        self.sync = sync
+        self.latest: dict[str, PoseStamped] = {}
+        self._key = {n: -1 for n in self.names}
+        self._pending: dict[int, dict[str, PoseStamped]] = {}
+        self.last_frame_key = -1
+        self.dropped_nonfinite = 0
+        self.dropped_old = 0
+
+    def add(self, name: str, msg: PoseStamped) -> Frame | None:
+        if not pose_is_finite(msg):
+            self.dropped_nonfinite += 1
+            return None
+        key = stamp_key(msg.header.stamp)
+        if key <= self._key[name]:
+            self.dropped_old += 1
+            return None
+        self._key[name] = key
+        self.latest[name] = msg
+        if self.sync == "exact":
+            if key <= self.last_frame_key:
+                return None
+            bucket = self._pending.setdefault(key, {})
+            bucket[name] = msg
+            if len(bucket) < len(self.names):
+                if len(self._pending) > self.MAX_PENDING:
+                    self._pending.pop(min(self._pending))
+                return None
+            self._pending = {k: v for k, v in self._pending.items() if k > key}
+            return self._frame(key, [bucket[n] for n in self.names])
+        if len(self.latest) < len(self.names) or min(self._key.values()) <= self.last_frame_key:
+            return None
+        newest = max(self.names, key=lambda n: self._key[n])
+        return self._frame(self._key[newest], [self.latest[n] for n in self.names])
+
+    def _frame(self, key: int, poses: list[PoseStamped]) -> Frame:
+        self.last_frame_key = key
+        x = np.array([[p.pose.position.x, p.pose.position.y] for p in poses])
+        yaw = np.array([yaw_of(p.pose.orientation) for p in poses])
+        stamp = max(poses, key=lambda p: stamp_key(p.header.stamp)).header.stamp
+        return Frame(key, stamp, stamp_to_sec(stamp), x, yaw)

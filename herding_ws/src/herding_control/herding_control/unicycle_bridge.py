@@ -1,0 +1,121 @@
+"""unicycle_bridge: a world-frame velocity setpoint to unicycle (v, omega) and Khepera IV wheels.
+
+Subscribes /<robot>/velocity_setpoint and the robot's mocap pose (for its heading); publishes
+/<robot>/cmd_vel (body frame, stamped with the setpoint's stamp) and /<robot>/wheel_speeds.
+With no setpoint for ``timeout`` seconds it commands zero.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+
+from herding_control.ros_common import (
+    COMMAND_QOS,
+    POSE_QOS,
+    cmd_vel_topic,
+    common_parameters,
+    declare,
+    pose_is_finite,
+    pose_topic,
+    run_node,
+    setpoint_topic,
+    wheel_topic,
+    yaw_of,
+)
+from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
+from herding_msgs.msg import WheelSpeeds
+
+
+class UnicycleBridge(Node):
+    def __init__(self) -> None:
+        super().__init__("unicycle_bridge")
+        common = common_parameters(self)
+        s = common.scenario
+        self.name = common.name
+        self.d = declare(self, "lookahead", s.lookahead, "Near-identity map distance d, m.", lo=1e-3, hi=1.0)
+        self.timeout = declare(
+            self, "timeout", 0.5, "Seconds without a setpoint before commanding zero.", lo=0.01, hi=60.0
+        )
+        default = Khepera()
+        self.robot = Khepera(
+            wheel_base=declare(
+                self, "wheel_base", default.wheel_base, "Distance between the wheels, m.", lo=0.01, hi=1.0
+            ),
+            wheel_radius=default.wheel_radius,
+            speed_unit=declare(
+                self, "speed_unit", default.speed_unit, "m/s of rim speed per Khepera speed unit.", lo=1e-6, hi=1.0
+            ),
+            max_wheel_speed=declare(
+                self, "max_wheel_speed", default.max_wheel_speed, "Rim speed limit, m/s.", lo=0.01, hi=5.0
+            ),
+        )
+        self.yaw: float | None = None
+        self.last_setpoint = time.monotonic()
+        self.stopped = True
+        self.cmd_pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.name), COMMAND_QOS)
+        self.wheel_pub = self.create_publisher(WheelSpeeds, wheel_topic(self.name), COMMAND_QOS)
+        self.create_subscription(PoseStamped, pose_topic(common.mocap_prefix, self.name), self.on_pose, POSE_QOS)
+        self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_setpoint, COMMAND_QOS)
+        self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
+
+    def on_pose(self, msg: PoseStamped) -> None:
+        if pose_is_finite(msg):
+            self.yaw = yaw_of(msg.pose.orientation)
+
+    def on_setpoint(self, msg: TwistStamped) -> None:
+        ux, uy = msg.twist.linear.x, msg.twist.linear.y
+        if not (math.isfinite(ux) and math.isfinite(uy)):
+            self.get_logger().warning("dropped a non-finite setpoint", throttle_duration_sec=1.0)
+            return
+        if self.yaw is None:
+            self.get_logger().warning(
+                "no pose yet: cannot turn a setpoint into wheel speeds", throttle_duration_sec=1.0
+            )
+            return
+        self.last_setpoint = time.monotonic()
+        self.stopped = False
+        v, w = si_to_unicycle(np.array([ux, uy]), np.array(self.yaw), self.d)
+        self.send(msg.header.stamp, float(v), float(w))
+
+    def send(self, stamp, v: float, w: float) -> None:
+        left, right, v, w, saturated = unicycle_to_wheels(v, w, self.robot)
+        cmd = TwistStamped()
+        cmd.header.stamp = stamp
+        cmd.header.frame_id = self.name
+        cmd.twist.linear.x, cmd.twist.angular.z = float(v), float(w)
+        self.cmd_pub.publish(cmd)
+        wheels = WheelSpeeds(
+            left=float(left),
+            right=float(right),
+            left_units=int(wheel_units(left, self.robot)),
+            right_units=int(wheel_units(right, self.robot)),
+            saturated=bool(saturated),
+        )
+        wheels.header = cmd.header
+        self.wheel_pub.publish(wheels)
+
+    def check_timeout(self) -> None:
+        if not self.stopped and time.monotonic() - self.last_setpoint > self.timeout:
+            self.get_logger().warning(f"no setpoint for {self.timeout:g} s: commanding zero")
+            self.stopped = True
+            self.send(self.get_clock().now().to_msg(), 0.0, 0.0)
+
+    def close(self) -> None:
+        """On shutdown, leave the robot stopped."""
+        try:
+            self.send(self.get_clock().now().to_msg(), 0.0, 0.0)
+        except Exception:  # the context may already be gone
+            pass
+
+
+def main() -> None:
+    run_node(UnicycleBridge)
+
+
+if __name__ == "__main__":
+    main()

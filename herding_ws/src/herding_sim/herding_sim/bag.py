@@ -1,0 +1,99 @@
+"""Writing a ROS 2 bag as MCAP (CDR messages, ros2msg schemas) without rosbag2.
+
+``ros2 bag info run.mcap`` and Foxglove read the result. Messages arrive already serialized
+(raw subscriptions), so recording costs no deserialization. Chunks are small and the file is
+flushed after each, so a run that ends abruptly keeps everything up to its last chunk.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+from ament_index_python.packages import get_package_share_directory
+from mcap.writer import CompressionType, Writer
+
+_SEP = "=" * 80
+
+
+def _msg_file(type_name: str) -> Path:
+    pkg, _, name = type_name.partition("/msg/") if "/msg/" in type_name else type_name.partition("/")
+    return Path(get_package_share_directory(pkg)) / "msg" / f"{name}.msg"
+
+
+def _dependencies(text: str, own_pkg: str) -> list[str]:
+    deps = []
+    for line in text.splitlines():
+        line = line.split("#", 1)[0].strip()
+        if not line or "=" in line.split()[0]:
+            continue
+        field_type = re.sub(r"(\[.*\]|<=\d+)$", "", line.split()[0])
+        field_type = re.sub(r"<=\d+", "", field_type)
+        if "/" in field_type:
+            deps.append(field_type if "/msg/" in field_type else field_type.replace("/", "/msg/"))
+        elif field_type[0].isupper() and field_type not in ("Header",):
+            deps.append(f"{own_pkg}/msg/{field_type}")
+        elif field_type == "Header":
+            deps.append("std_msgs/msg/Header")
+    return deps
+
+
+def message_definition(type_name: str) -> str:
+    """The full ros2msg definition of ``pkg/msg/Type``: its .msg text, then every dependency."""
+    main = _msg_file(type_name).read_text()
+    out = [main.rstrip("\n")]
+    seen = {type_name}
+    queue = _dependencies(main, type_name.split("/")[0])
+    while queue:
+        dep = queue.pop(0)
+        if dep in seen:
+            continue
+        seen.add(dep)
+        text = _msg_file(dep).read_text()
+        out.append(f"{_SEP}\nMSG: {dep.replace('/msg/', '/')}\n{text.rstrip(chr(10))}")
+        queue.extend(_dependencies(text, dep.split("/")[0]))
+    return "\n".join(out) + "\n"
+
+
+class BagWriter:
+    """An MCAP file of ROS 2 messages; channels and schemas registered on first use."""
+
+    def __init__(self, path: Path, chunk_size: int = 64 * 1024):
+        self.path = Path(path)
+        self._fh = self.path.open("wb")
+        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile="ros2", library="herding_sim")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.count = 0
+        self.closed = False
+
+    def channel(self, topic: str, type_name: str) -> int:
+        if topic not in self._channels:
+            if type_name not in self._schemas:
+                self._schemas[type_name] = self._writer.register_schema(
+                    name=type_name, encoding="ros2msg", data=message_definition(type_name).encode()
+                )
+            self._channels[topic] = self._writer.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name]
+            )
+            self._seq[topic] = 0
+        return self._channels[topic]
+
+    def write(self, topic: str, type_name: str, data: bytes, log_time_ns: int, publish_time_ns: int) -> None:
+        if self.closed:
+            return
+        cid = self.channel(topic, type_name)
+        self._seq[topic] += 1
+        self._writer.add_message(
+            channel_id=cid, log_time=log_time_ns, data=data, publish_time=publish_time_ns, sequence=self._seq[topic]
+        )
+        self.count += 1
+        self._fh.flush()
+
+    def close(self) -> None:
+        if not self.closed:
+            self.closed = True
+            self._writer.finish()
+            self._fh.close()

@@ -1,0 +1,276 @@
+"""monitor: breach check, metrics, markers and recording of a run.
+
+Subscribes to every topic of INTERFACES.md, records them to DIR/run.mcap (raw CDR, as
+rosbag2 would), checks every mocap frame for breaches, writes DIR/trajectory.csv as frames
+come (flushed per frame), publishes /herding/markers, and on shutdown writes
+DIR/summary.json and the plots.
+"""
+
+from __future__ import annotations
+
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from geometry_msgs.msg import Point, PoseStamped, TwistStamped
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
+from visualization_msgs.msg import Marker, MarkerArray
+
+from herding_control.controllers import QPStatus
+from herding_control.ros_common import (
+    DUAL_TOPIC,
+    LATCHED_QOS,
+    MARKERS_TOPIC,
+    STATUS_TOPIC,
+    WORLD_FRAME,
+    FrameAssembler,
+    ParameterError,
+    cmd_vel_topic,
+    common_parameters,
+    declare,
+    pose_topic,
+    run_node,
+    setpoint_topic,
+    stamp_key,
+    wheel_topic,
+)
+from herding_msgs.msg import DogStatus, DualMultipliers, WheelSpeeds
+from herding_sim.bag import BagWriter
+from herding_sim.outputs import plot_run, write_summary
+
+# Deep queues: the monitor must not lose a frame even when it is briefly slower than the dogs.
+RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+RECORD_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class Monitor(Node):
+    def __init__(self) -> None:
+        super().__init__("monitor")
+        common = common_parameters(self, need_name=False)
+        s = self.scenario = common.scenario
+        out = declare(self, "out_dir", "", "Folder for run.mcap, trajectory.csv, summary.json and plots.")
+        if not out:
+            raise ParameterError("parameter 'out_dir': required")
+        self.out = Path(out)
+        self.out.mkdir(parents=True, exist_ok=True)
+        self.record = declare(self, "record", True, "Record every topic to run.mcap.")
+        self.marker_period = declare(
+            self, "marker_period", 0.1, "Wall seconds between marker updates.", lo=0.0, hi=60.0
+        )
+        self.sheep = [b.name for b in s.sheep]
+        self.dogs = [b.name for b in s.dogs]
+        self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
+        zones = s.zones
+        self.x_P, self.R_p = zones.x_P, zones.R_p
+        self.bag = BagWriter(self.out / "run.mcap") if self.record else None
+        self._csv_fh = (self.out / "trajectory.csv").open("w", newline="")
+        self._csv = csv.writer(self._csv_fh)
+        self._csv.writerow(["t", "body", "x", "y", "yaw"])
+        self._csv_fh.flush()
+        self.t: list[float] = []
+        self.keys: list[int] = []
+        self.x: list[np.ndarray] = []
+        self.h: list[np.ndarray] = []
+        self.speeds: dict[int, np.ndarray] = {}
+        self.status_counts = {st.name.lower(): 0 for st in QPStatus}
+        self.solve_times: list[float] = []
+        self.iterations: list[int] = []
+        self.max_speed_asked = 0.0
+        self.saturated = 0
+        self.first_wall: float | None = None
+        self.last_wall = 0.0
+        self._markers_at = 0.0
+        self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
+        self.closed = False
+
+        def sub(msg_type, topic: str, qos, handler=None) -> None:
+            type_name = f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+            self.create_subscription(
+                msg_type, topic, lambda raw: self.on_raw(topic, type_name, msg_type, raw, handler), qos, raw=True
+            )
+
+        for b in self.sheep + self.dogs:
+            sub(PoseStamped, pose_topic(common.mocap_prefix, b), RECORD_BE, lambda m, b=b: self.on_pose(b, m))
+        for d in self.dogs:
+            sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE)
+            sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE)
+            sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE)
+        sub(DogStatus, STATUS_TOPIC, RECORD_RELIABLE, self.on_status)
+        if s.controller == "dual_subgradient":
+            sub(DualMultipliers, DUAL_TOPIC, RECORD_RELIABLE)
+        self.publish_markers(static_only=True)
+
+    def on_raw(self, topic, type_name, msg_type, raw: bytes, handler) -> None:
+        now = time.time_ns()
+        msg = deserialize_message(raw, msg_type) if handler is not None or self.bag is not None else None
+        if self.bag is not None:
+            stamp = getattr(getattr(msg, "header", None), "stamp", None)
+            pub_ns = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else now
+            self.bag.write(topic, type_name, raw, now, pub_ns)
+        if handler is not None:
+            handler(msg)
+
+    # -- frames ---------------------------------------------------------------------------
+    def on_pose(self, body: str, msg: PoseStamped) -> None:
+        frame = self.frames.add(body, msg)
+        if frame is None:
+            return
+        now = time.monotonic()
+        if self.first_wall is None:
+            self.first_wall = now
+        self.last_wall = now
+        m = len(self.sheep)
+        x_S = frame.x[:m]
+        rho = x_S[:, None, :] - self.x_P[None]
+        self.h.append(np.einsum("izk,izk->iz", rho, rho) - (self.scenario.r + self.R_p) ** 2)
+        self.t.append(frame.t)
+        self.keys.append(frame.key)
+        self.x.append(frame.x)
+        yaw = frame.yaw
+        for j, name in enumerate(self.frames.names):
+            self._csv.writerow(
+                [f"{frame.t:.4f}", name, f"{frame.x[j, 0]:.6f}", f"{frame.x[j, 1]:.6f}", f"{yaw[j]:.6f}"]
+            )
+        self._csv_fh.flush()
+        if now - self._markers_at >= self.marker_period:
+            self._markers_at = now
+            self.publish_markers()
+
+    def on_status(self, msg: DogStatus) -> None:
+        if msg.dog not in self.dogs:
+            return
+        name = QPStatus(msg.qp_status).name.lower() if msg.qp_status in iter(QPStatus) else "failed"
+        self.status_counts[name] += 1
+        self.solve_times.append(msg.solve_time)
+        self.iterations.append(msg.iterations)
+        self.max_speed_asked = max(self.max_speed_asked, msg.commanded_speed)
+        self.saturated += int(msg.saturated)
+        key = stamp_key(msg.header.stamp)
+        speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
+        speeds[self.dogs.index(msg.dog)] = msg.commanded_speed
+
+    # -- markers --------------------------------------------------------------------------
+    def publish_markers(self, static_only: bool = False) -> None:
+        s = self.scenario
+        arr = MarkerArray()
+        stamp = self.get_clock().now().to_msg()
+
+        def marker(ns: str, mid: int, mtype: int, rgba, scale) -> Marker:
+            mk = Marker()
+            mk.header.frame_id = WORLD_FRAME
+            mk.header.stamp = stamp
+            mk.ns, mk.id, mk.type, mk.action = ns, mid, mtype, Marker.ADD
+            mk.color.r, mk.color.g, mk.color.b, mk.color.a = rgba
+            mk.scale.x, mk.scale.y, mk.scale.z = scale
+            mk.pose.orientation.w = 1.0
+            mk.lifetime = Duration()
+            return mk
+
+        for z, (c, R) in enumerate(zip(s.zone_centers, s.zone_radii, strict=True)):
+            mk = marker("zones", z, Marker.CYLINDER, (0.2, 0.7, 0.3, 0.4), (2 * R, 2 * R, 0.01))
+            mk.pose.position.x, mk.pose.position.y = c
+            arr.markers.append(mk)
+        g = marker("goal", 0, Marker.SPHERE, (0.55, 0.0, 0.0, 0.9), (0.12, 0.12, 0.12))
+        g.pose.position.x, g.pose.position.y = s.goal
+        arr.markers.append(g)
+        if not static_only and self.x:
+            m = len(self.sheep)
+            x = self.x[-1]
+            trail = np.array(self.x[-400:])
+            for j, name in enumerate(self.frames.names):
+                rgba = (0.85, 0.2, 0.2, 1.0) if j < m else (0.15, 0.4, 0.85, 1.0)
+                a = marker("agents", j, Marker.SPHERE, rgba, (0.1, 0.1, 0.05))
+                a.pose.position.x, a.pose.position.y = float(x[j, 0]), float(x[j, 1])
+                a.text = name
+                arr.markers.append(a)
+                tr = marker("trails", j, Marker.LINE_STRIP, rgba[:3] + (0.6,), (0.015, 0.0, 0.0))
+                tr.points = [Point(x=float(p[0]), y=float(p[1]), z=0.0) for p in trail[:, j]]
+                arr.markers.append(tr)
+        self.marker_pub.publish(arr)
+
+    # -- end ------------------------------------------------------------------------------
+    def summary(self) -> dict:
+        s = self.scenario
+        h = np.array(self.h)
+        x = np.array(self.x)
+        m = len(self.sheep)
+        if x.size:
+            clearance = np.linalg.norm(x[:, :m, None, :] - self.x_P[None, None], axis=-1) - self.R_p
+            path = float(np.linalg.norm(np.diff(x[:, m:], axis=0), axis=-1).sum()) if len(x) > 1 else 0.0
+        else:
+            clearance, path = np.zeros(0), 0.0
+        sim_time = self.t[-1] if self.t else 0.0
+        completed = bool(self.t) and sim_time >= s.duration - 0.5 * s.dt
+        return {
+            "scenario": s.name,
+            "source": s.source,
+            "controller": s.controller,
+            "engine": "ros",
+            "ended": "completed" if completed else "interrupted",
+            "breached": bool(clearance.size and clearance.min() < 0),
+            "min_h": float(h.min()) if h.size else None,
+            "min_zone_clearance": float(clearance.min()) if clearance.size else None,
+            "dog_path_length": path,
+            "sim_time": sim_time,
+            "wall_time": (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0,
+            "steps": max(len(self.t) - 1, 0),
+            "frames": len(self.t),
+            "dt": s.dt,
+            "n_dogs": len(self.dogs),
+            "n_sheep": m,
+            "n_zones": len(s.zone_radii),
+            "kinematics": s.kinematics,
+            "max_speed": s.max_speed,
+            "max_commanded_speed": self.max_speed_asked,
+            "speed_saturated_commands": self.saturated,
+            "qp_status_counts": self.status_counts,
+            "solve_time_median_us": float(np.median(self.solve_times) * 1e6) if self.solve_times else 0.0,
+            "solve_time_p99_us": float(np.percentile(self.solve_times, 99) * 1e6) if self.solve_times else 0.0,
+            "iterations_median": float(np.median(self.iterations)) if self.iterations else 0.0,
+            "dropped_poses": {"nonfinite": self.frames.dropped_nonfinite, "out_of_order": self.frames.dropped_old},
+            "bag_messages": self.bag.count if self.bag is not None else 0,
+        }
+
+    def close(self) -> None:
+        if self.closed:
+            return
+        self.closed = True
+        if self.bag is not None:
+            self.bag.close()
+        self._csv_fh.close()
+        summary = self.summary()
+        outputs = ["summary.json", "trajectory.csv"] + (["run.mcap"] if self.bag is not None else [])
+        if len(self.t) > 1:
+            m = len(self.sheep)
+            x = np.array(self.x)
+            # commanded speeds in answer to frames 0 .. K-1, NaN where no status was heard
+            nan = np.full(len(self.dogs), np.nan)
+            speeds = np.array([self.speeds.get(k, nan) for k in self.keys[:-1]])
+            try:
+                plots = plot_run(
+                    self.out,
+                    self.scenario,
+                    self.t,
+                    x[:, :m],
+                    x[:, m:],
+                    self.h,
+                    speeds,
+                    "  (BREACHED)" if summary["breached"] else "",
+                )
+                outputs += [p.name for p in plots]
+            except Exception as e:  # a plot must never cost the recorded data
+                summary["plot_error"] = str(e)
+        summary["outputs"] = outputs
+        write_summary(self.out / "summary.json", summary)
+
+
+def main() -> None:
+    run_node(Monitor)
+
+
+if __name__ == "__main__":
+    main()

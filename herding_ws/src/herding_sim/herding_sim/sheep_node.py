@@ -1,0 +1,67 @@
+"""sheep_node: the behaviour of one real sheep robot in the arena.
+
+From the mocap poses of every body it computes its sheep's velocity by eq. (1) (saturated
+at the scenario's sheep top speed, if any) and publishes it as /<sheep>/velocity_setpoint,
+so a sheep robot runs through the same unicycle bridge as a dog. Not used with sheep_sim.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+
+from herding_control.dynamics import sheep_dynamics
+from herding_control.ros_common import (
+    COMMAND_QOS,
+    POSE_QOS,
+    WORLD_FRAME,
+    FrameAssembler,
+    ParameterError,
+    common_parameters,
+    pose_topic,
+    run_node,
+    setpoint_topic,
+)
+from herding_control.unicycle import saturate
+
+
+class SheepNode(Node):
+    def __init__(self) -> None:
+        super().__init__("sheep_node")
+        common = common_parameters(self)
+        s = self.scenario = common.scenario
+        self.sheep = [b.name for b in s.sheep]
+        self.dogs = [b.name for b in s.dogs]
+        if common.name not in self.sheep:
+            raise ParameterError(f"parameter 'name': {common.name!r} is not a sheep of the scenario")
+        self.i = self.sheep.index(common.name)
+        self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
+        self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_QOS)
+        for b in self.frames.names:
+            self.create_subscription(
+                PoseStamped, pose_topic(common.mocap_prefix, b), lambda msg, b=b: self.on_pose(b, msg), POSE_QOS
+            )
+
+    def on_pose(self, body: str, msg: PoseStamped) -> None:
+        frame = self.frames.add(body, msg)
+        if frame is None:
+            return
+        m = len(self.sheep)
+        f = sheep_dynamics(frame.x[:m], frame.x[m:], self.scenario.x_G, self.scenario.gains)
+        u, _ = saturate(f[self.i : self.i + 1], self.scenario.sheep_max_speed)
+        if not np.all(np.isfinite(u)):
+            return
+        out = TwistStamped()
+        out.header.stamp = frame.stamp
+        out.header.frame_id = WORLD_FRAME
+        out.twist.linear.x, out.twist.linear.y = float(u[0, 0]), float(u[0, 1])
+        self.pub.publish(out)
+
+
+def main() -> None:
+    run_node(SheepNode)
+
+
+if __name__ == "__main__":
+    main()

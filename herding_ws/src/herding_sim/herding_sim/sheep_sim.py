@@ -1,0 +1,294 @@
+"""sheep_sim: the simulated world, publishing every body's pose as a mocap driver would.
+
+Sheep follow eq. (1); dogs follow their cmd_vel (unicycle) or velocity setpoint (single
+integrator), each command held over the period, the world integrated accurately between
+frames (``World``). Stamps are simulated time from 0.
+
+Clocks:
+- lockstep: frame k+1 is published once every dog's command for frame k has arrived (or
+  ``command_timeout`` passed; a missing command reads as zero): deterministic, as fast as
+  the graph allows.
+- realtime: frames at 1/dt of wall time with the latest command held; a command older than
+  ``command_timeout`` reads as zero.
+Optional pose noise and latency make it look like a Vicon.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.node import Node
+
+from herding_control.ros_common import (
+    COMMAND_QOS,
+    DUAL_TOPIC,
+    POSE_QOS,
+    WORLD_FRAME,
+    ParameterError,
+    cmd_vel_topic,
+    common_parameters,
+    declare,
+    pose_topic,
+    run_node,
+    sec_to_stamp,
+    set_yaw,
+    setpoint_topic,
+    stamp_key,
+)
+from herding_sim.integrate import IntegrationError
+from herding_sim.world import World
+
+CLOCKS = ("lockstep", "realtime")
+
+
+class SheepSim(Node):
+    def __init__(self) -> None:
+        super().__init__("sheep_sim")
+        common = common_parameters(self, need_name=False)
+        s = self.scenario = common.scenario
+        self.clock_mode = declare(self, "clock", "lockstep", f"Simulation clock ({' | '.join(CLOCKS)}).")
+        if self.clock_mode not in CLOCKS:
+            raise ParameterError(f"parameter 'clock': must be one of {', '.join(CLOCKS)}; got {self.clock_mode!r}")
+        self.command_timeout = declare(
+            self,
+            "command_timeout",
+            2.0 if self.clock_mode == "lockstep" else 0.5,
+            "Seconds to wait for (lockstep) or to hold (realtime) a dog's command.",
+            lo=1e-3,
+            hi=600.0,
+        )
+        self.noise = declare(
+            self, "pose_noise", 0.0, "Std of Gaussian noise on published positions, m.", lo=0.0, hi=1.0
+        )
+        self.latency = declare(self, "latency", 0.0, "Delay before a frame is published, s.", lo=0.0, hi=5.0)
+        self.expected = declare(
+            self,
+            "expected_subscribers",
+            len(s.dogs),
+            "Subscribers each sheep pose topic must have before frame 0 (dogs + monitor).",
+            lo=0,
+            hi=10000,
+            integer=True,
+        )
+        self.discovery_timeout = declare(
+            self, "discovery_timeout", 30.0, "Seconds to wait for the graph.", lo=0.0, hi=3600.0
+        )
+        self.out_dir = declare(self, "out_dir", "", "Folder for sim_summary.json and progress (optional).")
+        seed = declare(self, "seed", 0, "Seed of the pose noise.", lo=0, hi=2**31 - 1, integer=True)
+        self.rng = np.random.default_rng(seed)
+
+        self.sheep = [b.name for b in s.sheep]
+        self.dogs = [b.name for b in s.dogs]
+        self.world = World(
+            s.x_S0,
+            s.x_D0,
+            [d.heading for d in s.dogs],
+            s.x_G,
+            s.gains,
+            s.zone_centers,
+            s.zone_radii,
+            s.kinematics,
+            s.sheep_max_speed,
+        )
+        self.pubs = {
+            b: self.create_publisher(PoseStamped, pose_topic(common.mocap_prefix, b), POSE_QOS)
+            for b in self.sheep + self.dogs
+        }
+        unicycle = s.kinematics == "unicycle"
+        self.command_topics = [cmd_vel_topic(d) if unicycle else setpoint_topic(d) for d in self.dogs]
+        self.commands: dict[int, tuple[int, np.ndarray, float]] = {}
+        for k, topic in enumerate(self.command_topics):
+            self.create_subscription(TwistStamped, topic, lambda m, k=k: self.on_command(k, m), COMMAND_QOS)
+        self.k = -1  # last published frame
+        self.frame_key = -1
+        self.frame_wall = 0.0
+        self.missing_commands = 0
+        self.started_wall = time.monotonic()
+        self.discovered = False
+        self.finished = False
+        self.ended = "running"
+        self._progress_at = 0.0
+        self.create_timer(0.05, self.wait_for_graph)
+        self.get_logger().info(f"{s.name}: {len(self.sheep)} sheep, {len(self.dogs)} dogs, {self.clock_mode} clock")
+
+    # -- start ------------------------------------------------------------------------------
+    def wait_for_graph(self) -> None:
+        if self.discovered:
+            return
+        s = self.scenario
+        need = {
+            topic: self.expected + (1 if s.kinematics == "unicycle" and b in self.dogs else 0)
+            for b, topic in ((b, self.pubs[b].topic_name) for b in self.pubs)
+        }
+        short = [t for t, n in need.items() if self.count_subscribers(t) < n]
+        short += [t for t in self.command_topics if self.count_publishers(t) < 1]
+        if s.controller == "dual_subgradient" and self.count_publishers(DUAL_TOPIC) < len(self.dogs):
+            short.append(DUAL_TOPIC)
+        waited = time.monotonic() - self.started_wall
+        if short and waited < self.discovery_timeout:
+            if waited > 5.0:
+                self.get_logger().info(f"waiting for the graph: {', '.join(short[:3])}...", throttle_duration_sec=5.0)
+            return
+        if short:
+            self.get_logger().warning(f"starting without a complete graph after {waited:.1f} s: {short[:5]}")
+        self.discovered = True
+        self.get_logger().info(f"graph discovered in {waited:.2f} s")
+        self._start_timer = self.create_timer(0.3, self._start_once)  # let the dogs discover each other too
+
+    def _start_once(self) -> None:
+        self._start_timer.cancel()
+        if self.k >= 0:
+            return
+        self.publish_frame()
+        if self.clock_mode == "realtime":
+            self.create_timer(self.scenario.dt, self.realtime_tick)
+        else:
+            self.create_timer(0.005, self.lockstep_check)
+
+    # -- commands ---------------------------------------------------------------------------
+    def on_command(self, k: int, msg: TwistStamped) -> None:
+        if self.scenario.kinematics == "unicycle":
+            c = np.array([msg.twist.linear.x, msg.twist.angular.z])
+        else:
+            c = np.array([msg.twist.linear.x, msg.twist.linear.y])
+        if not np.all(np.isfinite(c)):
+            self.get_logger().warning(f"dropped a non-finite command of {self.dogs[k]}", throttle_duration_sec=1.0)
+            return
+        self.commands[k] = (stamp_key(msg.header.stamp), c, time.monotonic())
+        if self.clock_mode == "lockstep":
+            self.lockstep_check()
+
+    def command_matrix(self, fresh) -> np.ndarray:
+        out = np.zeros((len(self.dogs), 2))
+        for k in range(len(self.dogs)):
+            entry = self.commands.get(k)
+            if entry is not None and fresh(entry):
+                out[k] = entry[1]
+            else:
+                self.missing_commands += 1
+        return out
+
+    # -- clocks -----------------------------------------------------------------------------
+    def lockstep_check(self) -> None:
+        if self.finished or self.k < 0:
+            return
+        have = all(self.commands.get(k, (None,))[0] == self.frame_key for k in range(len(self.dogs)))
+        if not have and time.monotonic() - self.frame_wall < self.command_timeout:
+            return
+        if not have:
+            late = [self.dogs[k] for k in range(len(self.dogs)) if self.commands.get(k, (None,))[0] != self.frame_key]
+            self.get_logger().warning(f"frame {self.k}: no command from {late} after {self.command_timeout:g} s")
+        self.step(self.command_matrix(lambda e: e[0] == self.frame_key))
+
+    def realtime_tick(self) -> None:
+        if self.finished:
+            return
+        now = time.monotonic()
+        self.step(self.command_matrix(lambda e: now - e[2] <= self.command_timeout))
+
+    def step(self, command: np.ndarray) -> None:
+        try:
+            self.world.advance(self.scenario.dt, command)
+        except IntegrationError as e:
+            self.get_logger().error(f"integrator stopped: {e}")
+            self.finish("integration_failed")
+            return
+        self.publish_frame()
+
+    def publish_frame(self) -> None:
+        self.k += 1
+        t = self.k * self.scenario.dt
+        st = self.world.state
+        x = np.vstack([st.x_S, st.x_D])
+        if self.noise > 0:
+            x = x + self.rng.normal(scale=self.noise, size=x.shape)
+        # Sheep face where they walk (eq. 1); dogs have their own heading.
+        f = self.world.sheep_velocity(st.x_S, st.x_D)
+        yaw = np.concatenate([np.arctan2(f[:, 1], f[:, 0]), st.theta])
+        msgs = []
+        for j, body in enumerate(self.sheep + self.dogs):
+            m = PoseStamped()
+            sec_to_stamp(t, m.header.stamp)
+            m.header.frame_id = WORLD_FRAME
+            m.pose.position.x, m.pose.position.y = float(x[j, 0]), float(x[j, 1])
+            set_yaw(m.pose.orientation, float(yaw[j]))
+            msgs.append((body, m))
+        self.frame_key = stamp_key(msgs[0][1].header.stamp)
+        self.frame_wall = time.monotonic()
+
+        def send() -> None:
+            for body, m in msgs:
+                self.pubs[body].publish(m)
+
+        if self.latency > 0:
+            timer = None
+
+            def delayed() -> None:
+                send()
+                timer.cancel()
+
+            timer = self.create_timer(self.latency, delayed)
+        else:
+            send()
+        self.write_progress(t)
+        if self.k >= self.scenario.steps:
+            self.finish("completed")
+
+    # -- end --------------------------------------------------------------------------------
+    def write_progress(self, t: float, force: bool = False) -> None:
+        if not self.out_dir:
+            return
+        now = time.monotonic()
+        if force or now - self._progress_at > 0.2:
+            self._progress_at = now
+            Path(self.out_dir, "progress").write_text(f"{t:.4f} {self.scenario.duration:.4f}\n")
+
+    def finish(self, how: str) -> None:
+        self.finished = True
+        self.ended = how
+        self.write_summary()
+        self.get_logger().info(f"{how} at frame {self.k} (t = {self.k * self.scenario.dt:.2f} s)")
+        # Give the last frame time to reach every subscriber before the process exits.
+        self.create_timer(0.5, self._exit)
+
+    def _exit(self) -> None:
+        raise SystemExit(0)
+
+    def write_summary(self) -> None:
+        if not self.out_dir:
+            return
+        self.write_progress(self.k * self.scenario.dt, force=True)
+        data = {
+            "ended": self.ended,
+            "frames": self.k + 1,
+            "sim_time": self.k * self.scenario.dt,
+            "min_zone_clearance_continuous": float(self.world.min_clearance),
+            "integrator_substeps": int(self.world.substeps),
+            "missing_commands": int(self.missing_commands),
+            "clock": self.clock_mode,
+        }
+        p = Path(self.out_dir, "sim_summary.json")
+        p.write_text(
+            json.dumps(
+                {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in data.items()}, indent=2
+            )
+            + "\n"
+        )
+
+    def close(self) -> None:
+        if not self.finished:
+            self.ended = "interrupted"
+            self.write_summary()
+
+
+def main() -> None:
+    run_node(SheepSim)
+
+
+if __name__ == "__main__":
+    main()
