@@ -187,7 +187,7 @@ class Monitor(Node):
                 a.pose.position.x, a.pose.position.y = float(x[j, 0]), float(x[j, 1])
                 a.text = name
                 arr.markers.append(a)
-                tr = marker("trails", j, Marker.LINE_STRIP, rgba[:3] + (0.6,), (0.015, 0.0, 0.0))
+                tr = marker("trails", j, Marker.LINE_STRIP, (*rgba[:3], 0.6), (0.015, 0.0, 0.0))
                 tr.points = [Point(x=float(p[0]), y=float(p[1]), z=0.0) for p in trail[:, j]]
                 arr.markers.append(tr)
         self.marker_pub.publish(arr)

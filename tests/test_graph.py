@@ -1,0 +1,108 @@
+"""The whole ROS 2 graph, headless: a process per dog, multipliers over topics, sheep_sim as
+Vicon, bridges; compared with the in-process simulator, which shares the core."""
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from rosgraph import isolated_env
+
+from conftest import SCENARIOS
+from herding_control.scenario import load_scenario
+from herding_sim.engine import simulate
+from herding_sim.launcher import run_graph
+
+
+@pytest.fixture
+def isolated(monkeypatch):
+    for k, v in isolated_env().items():
+        monkeypatch.setenv(k, v)
+
+
+def read_trajectory(path: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+    rows = list(csv.DictReader(path.open()))
+    t = sorted({float(r["t"]) for r in rows})
+    index = {n: j for j, n in enumerate(names)}
+    x = np.full((len(t), len(names), 2), np.nan)
+    tk = {v: i for i, v in enumerate(t)}
+    for r in rows:
+        x[tk[float(r["t"])], index[r["body"]]] = float(r["x"]), float(r["y"])
+    return np.array(t), x
+
+
+@pytest.mark.parametrize("controller", ["centralized", "one_to_one", "dual_subgradient"])
+def test_each_controller_through_the_graph_matches_the_in_process_run(controller, tmp_path, isolated):
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    s = load_scenario(path).with_(controller=controller, duration=6.0)
+    scenario_file = tmp_path / "scenario.yaml"
+    text = path.read_text().replace("controller: centralized", f"controller: {controller}")
+    scenario_file.write_text(text.replace("duration: 15.0", "duration: 6.0"))
+    code, summary = run_graph(s, scenario_file, tmp_path / "out", timeout=240)
+    out = tmp_path / "out"
+    assert code == 0, (summary.get("events"), (out / "logs").iterdir())
+    assert summary["ended"] == "completed" and summary["engine"] == "ros"
+    assert summary["breached"] is False and summary["min_zone_clearance"] > 0
+    # one OS process per dog, and per bridge
+    procs = summary["processes"]
+    assert {f"{d.name}_controller" for d in s.dogs} <= set(procs) and {f"{d.name}_bridge" for d in s.dogs} <= set(procs)
+    assert summary["frames"] == s.steps + 1
+    for f in ("run.mcap", "trajectory.csv", "trajectories.png", "h.png", "summary.json"):
+        assert (out / f).stat().st_size > 0
+
+    names = [b.name for b in s.sheep + s.dogs]
+    t, x = read_trajectory(out / "trajectory.csv", names)
+    ref = simulate(s)
+    x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+    np.testing.assert_allclose(t, ref.t, atol=1e-9)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert summary["min_zone_clearance"] == pytest.approx(ref.min_clearance, abs=1e-6)
+
+
+def test_realtime_clock_runs_at_20_hz_without_breach(tmp_path, isolated):
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    s = load_scenario(path).with_(duration=5.0)
+    f = tmp_path / "scenario.yaml"
+    f.write_text(path.read_text().replace("duration: 15.0", "duration: 5.0"))
+    code, summary = run_graph(s, f, tmp_path / "out", clock="realtime", timeout=120)
+    assert code == 0, summary.get("events")
+    assert summary["breached"] is False
+    assert summary["simulator"]["clock"] == "realtime"
+    # 5 s of simulated time took about 5 s of wall time
+    assert 4.5 < summary["wall_time"] < 8.0
+    assert summary["frames"] >= 0.9 * (s.steps + 1)
+
+
+def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
+    from mcap.reader import make_reader
+
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    s = load_scenario(path).with_(duration=1.0, controller="dual_subgradient")
+    f = tmp_path / "scenario.yaml"
+    f.write_text(path.read_text().replace("duration: 15.0", "duration: 1.0").replace("centralized", "dual_subgradient"))
+    code, summary = run_graph(s, f, tmp_path / "out", timeout=120)
+    assert code == 0, summary.get("events")
+    with (tmp_path / "out" / "run.mcap").open("rb") as fh:
+        reader = make_reader(fh)
+        info = reader.get_summary()
+        topics = {c.topic: info.schemas[c.schema_id].name for c in info.channels.values()}
+        counts = {info.channels[cid].topic: n for cid, n in info.statistics.channel_message_counts.items()}
+    assert topics["/vrpn_mocap/sheep_0/pose"] == "geometry_msgs/msg/PoseStamped"
+    assert topics["/dog_0/velocity_setpoint"] == "geometry_msgs/msg/TwistStamped"
+    assert topics["/dog_1/cmd_vel"] == "geometry_msgs/msg/TwistStamped"
+    assert topics["/dog_0/wheel_speeds"] == "herding_msgs/msg/WheelSpeeds"
+    assert topics["/herding/status"] == "herding_msgs/msg/DogStatus"
+    assert topics["/herding/dual"] == "herding_msgs/msg/DualMultipliers"
+    assert counts["/vrpn_mocap/dog_1/pose"] == s.steps + 1
+    assert counts["/herding/status"] == 2 * (s.steps + 1) or counts["/herding/status"] == 2 * s.steps
+    # the bag decodes with the recorded schemas
+    from mcap_ros2.decoder import DecoderFactory
+
+    with (tmp_path / "out" / "run.mcap").open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _schema, _channel, _message, decoded in reader.iter_decoded_messages(topics=["/herding/status"]):
+            assert decoded.controller == "dual_subgradient" and len(decoded.h) == 2
+            break
+    summary_file = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary_file["bag_messages"] > 0

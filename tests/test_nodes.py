@@ -1,0 +1,341 @@
+"""Dog and bridge nodes started with `ros2 run` and parameters only, fed by a stand-in mocap
+publisher (not sheep_sim): their outputs equal the core's answer for the published state."""
+
+import math
+import shutil
+import time
+
+import numpy as np
+import pytest
+import rclpy
+from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.executors import SingleThreadedExecutor
+from rosgraph import ros_processes, wait_for
+
+from conftest import SCENARIOS
+from herding_control.controllers import DualSubgradient
+from herding_control.herding import HerdingController, communication_weights
+from herding_control.ros_common import COMMAND_QOS, POSE_QOS, sec_to_stamp, set_yaw
+from herding_control.scenario import load_scenario
+from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
+from herding_msgs.msg import DogStatus, WheelSpeeds
+
+
+class MocapStandIn:
+    """Publishes chosen poses for every body and collects what the dogs and bridges answer."""
+
+    def __init__(self, domain: int, s):
+        self.ctx = rclpy.Context()
+        rclpy.init(context=self.ctx, domain_id=domain)
+        self.node = rclpy.create_node("mocap_stand_in", context=self.ctx)
+        self.exec = SingleThreadedExecutor(context=self.ctx)
+        self.exec.add_node(self.node)
+        self.s = s
+        self.bodies = [b.name for b in s.sheep + s.dogs]
+        self.pubs = {b: self.node.create_publisher(PoseStamped, f"/vrpn_mocap/{b}/pose", POSE_QOS) for b in self.bodies}
+        self.setpoints: dict[str, dict[int, TwistStamped]] = {d.name: {} for d in s.dogs}
+        self.wheels: dict[str, dict[int, WheelSpeeds]] = {d.name: {} for d in s.dogs}
+        self.cmd: dict[str, dict[int, TwistStamped]] = {d.name: {} for d in s.dogs}
+        self.status: list[DogStatus] = []
+        for d in s.dogs:
+            n = d.name
+            self.node.create_subscription(
+                TwistStamped,
+                f"/{n}/velocity_setpoint",
+                lambda m, n=n: self.setpoints[n].__setitem__(_key(m), m),
+                COMMAND_QOS,
+            )
+            self.node.create_subscription(
+                WheelSpeeds, f"/{n}/wheel_speeds", lambda m, n=n: self.wheels[n].__setitem__(_key(m), m), COMMAND_QOS
+            )
+            self.node.create_subscription(
+                TwistStamped, f"/{n}/cmd_vel", lambda m, n=n: self.cmd[n].__setitem__(_key(m), m), COMMAND_QOS
+            )
+        self.node.create_subscription(DogStatus, "/herding/status", self.status.append, 50)
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.exec.spin_once(timeout_sec=0.01)
+
+    def spin_until(self, predicate, timeout: float, what: str, state=None) -> None:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if predicate():
+                return
+            self.exec.spin_once(timeout_sec=0.02)
+        have = f"; have {state()}" if state is not None else ""
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}{have}")
+
+    def publish(self, t: float, x: np.ndarray, yaw: np.ndarray) -> int:
+        for j, b in enumerate(self.bodies):
+            m = PoseStamped()
+            sec_to_stamp(t, m.header.stamp)
+            m.header.frame_id = "world"
+            m.pose.position.x, m.pose.position.y = float(x[j, 0]), float(x[j, 1])
+            set_yaw(m.pose.orientation, float(yaw[j]))
+            self.pubs[b].publish(m)
+        return round(t * 1e9)
+
+    def wait_for_subscribers(self, count: int, bridges: bool = False, timeout: float = 30.0) -> None:
+        """Every pose topic has ``count`` subscribers (+1 on dog topics when bridges run)."""
+        dogs = {d.name for d in self.s.dogs}
+
+        def ready() -> bool:
+            return all(p.get_subscription_count() >= count + (bridges and b in dogs) for b, p in self.pubs.items())
+
+        self.spin_until(ready, timeout, "the nodes to subscribe to the poses")
+
+    def close(self) -> None:
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.ctx)
+
+
+def _key(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+def _ros2() -> str:
+    exe = shutil.which("ros2")
+    assert exe, "ros2 is not on PATH (scripts/setup installs the venv's `ros2 run`)"
+    return exe
+
+
+def _frames(s, rng, count):
+    """A few frames near the scenario's start: bodies moved a little each time."""
+    x0 = np.vstack([s.x_S0, s.x_D0])
+    yaw = rng.uniform(-math.pi, math.pi, len(x0))
+    return [(0.05 * k, x0 + rng.normal(scale=0.01, size=x0.shape) * k, yaw) for k in range(count)]
+
+
+@pytest.mark.parametrize("controller", ["one_to_one", "centralized"])
+def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, tmp_path):
+    path = tmp_path / "scenario.yaml"
+    path.write_text(
+        (SCENARIOS / "goal_in_zone_2v2.yaml")
+        .read_text()
+        .replace("controller: centralized", f"controller: {controller}")
+    )
+    s = load_scenario(path)
+    rng = np.random.default_rng(3)
+    frames = _frames(s, rng, 4)
+    with ros_processes(tmp_path) as procs:
+        for d in s.dogs:
+            procs.start(
+                f"{d.name}_ctl",
+                [
+                    _ros2(),
+                    "run",
+                    "herding_control",
+                    "dog_node",
+                    "--ros-args",
+                    "-r",
+                    f"__node:={d.name}_controller",
+                    "-p",
+                    f"scenario:={path}",
+                    "-p",
+                    f"name:={d.name}",
+                ],
+            )
+            procs.start(
+                f"{d.name}_br",
+                [
+                    _ros2(),
+                    "run",
+                    "herding_control",
+                    "unicycle_bridge",
+                    "--ros-args",
+                    "-r",
+                    f"__node:={d.name}_bridge",
+                    "-p",
+                    f"scenario:={path}",
+                    "-p",
+                    f"name:={d.name}",
+                    "-p",
+                    "lookahead:=0.08",
+                ],
+            )
+        mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
+        try:
+            mocap.wait_for_subscribers(len(s.dogs), bridges=True)
+            mocap.spin(0.5)
+            keys = []
+            for t, x, yaw in frames:
+                keys.append(mocap.publish(t, x, yaw))
+                mocap.spin_until(
+                    lambda k=keys[-1]: all(
+                        k in mocap.wheels[d.name] and k in mocap.cmd[d.name] and k in mocap.setpoints[d.name]
+                        for d in s.dogs
+                    ),
+                    20,
+                    f"answers to frame {keys[-1]}",
+                    lambda: {
+                        n: (sorted(mocap.setpoints[n]), sorted(mocap.wheels[n]), sorted(mocap.cmd[n]))
+                        for n in mocap.setpoints
+                    },
+                )
+        finally:
+            mocap.close()
+
+    m = len(s.sheep)
+    ctrl = HerdingController(s, frames[0][1][:m], frames[0][1][m:])
+    prev = None
+    robot = Khepera()
+    for (t, x, yaw), key in zip(frames, keys, strict=True):
+        u_est = np.zeros((len(s.dogs), 2)) if prev is None else (x[m:] - prev[1][m:]) / (t - prev[0])
+        expected, _ = ctrl.step(x[:m], x[m:], u_est)
+        for k, d in enumerate(s.dogs):
+            sp = mocap.setpoints[d.name][key]
+            np.testing.assert_allclose([sp.twist.linear.x, sp.twist.linear.y], expected.u[k], rtol=1e-9, atol=1e-9)
+            assert sp.header.frame_id == "world"
+            v, w = si_to_unicycle(expected.u[k], np.array(yaw[m + k]), 0.08)
+            left, right, v_s, w_s, sat = unicycle_to_wheels(v, w, robot)
+            ws = mocap.wheels[d.name][key]
+            np.testing.assert_allclose([ws.left, ws.right], [left, right], rtol=1e-9, atol=1e-12)
+            assert (ws.left_units, ws.right_units) == (int(wheel_units(left)), int(wheel_units(right)))
+            assert ws.saturated == bool(sat)
+            cmd = mocap.cmd[d.name][key]
+            np.testing.assert_allclose([cmd.twist.linear.x, cmd.twist.angular.z], [v_s, w_s], rtol=1e-9, atol=1e-12)
+        prev = (t, x)
+    assert {st.dog for st in mocap.status} == {d.name for d in s.dogs}
+    assert all(st.controller == controller for st in mocap.status)
+
+
+def test_dual_subgradient_across_processes_reaches_the_in_process_command(tmp_path):
+    """Three dog processes run Algorithm 1 over /herding/dual; the result equals the
+    in-process Algorithm 1 on the same frames (warm start included)."""
+    path = tmp_path / "scenario.yaml"
+    path.write_text(
+        (SCENARIOS / "goal_in_zone_3v3.yaml")
+        .read_text()
+        .replace("controller: one_to_one", "controller: dual_subgradient")
+    )
+    s = load_scenario(path)
+    rng = np.random.default_rng(5)
+    frames = _frames(s, rng, 3)
+    with ros_processes(tmp_path) as procs:
+        for d in s.dogs:
+            procs.start(
+                f"{d.name}_ctl",
+                [
+                    _ros2(),
+                    "run",
+                    "herding_control",
+                    "dog_node",
+                    "--ros-args",
+                    "-r",
+                    f"__node:={d.name}_controller",
+                    "-p",
+                    f"scenario:={path}",
+                    "-p",
+                    f"name:={d.name}",
+                    "-p",
+                    "dual.round_timeout:=5.0",
+                ],
+            )
+        mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
+        try:
+            mocap.wait_for_subscribers(len(s.dogs))
+            mocap.spin(1.0)  # let the dogs discover each other on /herding/dual
+            keys = []
+            for t, x, yaw in frames:
+                keys.append(mocap.publish(t, x, yaw))
+                mocap.spin_until(
+                    lambda k=keys[-1]: all(k in mocap.setpoints[d.name] for d in s.dogs), 30, "the dogs' setpoints"
+                )
+        finally:
+            mocap.close()
+    m = len(s.sheep)
+    ctrl = HerdingController(s, frames[0][1][:m], frames[0][1][m:])
+    dual = DualSubgradient(communication_weights(s), K_max=s.dual.K_max, tol=s.dual.tol, step=s.dual.step)
+    for (_t, x, _yaw), key in zip(frames, keys, strict=True):
+        expected = dual.solve(ctrl.rows(x[:m], x[m:]))
+        for k, d in enumerate(s.dogs):
+            sp = mocap.setpoints[d.name][key]
+            np.testing.assert_allclose([sp.twist.linear.x, sp.twist.linear.y], expected.u[k], rtol=1e-7, atol=1e-9)
+    rounds = [st.iterations for st in mocap.status]
+    assert max(rounds) > 1
+    assert all(st.qp_status == DogStatus.STATUS_SOLVED for st in mocap.status)
+
+
+def test_a_bad_parameter_stops_the_node_naming_it(tmp_path):
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    with ros_processes(tmp_path) as procs:
+        p = procs.start(
+            "bad_name",
+            [
+                _ros2(),
+                "run",
+                "herding_control",
+                "dog_node",
+                "--ros-args",
+                "-p",
+                f"scenario:={path}",
+                "-p",
+                "name:=dog_9",
+            ],
+        )
+        q = procs.start(
+            "bad_range",
+            [
+                _ros2(),
+                "run",
+                "herding_control",
+                "dog_node",
+                "--ros-args",
+                "-p",
+                f"scenario:={path}",
+                "-p",
+                "name:=dog_0",
+                "-p",
+                "dual.K_max:=0",
+            ],
+        )
+        r = procs.start("no_scenario", [_ros2(), "run", "herding_sim", "sheep_sim"])
+        for proc in (p, q, r):
+            proc.wait(timeout=30)
+        assert p.returncode == 2 and "parameter 'name'" in procs.log("bad_name") and "dog_9" in procs.log("bad_name")
+        assert q.returncode == 2 and "parameter 'dual.K_max'" in procs.log("bad_range")
+        assert r.returncode == 2 and "parameter 'scenario': required" in procs.log("no_scenario")
+
+
+def test_nodes_stop_cleanly_on_sigint_and_sigterm(tmp_path):
+    import signal
+
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    with ros_processes(tmp_path) as procs:
+        a = procs.start(
+            "dog",
+            [
+                _ros2(),
+                "run",
+                "herding_control",
+                "dog_node",
+                "--ros-args",
+                "-p",
+                f"scenario:={path}",
+                "-p",
+                "name:=dog_0",
+            ],
+        )
+        b = procs.start(
+            "bridge",
+            [
+                _ros2(),
+                "run",
+                "herding_control",
+                "unicycle_bridge",
+                "--ros-args",
+                "-p",
+                f"scenario:={path}",
+                "-p",
+                "name:=dog_0",
+            ],
+        )
+        wait_for(lambda: "dog_0: centralized" in procs.log("dog"), 30, "the dog to start")
+        time.sleep(1.0)
+        a.send_signal(signal.SIGINT)
+        b.send_signal(signal.SIGTERM)
+        assert a.wait(timeout=10) == 0, procs.log("dog")
+        assert b.wait(timeout=10) == 0, procs.log("bridge")
+        assert "Traceback" not in procs.log("dog") + procs.log("bridge")
