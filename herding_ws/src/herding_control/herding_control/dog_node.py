@@ -190,7 +190,7 @@ class DogNode(Node):
             self.dropped_dual = 0
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} on {s.name} ({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
-            f"poses from {common.mocap_prefix}"
+            f"poses from {common.mocap_prefix} ({common.frame_sync} frames), dual K_max {settings.K_max}"
         )
 
     # -- frames -------------------------------------------------------------------------

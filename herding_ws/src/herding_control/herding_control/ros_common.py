@@ -165,7 +165,11 @@ def run_node(factory: Callable[[], Node]) -> None:
 
     A ParameterError at construction ends the process with status 2 and a message naming it.
     """
-    rclpy.init(args=sys.argv)
+    try:
+        rclpy.init(args=sys.argv)
+    except Exception as e:  # e.g. a params file rcl cannot parse
+        print(f"[FATAL] could not start: {e}", file=sys.stderr, flush=True)
+        sys.exit(2)
     node = None
     code = 0
     try:
