@@ -106,3 +106,66 @@ def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
             break
     summary_file = json.loads((tmp_path / "out" / "summary.json").read_text())
     assert summary_file["bag_messages"] > 0
+
+
+def _pids_with(words: list[str]) -> list[int]:
+    """Processes whose command line holds every word (this test's own: its scenario path is unique)."""
+    pids = []
+    for proc in Path("/proc").iterdir():
+        if proc.name.isdigit():
+            try:
+                cmd = (proc / "cmdline").read_bytes().replace(b"\0", b" ").decode()
+            except OSError:
+                continue
+            if all(w in cmd for w in words):
+                pids.append(int(proc.name))
+    return pids
+
+
+def test_a_dying_dog_stops_the_run_and_every_output_is_still_written(tmp_path):
+    """`herd run` as a user runs it; one dog process is killed mid-run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    scenario_file = tmp_path / "crash.yaml"
+    scenario_file.write_text(path.read_text().replace("duration: 15.0", "duration: 60.0"))
+    out = tmp_path / "out"
+    env = isolated_env()
+    herd = subprocess.Popen(
+        [sys.executable, "-m", "herding_sim.cli", "run", str(scenario_file), "--out", str(out)],
+        env=env,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        victim = None
+        while time.monotonic() < deadline and victim is None:
+            time.sleep(0.2)
+            if (out / "progress").exists() and float((out / "progress").read_text().split()[0]) > 1.0:
+                pids = _pids_with(["dog_node", "name:=dog_1", f"scenario:={scenario_file}"])
+                victim = pids[0] if pids else None
+        assert victim, "the dog process never showed up"
+        os.kill(victim, signal.SIGKILL)
+        output, _ = herd.communicate(timeout=90)
+    finally:
+        if herd.poll() is None:
+            os.killpg(herd.pid, signal.SIGKILL)
+            herd.wait()
+    text = output.decode()
+    assert herd.returncode != 0, text
+    assert "dog_1_controller exited with status -9" in text, text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ended"] == "crashed"
+    assert any("dog_1_controller" in e for e in summary["events"])
+    assert summary["processes"]["dog_1_controller"] == -9
+    assert all(code is not None for code in summary["processes"].values())  # nothing left running
+    lines = (out / "trajectory.csv").read_text().splitlines()
+    assert len(lines) > 1 + 4 * 20
+    assert (out / "run.mcap").stat().st_size > 0 and (out / "trajectories.png").exists()
+    assert summary["peak_rss_mb"]["dog_0_controller"] > 10

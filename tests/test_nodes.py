@@ -345,9 +345,24 @@ def test_the_arena_parameters_file_is_read(tmp_path):
     params = SCENARIOS.parent / "config" / "arena.params.yaml"
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     with ros_processes(tmp_path) as procs:
-        procs.start("dog", [_ros2(), "run", "herding_control", "dog_node", "--ros-args",
-                            "-r", "__node:=dog_0_controller", "--params-file", str(params),
-                            "-p", f"scenario:={path}", "-p", "name:=dog_0"])
+        procs.start(
+            "dog",
+            [
+                _ros2(),
+                "run",
+                "herding_control",
+                "dog_node",
+                "--ros-args",
+                "-r",
+                "__node:=dog_0_controller",
+                "--params-file",
+                str(params),
+                "-p",
+                f"scenario:={path}",
+                "-p",
+                "name:=dog_0",
+            ],
+        )
         wait_for(lambda: "dog_0: centralized" in procs.log("dog"), 30, "the dog to start")
         log = procs.log("dog")
     assert "(latest frames)" in log and "dual K_max 200" in log, log

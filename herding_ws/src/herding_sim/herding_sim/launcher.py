@@ -62,6 +62,18 @@ class Graph:
         self.env["PYTHONUNBUFFERED"] = "1"
         self.procs: list[Proc] = []
         self.events: list[str] = []
+        self.peak_rss_mb: dict[str, float] = {}
+
+    def sample_memory(self) -> None:
+        """Peak resident memory of every node process (Linux /proc), MB."""
+        for p in self.procs:
+            try:
+                for line in Path(f"/proc/{p.popen.pid}/status").read_text().splitlines():
+                    if line.startswith("VmRSS:"):
+                        mb = int(line.split()[1]) / 1024.0
+                        self.peak_rss_mb[p.name] = max(self.peak_rss_mb.get(p.name, 0.0), mb)
+            except (OSError, ValueError, IndexError):
+                pass
 
     def start(self, name: str, package: str, executable: str, params: dict[str, object]) -> Proc:
         argv = [str(find_executable(package, executable)), "--ros-args", "-r", f"__node:={name}"]
@@ -154,6 +166,7 @@ def run_graph(
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     tty = sys.stderr.isatty()
     limit = timeout if timeout is not None else 120.0 + 50.0 * scenario.duration
+    last_sample = 0.0
     try:
         g.launch()
         while True:
@@ -176,6 +189,9 @@ def run_graph(
                 how = "timed_out"
                 g.events.append(f"the run took longer than {limit:g} s of wall time")
                 break
+            if time.monotonic() - last_sample > 1.0:
+                last_sample = time.monotonic()
+                g.sample_memory()
             if tty:
                 line = _progress_line(out, scenario.duration)
                 if line:
@@ -227,6 +243,7 @@ def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> di
     summary["wall_time"] = summary.get("wall_time", wall)
     summary["events"] = g.events
     summary["processes"] = {p.name: p.popen.returncode for p in g.procs}
+    summary["peak_rss_mb"] = {k: round(v, 1) for k, v in g.peak_rss_mb.items()}
     summary["ros_domain_id"] = int(g.env["ROS_DOMAIN_ID"])
     write_summary(path, summary)
     return summary
