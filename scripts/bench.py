@@ -1,0 +1,219 @@
+#!/usr/bin/env python3
+"""Benchmarks of the herding stack. Figures are printed and written to bench/results.json.
+
+- core: one control step's compute time per controller (rows + solve), n = m = 2 .. 50;
+  Algorithm 1's rounds cold against warm start; the paper's step rule against 'accelerated'.
+- graph: the multi-process ROS 2 graph in lockstep for 2 v 2, 5 v 5, 10 v 10 and each
+  controller: frames per second of wall time, frame-to-last-setpoint latency (p50, p99),
+  dual rounds per step and wall time per round, peak memory per dog process.
+Speed goals are read off these figures; no test asserts them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
+
+
+def nvn_scenario(n: int, controller: str, duration: float) -> dict:
+    """n dogs v n sheep on an arc around a zone that holds the sheep's goal."""
+    ang = np.linspace(-np.pi / 3, np.pi / 3, n) if n > 1 else np.zeros(1)
+    sheep = [{"name": f"sheep_{i}", "position": [round(1.5 * np.cos(a), 4), round(1.5 * np.sin(a), 4)]}
+             for i, a in enumerate(ang)]
+    dogs = [{"name": f"dog_{i}", "position": [round(1.9 * np.cos(a + 0.08), 4), round(1.9 * np.sin(a + 0.08), 4)],
+             "heading": 0.0} for i, a in enumerate(ang)]
+    return {"name": f"bench_{n}v{n}", "description": f"benchmark: {n} dogs v {n} sheep", "controller": controller,
+            "duration": duration, "dt": 0.05, "goal": [0.0, 0.0], "zones": [{"center": [0.0, 0.0], "radius": 0.6}],
+            "sheep": sheep, "dogs": dogs}
+
+
+def pct(x, q) -> float:
+    return float(np.percentile(x, q)) if len(x) else float("nan")
+
+
+# --------------------------------------------------------------------------------------
+def rounds_to(rows, W, step, ref, msgs0, K) -> dict[float, int]:
+    """Rounds of Algorithm 1 until |u - u*| <= tol |u*| for tol = 1e-2, 1e-3 (K when never)."""
+    from herding_control.controllers import DualState, dual_round, dual_step
+
+    rn = rows.normalized()
+    M, n = rn.A.shape[:2]
+    msgs = np.zeros((n, M)) if msgs0 is None else msgs0.copy()
+    state = DualState(mu_prev=np.maximum(msgs, 0.0), u_out=np.zeros((n, 2)))
+    A_k = np.swapaxes(rn.A, 0, 1)
+    scale = max(np.linalg.norm(ref), 1e-9)
+    hit = {1e-2: K, 1e-3: K}
+    for t in range(1, K + 1):
+        gamma = dual_step(step, 1.0, t, rn)
+        msgs, _ = dual_round(step, state, A_k, rn.b, W, msgs, gamma)
+        err = np.linalg.norm(state.u_out - ref) / scale
+        for tol in hit:
+            if hit[tol] == K and err <= tol:
+                hit[tol] = t
+        if err <= 1e-3:
+            break
+    return hit
+
+
+def fmt_rounds(r: float, cap: int) -> str:
+    return f">{cap}" if r >= cap else f"{r:.0f}"
+
+
+def bench_core(sizes, repeats: int) -> dict:
+    from herding_control.controllers import CentralizedQP, DualSubgradient
+    from herding_control.herding import HerdingController, communication_weights
+    from herding_control.scenario import parse_scenario
+
+    out = {}
+    rng = np.random.default_rng(1)
+    print("\n== core: one control step (rows + solve), microseconds ==")
+    print(f"{'n=m':>5} {'controller':>17} {'median':>10} {'p99':>10} {'rounds':>7}")
+    for n in sizes:
+        for c in CONTROLLERS:
+            s = parse_scenario(nvn_scenario(n, c, 1.0))
+            ctrl = HerdingController(s)
+            x_S, x_D = s.x_S0.copy(), s.x_D0.copy()
+            times, rounds = [], []
+            for _ in range(repeats):
+                x_S += rng.normal(scale=0.002, size=x_S.shape)
+                x_D += rng.normal(scale=0.002, size=x_D.shape)
+                t0 = time.perf_counter()
+                r, _ = ctrl.step(x_S, x_D, np.zeros_like(x_D))
+                times.append((time.perf_counter() - t0) * 1e6)
+                rounds.append(r.iterations)
+            row = {"median_us": pct(times, 50), "p99_us": pct(times, 99), "rounds_median": pct(rounds, 50)}
+            out[f"{n}v{n}/{c}"] = row
+            print(f"{n:>5} {c:>17} {row['median_us']:>10.0f} {row['p99_us']:>10.0f} {row['rounds_median']:>7.0f}")
+
+    print("\n== Algorithm 1: rounds until the command is within tol (relative) of eq. (12)'s ==")
+    print("   (cold: multipliers from zero; warm: from the previous step's, the state moved by ~2 mm)")
+    print(f"{'n=m':>5} {'step':>12} {'tol':>7} {'cold rounds':>12} {'warm rounds':>12} {'warm/cold':>9}")
+    K = 20000
+    for n in (2, 5, 10):
+        s = parse_scenario(nvn_scenario(n, "dual_subgradient", 1.0))
+        ctrl = HerdingController(s)
+        W = communication_weights(s)
+        for step in ("diminishing", "accelerated"):
+            cold = {1e-2: [], 1e-3: []}
+            warm = {1e-2: [], 1e-3: []}
+            for trial in range(6):
+                x_S = s.x_S0 + rng.normal(scale=0.05, size=s.x_S0.shape)
+                x_D = s.x_D0 + rng.normal(scale=0.05, size=s.x_D0.shape)
+                prev = ctrl.rows(x_S, x_D)
+                rows = ctrl.rows(x_S + 0.002 * (trial % 3 - 1), x_D + 0.001)
+                ref = CentralizedQP(n, rows.b.size).solve(rows).u
+                d = DualSubgradient(W, K_max=K, tol=0.0, step=step)
+                d.solve(prev)
+                for store, start in ((warm, d.msgs), (cold, None)):
+                    hit = rounds_to(rows, W, step, ref, start, K)
+                    for tol in store:
+                        store[tol].append(hit[tol])
+            for tol in (1e-2, 1e-3):
+                row = {"cold_median": pct(cold[tol], 50), "warm_median": pct(warm[tol], 50), "cap": K}
+                out[f"dual/{n}v{n}/{step}/tol={tol:g}"] = row
+                print(f"{n:>5} {step:>12} {tol:>7g} {fmt_rounds(row['cold_median'], K):>12} "
+                      f"{fmt_rounds(row['warm_median'], K):>12} "
+                      f"{row['warm_median'] / max(row['cold_median'], 1):>9.2f}")
+    return out
+
+
+# --------------------------------------------------------------------------------------
+def bag_latency(path: Path) -> tuple[list[float], int]:
+    """Per frame: from the first pose the monitor received to the last dog setpoint (ms)."""
+    from mcap.reader import make_reader
+
+    pose_first: dict[int, int] = {}
+    setpoint_last: dict[int, int] = {}
+    n_dogs = set()
+    with path.open("rb") as fh:
+        reader = make_reader(fh)
+        for _schema, channel, message in reader.iter_messages():
+            key = message.publish_time  # the header stamp: the frame answered
+            if channel.topic.endswith("/pose"):
+                pose_first[key] = min(pose_first.get(key, message.log_time), message.log_time)
+            elif channel.topic.endswith("/velocity_setpoint"):
+                n_dogs.add(channel.topic)
+                setpoint_last[key] = max(setpoint_last.get(key, 0), message.log_time)
+    lat = [(setpoint_last[k] - pose_first[k]) / 1e6 for k in pose_first if k in setpoint_last]
+    return lat, len(n_dogs)
+
+
+def bench_graph(sizes, controllers, duration: float) -> dict:
+    from herding_control.scenario import parse_scenario
+    from herding_sim.launcher import run_graph
+
+    out = {}
+    print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
+    print(f"{'n=m':>5} {'controller':>17} {'fps':>7} {'lat p50 ms':>11} {'lat p99 ms':>11} {'rounds':>7} "
+          f"{'ms/round':>9} {'dog MB':>7} {'procs':>6}")
+    for n in sizes:
+        for c in controllers:
+            data = nvn_scenario(n, c, duration)
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "scenario.yaml"
+                path.write_text(yaml.safe_dump(data))
+                s = parse_scenario(data, str(path))
+                os.environ.pop("ROS_DOMAIN_ID", None)
+                code, summary = run_graph(s, path, Path(tmp) / "out", timeout=600)
+                lat, _ = bag_latency(Path(tmp) / "out" / "run.mcap")
+                statuses = summary.get("iterations_median", 0.0)
+            frames = summary.get("frames", 0)
+            wall = summary.get("wall_time") or float("nan")
+            dog_mb = [v for k, v in summary.get("peak_rss_mb", {}).items() if k.endswith("_controller")]
+            row = {
+                "ok": code == 0, "frames": frames, "fps": frames / wall if wall else float("nan"),
+                "latency_p50_ms": pct(lat, 50), "latency_p99_ms": pct(lat, 99),
+                "dual_rounds_median": statuses if c == "dual_subgradient" else None,
+                "dual_ms_per_round": (summary.get("solve_time_median_us", 0) / 1e3 / statuses
+                                      if c == "dual_subgradient" and statuses else None),
+                "dog_peak_rss_mb": max(dog_mb) if dog_mb else None,
+                "processes": len(summary.get("processes", {})),
+                "breached": summary.get("breached"),
+            }
+            out[f"{n}v{n}/{c}"] = row
+            rounds = f"{row['dual_rounds_median']:.0f}" if row["dual_rounds_median"] else "-"
+            per = f"{row['dual_ms_per_round']:.2f}" if row["dual_ms_per_round"] else "-"
+            print(f"{n:>5} {c:>17} {row['fps']:>7.1f} {row['latency_p50_ms']:>11.2f} {row['latency_p99_ms']:>11.2f} "
+                  f"{rounds:>7} {per:>9} {row['dog_peak_rss_mb'] or 0:>7.0f} {row['processes']:>6}"
+                  + ("" if row["ok"] else "  (run did not complete)"))
+    return out
+
+
+def main() -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("parts", nargs="*", default=["core", "graph"], choices=["core", "graph"])
+    p.add_argument("--sizes", default="2,5,10,20,50", help="n = m for the core figures")
+    p.add_argument("--graph-sizes", default="2,5,10", help="n = m for the graph figures")
+    p.add_argument("--repeats", type=int, default=200)
+    p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per graph run")
+    p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
+    a = p.parse_args()
+    results = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
+               "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    out_path = Path(a.out)
+    if out_path.exists():
+        results = {**json.loads(out_path.read_text()), **results}
+    if "core" in a.parts:
+        results["core"] = bench_core([int(x) for x in a.sizes.split(",")], a.repeats)
+    if "graph" in a.parts:
+        results["graph"] = bench_graph([int(x) for x in a.graph_sizes.split(",")], CONTROLLERS, a.duration)
+    out_path.parent.mkdir(parents=True, exist_ok=True)
+    out_path.write_text(json.dumps(results, indent=2) + "\n")
+    print(f"\nwritten: {out_path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
