@@ -30,13 +30,29 @@ CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
 def nvn_scenario(n: int, controller: str, duration: float) -> dict:
     """n dogs v n sheep on an arc around a zone that holds the sheep's goal."""
     ang = np.linspace(-np.pi / 3, np.pi / 3, n) if n > 1 else np.zeros(1)
-    sheep = [{"name": f"sheep_{i}", "position": [round(1.5 * np.cos(a), 4), round(1.5 * np.sin(a), 4)]}
-             for i, a in enumerate(ang)]
-    dogs = [{"name": f"dog_{i}", "position": [round(1.9 * np.cos(a + 0.08), 4), round(1.9 * np.sin(a + 0.08), 4)],
-             "heading": 0.0} for i, a in enumerate(ang)]
-    return {"name": f"bench_{n}v{n}", "description": f"benchmark: {n} dogs v {n} sheep", "controller": controller,
-            "duration": duration, "dt": 0.05, "goal": [0.0, 0.0], "zones": [{"center": [0.0, 0.0], "radius": 0.6}],
-            "sheep": sheep, "dogs": dogs}
+    sheep = [
+        {"name": f"sheep_{i}", "position": [round(float(1.5 * np.cos(a)), 4), round(float(1.5 * np.sin(a)), 4)]}
+        for i, a in enumerate(ang)
+    ]
+    dogs = [
+        {
+            "name": f"dog_{i}",
+            "position": [round(float(1.9 * np.cos(a + 0.08)), 4), round(float(1.9 * np.sin(a + 0.08)), 4)],
+            "heading": 0.0,
+        }
+        for i, a in enumerate(ang)
+    ]
+    return {
+        "name": f"bench_{n}v{n}",
+        "description": f"benchmark: {n} dogs v {n} sheep",
+        "controller": controller,
+        "duration": duration,
+        "dt": 0.05,
+        "goal": [0.0, 0.0],
+        "zones": [{"center": [0.0, 0.0], "radius": 0.6}],
+        "sheep": sheep,
+        "dogs": dogs,
+    }
 
 
 def pct(x, q) -> float:
@@ -123,9 +139,11 @@ def bench_core(sizes, repeats: int) -> dict:
             for tol in (1e-2, 1e-3):
                 row = {"cold_median": pct(cold[tol], 50), "warm_median": pct(warm[tol], 50), "cap": K}
                 out[f"dual/{n}v{n}/{step}/tol={tol:g}"] = row
-                print(f"{n:>5} {step:>12} {tol:>7g} {fmt_rounds(row['cold_median'], K):>12} "
-                      f"{fmt_rounds(row['warm_median'], K):>12} "
-                      f"{row['warm_median'] / max(row['cold_median'], 1):>9.2f}")
+                print(
+                    f"{n:>5} {step:>12} {tol:>7g} {fmt_rounds(row['cold_median'], K):>12} "
+                    f"{fmt_rounds(row['warm_median'], K):>12} "
+                    f"{row['warm_median'] / max(row['cold_median'], 1):>9.2f}"
+                )
     return out
 
 
@@ -156,8 +174,10 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
 
     out = {}
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
-    print(f"{'n=m':>5} {'controller':>17} {'fps':>7} {'lat p50 ms':>11} {'lat p99 ms':>11} {'rounds':>7} "
-          f"{'ms/round':>9} {'dog MB':>7} {'procs':>6}")
+    print(
+        f"{'n=m':>5} {'controller':>17} {'fps':>7} {'lat p50 ms':>11} {'lat p99 ms':>11} {'rounds':>7} "
+        f"{'ms/round':>9} {'dog MB':>7} {'procs':>6}"
+    )
     for n in sizes:
         for c in controllers:
             data = nvn_scenario(n, c, duration)
@@ -173,11 +193,17 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             wall = summary.get("wall_time") or float("nan")
             dog_mb = [v for k, v in summary.get("peak_rss_mb", {}).items() if k.endswith("_controller")]
             row = {
-                "ok": code == 0, "frames": frames, "fps": frames / wall if wall else float("nan"),
-                "latency_p50_ms": pct(lat, 50), "latency_p99_ms": pct(lat, 99),
+                "ok": code == 0,
+                "frames": frames,
+                "fps": frames / wall if wall else float("nan"),
+                "latency_p50_ms": pct(lat, 50),
+                "latency_p99_ms": pct(lat, 99),
                 "dual_rounds_median": statuses if c == "dual_subgradient" else None,
-                "dual_ms_per_round": (summary.get("solve_time_median_us", 0) / 1e3 / statuses
-                                      if c == "dual_subgradient" and statuses else None),
+                "dual_ms_per_round": (
+                    summary.get("solve_time_median_us", 0) / 1e3 / statuses
+                    if c == "dual_subgradient" and statuses
+                    else None
+                ),
                 "dog_peak_rss_mb": max(dog_mb) if dog_mb else None,
                 "processes": len(summary.get("processes", {})),
                 "breached": summary.get("breached"),
@@ -185,9 +211,11 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             out[f"{n}v{n}/{c}"] = row
             rounds = f"{row['dual_rounds_median']:.0f}" if row["dual_rounds_median"] else "-"
             per = f"{row['dual_ms_per_round']:.2f}" if row["dual_ms_per_round"] else "-"
-            print(f"{n:>5} {c:>17} {row['fps']:>7.1f} {row['latency_p50_ms']:>11.2f} {row['latency_p99_ms']:>11.2f} "
-                  f"{rounds:>7} {per:>9} {row['dog_peak_rss_mb'] or 0:>7.0f} {row['processes']:>6}"
-                  + ("" if row["ok"] else "  (run did not complete)"))
+            print(
+                f"{n:>5} {c:>17} {row['fps']:>7.1f} {row['latency_p50_ms']:>11.2f} {row['latency_p99_ms']:>11.2f} "
+                f"{rounds:>7} {per:>9} {row['dog_peak_rss_mb'] or 0:>7.0f} {row['processes']:>6}"
+                + ("" if row["ok"] else "  (run did not complete)")
+            )
     return out
 
 
@@ -200,8 +228,10 @@ def main() -> int:
     p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per graph run")
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
-    results = {"machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
-               "date": time.strftime("%Y-%m-%d %H:%M:%S")}
+    results = {
+        "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
+        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
+    }
     out_path = Path(a.out)
     if out_path.exists():
         results = {**json.loads(out_path.read_text()), **results}

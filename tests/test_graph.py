@@ -169,3 +169,42 @@ def test_a_dying_dog_stops_the_run_and_every_output_is_still_written(tmp_path):
     assert len(lines) > 1 + 4 * 20
     assert (out / "run.mcap").stat().st_size > 0 and (out / "trajectories.png").exists()
     assert summary["peak_rss_mb"]["dog_0_controller"] > 10
+
+
+def test_ctrl_c_stops_the_graph_and_keeps_the_outputs(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    scenario_file = tmp_path / "long.yaml"
+    scenario_file.write_text(
+        (SCENARIOS / "goal_in_zone_2v2.yaml").read_text().replace("duration: 15.0", "duration: 60.0")
+    )
+    out = tmp_path / "out"
+    herd = subprocess.Popen(
+        [sys.executable, "-m", "herding_sim.cli", "run", str(scenario_file), "--out", str(out)],
+        env=isolated_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            time.sleep(0.2)
+            if (out / "progress").exists() and float((out / "progress").read_text().split()[0]) > 1.0:
+                break
+        herd.send_signal(signal.SIGINT)
+        output, _ = herd.communicate(timeout=90)
+    finally:
+        if herd.poll() is None:
+            os.killpg(herd.pid, signal.SIGKILL)
+            herd.wait()
+    assert herd.returncode != 0, output.decode()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ended"] == "interrupted"
+    assert all(code is not None for code in summary["processes"].values())
+    assert _pids_with([f"scenario:={scenario_file}"]) == []
+    assert summary["frames"] > 20 and (out / "run.mcap").stat().st_size > 0

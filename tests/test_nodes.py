@@ -366,3 +366,45 @@ def test_the_arena_parameters_file_is_read(tmp_path):
         wait_for(lambda: "dog_0: centralized" in procs.log("dog"), 30, "the dog to start")
         log = procs.log("dog")
     assert "(latest frames)" in log and "dual K_max 200" in log, log
+
+
+def test_sheep_node_publishes_its_boids_velocity(tmp_path):
+    """For real sheep robots: eq. (1) from the mocap poses, as the sheep's velocity setpoint."""
+    from herding_control.dynamics import sheep_dynamics
+
+    path = SCENARIOS / "goal_in_zone_3v3.yaml"
+    s = load_scenario(path)
+    frames = _frames(s, np.random.default_rng(9), 3)
+    got: dict[int, TwistStamped] = {}
+    with ros_processes(tmp_path) as procs:
+        procs.start(
+            "sheep",
+            [
+                _ros2(),
+                "run",
+                "herding_sim",
+                "sheep_node",
+                "--ros-args",
+                "-p",
+                f"scenario:={path}",
+                "-p",
+                "name:=sheep_1",
+            ],
+        )
+        mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
+        try:
+            mocap.node.create_subscription(
+                TwistStamped, "/sheep_1/velocity_setpoint", lambda m: got.__setitem__(_key(m), m), COMMAND_QOS
+            )
+            mocap.wait_for_subscribers(1)
+            mocap.spin(0.3)
+            keys = []
+            for t, x, yaw in frames:
+                keys.append(mocap.publish(t, x, yaw))
+                mocap.spin_until(lambda k=keys[-1]: k in got, 20, "the sheep's setpoint")
+        finally:
+            mocap.close()
+    m = len(s.sheep)
+    for (_t, x, _yaw), key in zip(frames, keys, strict=True):
+        f = sheep_dynamics(x[:m], x[m:], s.x_G, s.gains)[1]
+        np.testing.assert_allclose([got[key].twist.linear.x, got[key].twist.linear.y], f, rtol=1e-12)

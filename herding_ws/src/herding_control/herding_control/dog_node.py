@@ -125,7 +125,15 @@ class DualRounds:
         self.node.warm = self.msgs.copy()
         residual = float(self.residual_own) if np.isfinite(self.residual_own) else -1.0
         self.node.publish_command(
-            self.key, self.stamp, self.state.u_out[0], status, self.started, self.round, residual, self.rows
+            self.key,
+            self.stamp,
+            self.state.u_out[0],
+            status,
+            self.started,
+            self.round,
+            residual,
+            self.rows,
+            self.misses,
         )
 
 
@@ -262,7 +270,7 @@ class DogNode(Node):
             d.advance(timed_out=True)
 
     # -- output ---------------------------------------------------------------------------
-    def publish_command(self, key, stamp, u, status, started, iterations, residual, rows) -> None:
+    def publish_command(self, key, stamp, u, status, started, iterations, residual, rows, missed: int = 0) -> None:
         u = np.asarray(u, dtype=float)
         if not np.all(np.isfinite(u)):
             self.get_logger().error("non-finite command replaced by zero", throttle_duration_sec=1.0)
@@ -285,6 +293,7 @@ class DogNode(Node):
             solve_time=time.perf_counter() - started,
             iterations=int(iterations),
             residual=float(residual),
+            missed_rounds=int(missed),
             commanded_speed=float(np.hypot(*u)),
             saturated=bool(saturated[0]),
         )

@@ -23,10 +23,15 @@ uint8 STATUS_FAILED = 3
 uint8 qp_status
 string qp_status_text
 
-# Wall time of the solve, seconds, and iterations (solver or dual rounds).
+# Wall time from the frame's arrival to the command, seconds; iterations (solver iterations,
+# or rounds of Algorithm 1); the stopping residual of Algorithm 1 (-1 when not defined).
 float64 solve_time
 uint32 iterations
 float64 residual
+
+# Algorithm 1: neighbour rounds that did not arrive within the round timeout (the last value
+# stood in), in this control step.
+uint32 missed_rounds
 
 # The world-frame velocity this dog commands, m/s, and whether it was speed-limited.
 float64 commanded_speed
