@@ -208,3 +208,23 @@ def test_ctrl_c_stops_the_graph_and_keeps_the_outputs(tmp_path):
     assert all(code is not None for code in summary["processes"].values())
     assert _pids_with([f"scenario:={scenario_file}"]) == []
     assert summary["frames"] > 20 and (out / "run.mcap").stat().st_size > 0
+
+
+def test_unicycle_robots_through_bridges_match_the_in_process_run(tmp_path, isolated):
+    """Dogs as Khepera unicycles with a speed limit: setpoint -> bridge -> cmd_vel -> simulator."""
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    text = path.read_text().replace("duration: 15.0", "duration: 4.0")
+    text = text.replace("robot: {kinematics: single_integrator, max_speed: null}",
+                        "robot: {kinematics: unicycle, max_speed: 0.8}")
+    f = tmp_path / "unicycle.yaml"
+    f.write_text(text)
+    s = load_scenario(f)
+    assert s.kinematics == "unicycle"
+    code, summary = run_graph(s, f, tmp_path / "out", timeout=240)
+    assert code == 0, summary.get("events")
+    names = [b.name for b in s.sheep + s.dogs]
+    _t, x = read_trajectory(tmp_path / "out" / "trajectory.csv", names)
+    ref = simulate(s)
+    x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert summary["simulator"]["missing_commands"] == 0

@@ -54,8 +54,8 @@ class DualRounds:
 
     Round 0 sends the multipliers this dog ended the previous step with (warm start). A dog
     computes round t+1 once it holds round t from every neighbour, or once ``round_timeout``
-    passed (then a missing neighbour's last value stands in, and the miss is counted). It stops
-    when every residual of a round it holds (its own and its neighbours') is under the
+    passed (then a missing neighbour's last multipliers and residual stand in, and the miss is
+    counted). It stops when its own residual and its neighbours' latest are all under the
     tolerance, or after K_max rounds.
     """
 
@@ -71,6 +71,7 @@ class DualRounds:
         self.round = 0
         self.received: dict[int, dict[int, tuple[np.ndarray, float]]] = {}
         self.residual_own = np.inf
+        self.residual_of = dict.fromkeys(node.neighbours, np.inf)
         self.round_started = time.monotonic()
         self.started = started
         self.misses = 0
@@ -97,12 +98,12 @@ class DualRounds:
                 return
             self.misses += len(missing)
             timed_out = False
-            residuals = [self.residual_own]
             for r, (mu, res) in got.items():
                 self.msgs[r] = mu
-                residuals.append(res)
-            if missing:
-                residuals.append(np.inf)  # cannot stop on what it did not hear
+                self.residual_of[r] = res
+            # A neighbour not heard from this round counts with its last residual (inf before
+            # its first): one lost message must not hold every dog to K_max rounds.
+            residuals = [self.residual_own, *(self.residual_of[r] for r in self.node.neighbours)]
             if self.round >= 1 and max(residuals) <= self.settings.tol:
                 self._finish(QPStatus.SOLVED)
                 return
@@ -194,7 +195,7 @@ class DogNode(Node):
             self.warm = np.zeros((len(self.dogs), len(self.sheep) * len(s.zone_radii)))
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
             self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS)
-            self.create_timer(min(0.005, settings.round_timeout / 2), self.check_round_timeout)
+            self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
             self.dropped_dual = 0
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} on {s.name} ({len(self.dogs)} dogs, {len(self.sheep)} sheep), "

@@ -48,7 +48,7 @@ class DualSettings:
     step: str = "accelerated"  # or the paper's 'diminishing' (gamma0 / t)
     gamma0: float = 1.0
     graph: tuple[tuple[str, str], ...] | None = None  # communication edges; None = complete graph
-    round_timeout: float = 0.05  # s to wait for a neighbour's round before using its last value
+    round_timeout: float = 0.25  # s to wait for a neighbour's round before using its last value
 
 
 @dataclass(frozen=True)
@@ -252,7 +252,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         step=dr.string("step", "accelerated", choices=DUAL_STEPS),
         gamma0=dr.number("gamma0", 1.0, positive=True),
         graph=_graph(dr, graph_raw, [d.name for d in dogs]),
-        round_timeout=dr.number("round_timeout", 0.05, positive=True),
+        round_timeout=dr.number("round_timeout", 0.25, positive=True),
     )
     dr.done()
     if dual.graph is not None and dual.step == "accelerated":

@@ -148,7 +148,7 @@ class SheepSim(Node):
         if self.clock_mode == "realtime":
             self.create_timer(self.scenario.dt, self.realtime_tick)
         else:
-            self.create_timer(0.005, self.lockstep_check)
+            self.create_timer(0.05, self.lockstep_check)  # commands trigger the check; this catches timeouts
 
     # -- commands ---------------------------------------------------------------------------
     def on_command(self, k: int, msg: TwistStamped) -> None:
