@@ -221,13 +221,17 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("parts", nargs="*", default=["core", "graph"], choices=["core", "graph"])
+    p.add_argument("parts", nargs="*", help="core and/or graph (default: both)")
     p.add_argument("--sizes", default="2,5,10,20,50", help="n = m for the core figures")
     p.add_argument("--graph-sizes", default="2,5,10", help="n = m for the graph figures")
     p.add_argument("--repeats", type=int, default=200)
     p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per graph run")
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
+    a.parts = a.parts or ["core", "graph"]
+    unknown = sorted(set(a.parts) - {"core", "graph"})
+    if unknown:
+        p.error(f"unknown part(s) {', '.join(unknown)}: choose core and/or graph")
     results = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),

@@ -214,8 +214,9 @@ def test_unicycle_robots_through_bridges_match_the_in_process_run(tmp_path, isol
     """Dogs as Khepera unicycles with a speed limit: setpoint -> bridge -> cmd_vel -> simulator."""
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     text = path.read_text().replace("duration: 15.0", "duration: 4.0")
-    text = text.replace("robot: {kinematics: single_integrator, max_speed: null}",
-                        "robot: {kinematics: unicycle, max_speed: 0.8}")
+    text = text.replace(
+        "robot: {kinematics: single_integrator, max_speed: null}", "robot: {kinematics: unicycle, max_speed: 0.8}"
+    )
     f = tmp_path / "unicycle.yaml"
     f.write_text(text)
     s = load_scenario(f)

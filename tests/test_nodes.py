@@ -101,6 +101,25 @@ def _ros2() -> str:
     return exe
 
 
+def ros2_run(
+    procs,
+    label: str,
+    package: str,
+    executable: str,
+    *params: str,
+    remap: str | None = None,
+    extra: list[str] | None = None,
+):
+    """`ros2 run PACKAGE EXECUTABLE --ros-args [-r REMAP] [EXTRA] -p PARAM ...` as a test process."""
+    argv = [_ros2(), "run", package, executable, "--ros-args"]
+    if remap:
+        argv += ["-r", remap]
+    argv += extra or []
+    for p in params:
+        argv += ["-p", p]
+    return procs.start(label, argv)
+
+
 def _frames(s, rng, count):
     """A few frames near the scenario's start: bodies moved a little each time."""
     x0 = np.vstack([s.x_S0, s.x_D0])
@@ -121,39 +140,24 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, tmp_pat
     frames = _frames(s, rng, 4)
     with ros_processes(tmp_path) as procs:
         for d in s.dogs:
-            procs.start(
+            ros2_run(
+                procs,
                 f"{d.name}_ctl",
-                [
-                    _ros2(),
-                    "run",
-                    "herding_control",
-                    "dog_node",
-                    "--ros-args",
-                    "-r",
-                    f"__node:={d.name}_controller",
-                    "-p",
-                    f"scenario:={path}",
-                    "-p",
-                    f"name:={d.name}",
-                ],
+                "herding_control",
+                "dog_node",
+                f"scenario:={path}",
+                f"name:={d.name}",
+                remap=f"__node:={d.name}_controller",
             )
-            procs.start(
+            ros2_run(
+                procs,
                 f"{d.name}_br",
-                [
-                    _ros2(),
-                    "run",
-                    "herding_control",
-                    "unicycle_bridge",
-                    "--ros-args",
-                    "-r",
-                    f"__node:={d.name}_bridge",
-                    "-p",
-                    f"scenario:={path}",
-                    "-p",
-                    f"name:={d.name}",
-                    "-p",
-                    "lookahead:=0.08",
-                ],
+                "herding_control",
+                "unicycle_bridge",
+                f"scenario:={path}",
+                f"name:={d.name}",
+                "lookahead:=0.08",
+                remap=f"__node:={d.name}_bridge",
             )
         mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
         try:
@@ -215,23 +219,15 @@ def test_dual_subgradient_across_processes_reaches_the_in_process_command(tmp_pa
     frames = _frames(s, rng, 3)
     with ros_processes(tmp_path) as procs:
         for d in s.dogs:
-            procs.start(
+            ros2_run(
+                procs,
                 f"{d.name}_ctl",
-                [
-                    _ros2(),
-                    "run",
-                    "herding_control",
-                    "dog_node",
-                    "--ros-args",
-                    "-r",
-                    f"__node:={d.name}_controller",
-                    "-p",
-                    f"scenario:={path}",
-                    "-p",
-                    f"name:={d.name}",
-                    "-p",
-                    "dual.round_timeout:=5.0",
-                ],
+                "herding_control",
+                "dog_node",
+                f"scenario:={path}",
+                f"name:={d.name}",
+                "dual.round_timeout:=5.0",
+                remap=f"__node:={d.name}_controller",
             )
         mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
         try:
@@ -261,35 +257,9 @@ def test_dual_subgradient_across_processes_reaches_the_in_process_command(tmp_pa
 def test_a_bad_parameter_stops_the_node_naming_it(tmp_path):
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     with ros_processes(tmp_path) as procs:
-        p = procs.start(
-            "bad_name",
-            [
-                _ros2(),
-                "run",
-                "herding_control",
-                "dog_node",
-                "--ros-args",
-                "-p",
-                f"scenario:={path}",
-                "-p",
-                "name:=dog_9",
-            ],
-        )
-        q = procs.start(
-            "bad_range",
-            [
-                _ros2(),
-                "run",
-                "herding_control",
-                "dog_node",
-                "--ros-args",
-                "-p",
-                f"scenario:={path}",
-                "-p",
-                "name:=dog_0",
-                "-p",
-                "dual.K_max:=0",
-            ],
+        p = ros2_run(procs, "bad_name", "herding_control", "dog_node", f"scenario:={path}", "name:=dog_9")
+        q = ros2_run(
+            procs, "bad_range", "herding_control", "dog_node", f"scenario:={path}", "name:=dog_0", "dual.K_max:=0"
         )
         r = procs.start("no_scenario", [_ros2(), "run", "herding_sim", "sheep_sim"])
         for proc in (p, q, r):
@@ -304,34 +274,8 @@ def test_nodes_stop_cleanly_on_sigint_and_sigterm(tmp_path):
 
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     with ros_processes(tmp_path) as procs:
-        a = procs.start(
-            "dog",
-            [
-                _ros2(),
-                "run",
-                "herding_control",
-                "dog_node",
-                "--ros-args",
-                "-p",
-                f"scenario:={path}",
-                "-p",
-                "name:=dog_0",
-            ],
-        )
-        b = procs.start(
-            "bridge",
-            [
-                _ros2(),
-                "run",
-                "herding_control",
-                "unicycle_bridge",
-                "--ros-args",
-                "-p",
-                f"scenario:={path}",
-                "-p",
-                "name:=dog_0",
-            ],
-        )
+        a = ros2_run(procs, "dog", "herding_control", "dog_node", f"scenario:={path}", "name:=dog_0")
+        b = ros2_run(procs, "bridge", "herding_control", "unicycle_bridge", f"scenario:={path}", "name:=dog_0")
         wait_for(lambda: "dog_0: centralized" in procs.log("dog"), 30, "the dog to start")
         time.sleep(1.0)
         a.send_signal(signal.SIGINT)
@@ -345,23 +289,15 @@ def test_the_arena_parameters_file_is_read(tmp_path):
     params = SCENARIOS.parent / "config" / "arena.params.yaml"
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     with ros_processes(tmp_path) as procs:
-        procs.start(
+        ros2_run(
+            procs,
             "dog",
-            [
-                _ros2(),
-                "run",
-                "herding_control",
-                "dog_node",
-                "--ros-args",
-                "-r",
-                "__node:=dog_0_controller",
-                "--params-file",
-                str(params),
-                "-p",
-                f"scenario:={path}",
-                "-p",
-                "name:=dog_0",
-            ],
+            "herding_control",
+            "dog_node",
+            f"scenario:={path}",
+            "name:=dog_0",
+            remap="__node:=dog_0_controller",
+            extra=["--params-file", str(params)],
         )
         wait_for(lambda: "dog_0: centralized" in procs.log("dog"), 30, "the dog to start")
         log = procs.log("dog")
@@ -377,20 +313,7 @@ def test_sheep_node_publishes_its_boids_velocity(tmp_path):
     frames = _frames(s, np.random.default_rng(9), 3)
     got: dict[int, TwistStamped] = {}
     with ros_processes(tmp_path) as procs:
-        procs.start(
-            "sheep",
-            [
-                _ros2(),
-                "run",
-                "herding_sim",
-                "sheep_node",
-                "--ros-args",
-                "-p",
-                f"scenario:={path}",
-                "-p",
-                "name:=sheep_1",
-            ],
-        )
+        ros2_run(procs, "sheep", "herding_sim", "sheep_node", f"scenario:={path}", "name:=sheep_1")
         mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
         try:
             mocap.node.create_subscription(
