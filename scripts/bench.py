@@ -28,20 +28,19 @@ CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
 
 
 def nvn_scenario(n: int, controller: str, duration: float) -> dict:
-    """n dogs v n sheep on an arc around a zone that holds the sheep's goal."""
-    ang = np.linspace(-np.pi / 3, np.pi / 3, n) if n > 1 else np.zeros(1)
-    sheep = [
-        {"name": f"sheep_{i}", "position": [round(float(1.5 * np.cos(a)), 4), round(float(1.5 * np.sin(a)), 4)]}
-        for i, a in enumerate(ang)
-    ]
-    dogs = [
-        {
-            "name": f"dog_{i}",
-            "position": [round(float(1.9 * np.cos(a + 0.08)), 4), round(float(1.9 * np.sin(a + 0.08)), 4)],
-            "heading": 0.0,
-        }
-        for i, a in enumerate(ang)
-    ]
+    """n dogs v n sheep on an arc around a zone that holds the sheep's goal, each dog between
+    its sheep and the zone (a layout the centralized QP and Algorithm 1 hold at 20 Hz; the
+    faithful approach 1 breaches it from n = 5, see the in-process figures)."""
+    if n > 10:  # all around the zone, so that bodies stay apart
+        ang = np.linspace(0.0, 2 * np.pi, n, endpoint=False)
+    else:
+        ang = np.linspace(-np.pi / 3, np.pi / 3, n) if n > 1 else np.zeros(1)
+
+    def at(r: float, a: float) -> list[float]:
+        return [round(float(r * np.cos(a)), 4), round(float(r * np.sin(a)), 4)]
+
+    sheep = [{"name": f"sheep_{i}", "position": at(1.5, a)} for i, a in enumerate(ang)]
+    dogs = [{"name": f"dog_{i}", "position": at(1.15, a), "heading": 0.0} for i, a in enumerate(ang)]
     return {
         "name": f"bench_{n}v{n}",
         "description": f"benchmark: {n} dogs v {n} sheep",
@@ -91,6 +90,7 @@ def bench_core(sizes, repeats: int) -> dict:
     from herding_control.controllers import CentralizedQP, DualSubgradient
     from herding_control.herding import HerdingController, communication_weights
     from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
 
     out = {}
     rng = np.random.default_rng(1)
@@ -114,21 +114,24 @@ def bench_core(sizes, repeats: int) -> dict:
             print(f"{n:>5} {c:>17} {row['median_us']:>10.0f} {row['p99_us']:>10.0f} {row['rounds_median']:>7.0f}")
 
     print("\n== Algorithm 1: rounds until the command is within tol (relative) of eq. (12)'s ==")
-    print("   (cold: multipliers from zero; warm: from the previous step's, the state moved by ~2 mm)")
+    print("   (states of a closed-loop run where the command is not zero; cold: multipliers from zero;")
+    print("    warm: from the previous control step's final multipliers)")
     print(f"{'n=m':>5} {'step':>12} {'tol':>7} {'cold rounds':>12} {'warm rounds':>12} {'warm/cold':>9}")
     K = 20000
     for n in (2, 5, 10):
-        s = parse_scenario(nvn_scenario(n, "dual_subgradient", 1.0))
-        ctrl = HerdingController(s)
+        s = parse_scenario(nvn_scenario(n, "centralized", 5.0))
         W = communication_weights(s)
+        # States the closed loop passes through, where eq. (12)'s answer is not zero.
+        run = simulate(s)
+        ctrl = HerdingController(s)
+        active = [k for k in range(1, len(run.u_cmd)) if np.linalg.norm(run.u_cmd[k]) > 0.05]
+        picks = active[:: max(1, len(active) // 6)][:6]
         for step in ("diminishing", "accelerated"):
             cold = {1e-2: [], 1e-3: []}
             warm = {1e-2: [], 1e-3: []}
-            for trial in range(6):
-                x_S = s.x_S0 + rng.normal(scale=0.05, size=s.x_S0.shape)
-                x_D = s.x_D0 + rng.normal(scale=0.05, size=s.x_D0.shape)
-                prev = ctrl.rows(x_S, x_D)
-                rows = ctrl.rows(x_S + 0.002 * (trial % 3 - 1), x_D + 0.001)
+            for k in picks:
+                prev = ctrl.rows(run.x_S[k - 1], run.x_D[k - 1])
+                rows = ctrl.rows(run.x_S[k], run.x_D[k])
                 ref = CentralizedQP(n, rows.b.size).solve(rows).u
                 d = DualSubgradient(W, K_max=K, tol=0.0, step=step)
                 d.solve(prev)
@@ -176,7 +179,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
     print(
         f"{'n=m':>5} {'controller':>17} {'fps':>7} {'lat p50 ms':>11} {'lat p99 ms':>11} {'rounds':>7} "
-        f"{'ms/round':>9} {'dog MB':>7} {'procs':>6}"
+        f"{'ms/round':>9} {'dog MB':>7} {'procs':>6} {'breached':>8}"
     )
     for n in sizes:
         for c in controllers:
@@ -213,7 +216,8 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             per = f"{row['dual_ms_per_round']:.2f}" if row["dual_ms_per_round"] else "-"
             print(
                 f"{n:>5} {c:>17} {row['fps']:>7.1f} {row['latency_p50_ms']:>11.2f} {row['latency_p99_ms']:>11.2f} "
-                f"{rounds:>7} {per:>9} {row['dog_peak_rss_mb'] or 0:>7.0f} {row['processes']:>6}"
+                f"{rounds:>7} {per:>9} {row['dog_peak_rss_mb'] or 0:>7.0f} {row['processes']:>6} "
+                f"{row['breached']!s:>8}"
                 + ("" if row["ok"] else "  (run did not complete)")
             )
     return out
