@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -72,6 +73,44 @@ def cmd_run(args: argparse.Namespace) -> int:
     return code
 
 
+def cmd_sweep(args: argparse.Namespace) -> int:
+    import yaml
+
+    from herding_control.scenario import CONTROLLERS, ScenarioError
+    from herding_sim.sweep import Ranges, print_table, sweep
+
+    controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
+    bad = [c for c in controllers if c not in CONTROLLERS]
+    if bad:
+        print(f"herd: --controllers: unknown {', '.join(bad)} (known: {', '.join(CONTROLLERS)})", file=sys.stderr)
+        return 2
+    data = {}
+    if args.ranges:
+        try:
+            data = yaml.safe_load(Path(args.ranges).read_text()) or {}
+        except (OSError, yaml.YAMLError) as e:
+            print(f"herd: --ranges {args.ranges}: {e}", file=sys.stderr)
+            return 2
+    for key in ("n_dogs", "n_sheep", "duration", "dt", "kinematics", "max_speed"):
+        v = getattr(args, key)
+        if v is not None:
+            data[key] = v
+    try:
+        ranges = Ranges.from_mapping(data, args.ranges or "command line")
+    except (ScenarioError, TypeError) as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    print(
+        f"herd: sweep of {args.runs} seeded starts x {len(controllers)} controllers ({ranges.n_dogs} dogs v "
+        f"{ranges.n_sheep} sheep, {args.engine}, {args.jobs} jobs) -> {out}",
+        file=sys.stderr,
+    )
+    summ = sweep(ranges, controllers, args.runs, args.seed, out, args.jobs, args.engine, sys.stderr.isatty())
+    print_table(summ)
+    return 0
+
+
 def cmd_list(_args: argparse.Namespace) -> int:
     from herding_sim.catalog import listing
 
@@ -99,6 +138,21 @@ def main(argv: list[str] | None = None) -> int:
         help="simulator clock of the ROS graph (default: %(default)s)",
     )
     r.set_defaults(func=cmd_run)
+    sw = sub.add_parser("sweep", help="seeded random starts for each controller (resumable)")
+    sw.add_argument("--out", required=True, help="sweep folder (runs.csv there is resumed)")
+    sw.add_argument("--controllers", default="centralized,one_to_one,dual_subgradient")
+    sw.add_argument("--runs", type=int, default=20, help="seeded starts per controller")
+    sw.add_argument("--seed", type=int, default=0, help="first seed (seeds are SEED .. SEED+RUNS-1)")
+    sw.add_argument("--ranges", help="YAML file of the ranges (see herding_sim/sweep.py: Ranges)")
+    sw.add_argument("--n-dogs", dest="n_dogs", type=int)
+    sw.add_argument("--n-sheep", dest="n_sheep", type=int)
+    sw.add_argument("--duration", type=float)
+    sw.add_argument("--dt", type=float)
+    sw.add_argument("--kinematics", choices=("single_integrator", "unicycle"))
+    sw.add_argument("--max-speed", dest="max_speed", type=float)
+    sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
+    sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
+    sw.set_defaults(func=cmd_sweep)
     ls = sub.add_parser("list", help="list the scenario library")
     ls.set_defaults(func=cmd_list)
     args = parser.parse_args(argv)

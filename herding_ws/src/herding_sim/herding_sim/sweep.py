@@ -1,0 +1,303 @@
+"""`herd sweep`: seeded random initial conditions, the same seeds for every controller.
+
+Each run is one row of DIR/runs.csv, appended as soon as it finishes, so an interrupted sweep
+keeps every finished row and a second call with the same DIR resumes (done rows are skipped).
+A run that fails is recorded as failed with its reason and does not stop the sweep. At the end:
+DIR/summary.csv (one line per controller), DIR/comparison.png, and the table on the terminal.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from herding_control.scenario import ScenarioError, parse_scenario
+
+FIELDS = [
+    "seed",
+    "controller",
+    "status",
+    "reason",
+    "breached",
+    "min_zone_clearance",
+    "min_h",
+    "dog_path_length",
+    "max_commanded_speed",
+    "infeasible_steps",
+    "fallback_steps",
+    "steps",
+    "solve_time_median_us",
+    "iterations_median",
+    "wall_time",
+]
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """Where random starts are drawn from (metres, around zone 0 at the origin)."""
+
+    n_dogs: int = 3
+    n_sheep: int = 3
+    sheep_radius: tuple[float, float] = (1.2, 2.0)  # distance of a sheep from the zone's centre
+    sheep_angle: tuple[float, float] = (-60.0, 60.0)  # degrees, 0 = +x
+    dog_radius: tuple[float, float] = (0.9, 2.4)
+    dog_angle: tuple[float, float] = (-90.0, 90.0)
+    goal: tuple[float, float] = (-1.5, 0.0)
+    zone_radius: float = 0.6
+    min_separation: float = 0.25
+    duration: float = 15.0
+    dt: float = 0.05
+    kinematics: str = "single_integrator"
+    max_speed: float | None = None
+
+    @classmethod
+    def from_mapping(cls, data: dict, source: str = "ranges") -> Ranges:
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ScenarioError(f"{source}: key '{unknown[0]}': unknown key (known: {', '.join(sorted(known))})")
+        conv = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        return cls(**conv)
+
+
+def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
+    """A scenario mapping drawn from the ranges; checked like any scenario file."""
+    rng = np.random.default_rng(seed)
+
+    def draw(n, radius, angle):
+        rad = rng.uniform(*radius, n)
+        ang = np.radians(rng.uniform(*angle, n))
+        return np.c_[rad * np.cos(ang), rad * np.sin(ang)]
+
+    for _ in range(1000):
+        x_S = draw(r.n_sheep, r.sheep_radius, r.sheep_angle)
+        x_D = draw(r.n_dogs, r.dog_radius, r.dog_angle)
+        pts = np.vstack([x_S, x_D])
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(len(pts)) * 1e9
+        if d.min() >= r.min_separation:
+            break
+    else:
+        raise ValueError(f"seed {seed}: no start with bodies {r.min_separation} m apart in 1000 draws")
+    return {
+        "name": f"sweep_{controller}_{seed}",
+        "description": f"random start, seed {seed}",
+        "controller": controller,
+        "duration": r.duration,
+        "dt": r.dt,
+        "goal": list(r.goal),
+        "zones": [{"center": [0.0, 0.0], "radius": r.zone_radius}],
+        "sheep": [{"name": f"sheep_{i}", "position": [float(x), float(y)]} for i, (x, y) in enumerate(x_S)],
+        "dogs": [{"name": f"dog_{i}", "position": [float(x), float(y)]} for i, (x, y) in enumerate(x_D)],
+        "robot": {"kinematics": r.kinematics, "max_speed": r.max_speed},
+    }
+
+
+def run_one(job: tuple[Ranges, str, int, str]) -> dict:
+    """One run; never raises: a failure is a row with status 'failed' and its reason."""
+    ranges, controller, seed, engine = job
+    row = dict.fromkeys(FIELDS, "")
+    row.update(seed=seed, controller=controller)
+    t0 = time.perf_counter()
+    try:
+        s = parse_scenario(random_scenario(ranges, controller, seed), f"sweep seed {seed}")
+        if engine == "ros":
+            import tempfile
+
+            import yaml
+
+            from herding_sim.launcher import run_graph
+
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "scenario.yaml"
+                path.write_text(yaml.safe_dump(random_scenario(ranges, controller, seed)))
+                code, summary = run_graph(s, path, Path(tmp) / "out")
+                if code != 0:
+                    raise RuntimeError(f"graph run ended {summary.get('ended')}: {summary.get('events')}")
+        else:
+            from herding_sim.engine import simulate
+
+            summary = simulate(s).summary()
+        counts = summary.get("qp_status_counts", {})
+        row.update(
+            status="ok" if summary.get("ended") == "completed" else summary.get("ended"),
+            breached=summary["breached"],
+            min_zone_clearance=summary["min_zone_clearance"],
+            min_h=summary["min_h"],
+            dog_path_length=summary["dog_path_length"],
+            max_commanded_speed=summary.get("max_commanded_speed"),
+            infeasible_steps=counts.get("infeasible", 0) + counts.get("failed", 0),
+            fallback_steps=summary.get("fallback_steps", 0),
+            steps=summary["steps"],
+            solve_time_median_us=summary.get("solve_time_median_us"),
+            iterations_median=summary.get("iterations_median"),
+        )
+    except Exception as e:  # recorded, never fatal to the sweep
+        row.update(status="failed", reason=f"{type(e).__name__}: {e}"[:300])
+        if os.environ.get("HERD_SWEEP_TRACEBACK"):
+            traceback.print_exc()
+    row["wall_time"] = round(time.perf_counter() - t0, 3)
+    return row
+
+
+def _done(path: Path) -> set[tuple[int, str]]:
+    if not path.exists():
+        return set()
+    with path.open() as fh:
+        return {(int(r["seed"]), r["controller"]) for r in csv.DictReader(fh)}
+
+
+def _num(v) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        return math.nan
+    return x
+
+
+def summarize(rows: list[dict], controllers: list[str]) -> list[dict]:
+    out = []
+    for c in controllers:
+        mine = [r for r in rows if r["controller"] == c]
+        ok = [r for r in mine if r["status"] in ("ok", "completed")]
+        breached = [r for r in ok if str(r["breached"]) == "True"]
+        infeasible = [r for r in ok if _num(r["infeasible_steps"]) > 0 or _num(r["fallback_steps"]) > 0]
+        clear = np.array([_num(r["min_zone_clearance"]) for r in ok])
+        path = np.array([_num(r["dog_path_length"]) for r in ok])
+        step_us = np.array([_num(r["solve_time_median_us"]) for r in ok])
+        out.append(
+            {
+                "controller": c,
+                "runs": len(mine),
+                "failed": len(mine) - len(ok),
+                "breach_rate": len(breached) / len(ok) if ok else math.nan,
+                "breached_seeds": " ".join(str(r["seed"]) for r in breached[:20]),
+                "infeasible_rate": len(infeasible) / len(ok) if ok else math.nan,
+                "min_clearance_median": float(np.nanmedian(clear)) if clear.size else math.nan,
+                "min_clearance_worst": float(np.nanmin(clear)) if clear.size else math.nan,
+                "dog_path_median": float(np.nanmedian(path[np.isfinite(path)]))
+                if np.isfinite(path).any()
+                else math.nan,
+                "step_time_median_us": float(np.nanmedian(step_us)) if step_us.size else math.nan,
+            }
+        )
+    return out
+
+
+def plot_comparison(rows: list[dict], controllers: list[str], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    summ = summarize(rows, controllers)
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=110)
+    axes[0].bar(
+        controllers, [s["breach_rate"] for s in summ], color=["tab:blue", "tab:orange", "tab:green"][: len(summ)]
+    )
+    axes[0].set_ylabel("breach rate")
+    axes[0].set_ylim(0, 1)
+    for ax, key, label in (
+        (axes[1], "min_zone_clearance", "min clearance to a zone (m)"),
+        (axes[2], "dog_path_length", "log10 of dog path length (m)"),
+    ):
+        data = []
+        for c in controllers:
+            v = np.array([_num(r[key]) for r in rows if r["controller"] == c and r["status"] in ("ok", "completed")])
+            v = v[np.isfinite(v)]
+            if key == "dog_path_length":  # runaway runs reach 1e300 m: compare orders of magnitude
+                v = np.log10(np.maximum(v, 1e-3))
+            data.append(v)
+        ax.boxplot(data, tick_labels=controllers, showfliers=True)
+        ax.set_ylabel(label)
+        if key == "min_zone_clearance":
+            ax.axhline(0.0, color="k", lw=1)
+    n = max((s["runs"] for s in summ), default=0)
+    fig.suptitle(f"{n} seeded starts per controller (same seeds)", fontsize=10)
+    for ax in axes:
+        ax.tick_params(axis="x", labelsize=8)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def sweep(
+    ranges: Ranges,
+    controllers: list[str],
+    runs: int,
+    seed: int,
+    out: Path,
+    jobs: int,
+    engine: str = "in_process",
+    progress: bool = True,
+) -> list[dict]:
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "ranges.json").write_text(json.dumps(asdict(ranges), indent=2) + "\n")
+    rows_path = out / "runs.csv"
+    done = _done(rows_path)
+    todo = [(ranges, c, seed + i, engine) for i in range(runs) for c in controllers if (seed + i, c) not in done]
+    new_file = not rows_path.exists()
+    total = len(todo)
+    with rows_path.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        if new_file:
+            w.writeheader()
+            fh.flush()
+        start = time.monotonic()
+
+        def record(row: dict, k: int) -> None:
+            w.writerow(row)
+            fh.flush()
+            if progress:
+                left = total - k
+                eta = (time.monotonic() - start) / k * left
+                bar = "#" * int(30 * k / max(total, 1))
+                sys.stderr.write(f"\r  [{bar:<30}] {k}/{total} runs, {left} left, ~{eta:.0f} s")
+                sys.stderr.flush()
+
+        if jobs <= 1 or engine == "ros":
+            for k, job in enumerate(todo, 1):
+                record(run_one(job), k)
+        else:
+            ctx = mp.get_context("fork")
+            with ctx.Pool(jobs) as pool:
+                try:
+                    for k, row in enumerate(pool.imap_unordered(run_one, todo), 1):
+                        record(row, k)
+                except KeyboardInterrupt:
+                    pool.terminate()
+                    raise
+        if progress and total:
+            sys.stderr.write("\n")
+    with rows_path.open() as fh:
+        rows = [r for r in csv.DictReader(fh) if int(r["seed"]) < seed + runs and int(r["seed"]) >= seed]
+    summ = summarize(rows, controllers)
+    with (out / "summary.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(summ[0]))
+        w.writeheader()
+        w.writerows(summ)
+    plot_comparison(rows, controllers, out / "comparison.png")
+    return summ
+
+
+def print_table(summ: list[dict]) -> None:
+    print(
+        f"{'controller':>17} {'runs':>5} {'failed':>6} {'breach':>7} {'infeas.':>7} {'clear. med':>10} "
+        f"{'clear. min':>10} {'path med':>9} {'step us':>8}"
+    )
+    for s in summ:
+        print(
+            f"{s['controller']:>17} {s['runs']:>5} {s['failed']:>6} {s['breach_rate']:>7.1%} "
+            f"{s['infeasible_rate']:>7.1%} {s['min_clearance_median']:>10.3f} {s['min_clearance_worst']:>10.3f} "
+            f"{s['dog_path_median']:>9.3g} {s['step_time_median_us']:>8.0f}"
+        )

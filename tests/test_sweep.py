@@ -1,0 +1,70 @@
+"""`herd sweep`: same seeds for every controller, rows kept as they finish, resumable,
+failures recorded with their reason."""
+
+import csv
+
+import pytest
+
+from herding_control.scenario import ScenarioError, parse_scenario
+from herding_sim import sweep as sw
+
+
+def _rows(out):
+    with (out / "runs.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_random_starts_are_seeded_valid_scenarios():
+    r = sw.Ranges(n_dogs=3, n_sheep=2)
+    a = sw.random_scenario(r, "centralized", 7)
+    b = sw.random_scenario(r, "one_to_one", 7)
+    assert a["sheep"] == b["sheep"] and a["dogs"] == b["dogs"]  # the same start for every controller
+    assert sw.random_scenario(r, "centralized", 8)["sheep"] != a["sheep"]
+    s = parse_scenario(a)
+    assert len(s.dogs) == 3 and len(s.sheep) == 2
+
+
+def test_sweep_writes_rows_summary_and_figure_and_resumes(tmp_path):
+    r = sw.Ranges(n_dogs=2, n_sheep=2, duration=2.0, goal=(0.0, 0.0))
+    ctrls = ["centralized", "dual_subgradient"]
+    summ = sw.sweep(r, ctrls, runs=3, seed=100, out=tmp_path, jobs=2, progress=False)
+    rows = _rows(tmp_path)
+    assert len(rows) == 6 and {(int(x["seed"]), x["controller"]) for x in rows} == {
+        (s, c) for s in (100, 101, 102) for c in ctrls
+    }
+    assert all(x["status"] == "ok" for x in rows)
+    assert [s["controller"] for s in summ] == ctrls and all(s["runs"] == 3 for s in summ)
+    assert (tmp_path / "summary.csv").exists() and (tmp_path / "comparison.png").stat().st_size > 0
+    # a second call with more runs only runs the new seeds
+    sw.sweep(r, ctrls, runs=4, seed=100, out=tmp_path, jobs=1, progress=False)
+    rows2 = _rows(tmp_path)
+    assert len(rows2) == 8
+    assert rows2[:6] == rows
+
+
+def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    real = sw.random_scenario
+
+    def flaky(ranges, controller, seed):
+        if seed == 1:
+            raise ValueError("no room for the bodies")
+        return real(ranges, controller, seed)
+
+    monkeypatch.setattr(sw, "random_scenario", flaky)
+    sw.sweep(
+        sw.Ranges(n_dogs=2, n_sheep=2, duration=1.0),
+        ["centralized"],
+        runs=3,
+        seed=0,
+        out=tmp_path,
+        jobs=1,
+        progress=False,
+    )
+    rows = {int(x["seed"]): x for x in _rows(tmp_path)}
+    assert rows[1]["status"] == "failed" and "no room for the bodies" in rows[1]["reason"]
+    assert rows[0]["status"] == "ok" and rows[2]["status"] == "ok"
+
+
+def test_unknown_range_keys_are_refused():
+    with pytest.raises(ScenarioError, match="key 'dog_count'"):
+        sw.Ranges.from_mapping({"dog_count": 3}, "ranges.yaml")
