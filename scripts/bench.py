@@ -217,8 +217,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             print(
                 f"{n:>5} {c:>17} {row['fps']:>7.1f} {row['latency_p50_ms']:>11.2f} {row['latency_p99_ms']:>11.2f} "
                 f"{rounds:>7} {per:>9} {row['dog_peak_rss_mb'] or 0:>7.0f} {row['processes']:>6} "
-                f"{row['breached']!s:>8}"
-                + ("" if row["ok"] else "  (run did not complete)")
+                f"{row['breached']!s:>8}" + ("" if row["ok"] else "  (run did not complete)")
             )
     return out
 

@@ -128,8 +128,10 @@ def run_one(job: tuple[Ranges, str, int, str]) -> dict:
 
             summary = simulate(s).summary()
         counts = summary.get("qp_status_counts", {})
+        ended = summary.get("ended")
         row.update(
-            status="ok" if summary.get("ended") == "completed" else summary.get("ended"),
+            status="ok" if ended == "completed" else ended,
+            reason="" if ended == "completed" else "; ".join(summary.get("notes") or summary.get("events") or [])[:300],
             breached=summary["breached"],
             min_zone_clearance=summary["min_zone_clearance"],
             min_h=summary["min_h"],
