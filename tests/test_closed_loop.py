@@ -108,7 +108,7 @@ def test_unicycle_dogs_with_a_speed_limit_run_and_stay_finite():
 def test_run_writes_the_contract_outputs(tmp_path):
     run = simulate(_scenario("paper_2v2", duration=2.0))
     summary = write_run(run, tmp_path)
-    for f in ("summary.json", "trajectory.csv", "trajectories.png", "h.png", "dog_speed.png"):
+    for f in ("summary.json", "trajectory.csv", "trajectories.png", "h.png", "dog_speed.png", "snapshots.png"):
         assert (tmp_path / f).stat().st_size > 0, f
     for key in (
         "scenario",
@@ -127,3 +127,13 @@ def test_run_writes_the_contract_outputs(tmp_path):
     bodies = len(run.scenario.sheep) + len(run.scenario.dogs)
     assert len(lines) == 1 + bodies * len(run.t)
     assert summary["steps"] == 40 and summary["sim_time"] == pytest.approx(2.0)
+
+
+def test_animate_writes_a_gif_of_the_run(tmp_path):
+    from PIL import Image
+
+    run = simulate(_scenario("arena_dual_2v3_goal_in_zone", duration=1.0, snapshots=(0.0, 0.5, 1.0)))
+    summary = write_run(run, tmp_path, animate=True)
+    assert "run.gif" in summary["outputs"] and "snapshots.png" in summary["outputs"]
+    with Image.open(tmp_path / "run.gif") as gif:
+        assert gif.n_frames == len(run.t)

@@ -85,6 +85,8 @@ _DELETE = object()
         ("dual", {"graph": [["dog_0", "dog_9"]], "step": "diminishing"}, "dual.graph", "not a dog"),
         ("dual", {"graph": [["dog_0", "dog_0"]]}, "dual.step", "complete graph"),
         ("dual", {"K_max": 2.5}, "dual.K_max", "whole number"),
+        ("snapshots", [0, 9.0], "snapshots[1]", "after the end of the run"),
+        ("snapshots", 3, "snapshots", "list of times"),
     ],
 )
 def test_bad_values_are_refused_naming_the_key(path, value, key, words):

@@ -71,6 +71,7 @@ class Scenario:
     lookahead: float = 0.05  # near-identity map distance d for unicycles, m
     sheep_max_speed: float | None = None  # sheep top speed, m/s; None = eq. (1) unsaturated
     description: str = ""
+    snapshots: tuple[float, ...] = ()  # times (s) of the snapshot panels; () = four, evenly spaced
     dual: DualSettings = field(default_factory=DualSettings)
     source: str = "<memory>"
 
@@ -201,6 +202,13 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     if dt > duration:
         top.fail(f"dt = {dt:g} s is longer than duration = {duration:g} s", "dt")
     description = top.string("description", "")
+    snaps_raw = top.raw("snapshots", [])
+    if not isinstance(snaps_raw, list):
+        top.fail(f"must be a list of times in seconds, got {snaps_raw!r}", "snapshots")
+    snapshots = tuple(_number(top, f"snapshots[{i}]", v, nonneg=True) for i, v in enumerate(snaps_raw))
+    for i, v in enumerate(snapshots):
+        if v > duration:
+            top.fail(f"{v:g} s is after the end of the run ({duration:g} s)", f"snapshots[{i}]")
 
     g = _Reader(source, "gains", top.raw("gains", {}))
     defaults = SheepGains()
@@ -282,6 +290,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         lookahead=lookahead,
         sheep_max_speed=sheep_max_speed,
         description=description,
+        snapshots=snapshots,
         dual=dual,
         source=source,
     )

@@ -47,13 +47,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.engine == "ros":
         from herding_sim.launcher import run_graph
 
-        code, summary = run_graph(scenario, path, out, clock=args.clock)
+        code, summary = run_graph(scenario, path, out, clock=args.clock, animate=args.animate)
     else:
         from herding_sim.engine import simulate
         from herding_sim.outputs import write_run
 
         run = simulate(scenario, progress=_progress(scenario.duration))
-        summary = write_run(run, out)
+        summary = write_run(run, out, animate=args.animate)
         code = 0 if run.ended == "completed" else 1
     if summary.get("breached") is None:
         verdict = "no result"
@@ -131,6 +131,7 @@ def main(argv: list[str] | None = None) -> int:
         default="ros",
         help="ros: the multi-process ROS 2 graph (default); in_process: the same core, one process",
     )
+    r.add_argument("--animate", action="store_true", help="also write run.gif, the run as an animation")
     r.add_argument(
         "--clock",
         choices=("lockstep", "realtime"),

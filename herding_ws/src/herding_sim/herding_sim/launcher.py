@@ -50,7 +50,9 @@ class Graph:
         out: Path,
         clock: str = "lockstep",
         extra_params: dict[str, dict[str, str]] | None = None,
+        animate: bool = False,
     ):
+        self.animate = animate
         self.s, self.path, self.out, self.clock = scenario, scenario_path.resolve(), out, clock
         self.extra = extra_params or {}
         self.logs = out / "logs"
@@ -90,7 +92,9 @@ class Graph:
     def launch(self) -> None:
         s = self.s
         base = {"scenario": self.path}
-        self.monitor = self.start("monitor", "herding_sim", "monitor", {**base, "out_dir": self.out})
+        self.monitor = self.start(
+            "monitor", "herding_sim", "monitor", {**base, "out_dir": self.out, "animate": str(self.animate).lower()}
+        )
         for d in s.dogs:
             self.start(f"{d.name}_controller", "herding_control", "dog_node", {**base, "name": d.name})
             self.start(f"{d.name}_bridge", "herding_control", "unicycle_bridge", {**base, "name": d.name})
@@ -149,12 +153,13 @@ def run_graph(
     clock: str = "lockstep",
     timeout: float | None = None,
     extra_params: dict | None = None,
+    animate: bool = False,
 ) -> tuple[int, dict]:
     """Run the whole graph to the end of the scenario. Returns (exit status, summary)."""
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sim_summary.json", "progress"):
         (out / stale).unlink(missing_ok=True)
-    g = Graph(scenario, scenario_path, out, clock, extra_params)
+    g = Graph(scenario, scenario_path, out, clock, extra_params, animate)
     wall0 = time.monotonic()
     how = "completed"
     interrupted = False

@@ -40,7 +40,7 @@ from herding_control.ros_common import (
 )
 from herding_msgs.msg import DogStatus, DualMultipliers, WheelSpeeds
 from herding_sim.bag import BagWriter
-from herding_sim.outputs import plot_run, write_summary
+from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_summary
 
 # Deep queues: the monitor must not lose a frame even when it is briefly slower than the dogs.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -58,6 +58,7 @@ class Monitor(Node):
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.record = declare(self, "record", True, "Record every topic to run.mcap.")
+        self.animate = declare(self, "animate", False, "Also write run.gif at the end.")
         self.marker_period = declare(
             self, "marker_period", 0.1, "Wall seconds between marker updates.", lo=0.0, hi=60.0
         )
@@ -73,6 +74,7 @@ class Monitor(Node):
         self._csv_fh.flush()
         self.t: list[float] = []
         self.keys: list[int] = []
+        self.yaws: list[np.ndarray] = []
         self.x: list[np.ndarray] = []
         self.h: list[np.ndarray] = []
         self.speeds: dict[int, np.ndarray] = {}
@@ -130,6 +132,7 @@ class Monitor(Node):
         self.t.append(frame.t)
         self.keys.append(frame.key)
         self.x.append(frame.x)
+        self.yaws.append(frame.yaw)
         yaw = frame.yaw
         for j, name in enumerate(self.frames.names):
             self._csv.writerow(
@@ -261,6 +264,10 @@ class Monitor(Node):
                     speeds,
                     "  (BREACHED)" if summary["breached"] else "",
                 )
+                yaw = np.array(self.yaws)[:, m:] if self.yaws else None
+                plots.append(plot_snapshots(self.out, self.scenario, self.t, x[:, :m], x[:, m:], yaw))
+                if self.animate:
+                    plots.append(animate_run(self.out, self.scenario, self.t, x[:, :m], x[:, m:]))
                 outputs += [p.name for p in plots]
             except Exception as e:  # a plot must never cost the recorded data
                 summary["plot_error"] = str(e)

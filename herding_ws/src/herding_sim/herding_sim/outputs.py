@@ -136,7 +136,108 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     return out
 
 
-def write_run(run, outdir: str | Path) -> dict:
+def _draw_world(ax, scenario) -> None:
+    from matplotlib.patches import Circle
+
+    for c, R in zip(scenario.zone_centers, scenario.zone_radii, strict=True):
+        ax.add_patch(Circle(c, R, color=ZONE_COLOR, alpha=0.35, lw=0))
+        ax.add_patch(Circle(c, R + scenario.r, fill=False, ls="--", color=ZONE_COLOR, lw=0.8))
+    ax.plot(*scenario.goal, marker="*", ms=12, color=GOAL_COLOR, ls="none")
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.25)
+
+
+def _limits(x_S, x_D, scenario):
+    pts = np.vstack(
+        [
+            np.asarray(x_S).reshape(-1, 2),
+            np.asarray(x_D).reshape(-1, 2),
+            np.asarray(scenario.zone_centers) + 0 * np.c_[scenario.zone_radii, scenario.zone_radii],
+            [scenario.goal],
+        ]
+    )
+    pts = pts[np.all(np.isfinite(pts), axis=1) & np.all(np.abs(pts) < 50, axis=1)]
+    lo, hi = pts.min(axis=0) - 0.8, pts.max(axis=0) + 0.8
+    return lo, hi
+
+
+def plot_snapshots(outdir: Path, scenario, t, x_S, x_D, theta=None) -> Path:
+    """Panels of the run at the scenario's snapshot times, as the paper's figures show them:
+    trails so far, bodies now (dogs with their heading for unicycles)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    t = np.asarray(t)
+    x_S, x_D = np.asarray(x_S), np.asarray(x_D)
+    times = list(scenario.snapshots) or list(np.linspace(0.0, t[-1], 4))
+    lo, hi = _limits(x_S, x_D, scenario)
+    fig, axes = plt.subplots(1, len(times), figsize=(3.6 * len(times), 3.4), dpi=110, squeeze=False)
+    for ax, ts in zip(axes[0], times, strict=True):
+        k = int(np.argmin(np.abs(t - ts)))
+        _draw_world(ax, scenario)
+        for xs, color in ((x_S, SHEEP_COLOR), (x_D, DOG_COLOR)):
+            for j in range(xs.shape[1]):
+                ax.plot(xs[: k + 1, j, 0], xs[: k + 1, j, 1], color=color, lw=1.0, alpha=0.6)
+                ax.plot(*xs[k, j], marker="o", color=color, ms=6, ls="none")
+        if theta is not None and scenario.kinematics == "unicycle":
+            th = np.asarray(theta)[k]
+            ax.quiver(x_D[k, :, 0], x_D[k, :, 1], np.cos(th), np.sin(th), color=DOG_COLOR, scale=12, width=0.01)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_title(f"t = {t[k]:.0f} s", fontsize=9)
+        ax.tick_params(labelsize=7)
+    fig.suptitle(f"{scenario.name}: {scenario.description or scenario.controller}", fontsize=9)
+    fig.tight_layout()
+    p = outdir / "snapshots.png"
+    fig.savefig(p)
+    plt.close(fig)
+    return p
+
+
+def animate_run(outdir: Path, scenario, t, x_S, x_D, max_frames: int = 150, fps: int = 15) -> Path:
+    """run.gif: the run as an animation (every k-th frame, at most ``max_frames``)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    t = np.asarray(t)
+    x_S, x_D = np.asarray(x_S), np.asarray(x_D)
+    every = max(1, int(np.ceil(len(t) / max_frames)))
+    ks = list(range(0, len(t), every))
+    lo, hi = _limits(x_S, x_D, scenario)
+    fig, ax = plt.subplots(figsize=(6, 4.5), dpi=90)
+    _draw_world(ax, scenario)
+    ax.set_xlim(lo[0], hi[0])
+    ax.set_ylim(lo[1], hi[1])
+    sheep = [ax.plot([], [], color=SHEEP_COLOR, lw=1)[0] for _ in range(x_S.shape[1])]
+    dogs = [ax.plot([], [], color=DOG_COLOR, lw=1)[0] for _ in range(x_D.shape[1])]
+    dots_s = ax.plot([], [], "o", color=SHEEP_COLOR, ms=6)[0]
+    dots_d = ax.plot([], [], "o", color=DOG_COLOR, ms=6)[0]
+    title = ax.set_title("")
+
+    def update(i):
+        k = ks[i]
+        for j, line in enumerate(sheep):
+            line.set_data(x_S[: k + 1, j, 0], x_S[: k + 1, j, 1])
+        for j, line in enumerate(dogs):
+            line.set_data(x_D[: k + 1, j, 0], x_D[: k + 1, j, 1])
+        dots_s.set_data(x_S[k, :, 0], x_S[k, :, 1])
+        dots_d.set_data(x_D[k, :, 0], x_D[k, :, 1])
+        title.set_text(f"{scenario.name}: t = {t[k]:.2f} s")
+        return [*sheep, *dogs, dots_s, dots_d, title]
+
+    anim = FuncAnimation(fig, update, frames=len(ks), blit=False)
+    p = outdir / "run.gif"
+    anim.save(p, writer=PillowWriter(fps=fps))
+    plt.close(fig)
+    return p
+
+
+def write_run(run, outdir: str | Path, animate: bool = False) -> dict:
     """Write every output of an in-process run into ``outdir``; returns the summary."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
@@ -149,6 +250,9 @@ def write_run(run, outdir: str | Path) -> dict:
     plots = plot_run(
         outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked, "  (BREACHED)" if summary["breached"] else ""
     )
+    plots.append(plot_snapshots(outdir, s, run.t, run.x_S, run.x_D, run.theta))
+    if animate:
+        plots.append(animate_run(outdir, s, run.t, run.x_S, run.x_D))
     summary["outputs"] = ["summary.json", "trajectory.csv"] + [p.name for p in plots]
     write_summary(outdir / "summary.json", summary)
     return summary

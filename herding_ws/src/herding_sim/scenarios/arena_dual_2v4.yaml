@@ -9,6 +9,7 @@ description: "Arena: approach 2, 2 dogs v 4 sheep, goal beyond the zone"
 controller: dual_subgradient
 duration: 30.0
 dt: 0.05
+snapshots: [0, 4, 15, 30]   # the time stamps of the paper's figure
 gains: {k_S: 0.5, k_G: 1.0, k_D: 0.1, R_S: 0.4}
 barrier: {r: 0.1, p1: auto, p2: auto}
 goal: [-1.9, 0.0]

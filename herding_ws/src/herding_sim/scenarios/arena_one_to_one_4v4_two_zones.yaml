@@ -9,6 +9,7 @@ description: "Arena: approach 1, 4 dogs v 4 sheep, two zones, goal at the far le
 controller: one_to_one
 duration: 20.0
 dt: 0.05
+snapshots: [0, 6, 12, 20]   # the time stamps of the paper's figure
 gains: {k_S: 0.5, k_G: 1.0, k_D: 0.1, R_S: 0.4}
 barrier: {r: 0.1, p1: auto, p2: auto}
 goal: [-2.0, 0.0]

@@ -9,6 +9,7 @@ description: "Arena: approach 1, 5 dogs v 5 sheep, goal at the zone's centre (pa
 controller: one_to_one
 duration: 40.0
 dt: 0.05
+snapshots: [0, 12, 25, 40]   # the time stamps of the paper's figure
 gains: {k_S: 0.5, k_G: 1.0, k_D: 0.1, R_S: 0.4}
 barrier: {r: 0.1, p1: auto, p2: auto}
 goal: [0.0, 0.0]
