@@ -2,7 +2,8 @@
 """Benchmarks of the herding stack. Figures are printed and written to bench/results.json.
 
 - core: one control step's compute time per controller (rows + solve), n = m = 2 .. 50;
-  Algorithm 1's rounds cold against warm start; the paper's step rule against 'accelerated'.
+  Algorithm 1's rounds cold against warm start; the paper's step rule against 'accelerated';
+  proxsuite against quadprog on the same QPs (time and agreement).
 - graph: the multi-process ROS 2 graph in lockstep for 2 v 2, 5 v 5, 10 v 10 and each
   controller: frames per second of wall time, frame-to-last-setpoint latency (p50, p99),
   dual rounds per step and wall time per round, peak memory per dog process.
@@ -59,6 +60,55 @@ def pct(x, q) -> float:
 
 
 # --------------------------------------------------------------------------------------
+def bench_solvers(sizes, repeats: int) -> dict:
+    """eq. (12) with proxsuite (the stack's CentralizedQP, warm-started) against quadprog on the
+    same QPs, taken from closed-loop states: time per solve and agreement of the answers."""
+    import quadprog
+
+    from herding_control.controllers import CentralizedQP
+    from herding_control.herding import HerdingController
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+
+    out = {}
+    print("\n== eq. (12): proxsuite (warm-started, as the stack runs it) v quadprog, same QPs ==")
+    print(f"{'n=m':>5} {'QPs':>5} {'proxsuite us':>13} {'quadprog us':>12} {'ratio':>6} {'max rel. diff':>14}")
+    for n in sizes:
+        s = parse_scenario(nvn_scenario(n, "centralized", 3.0))
+        run = simulate(s)
+        ctrl = HerdingController(s)
+        rows = [ctrl.rows(x_S, x_D).normalized() for x_S, x_D in zip(run.x_S, run.x_D, strict=True)][:repeats]
+        qp = CentralizedQP(n, rows[0].b.size)
+        t_p, t_q, diff = [], [], []
+        for r in rows:
+            t0 = time.perf_counter()
+            res = qp.solve(r)
+            t_p.append((time.perf_counter() - t0) * 1e6)
+            G = 2.0 * np.eye(2 * n)
+            t0 = time.perf_counter()
+            try:
+                x = quadprog.solve_qp(G, np.zeros(2 * n), -r.A_C.T, -r.b, 0)[0]
+            except ValueError:  # quadprog: "constraints are inconsistent, no solution"
+                x = None
+            t_q.append((time.perf_counter() - t0) * 1e6)
+            if x is not None and not res.fallback:
+                diff.append(np.max(np.abs(x - res.u.ravel())) / max(1.0, np.max(np.abs(x))))
+        row = {
+            "qps": len(rows),
+            "proxsuite_median_us": pct(t_p, 50),
+            "quadprog_median_us": pct(t_q, 50),
+            "max_rel_diff": float(max(diff)) if diff else None,
+        }
+        out[f"{n}v{n}"] = row
+        ratio = row["proxsuite_median_us"] / row["quadprog_median_us"]
+        d = f"{row['max_rel_diff']:.1e}" if row["max_rel_diff"] is not None else "-"
+        print(
+            f"{n:>5} {len(rows):>5} {row['proxsuite_median_us']:>13.0f} {row['quadprog_median_us']:>12.0f} "
+            f"{ratio:>6.2f} {d:>14}"
+        )
+    return out
+
+
 def rounds_to(rows, W, step, ref, msgs0, K) -> dict[float, int]:
     """Rounds of Algorithm 1 until |u - u*| <= tol |u*| for tol = 1e-2, 1e-3 (K when never)."""
     from herding_control.controllers import DualState, dual_round, dual_step
@@ -86,33 +136,14 @@ def fmt_rounds(r: float, cap: int) -> str:
     return f">{cap}" if r >= cap else f"{r:.0f}"
 
 
-def bench_core(sizes, repeats: int) -> dict:
+def bench_dual_rounds() -> dict:
+    """Rounds of Algorithm 1 until its command is within 1e-2 / 1e-3 of eq. (12)'s, cold and warm."""
     from herding_control.controllers import CentralizedQP, DualSubgradient
     from herding_control.herding import HerdingController, communication_weights
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
 
     out = {}
-    rng = np.random.default_rng(1)
-    print("\n== core: one control step (rows + solve), microseconds ==")
-    print(f"{'n=m':>5} {'controller':>17} {'median':>10} {'p99':>10} {'rounds':>7}")
-    for n in sizes:
-        for c in CONTROLLERS:
-            s = parse_scenario(nvn_scenario(n, c, 1.0))
-            ctrl = HerdingController(s)
-            x_S, x_D = s.x_S0.copy(), s.x_D0.copy()
-            times, rounds = [], []
-            for _ in range(repeats):
-                x_S += rng.normal(scale=0.002, size=x_S.shape)
-                x_D += rng.normal(scale=0.002, size=x_D.shape)
-                t0 = time.perf_counter()
-                r, _ = ctrl.step(x_S, x_D, np.zeros_like(x_D))
-                times.append((time.perf_counter() - t0) * 1e6)
-                rounds.append(r.iterations)
-            row = {"median_us": pct(times, 50), "p99_us": pct(times, 99), "rounds_median": pct(rounds, 50)}
-            out[f"{n}v{n}/{c}"] = row
-            print(f"{n:>5} {c:>17} {row['median_us']:>10.0f} {row['p99_us']:>10.0f} {row['rounds_median']:>7.0f}")
-
     print("\n== Algorithm 1: rounds until the command is within tol (relative) of eq. (12)'s ==")
     print("   (states of a closed-loop run where the command is not zero; cold: multipliers from zero;")
     print("    warm: from the previous control step's final multipliers)")
@@ -147,6 +178,35 @@ def bench_core(sizes, repeats: int) -> dict:
                     f"{fmt_rounds(row['warm_median'], K):>12} "
                     f"{row['warm_median'] / max(row['cold_median'], 1):>9.2f}"
                 )
+    return out
+
+
+def bench_core(sizes, repeats: int) -> dict:
+    from herding_control.herding import HerdingController
+    from herding_control.scenario import parse_scenario
+
+    out = {}
+    rng = np.random.default_rng(1)
+    print("\n== core: one control step (rows + solve), microseconds ==")
+    print(f"{'n=m':>5} {'controller':>17} {'median':>10} {'p99':>10} {'rounds':>7}")
+    for n in sizes:
+        for c in CONTROLLERS:
+            s = parse_scenario(nvn_scenario(n, c, 1.0))
+            ctrl = HerdingController(s)
+            x_S, x_D = s.x_S0.copy(), s.x_D0.copy()
+            times, rounds = [], []
+            for _ in range(repeats):
+                x_S += rng.normal(scale=0.002, size=x_S.shape)
+                x_D += rng.normal(scale=0.002, size=x_D.shape)
+                t0 = time.perf_counter()
+                r, _ = ctrl.step(x_S, x_D, np.zeros_like(x_D))
+                times.append((time.perf_counter() - t0) * 1e6)
+                rounds.append(r.iterations)
+            row = {"median_us": pct(times, 50), "p99_us": pct(times, 99), "rounds_median": pct(rounds, 50)}
+            out[f"{n}v{n}/{c}"] = row
+            print(f"{n:>5} {c:>17} {row['median_us']:>10.0f} {row['p99_us']:>10.0f} {row['rounds_median']:>7.0f}")
+
+    out.update(bench_dual_rounds())
     return out
 
 
@@ -244,6 +304,7 @@ def main() -> int:
         results = {**json.loads(out_path.read_text()), **results}
     if "core" in a.parts:
         results["core"] = bench_core([int(x) for x in a.sizes.split(",")], a.repeats)
+        results["solvers"] = bench_solvers([int(x) for x in a.sizes.split(",")], a.repeats)
     if "graph" in a.parts:
         results["graph"] = bench_graph([int(x) for x in a.graph_sizes.split(",")], CONTROLLERS, a.duration)
     out_path.parent.mkdir(parents=True, exist_ok=True)
