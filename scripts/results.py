@@ -166,10 +166,24 @@ def main() -> int:
     doc += [
         "## Approach 2 against the centralized command",
         "",
-        "Rounds of Algorithm 1 until its command is within 1e-2 / 1e-3 (relative) of eq. (12)'s, on states of a "
-        "closed-loop run, cold and warm started: `scripts/bench core` prints them and writes bench/results.json. "
-        "The paper's diminishing step needs thousands of rounds (often more than 20000) from n = 5; the "
-        "'accelerated' rule (projection after consensus, Nesterov momentum, step 1/L) needs tens.",
+        "Rounds of Algorithm 1 (complete graph, Metropolis weights) until its command is within 1e-2 / 1e-3 "
+        "(relative) of eq. (12)'s, median over states of a closed-loop n v n run where the command is not zero. "
+        "Cold: multipliers from zero; warm: from the previous control step's. 'diminishing' is the paper's rule "
+        "(gamma0 / t, running average); 'accelerated' projects after the consensus step and adds Nesterov "
+        "momentum with step 1/L. Capped at 20000 rounds.",
+        "",
+        "| n = m | step rule | tol | cold rounds | warm rounds |",
+        "|---|---|---|---|---|",
+    ]
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench import bench_dual_rounds
+
+    for key, row in bench_dual_rounds().items():
+        _, size, step, tol = key.split("/")
+        cold = f">{row['cap']}" if row["cold_median"] >= row["cap"] else f"{row['cold_median']:.0f}"
+        warm = f">{row['cap']}" if row["warm_median"] >= row["cap"] else f"{row['warm_median']:.0f}"
+        doc.append(f"| {size} | {step} | {tol.split('=')[1]} | {cold} | {warm} |")
+    doc += [
         "",
         "## Reading these numbers",
         "",
