@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import sys
 import time
 import warnings
@@ -20,14 +21,21 @@ ROOT = Path(__file__).resolve().parent.parent
 SCEN = ROOT / "herding_ws" / "src" / "herding_sim" / "scenarios"
 
 
+def reproduces(name: str, summary: dict) -> str:
+    """The paper reports no breach in every figure (Fig. 1 simulations and the arena runs)."""
+    if not name.startswith(("paper_", "arena_")):
+        return "(not a paper figure)"
+    return "no: breached" if summary["breached"] else "yes"
+
+
 def library_table() -> list[str]:
     from herding_control.scenario import Body, load_scenario
     from herding_sim.engine import simulate
 
     lines = [
-        "| scenario | stands for | controller | dt (s) | without dogs | breached | min clearance (m) | "
-        "peak commanded speed (m/s) | dog path (m) |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| scenario | stands for | controller | dt (s) | without dogs | breached | reproduces the paper | "
+        "min clearance (m) | peak commanded speed (m/s) | dog path (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for f in sorted(SCEN.glob("*.yaml")):
         s = load_scenario(f)
@@ -39,7 +47,7 @@ def library_table() -> list[str]:
             path = x["dog_path_length"]
             lines.append(
                 f"| {s.name} | {s.description} | {s.controller} | {dt:g} | breach ({nodog:.2f} m) | "
-                f"{'**yes**' if x['breached'] else 'no'} | {x['min_zone_clearance']:.3f} | "
+                f"{'**yes**' if x['breached'] else 'no'} | {reproduces(s.name, x)} | {x['min_zone_clearance']:.3f} | "
                 f"{'overflow' if peak is None else f'{peak:.3g}'} | {'overflow' if path is None else f'{path:.3g}'} |"
             )
     return lines
@@ -49,6 +57,9 @@ def sweep_block(title: str, ranges, controllers, runs: int, out: Path, jobs: int
     from herding_sim.sweep import sweep
 
     summ = sweep(ranges, controllers, runs, 0, out, jobs, progress=sys.stderr.isatty())
+    figures = ROOT / "docs" / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(out / "comparison.png", figures / f"sweep_{out.name}.png")
     lines = [
         f"### {title}",
         "",
@@ -68,7 +79,7 @@ def sweep_block(title: str, ranges, controllers, runs: int, out: Path, jobs: int
             f"{s['dog_path_median']:.3g} | {s['step_time_median_us']:.0f} | "
             f"{' '.join(s['breached_seeds'].split()[:10])} |"
         )
-    return [*lines, ""], summ
+    return [*lines, "", f"![{title}](figures/sweep_{out.name}.png)", ""], summ
 
 
 def budget_lines(out: Path) -> list[str]:

@@ -137,3 +137,17 @@ def test_animate_writes_a_gif_of_the_run(tmp_path):
     assert "run.gif" in summary["outputs"] and "snapshots.png" in summary["outputs"]
     with Image.open(tmp_path / "run.gif") as gif:
         assert gif.n_frames == len(run.t)
+
+
+def test_arena_5v5_goal_in_zone_ends_in_the_papers_deadlock():
+    """Fig. 6: five sheep whose goal is the zone's centre come to a stop outside the zone."""
+    from herding_control.dynamics import sheep_dynamics
+
+    s = _scenario("arena_one_to_one_5v5_goal_in_zone")
+    run = simulate(s)
+    summary = run.summary()
+    assert run.ended == "completed" and not summary["breached"]
+    assert summary["min_zone_clearance"] > 0
+    f = sheep_dynamics(run.x_S[-1], run.x_D[-1], s.x_G, s.gains)
+    assert np.max(np.linalg.norm(f, axis=1)) < 0.01  # stopped
+    assert np.max(np.linalg.norm(run.x_S[-1] - run.x_S[-20], axis=1)) < 0.01

@@ -1,0 +1,38 @@
+"""The user's command: `herd list`, `herd run NAME`, and its refusals."""
+
+import json
+import subprocess
+import sys
+
+from conftest import SCENARIOS
+
+
+def herd(*args, cwd=None):
+    return subprocess.run(
+        [sys.executable, "-m", "herding_sim.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=300
+    )
+
+
+def test_list_shows_every_library_scenario_with_its_description():
+    out = herd("list").stdout
+    for f in SCENARIOS.glob("*.yaml"):
+        assert f.stem in out
+    assert "Fig. 1(a)" in out and "Arena: approach 2" in out
+
+
+def test_run_takes_a_library_name(tmp_path):
+    r = herd("run", "arena_dual_2v4", "--engine", "in_process", "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["scenario"] == "arena_dual_2v4" and summary["controller"] == "dual_subgradient"
+    assert "snapshots.png" in summary["outputs"]
+
+
+def test_run_refuses_an_unknown_scenario_and_a_bad_file(tmp_path):
+    r = herd("run", "no_such_scenario", "--engine", "in_process")
+    assert r.returncode == 2 and "no scenario file or library scenario named 'no_such_scenario'" in r.stderr
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((SCENARIOS / "paper_2v2.yaml").read_text().replace("radius: 0.6", "radius: -0.6"))
+    r = herd("run", str(bad), "--engine", "in_process", "--out", str(tmp_path / "o"))
+    assert r.returncode == 2 and "key 'zones[0].radius': must be > 0" in r.stderr
+    assert not (tmp_path / "o").exists()  # refused before anything ran
