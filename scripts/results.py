@@ -205,6 +205,11 @@ def main() -> int:
         "above 100 m/s.",
         "- The centralized QP has no feasibility guarantee when dogs are fewer than sheep (the paper's own "
         "caveat): infeasible steps get the slack fallback and are counted.",
+        "- The arena scenarios run Khepera IV unicycles through the near-identity map, their wheels limited "
+        "to 0.8 m/s, while the faithful QPs ask for up to thousands of m/s: the robots cannot follow, and the "
+        "sheep walk in. The paper's robots ran with tuned gains and speeds its text does not give; the "
+        "robust mode of issue 5 is where speed limits enter the QP. The one arena outcome reproduced is the "
+        "5 v 5 deadlock with the goal at the zone's centre (tests/test_closed_loop.py).",
         "",
         f"_Generated in {time.time() - t0:.0f} s._",
         "",
