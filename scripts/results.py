@@ -207,8 +207,8 @@ def main() -> int:
         "caveat): infeasible steps get the slack fallback and are counted.",
         "- The arena scenarios run Khepera IV unicycles through the near-identity map, their wheels limited "
         "to 0.8 m/s, while the faithful QPs ask for up to thousands of m/s: the robots cannot follow, and the "
-        "sheep walk in. The paper's robots ran with tuned gains and speeds its text does not give; the "
-        "robust mode of issue 5 is where speed limits enter the QP. The one arena outcome reproduced is the "
+        "sheep walk in. The paper does not say how its robots' speed limits were handled; the robust "
+        "mode of issue 5 is where speed limits enter the QP. The one arena outcome reproduced is the "
         "5 v 5 deadlock with the goal at the zone's centre (tests/test_closed_loop.py).",
         "",
         f"_Generated in {time.time() - t0:.0f} s._",

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import OrderedDict
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
@@ -24,6 +25,7 @@ from herding_control.ros_common import (
     pose_topic,
     run_node,
     setpoint_topic,
+    stamp_key,
     wheel_topic,
     yaw_of,
 )
@@ -55,6 +57,10 @@ class UnicycleBridge(Node):
             ),
         )
         self.yaw: float | None = None
+        self.frame_sync = common.frame_sync
+        self.yaw_at: OrderedDict[int, float] = OrderedDict()  # heading by pose stamp
+        self.pose_key = -1
+        self.pending: TwistStamped | None = None
         self.last_setpoint = time.monotonic()
         self.stopped = True
         self.cmd_pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.name), COMMAND_QOS)
@@ -64,22 +70,40 @@ class UnicycleBridge(Node):
         self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
 
     def on_pose(self, msg: PoseStamped) -> None:
-        if pose_is_finite(msg):
-            self.yaw = yaw_of(msg.pose.orientation)
+        if not pose_is_finite(msg):
+            return
+        key = stamp_key(msg.header.stamp)
+        self.yaw = yaw_of(msg.pose.orientation)
+        self.pose_key = max(self.pose_key, key)
+        self.yaw_at[key] = self.yaw
+        while len(self.yaw_at) > 64:
+            self.yaw_at.popitem(last=False)
+        if self.pending is not None and stamp_key(self.pending.header.stamp) <= key:
+            pending, self.pending = self.pending, None
+            self.on_setpoint(pending)
 
     def on_setpoint(self, msg: TwistStamped) -> None:
         ux, uy = msg.twist.linear.x, msg.twist.linear.y
         if not (math.isfinite(ux) and math.isfinite(uy)):
             self.get_logger().warning("dropped a non-finite setpoint", throttle_duration_sec=1.0)
             return
-        if self.yaw is None:
+        key = stamp_key(msg.header.stamp)
+        # The heading of the frame the setpoint answers. With one stamp per mocap frame, a setpoint
+        # that overtook its frame's pose waits for it (the simulator's lockstep relies on this).
+        yaw = self.yaw_at.get(key)
+        if yaw is None and self.frame_sync == "exact" and key > self.pose_key:
+            self.pending = msg
+            return
+        if yaw is None:
+            yaw = self.yaw
+        if yaw is None:
             self.get_logger().warning(
                 "no pose yet: cannot turn a setpoint into wheel speeds", throttle_duration_sec=1.0
             )
             return
         self.last_setpoint = time.monotonic()
         self.stopped = False
-        v, w = si_to_unicycle(np.array([ux, uy]), np.array(self.yaw), self.d)
+        v, w = si_to_unicycle(np.array([ux, uy]), np.array(yaw), self.d)
         self.send(msg.header.stamp, float(v), float(w))
 
     def send(self, stamp, v: float, w: float) -> None:

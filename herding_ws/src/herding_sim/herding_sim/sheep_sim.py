@@ -159,9 +159,16 @@ class SheepSim(Node):
         if not np.all(np.isfinite(c)):
             self.get_logger().warning(f"dropped a non-finite command of {self.dogs[k]}", throttle_duration_sec=1.0)
             return
-        self.commands[k] = (stamp_key(msg.header.stamp), c, time.monotonic())
+        key = stamp_key(msg.header.stamp)
         if self.clock_mode == "lockstep":
+            # Only an answer to the current frame counts: a bridge's timeout stop (stamped with its
+            # own clock) or a late answer must not replace it.
+            if key != self.frame_key:
+                return
+            self.commands[k] = (key, c, time.monotonic())
             self.lockstep_check()
+        else:
+            self.commands[k] = (key, c, time.monotonic())
 
     def command_matrix(self, fresh) -> np.ndarray:
         out = np.zeros((len(self.dogs), 2))
