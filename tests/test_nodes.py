@@ -77,6 +77,23 @@ class MocapStandIn:
             self.pubs[b].publish(m)
         return round(t * 1e9)
 
+    def publish_until(self, t: float, x, yaw, predicate, timeout: float, what: str, state=None) -> int:
+        """Publish a frame, again every 0.25 s as a mocap driver would, until ``predicate`` holds.
+
+        Best-effort samples sent before a reader has matched the writer are lost; the nodes drop
+        the repeats (same stamp)."""
+        key = self.publish(t, x, yaw)
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            stop = time.monotonic() + 0.25
+            while time.monotonic() < stop:
+                if predicate(key):
+                    return key
+                self.exec.spin_once(timeout_sec=0.02)
+            self.publish(t, x, yaw)
+        have = f"; have {state()}" if state is not None else ""
+        raise AssertionError(f"timed out after {timeout:g} s waiting for {what}{have}")
+
     def wait_for_subscribers(self, count: int, bridges: bool = False, timeout: float = 30.0) -> None:
         """Every pose topic has ``count`` subscribers (+1 on dog topics when bridges run)."""
         dogs = {d.name for d in self.s.dogs}
@@ -165,18 +182,22 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, tmp_pat
             mocap.spin(0.5)
             keys = []
             for t, x, yaw in frames:
-                keys.append(mocap.publish(t, x, yaw))
-                mocap.spin_until(
-                    lambda k=keys[-1]: all(
-                        k in mocap.wheels[d.name] and k in mocap.cmd[d.name] and k in mocap.setpoints[d.name]
-                        for d in s.dogs
-                    ),
-                    20,
-                    f"answers to frame {keys[-1]}",
-                    lambda: {
-                        n: (sorted(mocap.setpoints[n]), sorted(mocap.wheels[n]), sorted(mocap.cmd[n]))
-                        for n in mocap.setpoints
-                    },
+                keys.append(
+                    mocap.publish_until(
+                        t,
+                        x,
+                        yaw,
+                        lambda k: all(
+                            k in mocap.wheels[d.name] and k in mocap.cmd[d.name] and k in mocap.setpoints[d.name]
+                            for d in s.dogs
+                        ),
+                        20,
+                        f"answers to frame t = {t}",
+                        lambda: {
+                            n: (sorted(mocap.setpoints[n]), sorted(mocap.wheels[n]), sorted(mocap.cmd[n]))
+                            for n in mocap.setpoints
+                        },
+                    )
                 )
         finally:
             mocap.close()
@@ -235,9 +256,15 @@ def test_dual_subgradient_across_processes_reaches_the_in_process_command(tmp_pa
             mocap.spin(1.0)  # let the dogs discover each other on /herding/dual
             keys = []
             for t, x, yaw in frames:
-                keys.append(mocap.publish(t, x, yaw))
-                mocap.spin_until(
-                    lambda k=keys[-1]: all(k in mocap.setpoints[d.name] for d in s.dogs), 30, "the dogs' setpoints"
+                keys.append(
+                    mocap.publish_until(
+                        t,
+                        x,
+                        yaw,
+                        lambda k: all(k in mocap.setpoints[d.name] for d in s.dogs),
+                        30,
+                        "the dogs' setpoints",
+                    )
                 )
         finally:
             mocap.close()
@@ -323,8 +350,7 @@ def test_sheep_node_publishes_its_boids_velocity(tmp_path):
             mocap.spin(0.3)
             keys = []
             for t, x, yaw in frames:
-                keys.append(mocap.publish(t, x, yaw))
-                mocap.spin_until(lambda k=keys[-1]: k in got, 20, "the sheep's setpoint")
+                keys.append(mocap.publish_until(t, x, yaw, lambda k: k in got, 20, "the sheep's setpoint"))
         finally:
             mocap.close()
     m = len(s.sheep)
