@@ -9,6 +9,7 @@ DIR/summary.json and the plots.
 from __future__ import annotations
 
 import csv
+import struct
 import time
 from pathlib import Path
 
@@ -45,6 +46,19 @@ from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_sum
 # Deep queues: the monitor must not lose a frame even when it is briefly slower than the dogs.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 RECORD_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def header_stamp_ns(raw: bytes, msg_type, default: int) -> int:
+    """header.stamp of a serialized message that starts with a std_msgs/Header, in ns.
+
+    Every recorded type does; in little-endian CDR the stamp's sec and nanosec are the first
+    two fields after the 4-byte encapsulation header, so no deserialization is needed.
+    """
+    if raw[:2] == b"\x00\x01" and len(raw) >= 12:  # CDR_LE
+        sec, nanosec = struct.unpack_from("<iI", raw, 4)
+        return sec * 1_000_000_000 + nanosec
+    header = getattr(deserialize_message(raw, msg_type), "header", None)
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec if header is not None else default
 
 
 class Monitor(Node):
@@ -108,13 +122,10 @@ class Monitor(Node):
 
     def on_raw(self, topic, type_name, msg_type, raw: bytes, handler) -> None:
         now = time.time_ns()
-        msg = deserialize_message(raw, msg_type) if handler is not None or self.bag is not None else None
         if self.bag is not None:
-            stamp = getattr(getattr(msg, "header", None), "stamp", None)
-            pub_ns = stamp.sec * 1_000_000_000 + stamp.nanosec if stamp is not None else now
-            self.bag.write(topic, type_name, raw, now, pub_ns)
+            self.bag.write(topic, type_name, raw, now, header_stamp_ns(raw, msg_type, now))
         if handler is not None:
-            handler(msg)
+            handler(deserialize_message(raw, msg_type))
 
     # -- frames ---------------------------------------------------------------------------
     def on_pose(self, body: str, msg: PoseStamped) -> None:
