@@ -27,6 +27,7 @@ from herding_control.controllers import (
 )
 from herding_control.estimation import VelocityEstimator
 from herding_control.herding import HerdingController, communication_weights
+from herding_control.robust import RobustQP, robust_dual_round, robust_one_to_one_dog, speed_polygon
 from herding_control.ros_common import (
     COMMAND_QOS,
     DUAL_QOS,
@@ -59,14 +60,17 @@ class DualRounds:
     tolerance, or after K_max rounds.
     """
 
-    def __init__(self, node: DogNode, key: int, stamp, rows_n, settings: DualSettings, started: float):
+    def __init__(self, node: DogNode, key: int, stamp, rows_n, settings: DualSettings, started: float, u_nom=None):
         self.node, self.key, self.stamp, self.settings = node, key, stamp, settings
         self.rows = rows_n
         k = node.k
         self.A_k = rows_n.A[:, k][None]  # (1, M, 2)
         self.W_row = node.W[k : k + 1]
         self.msgs = node.warm.copy()  # (n, M) last known message of every dog
-        self.state = DualState(mu_prev=np.maximum(self.msgs[k : k + 1], 0.0), u_out=np.zeros((1, 2)))
+        self.robust = node.ctrl.robust
+        self.u_nom = u_nom
+        hi = self.robust.slack_weight if self.robust else np.inf
+        self.state = DualState(mu_prev=np.clip(self.msgs[k : k + 1], 0.0, hi), u_out=np.zeros((1, 2)))
         self.gamma = dual_step(settings.step, settings.gamma0, 1, rows_n)
         self.round = 0
         self.received: dict[int, dict[int, tuple[np.ndarray, float]]] = {}
@@ -112,9 +116,23 @@ class DualRounds:
                 return
             if self.settings.step == "diminishing":
                 self.gamma = dual_step("diminishing", self.settings.gamma0, self.round + 1, self.rows)
-            out, self.residual_own = dual_round(
-                self.settings.step, self.state, self.A_k, self.rows.b, self.W_row, self.msgs, self.gamma
-            )
+            if self.robust:
+                out, self.residual_own = robust_dual_round(
+                    self.settings.step,
+                    self.state,
+                    self.A_k,
+                    self.rows.b,
+                    self.W_row,
+                    self.msgs,
+                    self.gamma,
+                    self.robust,
+                    *self.node.polygon,
+                    self.u_nom,
+                )
+            else:
+                out, self.residual_own = dual_round(
+                    self.settings.step, self.state, self.A_k, self.rows.b, self.W_row, self.msgs, self.gamma
+                )
             self.received.pop(self.round, None)
             self.round += 1
             self.msgs[self.node.k] = out[0]
@@ -135,6 +153,7 @@ class DualRounds:
             residual,
             self.rows,
             self.misses,
+            slack=-1.0 if self.robust else 0.0,  # a row's slack needs every dog's velocity: not known here
         )
 
 
@@ -198,7 +217,8 @@ class DogNode(Node):
             self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
             self.dropped_dual = 0
         self.get_logger().info(
-            f"{self.name}: {self.scenario.controller} on {s.name} ({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
+            f"{self.name}: {self.scenario.controller} ({s.mode}) on {s.name} "
+            f"({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
             f"poses from {common.mocap_prefix} ({common.frame_sync} frames), dual K_max {settings.K_max}"
         )
 
@@ -217,6 +237,9 @@ class DogNode(Node):
         x_S, x_D = frame.x[:m], frame.x[m:]
         if self.ctrl is None:
             self.ctrl = HerdingController(self.scenario, x_S, x_D)
+            if self.ctrl.robust:
+                self.own_qp = RobustQP(self.ctrl.robust)
+                self.polygon = speed_polygon(self.ctrl.robust.max_speed, self.ctrl.robust.sides)
             self.get_logger().info(
                 f"poles p1 = {self.ctrl.poles.p1:.4g}, p2 = {self.ctrl.poles.p2:.4g}"
                 + (f"; holds {self.assigned()}" if self.ctrl.dog_of is not None else "")
@@ -224,9 +247,20 @@ class DogNode(Node):
         u_est = self.estimator.update(frame.t, x_D)
         rows = self.ctrl.rows(x_S, x_D)
         c = self.scenario.controller
-        if c == "centralized":
-            r = self.ctrl._qp.solve(rows)
-            self.publish_command(frame.key, frame.stamp, r.u[self.k], r.status, started, r.iterations, 0.0, rows)
+        robust = self.ctrl.robust
+        u_nom = self.ctrl.nominal(x_S, x_D, rows) if robust else None
+        if c == "centralized":  # every dog solves the whole problem and applies its own block
+            r = self.ctrl.solve(rows, x_S, x_D, u_est)
+            slack = r.extra.get("slack", 0.0)
+            self.publish_command(
+                frame.key, frame.stamp, r.u[self.k], r.status, started, r.iterations, 0.0, rows, slack=slack
+            )
+        elif c == "one_to_one" and robust:
+            u, slacks, status, iters = robust_one_to_one_dog(
+                self.own_qp, rows, self.k, self.ctrl.dog_of, u_est, u_nom[self.k]
+            )
+            slack = float(np.max(slacks, initial=0.0))
+            self.publish_command(frame.key, frame.stamp, u, status, started, iters, 0.0, rows, slack=slack)
         elif c == "one_to_one":
             u, feasible = one_to_one_dog(rows, self.k, self.ctrl.dog_of, u_est)
             status = QPStatus.SOLVED if feasible else QPStatus.INFEASIBLE
@@ -234,7 +268,10 @@ class DogNode(Node):
         else:
             if self.dual is not None and not self.dual.done:
                 self.get_logger().warning("a new frame arrived before the dual rounds finished; starting over")
-            self.dual = DualRounds(self, frame.key, frame.stamp, rows.normalized(), self.scenario.dual, started)
+            u_nom_k = u_nom[self.k : self.k + 1] if robust else None
+            self.dual = DualRounds(
+                self, frame.key, frame.stamp, rows.normalized(), self.scenario.dual, started, u_nom_k
+            )
             for msg in self.future.pop(frame.key, []):
                 self._offer(msg)
             self.future = {k: v for k, v in self.future.items() if k > frame.key}
@@ -271,7 +308,9 @@ class DogNode(Node):
             d.advance(timed_out=True)
 
     # -- output ---------------------------------------------------------------------------
-    def publish_command(self, key, stamp, u, status, started, iterations, residual, rows, missed: int = 0) -> None:
+    def publish_command(
+        self, key, stamp, u, status, started, iterations, residual, rows, missed: int = 0, slack: float = 0.0
+    ) -> None:
         u = np.asarray(u, dtype=float)
         if not np.all(np.isfinite(u)):
             self.get_logger().error("non-finite command replaced by zero", throttle_duration_sec=1.0)
@@ -297,6 +336,8 @@ class DogNode(Node):
             missed_rounds=int(missed),
             commanded_speed=float(np.hypot(*u)),
             saturated=bool(saturated[0]),
+            mode=self.scenario.mode,
+            slack=float(slack),
         )
         st.header.stamp = stamp
         st.header.frame_id = WORLD_FRAME

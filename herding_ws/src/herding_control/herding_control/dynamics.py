@@ -83,3 +83,19 @@ def sheep_jacobians(x_S: np.ndarray, x_D: np.ndarray, gains: SheepGains) -> tupl
     J_S[np.arange(m), np.arange(m)] = diag
     J_D = -gains.k_D * np.swapaxes(Q, 0, 1)  # J_D[l, i]
     return J_S, J_D
+
+
+def saturate_model(
+    f: np.ndarray, J_S: np.ndarray, J_D: np.ndarray, v_max: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. (1) with each sheep's speed capped at ``v_max``, f_sat = f min(1, v_max / |f|), and
+    its Jacobians by the chain rule: d f_sat / d f = (v_max / |f|) (I - f^ f^T) where the cap
+    binds (only the heading of a sheep at top speed can change), I elsewhere."""
+    speed = _norm(f)
+    over = speed > v_max
+    scale = np.where(over, v_max / np.where(over, speed, 1.0), 1.0)
+    unit = f / np.where(speed > 0, speed, 1.0)[:, None]
+    D = np.where(
+        over[:, None, None], scale[:, None, None] * (_I2 - np.einsum("ia,ib->iab", unit, unit)), _I2
+    )  # (m, 2, 2)
+    return f * scale[:, None], np.einsum("iab,jibc->jiac", D, J_S), np.einsum("iab,libc->liac", D, J_D)

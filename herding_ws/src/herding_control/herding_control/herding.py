@@ -20,6 +20,7 @@ from herding_control.controllers import (
     metropolis_weights,
     one_to_one,
 )
+from herding_control.robust import RobustCentralized, RobustDual, RobustOneToOne, guard_targets, guard_velocity
 from herding_control.scenario import Scenario
 
 
@@ -49,6 +50,9 @@ class HerdingController:
         x_S0 = s.x_S0 if x_S0 is None else x_S0
         x_D0 = s.x_D0 if x_D0 is None else x_D0
         self.zones = s.zones
+        self.robust = s.robust_settings() if s.mode == "robust" else None
+        # Both modes take the poles of the paper's rule on eq. (1) as printed (robust mode too: the
+        # capped model's smaller |h'| gives poles near P_FLOOR, and those breached more, RESULTS.md).
         self.poles: PoleChoice = choose_poles(x_S0, x_D0, s.x_G, s.gains, self.zones, s.r, s.p1, s.p2)
         for problem in self.poles.problems():
             warnings.warn(f"{s.source}: {problem}", stacklevel=2)
@@ -56,30 +60,53 @@ class HerdingController:
         self.dog_of: np.ndarray | None = None
         self._qp: CentralizedQP | None = None
         self._dual: DualSubgradient | None = None
+        self._robust = None
+        d = s.dual
         if s.controller == "one_to_one":
             self.dog_of = assign_sheep_to_dogs(x_D0, x_S0)
+            if self.robust:
+                self._robust = RobustOneToOne(self.robust, self.dog_of, n)
         elif s.controller == "centralized":
             self._qp = CentralizedQP(n, M)
+            if self.robust:
+                self._robust = RobustCentralized(self.robust)
         elif s.controller == "dual_subgradient":
-            d = s.dual
-            self._dual = DualSubgradient(
-                communication_weights(s), K_max=d.K_max, tol=d.tol, step=d.step, gamma0=d.gamma0
-            )
+            W = communication_weights(s)
+            self._dual = DualSubgradient(W, K_max=d.K_max, tol=d.tol, step=d.step, gamma0=d.gamma0)
+            if self.robust:
+                self._robust = RobustDual(self.robust, W, d.K_max, d.tol, d.step, d.gamma0)
         else:
             raise ValueError(f"unknown controller {s.controller!r}")
 
+    def nominal(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows) -> np.ndarray:
+        """Robust mode's nominal velocities: each dog toward the guard point of its sheep."""
+        assert self.robust is not None
+        targets = guard_targets(x_S, x_D, self.zones, self.dog_of)
+        return guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust)
+
     def rows(self, x_S: np.ndarray, x_D: np.ndarray) -> HerdingRows:
         s = self.scenario
-        return herding_rows(x_S, x_D, s.x_G, s.gains, self.zones, s.r, self.poles.alpha, self.poles.beta)
+        v_S = s.sheep_max_speed if self.robust else None  # robust mode knows the sheep's top speed
+        return herding_rows(x_S, x_D, s.x_G, s.gains, self.zones, s.r, self.poles.alpha, self.poles.beta, v_S)
 
     def step(self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> tuple[ControlResult, HerdingRows]:
         """Commands for every dog at one frame. ``u_est`` are the dogs' estimated velocities."""
         rows = self.rows(x_S, x_D)
-        if self.dog_of is not None:
+        return self.solve(rows, x_S, x_D, u_est), rows
+
+    def solve(self, rows: HerdingRows, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> ControlResult:
+        """The configured controller on this frame's rows, for every dog."""
+        if self._robust is not None:
+            u_nom = self.nominal(x_S, x_D, rows)
+            if self.dog_of is not None:
+                result = self._robust.solve(rows, u_est, u_nom)
+            else:
+                result = self._robust.solve(rows, u_nom)
+        elif self.dog_of is not None:
             result = one_to_one(rows, self.dog_of, u_est)
         elif self._qp is not None:
             result = self._qp.solve(rows)
         else:
             assert self._dual is not None
             result = self._dual.solve(rows)
-        return result, rows
+        return result

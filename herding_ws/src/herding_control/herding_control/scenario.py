@@ -17,8 +17,10 @@ import yaml
 
 from herding_control.barrier import Zones
 from herding_control.dynamics import SheepGains
+from herding_control.robust import RobustSettings
 
 CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
+MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
 DUAL_STEPS = ("diminishing", "accelerated")
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -52,6 +54,17 @@ class DualSettings:
 
 
 @dataclass(frozen=True)
+class RobustOptions:
+    """Scenario key ``robust`` (read when ``mode: robust``); see robust.RobustSettings."""
+
+    slack_weight: float = 1.0e3
+    margin: float = 0.0
+    sides: int = 16
+    guard_distance: float = 0.2
+    guard_gain: float = 2.0
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     controller: str
@@ -73,7 +86,16 @@ class Scenario:
     description: str = ""
     snapshots: tuple[float, ...] = ()  # times (s) of the snapshot panels; () = four, evenly spaced
     dual: DualSettings = field(default_factory=DualSettings)
+    mode: str = "faithful"  # the paper's controllers as printed, or with the speed limit inside (robust.py)
+    robust: RobustOptions = field(default_factory=lambda: RobustOptions())
     source: str = "<memory>"
+
+    def robust_settings(self) -> RobustSettings:
+        """The robust controllers' settings (mode: robust); the top speed is robot.max_speed."""
+        if self.max_speed is None:
+            raise ValueError(f"{self.source}: mode robust needs robot.max_speed")
+        o = self.robust
+        return RobustSettings(self.max_speed, o.slack_weight, o.margin, o.sides, o.guard_distance, o.guard_gain)
 
     @property
     def zones(self) -> Zones:
@@ -197,6 +219,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     top = _Reader(source, "", data)
     name = top.string("name")
     controller = top.string("controller", choices=CONTROLLERS)
+    mode = top.string("mode", "faithful", choices=MODES)
     duration = top.number("duration", positive=True)
     dt = top.number("dt", positive=True)
     if dt > duration:
@@ -263,6 +286,9 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         round_timeout=dr.number("round_timeout", 0.25, positive=True),
     )
     dr.done()
+    robust = _robust(_Reader(source, "robust", top.raw("robust", {})))
+    if mode == "robust" and max_speed is None:
+        rb.fail("mode: robust puts the dogs' top speed inside the controller: set it (m/s)", "robot.max_speed")
     if dual.graph is not None and dual.step == "accelerated":
         dr.fail(
             "the 'accelerated' step is exact only on the complete graph (it projects after the consensus "
@@ -292,10 +318,28 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         description=description,
         snapshots=snapshots,
         dual=dual,
+        mode=mode,
+        robust=robust,
         source=source,
     )
     _check_geometry(scenario)
     return scenario
+
+
+def _robust(r: _Reader) -> RobustOptions:
+    d = RobustOptions()
+    sides = r.number("sides", d.sides)
+    if sides != int(sides) or sides < 4:
+        r.fail(f"must be a whole number >= 4, got {sides:g}", "robust.sides")
+    out = RobustOptions(
+        slack_weight=r.number("slack_weight", d.slack_weight, positive=True),
+        margin=r.number("margin", d.margin, nonneg=True),
+        sides=int(sides),
+        guard_distance=r.number("guard_distance", d.guard_distance, nonneg=True),
+        guard_gain=r.number("guard_gain", d.guard_gain, positive=True),
+    )
+    r.done()
+    return out
 
 
 def _graph(r: _Reader, raw: Any, dogs: list[str]) -> tuple[tuple[str, str], ...] | None:

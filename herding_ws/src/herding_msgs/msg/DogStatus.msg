@@ -36,3 +36,8 @@ uint32 missed_rounds
 # The world-frame velocity this dog commands, m/s, and whether it was speed-limited.
 float64 commanded_speed
 bool saturated
+
+# faithful | robust (scenario key mode). In robust mode, the largest slack this dog's solve put
+# on a barrier row (normalized row, m/s): 0 when every row it solves holds within the speed limit.
+string mode
+float64 slack

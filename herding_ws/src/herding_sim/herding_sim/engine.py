@@ -35,6 +35,7 @@ class Run:
     solve_time: list[float] = field(default_factory=list)
     iterations: list[int] = field(default_factory=list)
     fallback: list[bool] = field(default_factory=list)
+    slack: list[float] = field(default_factory=list)  # robust mode: largest barrier-row slack per step
     path_length: float = 0.0
     min_clearance: float = np.inf
     substeps: int = 0
@@ -78,6 +79,9 @@ class Run:
             "speed_saturated_steps": int((asked.max(axis=1) > s.max_speed).sum()) if asked.size and s.max_speed else 0,
             "qp_status_counts": {st.name.lower(): int((status == st).sum()) for st in QPStatus},
             "fallback_steps": int(np.sum(self.fallback)),
+            "mode": s.mode,
+            "slack_steps": int(np.sum(np.array(self.slack) > 1e-6)),
+            "max_slack": float(max(self.slack, default=0.0)),
             "nonfinite_command_steps": int(self.nonfinite_commands),
             "solve_time_median_us": float(np.median(self.solve_time) * 1e6) if self.solve_time else 0.0,
             "solve_time_p99_us": float(np.percentile(self.solve_time, 99) * 1e6) if self.solve_time else 0.0,
@@ -150,6 +154,7 @@ def simulate(scenario: Scenario, progress=None) -> Run:
         run.solve_time.append(result.solve_time)
         run.iterations.append(result.iterations)
         run.fallback.append(bool(result.fallback))
+        run.slack.append(float(result.extra.get("slack", 0.0)))
         try:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 world.advance(s.dt, command)

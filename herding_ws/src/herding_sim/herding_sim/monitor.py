@@ -96,6 +96,8 @@ class Monitor(Node):
         self.solve_times: list[float] = []
         self.iterations: list[int] = []
         self.max_speed_asked = 0.0
+        self.slack_commands = 0  # robust mode: status messages with a softened barrier row
+        self.max_slack = 0.0
         self.saturated = 0
         self.first_wall: float | None = None
         self.last_wall = 0.0
@@ -163,6 +165,9 @@ class Monitor(Node):
         self.iterations.append(msg.iterations)
         self.max_speed_asked = max(self.max_speed_asked, msg.commanded_speed)
         self.saturated += int(msg.saturated)
+        if msg.slack > 1e-6:
+            self.slack_commands += 1
+            self.max_slack = max(self.max_slack, msg.slack)
         key = stamp_key(msg.header.stamp)
         speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
         speeds[self.dogs.index(msg.dog)] = msg.commanded_speed
@@ -241,6 +246,9 @@ class Monitor(Node):
             "max_speed": s.max_speed,
             "max_commanded_speed": self.max_speed_asked,
             "speed_saturated_commands": self.saturated,
+            "mode": s.mode,
+            "slack_commands": self.slack_commands,
+            "max_slack": self.max_slack,
             "qp_status_counts": self.status_counts,
             "solve_time_median_us": float(np.median(self.solve_times) * 1e6) if self.solve_times else 0.0,
             "solve_time_p99_us": float(np.percentile(self.solve_times, 99) * 1e6) if self.solve_times else 0.0,

@@ -59,6 +59,9 @@ class Ranges:
     dt: float = 0.05
     kinematics: str = "single_integrator"
     max_speed: float | None = None
+    sheep_max_speed: float | None = None
+    mode: str = "faithful"
+    robust: tuple[tuple[str, object], ...] = ()  # scenario key 'robust' as (key, value) pairs
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "ranges") -> Ranges:
@@ -98,7 +101,9 @@ def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
         "zones": [{"center": [0.0, 0.0], "radius": r.zone_radius}],
         "sheep": [{"name": f"sheep_{i}", "position": [float(x), float(y)]} for i, (x, y) in enumerate(x_S)],
         "dogs": [{"name": f"dog_{i}", "position": [float(x), float(y)]} for i, (x, y) in enumerate(x_D)],
-        "robot": {"kinematics": r.kinematics, "max_speed": r.max_speed},
+        "robot": {"kinematics": r.kinematics, "max_speed": r.max_speed, "sheep_max_speed": r.sheep_max_speed},
+        "mode": r.mode,
+        "robust": dict(r.robust),
     }
 
 
