@@ -110,17 +110,117 @@ def budget_lines(out: Path) -> list[str]:
     ]
 
 
+# Robust mode against faithful on the same seeds: (label, controller, n_dogs, n_sheep, dt, dog speed,
+# sheep speed, runs). The first row is the issue's headline: 1000 starts at 20 Hz, Khepera-like speeds.
+ROBUST_CONFIGS = [
+    ("A1", "one_to_one", 3, 3, 0.05, 0.8, 0.2, 1000),
+    ("A2", "one_to_one", 3, 3, 0.05, 0.4, 0.1, 300),
+    ("A3", "one_to_one", 3, 3, 0.05, 0.8, 0.4, 300),
+    ("A4", "one_to_one", 3, 3, 0.05, 0.4, 0.2, 300),
+    ("A5", "one_to_one", 3, 3, 0.01, 0.8, 0.2, 100),
+    ("C1", "centralized", 2, 4, 0.05, 0.8, 0.2, 300),
+    ("D1", "dual_subgradient", 2, 4, 0.05, 0.8, 0.2, 300),
+]
+
+
+def race_lost(ranges, controller: str, seed: int) -> bool:
+    """True when, at the start, some sheep walking straight at its nearest zone at top speed reaches
+    the zone's edge before any dog, driving straight at top speed, gets within the guard distance
+    of where that sheep started. A crude bound: such starts are likely lost to any controller."""
+    from herding_sim.sweep import random_scenario
+
+    sc = random_scenario(ranges, controller, seed)
+    x_S = np.array([b["position"] for b in sc["sheep"]])
+    x_D = np.array([b["position"] for b in sc["dogs"]])
+    t_sheep = (np.linalg.norm(x_S, axis=1) - ranges.zone_radius) / ranges.sheep_max_speed
+    d = np.linalg.norm(x_S[:, None] - x_D[None], axis=-1).min(axis=1)
+    t_dog = np.maximum(d - 0.2, 0.0) / ranges.max_speed
+    return bool(np.any(t_dog > t_sheep))
+
+
+def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
+    import csv
+
+    from herding_sim.sweep import Ranges, sweep
+
+    lines = [
+        "## Robust mode against the paper's (faithful) mode",
+        "",
+        "`mode: robust` in a scenario (default `faithful`, the paper as printed) solves the same barrier rows "
+        "with, for every controller: each dog's velocity inside the 16-gon inscribed in its speed disc "
+        "(`robot.max_speed`), an exact L1 slack on every row (weight 1000: zero while the hard problem is "
+        "feasible within the limit), the rows built on the speed-capped sheep model the simulator runs "
+        "(`robot.sheep_max_speed`), and a guard nominal in place of the min-norm objective: each dog heads "
+        "for the point 0.2 m from its sheep on the side of the nearest zone, going round the sheep rather "
+        "than through it (`robust.guard_distance`, 0 gives the paper's min-norm objective). The same "
+        "seeds for both modes; in the faithful mode the dogs' commands are cut to the top speed after the "
+        "QP (what a robot would do), the sheep capped the same way.",
+        "",
+        "| id | controller | dogs v sheep | dt (s) | dog / sheep top speed (m/s) | mode | runs | breach rate | "
+        "runs using slack | median min clearance (m) | worst (m) | median dog path (m) | median / max peak "
+        "commanded speed (m/s) | median step (us) | breached starts lost at the start (race) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    bars = []
+    for label, controller, n, m, dt, v_D, v_S, runs in ROBUST_CONFIGS:
+        runs = max(int(runs * scale), 10)
+        pair = {}
+        for mode in ("faithful", "robust"):
+            r = Ranges(n_dogs=n, n_sheep=m, dt=dt, max_speed=v_D, sheep_max_speed=v_S, mode=mode)
+            out = work / "robust" / f"{label}_{mode}"
+            summ = sweep(r, [controller], runs, 0, out, jobs, progress=sys.stderr.isatty())[0]
+            rows = list(csv.DictReader((out / "runs.csv").open()))
+            breached = [int(x["seed"]) for x in rows if x["breached"] == "True" and int(x["seed"]) < runs]
+            lost = sum(race_lost(r, controller, sd) for sd in breached)
+            pair[mode] = summ
+            lines.append(
+                f"| {label} | {controller} | {n} v {m} | {dt:g} | {v_D:g} / {v_S:g} | {mode} | {summ['runs']} | "
+                f"**{summ['breach_rate']:.1%}** | {summ['slack_rate']:.0%} | {summ['min_clearance_median']:.3f} | "
+                f"{summ['min_clearance_worst']:.3f} | {summ['dog_path_median']:.3g} | "
+                f"{summ['peak_speed_median']:.3g} / {summ['peak_speed_max']:.3g} | {summ['step_time_median_us']:.0f} | "
+                f"{lost} of {len(breached)} |"
+            )
+        bars.append((label, pair["faithful"]["breach_rate"], pair["robust"]["breach_rate"]))
+    figures = ROOT / "docs" / "figures"
+    figures.mkdir(parents=True, exist_ok=True)
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.5), dpi=110)
+    x = np.arange(len(bars))
+    ax.bar(x - 0.2, [b[1] for b in bars], 0.4, label="faithful (paper)", color="tab:red")
+    ax.bar(x + 0.2, [b[2] for b in bars], 0.4, label="robust", color="tab:blue")
+    ax.set_xticks(x, [b[0] for b in bars])
+    ax.set_ylabel("breach rate")
+    ax.set_ylim(0, 1)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend()
+    ax.set_title("Same seeds, faithful v robust (ids: table above)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(figures / "robust_breach_rates.png")
+    plt.close(fig)
+    lines += ["", "![faithful v robust](figures/robust_breach_rates.png)", ""]
+    return lines
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--runs", type=int, default=200, help="seeded starts per controller")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--work", default=str(ROOT / "runs" / "results"), help="folder for the sweeps' rows")
+    p.add_argument("--robust-only", action="store_true", help="run only the robust-mode sweeps (no document)")
+    p.add_argument("--robust-scale", type=float, default=1.0, help="scale the robust sweeps' run counts")
     a = p.parse_args()
     warnings.filterwarnings("ignore")
     from herding_sim.sweep import Ranges
 
     t0 = time.time()
     work = Path(a.work)
+    if a.robust_only:
+        print("\n".join(robust_section(work, a.jobs, a.robust_scale)))
+        return 0
     doc = [
         "# Results",
         "",
@@ -174,6 +274,7 @@ def main() -> int:
         a.jobs,
     )
     doc += lines
+    doc += robust_section(work, a.jobs, a.robust_scale)
     doc += [
         "## Approach 2 against the centralized command",
         "",

@@ -128,10 +128,10 @@ def guard_velocity(
     rel = x_D[k_] - xs
     phi = np.arctan2(rel[:, 1], rel[:, 0])
     dphi = np.angle(np.exp(1j * (phi_g - phi)))
-    # Aim at a point on the circle of radius rho_target round the sheep, at most a quarter turn
+    # Aim at a point on the circle of radius rho_target round the sheep, at most an eighth of a turn
     # further round from the dog towards the guard direction.
     rho_target = st.guard_distance * (1.0 + np.abs(dphi) / np.pi)
-    ang = phi + np.clip(dphi, -np.pi / 2, np.pi / 2)
+    ang = phi + np.clip(dphi, -np.pi / 4, np.pi / 4)
     aim = xs + rho_target[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
     v = f[i] + st.guard_gain * (aim - x_D[k_])
     u[k_] = saturate(v, st.max_speed)[0]
@@ -314,6 +314,7 @@ def robust_dual_round(
 
     if rule == "diminishing":
         mu_v = np.clip(v, 0.0, W)
+        state.mu_prev = mu_v
         u = primal(mu_v)
         out = np.clip(mu_v + gamma * (np.einsum("kmc,kc->km", A_k, u) - b / n_D), 0.0, W)
         new_u = state.u_out + (u - state.u_out) / t
@@ -364,7 +365,11 @@ class RobustDual:
                 break
         self.msgs = msgs
         u = state.u_out.copy()
-        slack = np.maximum(np.einsum("rlk,lk->r", nr.A, u) - (nr.b - self.settings.margin), 0.0)
+        # A row is softened only where its multiplier reached the slack weight; elsewhere a
+        # small excess is the tolerance of the rounds, as in the faithful Algorithm 1.
+        capped = np.mean(state.mu_prev, axis=0) >= self.settings.slack_weight * (1.0 - 1e-3)
+        excess = np.einsum("rlk,lk->r", nr.A, u) - (nr.b - self.settings.margin)
+        slack = np.where(capped, np.maximum(excess, 0.0), 0.0)
         status = QPStatus.SOLVED if residual <= self.tol else QPStatus.MAX_ITER
         res = _result(u, slack, status, t0, state.t, rows, residual=residual)
         res.fallback = False

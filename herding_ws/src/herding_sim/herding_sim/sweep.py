@@ -35,6 +35,8 @@ FIELDS = [
     "max_commanded_speed",
     "infeasible_steps",
     "fallback_steps",
+    "slack_steps",
+    "max_slack",
     "steps",
     "solve_time_median_us",
     "iterations_median",
@@ -144,6 +146,8 @@ def run_one(job: tuple[Ranges, str, int, str]) -> dict:
             max_commanded_speed=summary.get("max_commanded_speed"),
             infeasible_steps=counts.get("infeasible", 0) + counts.get("failed", 0),
             fallback_steps=summary.get("fallback_steps", 0),
+            slack_steps=summary.get("slack_steps", summary.get("slack_commands", 0)),
+            max_slack=summary.get("max_slack", 0.0),
             steps=summary["steps"],
             solve_time_median_us=summary.get("solve_time_median_us"),
             iterations_median=summary.get("iterations_median"),
@@ -181,6 +185,8 @@ def summarize(rows: list[dict], controllers: list[str]) -> list[dict]:
         clear = np.array([_num(r["min_zone_clearance"]) for r in ok])
         path = np.array([_num(r["dog_path_length"]) for r in ok])
         step_us = np.array([_num(r["solve_time_median_us"]) for r in ok])
+        peak = np.array([_num(r["max_commanded_speed"]) for r in ok])
+        slack = [r for r in ok if _num(r.get("slack_steps")) > 0]
         out.append(
             {
                 "controller": c,
@@ -195,6 +201,9 @@ def summarize(rows: list[dict], controllers: list[str]) -> list[dict]:
                 if np.isfinite(path).any()
                 else math.nan,
                 "step_time_median_us": float(np.nanmedian(step_us)) if step_us.size else math.nan,
+                "slack_rate": len(slack) / len(ok) if ok else math.nan,
+                "peak_speed_median": float(np.nanmedian(peak)) if peak.size else math.nan,
+                "peak_speed_max": float(np.nanmax(peak)) if peak.size else math.nan,
             }
         )
     return out

@@ -1,0 +1,222 @@
+"""Robust mode (robust.py): speed limits inside the problem, exact slack, the capped sheep model."""
+
+import numpy as np
+import pytest
+
+from conftest import PAPER_GAINS, SCENARIOS, random_state
+from herding_control.assignment import assign_sheep_to_dogs
+from herding_control.barrier import Zones, herding_rows
+from herding_control.controllers import CentralizedQP, DualSubgradient, complete_graph, metropolis_weights, one_to_one
+from herding_control.dynamics import saturate_model, sheep_dynamics, sheep_jacobians
+from herding_control.robust import (
+    RobustCentralized,
+    RobustDual,
+    RobustOneToOne,
+    RobustSettings,
+    guard_targets,
+    guard_velocity,
+    project_polygon,
+    speed_polygon,
+)
+from herding_control.scenario import ScenarioError, load_scenario, parse_scenario
+from herding_sim.engine import simulate
+
+ZONE = Zones.of([[0.0, 0.0]], [0.6])
+X_G = np.array([0.0, 0.0])
+
+
+def _rows(rng, m, n, v_S=None, zones=ZONE):
+    x_S, x_D = random_state(rng, m, n)
+    return herding_rows(x_S, x_D, X_G, PAPER_GAINS, zones, 0.1, 3.0, 2.0, v_S), x_S, x_D
+
+
+def _speeds(u):
+    return np.hypot(u[:, 0], u[:, 1])
+
+
+@pytest.mark.parametrize("v_max", [0.4, 0.8])
+def test_robust_never_commands_a_dog_above_its_top_speed(rng, zones, v_max):
+    """Property over random states, one and two zones, with and without the guard nominal."""
+    st = RobustSettings(max_speed=v_max)
+    worst = 0.0
+    for trial in range(60):
+        m, n = rng.integers(2, 5), rng.integers(2, 5)
+        z = ZONE if trial % 2 else zones
+        rows, x_S, x_D = _rows(rng, m, n, v_S=0.2, zones=z)
+        u_nom = guard_velocity(x_S, x_D, rows.f, z, guard_targets(x_S, x_D, z, None), st) if trial % 3 else None
+        results = [RobustCentralized(st).solve(rows, u_nom)]
+        results.append(RobustDual(st, metropolis_weights(complete_graph(n)), 300, 1e-5, "accelerated", 1.0).solve(rows))
+        if n >= m:
+            dog_of = assign_sheep_to_dogs(x_D, x_S)
+            results.append(RobustOneToOne(st, dog_of, n).solve(rows, rng.normal(size=(n, 2)), u_nom))
+        for r in results:
+            assert np.all(np.isfinite(r.u))
+            worst = max(worst, _speeds(r.u).max())
+    assert worst <= v_max * (1 + 1e-9)
+    assert worst > 0.9 * v_max  # the limit was reached: the property was exercised
+
+
+def test_polygon_projection_is_the_nearest_point_of_the_polygon(rng):
+    N, c = speed_polygon(0.5, 16)
+    u = rng.normal(scale=1.0, size=(400, 2))
+    p = project_polygon(u, N, c)
+    assert np.all(p @ N.T <= c + 1e-12)
+    inside = np.all(u @ N.T <= c, axis=1)
+    np.testing.assert_array_equal(p[inside], u[inside])
+    # Nothing in the polygon is nearer: compare with a dense sampling of it.
+    g = np.stack(np.meshgrid(np.linspace(-0.5, 0.5, 201), np.linspace(-0.5, 0.5, 201)), -1).reshape(-1, 2)
+    g = g[np.all(g @ N.T <= c, axis=1)]
+    for k in np.flatnonzero(~inside)[:40]:
+        assert np.linalg.norm(u[k] - p[k]) <= np.min(np.linalg.norm(g - u[k], axis=1)) + 1e-9
+
+
+def test_slack_is_zero_and_the_answer_the_papers_when_the_faithful_qp_is_feasible_within_the_limit(rng):
+    """Same objective as eq. (12) (guard_distance 0): the exact penalty changes nothing while the
+    hard problem is feasible inside the speed polygon."""
+    st = RobustSettings(max_speed=2.0, guard_distance=0.0)
+    N, c = speed_polygon(st.max_speed, st.sides)
+    checked = 0
+    for _ in range(3000):
+        rows, x_S, x_D = _rows(rng, 3, 3)
+        faithful = CentralizedQP(3, rows.b.size).solve(rows)
+        if faithful.fallback or not np.all(faithful.u @ N.T <= c - 1e-6) or np.abs(faithful.u).max() < 1e-3:
+            continue
+        checked += 1
+        r = RobustCentralized(st).solve(rows)
+        assert r.extra["slack"] <= 1e-7
+        np.testing.assert_allclose(r.u, faithful.u, atol=1e-6)
+        d = RobustDual(st, metropolis_weights(complete_graph(3)), 20000, 1e-9, "accelerated", 1.0).solve(rows)
+        np.testing.assert_allclose(d.u, faithful.u, atol=1e-3)
+        dog_of = assign_sheep_to_dogs(x_D, x_S)
+        u_est = rng.normal(scale=0.3, size=(3, 2))
+        one = one_to_one(rows, dog_of, u_est)
+        if not one.fallback and np.all(one.u @ N.T <= c - 1e-6):
+            o = RobustOneToOne(st, dog_of, 3).solve(rows, u_est)
+            assert o.extra["slack"] <= 1e-7
+            np.testing.assert_allclose(o.u, one.u, atol=1e-6)
+        if checked >= 25:
+            break
+    assert checked >= 25
+
+
+def test_slack_is_reported_when_the_limit_makes_a_row_unreachable(rng):
+    st = RobustSettings(max_speed=0.05, guard_distance=0.0)
+    for _ in range(200):
+        rows, *_ = _rows(rng, 3, 3)
+        faithful = CentralizedQP(3, rows.b.size).solve(rows)
+        if not faithful.fallback and _speeds(faithful.u).max() > 1.0:
+            break
+    r = RobustCentralized(st).solve(rows)
+    assert r.extra["slack"] > 0
+    assert r.violation > 0  # the rows are not met, and the result says so
+    assert _speeds(r.u).max() <= 0.05 * (1 + 1e-9)
+
+
+def test_capped_model_jacobians_match_finite_differences(rng):
+    x_S, x_D = random_state(rng, 3, 2)
+    x_G = np.array([-3.0, 0.0])
+    v = 0.3
+
+    def f_sat(xs, xd):
+        f = sheep_dynamics(xs, xd, x_G, PAPER_GAINS)
+        s = np.hypot(f[:, 0], f[:, 1])
+        return f * np.minimum(1.0, v / s)[:, None]
+
+    f = sheep_dynamics(x_S, x_D, x_G, PAPER_GAINS)
+    fs, J_S, J_D = saturate_model(f, *sheep_jacobians(x_S, x_D, PAPER_GAINS), v)
+    np.testing.assert_allclose(fs, f_sat(x_S, x_D))
+    eps = 1e-6
+    for j in range(3):
+        for c in range(2):
+            d = np.zeros_like(x_S)
+            d[j, c] = eps
+            num = (f_sat(x_S + d, x_D) - f_sat(x_S - d, x_D)) / (2 * eps)
+            np.testing.assert_allclose(J_S[j, :, :, c], num, atol=1e-5)
+    for lo in range(2):
+        for c in range(2):
+            d = np.zeros_like(x_D)
+            d[lo, c] = eps
+            num = (f_sat(x_S, x_D + d) - f_sat(x_S, x_D - d)) / (2 * eps)
+            np.testing.assert_allclose(J_D[lo, :, :, c], num, atol=1e-5)
+
+
+def test_guard_nominal_heads_for_the_zone_side_of_its_sheep():
+    x_S = np.array([[1.5, 0.0]])
+    st = RobustSettings(max_speed=0.8)
+    targets = np.array([0])
+    f = np.zeros((1, 2))
+    # A dog already at the guard point stays; one beyond the sheep goes round it, not through it.
+    at_guard = guard_velocity(x_S, np.array([[1.3, 0.0]]), f, ZONE, targets, st)
+    np.testing.assert_allclose(at_guard, 0.0, atol=1e-12)
+    x_D = np.array([[2.0, 0.01]])  # behind the sheep, seen from the zone
+    closest = np.inf
+    for _ in range(800):
+        u = guard_velocity(x_S, x_D, f, ZONE, targets, st)
+        assert np.hypot(*u[0]) <= 0.8 + 1e-12
+        x_D = x_D + 0.01 * u
+        closest = min(closest, float(np.linalg.norm(x_D - x_S)))
+    np.testing.assert_allclose(x_D, [[1.3, 0.0]], atol=1e-3)  # arrived at the guard point
+    assert closest > 0.19  # and never drove through the sheep on the way
+
+
+# -- scenarios --------------------------------------------------------------------------
+
+
+HELD = [
+    ("goal_in_zone_2v2", "centralized"),
+    ("goal_in_zone_2v2", "one_to_one"),
+    ("goal_in_zone_2v2", "dual_subgradient"),
+    ("paper_2v2", "one_to_one"),
+]
+
+
+@pytest.mark.parametrize("name,controller", HELD, ids=[f"{n}-{c}" for n, c in HELD])
+def test_robust_mode_runs_a_held_paper_scenario_like_the_faithful_mode_when_no_limit_binds(name, controller):
+    """Robust mode with the paper's objective (guard_distance 0), a top speed above anything the
+    faithful run asked for, and no sheep cap: the same trajectory, no slack."""
+    s = load_scenario(SCENARIOS / f"{name}.yaml").with_(controller=controller)
+    faithful = simulate(s)
+    peak = faithful.summary()["max_commanded_speed"]
+    assert not faithful.summary()["breached"]
+    limit = 2.0 * peak / np.cos(np.pi / 16) + 1.0
+    opts = s.robust.__class__(guard_distance=0.0)
+    robust = simulate(s.with_(mode="robust", max_speed=limit, robust=opts))
+    r = robust.summary()
+    assert r["slack_steps"] == 0
+    assert not r["breached"]
+    tol = 1e-3 if controller == "dual_subgradient" else 1e-5
+    np.testing.assert_allclose(np.array(robust.x_S), np.array(faithful.x_S), atol=tol)
+    np.testing.assert_allclose(np.array(robust.x_D), np.array(faithful.x_D), atol=tol)
+
+
+def _base(**over):
+    d = {
+        "name": "t",
+        "controller": "one_to_one",
+        "duration": 1.0,
+        "dt": 0.05,
+        "goal": [-1.5, 0.0],
+        "zones": [{"center": [0.0, 0.0], "radius": 0.6}],
+        "sheep": [{"name": "sheep_0", "position": [1.5, 0.0]}],
+        "dogs": [{"name": "dog_0", "position": [1.2, 0.5]}],
+        "robot": {"max_speed": 0.8},
+    }
+    d.update(over)
+    return d
+
+
+def test_scenario_mode_key_and_its_refusals():
+    s = parse_scenario(_base(mode="robust", robust={"guard_distance": 0.3, "sides": 8}))
+    assert s.mode == "robust" and s.robust_settings().guard_distance == 0.3 and s.robust_settings().max_speed == 0.8
+    assert parse_scenario(_base()).mode == "faithful"
+    bad = [
+        (_base(mode="robust", robot={}), "robot.max_speed"),
+        (_base(mode="fast"), "'mode'"),
+        (_base(mode="robust", robust={"sides": 3}), "robust.sides"),
+        (_base(mode="robust", robust={"margin": -0.1}), "robust.margin"),
+        (_base(mode="robust", robust={"slack": 1}), "robust.slack"),
+        (_base(mode="robust", robust={"guard_distance": float("nan")}), "robust.guard_distance"),
+    ]
+    for data, key in bad:
+        with pytest.raises(ScenarioError, match=key.replace(".", r"\.")):
+            parse_scenario(data, "f.yaml")
