@@ -6,7 +6,7 @@ import pytest
 from conftest import PAPER_GAINS, SCENARIOS, random_state
 from herding_control.assignment import assign_sheep_to_dogs
 from herding_control.barrier import Zones, herding_rows
-from herding_control.controllers import CentralizedQP, DualSubgradient, complete_graph, metropolis_weights, one_to_one
+from herding_control.controllers import CentralizedQP, complete_graph, metropolis_weights, one_to_one
 from herding_control.dynamics import saturate_model, sheep_dynamics, sheep_jacobians
 from herding_control.robust import (
     RobustCentralized,
