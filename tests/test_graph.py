@@ -229,3 +229,38 @@ def test_unicycle_robots_through_bridges_match_the_in_process_run(tmp_path, isol
     x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert summary["simulator"]["missing_commands"] == 0
+
+
+# Seeded random starts (herd sweep's ranges, 6 s) where the faithful mode breaches and the robust
+# mode does not (found in-process; the test checks both again, through the graph).
+ROBUST_CASES = [("one_to_one", 100), ("one_to_one", 101), ("centralized", 102), ("dual_subgradient", 100)]
+
+
+@pytest.mark.parametrize("controller,seed", ROBUST_CASES, ids=[f"{c}-{s}" for c, s in ROBUST_CASES])
+def test_robust_mode_holds_through_the_graph_where_the_faithful_mode_breaches(controller, seed, tmp_path, isolated):
+    import yaml
+
+    from herding_control.scenario import parse_scenario
+    from herding_sim.sweep import Ranges, random_scenario
+
+    outcome = {}
+    for mode in ("faithful", "robust"):
+        data = random_scenario(Ranges(mode=mode, max_speed=0.8, sheep_max_speed=0.2, duration=6.0), controller, seed)
+        f = tmp_path / f"{mode}.yaml"
+        f.write_text(yaml.safe_dump(data))
+        s = parse_scenario(data, str(f))
+        code, summary = run_graph(s, f, tmp_path / mode, timeout=240)
+        assert code == 0, summary.get("events")
+        assert summary["ended"] == "completed" and summary["mode"] == mode
+        outcome[mode] = summary
+        ref = simulate(s)
+        assert summary["breached"] == ref.summary()["breached"]
+        if mode == "robust":
+            names = [b.name for b in s.sheep + s.dogs]
+            _, x = read_trajectory(tmp_path / mode / "trajectory.csv", names)
+            x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+            tol = 1e-4 if controller == "dual_subgradient" else 1e-6
+            np.testing.assert_allclose(x, x_ref, atol=tol)
+            assert summary["max_commanded_speed"] <= 0.8 + 1e-9
+    assert outcome["faithful"]["breached"] is True
+    assert outcome["robust"]["breached"] is False and outcome["robust"]["min_zone_clearance"] > 0
