@@ -220,3 +220,23 @@ def test_scenario_mode_key_and_its_refusals():
     for data, key in bad:
         with pytest.raises(ScenarioError, match=key.replace(".", r"\.")):
             parse_scenario(data, "f.yaml")
+
+
+def test_arena_4v4_two_zones_robust_twin_holds_where_the_faithful_one_breaches():
+    faithful = simulate(load_scenario(SCENARIOS / "arena_one_to_one_4v4_two_zones.yaml")).summary()
+    run = simulate(load_scenario(SCENARIOS / "arena_robust_one_to_one_4v4_two_zones.yaml"))
+    robust = run.summary()
+    assert faithful["breached"] and not robust["breached"]
+    assert robust["min_zone_clearance"] > 0
+    assert robust["max_commanded_speed"] <= 0.5 + 1e-9
+
+
+@pytest.mark.parametrize("name", ["arena_robust_centralized_2v4", "arena_robust_dual_2v4"])
+def test_underactuated_arena_robust_runs_are_recorded_breaches_within_the_limits(name):
+    """Two dogs v four sheep: the robust mode still breaches (docs/RESULTS.md says why); the run
+    completes, keeps every command within the top speed and reports its slack."""
+    run = simulate(load_scenario(SCENARIOS / f"{name}.yaml"))
+    s = run.summary()
+    assert run.ended == "completed" and s["breached"]
+    assert s["max_commanded_speed"] <= 0.5 + 1e-9
+    assert s["slack_steps"] > 0 and s["max_slack"] > 0

@@ -107,7 +107,7 @@ def guard_velocity(
     x_S: np.ndarray, x_D: np.ndarray, f: np.ndarray, zones: Zones, targets: np.ndarray, st: RobustSettings
 ) -> np.ndarray:
     """Nominal velocities (n, 2): each dog to the guard point of its sheep, `guard_distance` from
-    the sheep on the side of its nearest zone, moving with the sheep (f) as it goes.
+    the sheep on the side of the zones (nearest weighted most), moving with the sheep (f).
 
     In the sheep's polar frame the dog closes the radius and swings round the sheep by the shorter
     way, keeping further out while it is on the far side, so that it does not drive the sheep
@@ -122,8 +122,11 @@ def guard_velocity(
     xs = x_S[i]
     to_zone = zones.x_P[None] - xs[:, None]  # (K, Z, 2)
     dz = np.linalg.norm(to_zone, axis=-1) - zones.R_p
-    z = np.argmin(dz, axis=1)
-    g_dir = to_zone[np.arange(i.size), z]
+    # Towards the zones, each weighted by 1 / clearance^2: the nearest zone's side with one zone
+    # in reach, the side between two zones a sheep is walking between.
+    w = 1.0 / np.maximum(dz, 0.05) ** 2
+    unit = to_zone / np.linalg.norm(to_zone, axis=-1, keepdims=True)
+    g_dir = np.einsum("kz,kzc->kc", w, unit)
     phi_g = np.arctan2(g_dir[:, 1], g_dir[:, 0])
     rel = x_D[k_] - xs
     phi = np.arctan2(rel[:, 1], rel[:, 0])

@@ -22,4 +22,4 @@ sheep:
 dogs:
   - {name: dog_0, position: [1.1, 0.3], heading: 3.1416}
   - {name: dog_1, position: [1.1, -0.3], heading: 3.1416}
-robot: {kinematics: unicycle, max_speed: null, lookahead: 0.05}
+robot: {kinematics: unicycle, max_speed: null, lookahead: 0.05, sheep_max_speed: 0.15}   # sheep robots at 0.15 m/s

@@ -26,4 +26,4 @@ dogs:
   - {name: dog_1, position: [1.45, 0.25], heading: 3.1416}
   - {name: dog_2, position: [1.45, -0.25], heading: 3.1416}
   - {name: dog_3, position: [1.35, -0.75], heading: 3.1416}
-robot: {kinematics: unicycle, max_speed: null, lookahead: 0.05}
+robot: {kinematics: unicycle, max_speed: null, lookahead: 0.05, sheep_max_speed: 0.15}   # sheep robots at 0.15 m/s

@@ -27,4 +27,4 @@ dogs:
   - {name: dog_2, position: [1.4, 0.0], heading: 3.1416}
   - {name: dog_3, position: [1.3, -0.3], heading: 3.1416}
   - {name: dog_4, position: [1.15, -0.6], heading: 3.1416}
-robot: {kinematics: unicycle, max_speed: null, lookahead: 0.05}
+robot: {kinematics: unicycle, max_speed: null, lookahead: 0.05, sheep_max_speed: 0.15}   # sheep robots at 0.15 m/s
