@@ -240,3 +240,18 @@ def test_underactuated_arena_robust_runs_are_recorded_breaches_within_the_limits
     assert run.ended == "completed" and s["breached"]
     assert s["max_commanded_speed"] <= 0.5 + 1e-9
     assert s["slack_steps"] > 0 and s["max_slack"] > 0
+
+
+def test_arrival_assignment_gives_a_threatened_sheep_a_dog_that_can_reach_it_in_time():
+    """Seed 319 of the 3 v 3 sweep: by distance, the sheep 0.62 m from the zone gets the dog 2.7 m
+    away (3.4 s at 0.8 m/s, the sheep needs 3.1 s at 0.2 m/s); by arrival time it gets one in reach."""
+    from herding_control.assignment import assign_by_arrival
+
+    x_S = np.array([[1.111, 0.502], [1.415, -1.244], [1.650, -0.886]])
+    x_D = np.array([[0.310, -2.156], [1.535, -0.641], [1.197, -1.575]])
+    clear = np.linalg.norm(x_S, axis=1) - 0.6
+    assert assign_sheep_to_dogs(x_D, x_S)[0] == 0
+    dog_of = assign_by_arrival(x_D, x_S, clear, 0.8, np.full(3, 0.2))
+    t_dog = np.linalg.norm(x_S - x_D[dog_of], axis=1) / 0.8
+    assert np.all(t_dog < clear / 0.2)
+    assert sorted(dog_of) == [0, 1, 2]

@@ -69,3 +69,24 @@ def assign_sheep_to_dogs(x_D: np.ndarray, x_S: np.ndarray) -> np.ndarray:
         raise ValueError(f"one_to_one needs at least as many dogs as sheep (dogs: {n}, sheep: {m})")
     dist = np.linalg.norm(x_S[:, None, :] - x_D[None, :, :], axis=-1)  # (m, n)
     return hungarian(dist)
+
+
+# Weight of a late arrival (s^2) against the summed travel time (s) in ``assign_by_arrival``.
+LATE_WEIGHT = 100.0
+
+
+def assign_by_arrival(
+    x_D: np.ndarray, x_S: np.ndarray, clearance: np.ndarray, v_D: float, v_S: np.ndarray
+) -> np.ndarray:
+    """Robust mode's allocation for approach 1: like ``assign_sheep_to_dogs``, on time instead of
+    distance. A dog is late for a sheep by  t_dog - t_sheep = |x_D - x_S| / v_D - clearance / v_S
+    (the time it needs to get there at top speed, less the time the sheep needs to walk into the
+    zone); the matching minimizes the summed travel time plus LATE_WEIGHT times the squared
+    lateness, so no sheep gets a dog that cannot arrive while another could. (m,) like the other.
+    """
+    n, m = x_D.shape[0], x_S.shape[0]
+    if n < m:
+        raise ValueError(f"one_to_one needs at least as many dogs as sheep (dogs: {n}, sheep: {m})")
+    t_dog = np.linalg.norm(x_S[:, None, :] - x_D[None, :, :], axis=-1) / v_D  # (m, n)
+    late = np.maximum(t_dog - (clearance / v_S)[:, None], 0.0)
+    return hungarian(t_dog + LATE_WEIGHT * late**2)

@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 
-from herding_control.assignment import assign_sheep_to_dogs
+from herding_control.assignment import assign_by_arrival, assign_sheep_to_dogs
 from herding_control.barrier import HerdingRows, PoleChoice, choose_poles, herding_rows
 from herding_control.controllers import (
     CentralizedQP,
@@ -20,6 +20,7 @@ from herding_control.controllers import (
     metropolis_weights,
     one_to_one,
 )
+from herding_control.dynamics import sheep_dynamics
 from herding_control.robust import RobustCentralized, RobustDual, RobustOneToOne, guard_targets, guard_velocity
 from herding_control.scenario import Scenario
 
@@ -63,7 +64,15 @@ class HerdingController:
         self._robust = None
         d = s.dual
         if s.controller == "one_to_one":
-            self.dog_of = assign_sheep_to_dogs(x_D0, x_S0)
+            if self.robust:  # on arrival time: which dog can reach which sheep before it reaches a zone
+                f0 = sheep_dynamics(x_S0, x_D0, s.x_G, s.gains)
+                v_S = np.hypot(f0[:, 0], f0[:, 1])
+                if s.sheep_max_speed is not None:
+                    v_S = np.minimum(v_S, s.sheep_max_speed)
+                clear = np.min(np.linalg.norm(x_S0[:, None] - self.zones.x_P[None], axis=-1) - self.zones.R_p, axis=1)
+                self.dog_of = assign_by_arrival(x_D0, x_S0, clear, self.robust.max_speed, np.maximum(v_S, 1e-6))
+            else:
+                self.dog_of = assign_sheep_to_dogs(x_D0, x_S0)
             if self.robust:
                 self._robust = RobustOneToOne(self.robust, self.dog_of, n)
         elif s.controller == "centralized":

@@ -165,6 +165,13 @@ class RobustQP:
         qp.init(H, g, None, None, C, lo, up)
         self._qp, self._shape = qp, (nv, R)
 
+    @staticmethod
+    def _hessian(nv: int, R: int) -> np.ndarray:
+        H = np.zeros((nv + R, nv + R))
+        H[:nv, :nv] = 2.0 * np.eye(nv)
+        H[nv:, nv:] = 2.0 * SLACK_CURVATURE * np.eye(R)
+        return H
+
     def solve(
         self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, QPStatus, int]:
@@ -183,15 +190,19 @@ class RobustQP:
         lo = np.full(up.size, -1e30)
         u0 = np.zeros(nv) if u_nom is None else np.asarray(u_nom, float).ravel()
         g = np.concatenate([-2.0 * u0, np.full(R, st.slack_weight)])  # |u - u_nom|^2 + W 1^T s + s^T s
-        if self._shape != (nv, R):
-            H = np.zeros((nv + R, nv + R))
-            H[:nv, :nv] = 2.0 * np.eye(nv)
-            H[nv:, nv:] = 2.0 * SLACK_CURVATURE * np.eye(R)
-            self._init(nv, R, H, g, C, lo, up)
-        else:
+        warm = self._shape == (nv, R)
+        if warm:
             self._qp.update(H=None, g=g, A=None, b=None, C=C, l=lo, u=up)
+        else:
+            self._init(nv, R, self._hessian(nv, R), g, C, lo, up)
         self._qp.solve()
         info = self._qp.results.info
+        if warm and info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            # Warm-started from a far-off previous answer, proxsuite can report this (always
+            # feasible) problem infeasible: solve it again from a cold start.
+            self._init(nv, R, self._hessian(nv, R), g, C, lo, up)
+            self._qp.solve()
+            info = self._qp.results.info
         x = np.asarray(self._qp.results.x)
         status = {
             proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: QPStatus.SOLVED,
