@@ -323,6 +323,7 @@ def dual_round(
     W_rows: np.ndarray,
     msgs: np.ndarray,
     gamma: float,
+    n_D: int | None = None,
 ) -> tuple[np.ndarray, float]:
     """One round of Algorithm 1 for K dogs: the same code in a dog process and in the simulator.
 
@@ -341,8 +342,9 @@ def dual_round(
         y_k = mu^ + gamma (A_k u^ - b / n)
     and the output is -A_k^T mu / 2. On the complete graph (W = 11^T / n) this is exact
     accelerated projected gradient ascent on the dual of eq. (12).
+    ``n_D``: the dogs sharing b (those alive; default all n).
     """
-    n_D = W_rows.shape[1]
+    n_D = W_rows.shape[1] if n_D is None else n_D
     state.t += 1
     t = state.t
     v = W_rows @ msgs  # (K, M)

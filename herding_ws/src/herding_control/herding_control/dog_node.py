@@ -26,7 +26,7 @@ from herding_control.controllers import (
     one_to_one_dog,
 )
 from herding_control.estimation import VelocityEstimator
-from herding_control.herding import HerdingController, communication_weights
+from herding_control.herding import HerdingController, communication_weights, predict_sheep
 from herding_control.robust import RobustQP, robust_dual_round, robust_one_to_one_dog, speed_polygon
 from herding_control.ros_common import (
     COMMAND_QOS,
@@ -44,6 +44,7 @@ from herding_control.ros_common import (
     run_node,
     setpoint_topic,
     stamp_key,
+    stamp_to_sec,
 )
 from herding_control.scenario import CONTROLLERS, DUAL_STEPS, DualSettings
 from herding_control.unicycle import saturate
@@ -66,6 +67,7 @@ class DualRounds:
         k = node.k
         self.A_k = rows_n.A[:, k][None]  # (1, M, 2)
         self.W_row = node.W[k : k + 1]
+        self.n_D = int(node.alive.sum())  # the live dogs share b
         self.msgs = node.warm.copy()  # (n, M) last known message of every dog
         self.robust = node.ctrl.robust
         self.u_nom = u_nom
@@ -128,10 +130,11 @@ class DualRounds:
                     self.robust,
                     *self.node.polygon,
                     self.u_nom,
+                    n_D=self.n_D,
                 )
             else:
                 out, self.residual_own = dual_round(
-                    self.settings.step, self.state, self.A_k, self.rows.b, self.W_row, self.msgs, self.gamma
+                    self.settings.step, self.state, self.A_k, self.rows.b, self.W_row, self.msgs, self.gamma, self.n_D
                 )
             self.received.pop(self.round, None)
             self.round += 1
@@ -189,6 +192,31 @@ class DogNode(Node):
             ),
         )
         self.scenario = s.with_(controller=controller or s.controller, dual=settings)
+        self.liveness_timeout = declare(
+            self,
+            "liveness_timeout",
+            0.5,
+            "Mocap seconds a dog's last status may lag the current frame before it counts as dead.",
+            lo=0.01,
+            hi=600.0,
+        )
+        self.pose_wait = declare(
+            self, "pose_wait", 0.1, "Seconds to wait for a body's pose before using its last one.", lo=0.001, hi=10.0
+        )
+        self.stale_timeout = declare(
+            self, "stale_timeout", 1.0, "Age (s) of a predicted pose beyond which the dog stops.", lo=0.0, hi=600.0
+        )
+        self.drop_dual = declare(
+            self,
+            "fault_drop_dual",
+            0.0,
+            "Fault injection: ignore each multiplier message with this probability.",
+            lo=0.0,
+            hi=1.0,
+        )
+        self.drop_rng = np.random.default_rng(
+            declare(self, "seed", 0, "Seed of the injected message loss.", lo=0, hi=2**31 - 1, integer=True)
+        )
         self.name = common.name
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
@@ -208,14 +236,23 @@ class DogNode(Node):
             )
         self.dual: DualRounds | None = None
         self.future: dict[int, list[DualMultipliers]] = {}
+        # Liveness: every dog publishes a status per step; silence beyond liveness_timeout = dead.
+        self.alive = np.ones(len(self.dogs), dtype=bool)
+        self.heard: dict[int, float] = {}
+        self.first_frame_t: float | None = None
+        self.pending_events: list[str] = []
+        self.create_subscription(DogStatus, STATUS_TOPIC, self.on_status, STATUS_QOS)
+        self.create_timer(0.02, self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
             self.W = communication_weights(self.scenario)
+            self.graph_W = self.W
             self.neighbours = [r for r in range(len(self.dogs)) if r != self.k and self.W[self.k, r] > 0]
             self.warm = np.zeros((len(self.dogs), len(self.sheep) * len(s.zone_radii)))
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
             self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS)
             self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
             self.dropped_dual = 0
+            self.injected_drops = 0
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({s.mode}) on {s.name} "
             f"({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
@@ -231,10 +268,61 @@ class DogNode(Node):
         if frame is not None:
             self.on_frame(frame)
 
+    def flush_partial_frame(self) -> None:
+        frame = self.frames.flush_partial(self.pose_wait)
+        if frame is not None:
+            self.on_frame(frame)
+
+    def on_status(self, msg: DogStatus) -> None:
+        if msg.dog in self.dogs and msg.dog != self.name:
+            r = self.dogs.index(msg.dog)
+            self.heard[r] = max(self.heard.get(r, -np.inf), stamp_to_sec(msg.header.stamp))
+
+    def check_liveness(self, t: float, x_S: np.ndarray, x_D: np.ndarray) -> None:
+        """A dog is dead when its last status answers a frame more than liveness_timeout before
+        this one (mocap time: a stalled simulator or a slow round does not make anyone dead)."""
+        now = t
+        if self.first_frame_t is None:
+            self.first_frame_t = now
+        alive = self.alive.copy()
+        for r in range(len(self.dogs)):
+            if r == self.k:
+                continue
+            last = self.heard.get(r, self.first_frame_t)
+            alive[r] = now - last <= self.liveness_timeout
+        if np.array_equal(alive, self.alive):
+            return
+        gone = [self.dogs[r] for r in np.flatnonzero(self.alive & ~alive)]
+        back = [self.dogs[r] for r in np.flatnonzero(~self.alive & alive)]
+        self.alive = alive
+        what = self.ctrl.set_alive(alive, x_S, x_D)
+        if self.scenario.controller == "dual_subgradient":
+            self.W = communication_weights(self.scenario, alive)
+            self.neighbours = [r for r in range(len(self.dogs)) if r != self.k and self.W[self.k, r] > 0]
+            self.warm = np.zeros_like(self.warm)
+        head = f"{', '.join(gone)} silent for more than {self.liveness_timeout:g} s: counted dead" if gone else ""
+        head += ("; " if head and back else "") + (f"{', '.join(back)} heard again" if back else "")
+        event = f"{head}; {'; '.join(what)}"
+        self.pending_events.append(event)
+        self.get_logger().warning(event)
+
     def on_frame(self, frame) -> None:
         started = time.perf_counter()
         m = len(self.sheep)
-        x_S, x_D = frame.x[:m], frame.x[m:]
+        x_S, x_D = frame.x[:m].copy(), frame.x[m:].copy()
+        stale = dict(frame.stale)
+        self.stopped_stale = False
+        if stale:
+            age_S = np.array([stale.get(n, 0.0) for n in self.sheep])
+            if max(stale.values()) > self.stale_timeout:
+                self.stopped_stale = True
+                self.get_logger().warning(
+                    f"poses of {sorted(stale)} are {max(stale.values()):.2f} s old (> stale_timeout): stopping",
+                    throttle_duration_sec=1.0,
+                )
+            elif self.ctrl is not None:
+                x_S = predict_sheep(x_S, x_D, age_S > 0, age_S, self.scenario)  # stale dogs: held
+        self.stale_now = sorted(stale)
         if self.ctrl is None:
             self.ctrl = HerdingController(self.scenario, x_S, x_D)
             if self.ctrl.robust:
@@ -244,8 +332,12 @@ class DogNode(Node):
                 f"poles p1 = {self.ctrl.poles.p1:.4g}, p2 = {self.ctrl.poles.p2:.4g}"
                 + (f"; holds {self.assigned()}" if self.ctrl.dog_of is not None else "")
             )
+        self.check_liveness(frame.t, x_S, x_D)
         u_est = self.estimator.update(frame.t, x_D)
         rows = self.ctrl.rows(x_S, x_D)
+        if self.stopped_stale:
+            self.publish_command(frame.key, frame.stamp, np.zeros(2), QPStatus.FAILED, started, 0, 0.0, rows)
+            return
         c = self.scenario.controller
         robust = self.ctrl.robust
         u_nom = self.ctrl.nominal(x_S, x_D, rows) if robust else None
@@ -285,6 +377,9 @@ class DogNode(Node):
     # -- dual rounds ----------------------------------------------------------------------
     def on_dual(self, msg: DualMultipliers) -> None:
         if msg.dog == self.name or msg.dog not in self.dogs:
+            return
+        if self.drop_dual > 0 and self.drop_rng.random() < self.drop_dual:
+            self.injected_drops += 1  # fault injection: this message is lost
             return
         key = stamp_key(msg.header.stamp)
         current = self.dual.key if self.dual is not None else -1
@@ -338,7 +433,12 @@ class DogNode(Node):
             saturated=bool(saturated[0]),
             mode=self.scenario.mode,
             slack=float(slack),
+            stale_bodies=list(getattr(self, "stale_now", [])),
+            stopped_stale=bool(getattr(self, "stopped_stale", False)),
+            alive_dogs=[d for d, a in zip(self.dogs, self.alive, strict=True) if a],
+            events=self.pending_events,
         )
+        self.pending_events = []
         st.header.stamp = stamp
         st.header.frame_id = WORLD_FRAME
         self.status_pub.publish(st)

@@ -25,8 +25,13 @@ from herding_control.robust import RobustCentralized, RobustDual, RobustOneToOne
 from herding_control.scenario import Scenario
 
 
-def communication_weights(scenario: Scenario) -> np.ndarray:
-    """Metropolis weights on the scenario's dog graph (complete unless ``dual.graph`` is set)."""
+def communication_weights(scenario: Scenario, alive: np.ndarray | None = None) -> np.ndarray:
+    """Metropolis weights on the scenario's dog graph (complete unless ``dual.graph`` is set).
+
+    With ``alive`` (n,) bool, the weights of the graph of the live dogs only (dead dogs' rows and
+    columns zero): the consensus goes on among the others. Raises ValueError if that graph is
+    not connected.
+    """
     names = [d.name for d in scenario.dogs]
     n = len(names)
     if scenario.dual.graph is None:
@@ -36,7 +41,34 @@ def communication_weights(scenario: Scenario) -> np.ndarray:
         for a, b in scenario.dual.graph:
             i, j = names.index(a), names.index(b)
             adj[i, j] = adj[j, i] = True
-    return metropolis_weights(adj)
+    if alive is None or alive.all():
+        return metropolis_weights(adj)
+    idx = np.flatnonzero(alive)
+    W = np.zeros((n, n))
+    W[np.ix_(idx, idx)] = metropolis_weights(adj[np.ix_(idx, idx)])
+    return W
+
+
+def predict_sheep(
+    x_S: np.ndarray, x_D: np.ndarray, stale: np.ndarray, age: np.ndarray, scenario: Scenario, step: float = 0.01
+) -> np.ndarray:
+    """Positions of the sheep whose pose is ``age`` (m,) seconds old (``stale`` (m,) bool):
+    eq. (1) (capped at the sheep's top speed) integrated forward from their last pose, the other
+    bodies where they are now. The others are returned unchanged."""
+    x = np.array(x_S, float)
+    if not stale.any():
+        return x
+    s = scenario
+    remaining = np.where(stale, age, 0.0)
+    while np.any(remaining > 1e-12):
+        h = np.minimum(remaining, step)
+        f = sheep_dynamics(x, x_D, s.x_G, s.gains)
+        if s.sheep_max_speed is not None:
+            speed = np.hypot(f[:, 0], f[:, 1])
+            f = f * np.minimum(1.0, s.sheep_max_speed / np.maximum(speed, 1e-300))[:, None]
+        x = x + h[:, None] * f
+        remaining = remaining - h
+    return x
 
 
 class HerdingController:
@@ -86,6 +118,52 @@ class HerdingController:
                 self._robust = RobustDual(self.robust, W, d.K_max, d.tol, d.step, d.gamma0)
         else:
             raise ValueError(f"unknown controller {s.controller!r}")
+        self.alive = np.ones(n, dtype=bool)
+        self._n = n
+
+    def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
+        """Go on without the dogs that are not ``alive`` (n,) bool. Returns what changed, in words.
+
+        - one_to_one: each orphaned sheep goes to the live dog that can reach it soonest (a dog may
+          then hold several sheep: it solves the min-norm QP over all their rows, eq. 14 with
+          several half-planes);
+        - centralized: the QP is solved over the live dogs' columns (a dead robot stands still);
+        - dual_subgradient: Metropolis weights on the live dogs' graph, b shared among them.
+        """
+        alive = np.asarray(alive, dtype=bool)
+        if np.array_equal(alive, self.alive):
+            return []
+        if not alive.any():
+            raise ValueError("no dog is alive")
+        s = self.scenario
+        names = [d.name for d in s.dogs]
+        sheep = [b.name for b in s.sheep]
+        out = [f"dogs alive: {', '.join(n for n, a in zip(names, alive, strict=True) if a)}"]
+        self.alive = alive
+        if self.dog_of is not None:
+            v = self.robust.max_speed if self.robust else 1.0
+            for i in np.flatnonzero(~alive[self.dog_of]):
+                d = np.linalg.norm(x_D - x_S[i], axis=1) / v
+                d[~alive] = np.inf
+                k = int(np.argmin(d))
+                out.append(f"{sheep[i]} (of {names[self.dog_of[i]]}) goes to {names[k]}")
+                self.dog_of[i] = k
+            if self._robust is not None:
+                self._robust.dog_of = self.dog_of
+        if self._dual is not None:  # solved over the live dogs' columns (see solve)
+            idx = np.flatnonzero(alive)
+            self._dual.W = communication_weights(s, alive)[np.ix_(idx, idx)]
+            self._dual.msgs = None
+            if self._robust is not None:
+                self._robust.W = self._dual.W
+                self._robust.msgs = None
+        if self._qp is not None:
+            self._qp = CentralizedQP(int(alive.sum()), self._qp.M)
+        return out
+
+    def _live_rows(self, rows: HerdingRows) -> HerdingRows:
+        a = self.alive
+        return HerdingRows(rows.A[:, a], rows.b, rows.h, rows.sheep, rows.zone, rows.f)
 
     def nominal(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows) -> np.ndarray:
         """Robust mode's nominal velocities: each dog toward the guard point of its sheep."""
@@ -104,7 +182,18 @@ class HerdingController:
         return self.solve(rows, x_S, x_D, u_est), rows
 
     def solve(self, rows: HerdingRows, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> ControlResult:
-        """The configured controller on this frame's rows, for every dog."""
+        """The configured controller on this frame's rows, for every dog (dead dogs: zero)."""
+        if not self.alive.all() and self.dog_of is None:
+            live = self._live_rows(rows)
+            x_live = x_D[self.alive]
+            result = self._solve(live, x_S, x_live, u_est[self.alive])
+            u = np.zeros((self._n, 2))
+            u[self.alive] = result.u
+            result.u = u
+            return result
+        return self._solve(rows, x_S, x_D, u_est)
+
+    def _solve(self, rows: HerdingRows, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> ControlResult:
         if self._robust is not None:
             u_nom = self.nominal(x_S, x_D, rows)
             if self.dog_of is not None:

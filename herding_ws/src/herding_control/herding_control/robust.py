@@ -306,6 +306,7 @@ def robust_dual_round(
     N: np.ndarray,
     c: np.ndarray,
     u_nom: np.ndarray | None = None,
+    n_D: int | None = None,
 ) -> tuple[np.ndarray, float]:
     """One round of Algorithm 1 on the robust problem (same interface as ``dual_round``).
 
@@ -315,7 +316,7 @@ def robust_dual_round(
     |u|^2 + mu^T A_k u over the polygon). The margin tightens b.
     """
     W = settings.slack_weight
-    n_D = W_rows.shape[1]
+    n_D = W_rows.shape[1] if n_D is None else n_D
     b = b - settings.margin
     state.t += 1
     t = state.t

@@ -6,9 +6,11 @@ This module imports rclpy; the core modules never do.
 from __future__ import annotations
 
 import math
+import os
 import sys
+import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -160,8 +162,32 @@ def common_parameters(node: Node, need_name: bool = True) -> Common:
     return Common(scenario, name, prefix, sync)
 
 
+# Set by the launcher (scripts/herd) to its own pid: a node whose launcher is gone (SIGKILL,
+# a crash) ends itself cleanly instead of running on as an orphan.
+PARENT_ENV = "HERDING_PARENT_PID"
+
+
+class LauncherGoneError(Exception):
+    """The launcher that started this node has died."""
+
+
+def _watch_parent(node: Node) -> None:
+    pid = os.environ.get(PARENT_ENV)
+    if not pid or not pid.isdigit():
+        return
+
+    def check() -> None:
+        if os.getppid() != int(pid):
+            node.get_logger().error(f"the launcher (pid {pid}) is gone: shutting down cleanly")
+            node.ended_by = "launcher_died"
+            raise LauncherGoneError
+
+    node.create_timer(0.5, check)
+
+
 def run_node(factory: Callable[[], Node]) -> None:
-    """The whole lifecycle of a node: init, build, spin, and a clean end on SIGINT or SIGTERM.
+    """The whole lifecycle of a node: init, build, spin, and a clean end on SIGINT or SIGTERM,
+    or when the launcher that started it dies (``PARENT_ENV``).
 
     A ParameterError at construction ends the process with status 2 and a message naming it.
     """
@@ -174,11 +200,12 @@ def run_node(factory: Callable[[], Node]) -> None:
     code = 0
     try:
         node = factory()
+        _watch_parent(node)
         rclpy.spin(node)
     except ParameterError as e:
         print(f"[FATAL] {e}", file=sys.stderr, flush=True)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, LauncherGoneError):
         pass
     finally:
         if node is not None:
@@ -199,6 +226,7 @@ class Frame:
     t: float
     x: np.ndarray  # (N, 2) in the order of the assembler's names
     yaw: np.ndarray  # (N,)
+    stale: dict[str, float] = field(default_factory=dict)  # body -> age (s) of the pose used for it
 
 
 FRAME_SYNC = ("exact", "latest")
@@ -226,6 +254,8 @@ class FrameAssembler:
         self.latest: dict[str, PoseStamped] = {}
         self._key = {n: -1 for n in self.names}
         self._pending: dict[int, dict[str, PoseStamped]] = {}
+        self._since: dict[int, float] = {}  # wall time a pending frame's first pose arrived
+        self._arrived: dict[int, float] = {}  # the same for 'latest' sync
         self.last_frame_key = -1
         self.dropped_nonfinite = 0
         self.dropped_old = 0
@@ -240,21 +270,61 @@ class FrameAssembler:
             return None
         self._key[name] = key
         self.latest[name] = msg
+        self._arrived.setdefault(key, time.monotonic())
+        if len(self._arrived) > self.MAX_PENDING:
+            self._arrived.pop(min(self._arrived))
         if self.sync == "exact":
             if key <= self.last_frame_key:
                 return None
             bucket = self._pending.setdefault(key, {})
+            self._since.setdefault(key, time.monotonic())
             bucket[name] = msg
             if len(bucket) < len(self.names):
                 if len(self._pending) > self.MAX_PENDING:
                     self._pending.pop(min(self._pending))
                 return None
             self._pending = {k: v for k, v in self._pending.items() if k > key}
+            self._since = {k: v for k, v in self._since.items() if k > key}
             return self._frame(key, [bucket[n] for n in self.names])
         if len(self.latest) < len(self.names) or min(self._key.values()) <= self.last_frame_key:
             return None
         newest = max(self.names, key=lambda n: self._key[n])
         return self._frame(self._key[newest], [self.latest[n] for n in self.names])
+
+    def flush_partial(self, wait: float) -> Frame | None:
+        """The oldest pending frame, once it has waited ``wait`` s (wall) for bodies that have not
+        come (a frozen or dropped marker): completed with those bodies' last poses, which the
+        frame lists in ``stale`` with their age. None when nothing is due, or a body was never seen."""
+        if self.sync == "exact":
+            due = [k for k in self._pending if k > self.last_frame_key and time.monotonic() - self._since[k] >= wait]
+            if not due:
+                return None
+            key = min(due)
+            bucket = self._pending[key]
+            missing = [n for n in self.names if n not in bucket]
+            if any(n not in self.latest for n in missing):
+                return None
+            poses = [bucket.get(n) or self.latest[n] for n in self.names]
+            self._pending = {k: v for k, v in self._pending.items() if k > key}
+            self._since = {k: v for k, v in self._since.items() if k > key}
+        else:
+            if len(self.latest) < len(self.names):
+                return None
+            fresh = [n for n in self.names if self._key[n] > self.last_frame_key]
+            if not fresh or len(fresh) == len(self.names):
+                return None
+            key = max(self._key[n] for n in fresh)
+            if time.monotonic() - self._arrived.get(key, time.monotonic()) < wait:
+                return None
+            poses = [self.latest[n] for n in self.names]
+        frame = self._frame(key, poses)
+        t = stamp_to_sec(frame.stamp)
+        frame.stale = {
+            n: t - stamp_to_sec(p.header.stamp)
+            for n, p in zip(self.names, poses, strict=True)
+            if stamp_key(p.header.stamp) != key
+        }
+        return frame
 
     def _frame(self, key: int, poses: list[PoseStamped]) -> Frame:
         self.last_frame_key = key

@@ -41,3 +41,12 @@ bool saturated
 # on a barrier row (normalized row, m/s): 0 when every row it solves holds within the speed limit.
 string mode
 float64 slack
+
+# Faults. Bodies whose pose was missing from this frame (stale or dropped): their positions
+# were predicted (sheep: eq. 1 from the last pose; dogs: held), or, past the stale timeout, the
+# dog stopped (stopped_stale). The dogs this dog counts as alive (status heard within the
+# liveness timeout), and what it did about a fault in this step (empty in most steps).
+string[] stale_bodies
+bool stopped_stale
+string[] alive_dogs
+string[] events

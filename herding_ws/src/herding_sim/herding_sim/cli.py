@@ -38,6 +38,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     except (FileNotFoundError, ScenarioError) as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2
+    from herding_sim.faults import FaultError, parse_faults
+
+    try:
+        faults = parse_faults(scenario, args.kill, args.drop, args.delay, args.freeze, args.nan)
+    except FaultError as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    if faults and args.engine != "ros":
+        print("herd: fault options need the ROS graph (--engine ros)", file=sys.stderr)
+        return 2
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     print(
         f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
@@ -47,7 +57,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.engine == "ros":
         from herding_sim.launcher import run_graph
 
-        code, summary = run_graph(scenario, path, out, clock=args.clock, animate=args.animate)
+        if faults:
+            print(f"herd: faults: {'; '.join(faults.describe())}", file=sys.stderr)
+        code, summary = run_graph(scenario, path, out, clock=args.clock, animate=args.animate, faults=faults)
     else:
         from herding_sim.engine import simulate
         from herding_sim.outputs import write_run
@@ -138,6 +150,12 @@ def main(argv: list[str] | None = None) -> int:
         default="lockstep",
         help="simulator clock of the ROS graph (default: %(default)s)",
     )
+    f = r.add_argument_group("faults (ROS graph only; times in simulated seconds; see herding_sim/faults.py)")
+    f.add_argument("--kill", action="append", metavar="NAME@T", help="SIGKILL a dog's controller (or a bridge) at T")
+    f.add_argument("--drop", action="append", metavar="TOPIC:P", help="drop each /herding/dual message with P")
+    f.add_argument("--delay", action="append", metavar="MOCAP:S", help="deliver every mocap frame S seconds late")
+    f.add_argument("--freeze", action="append", metavar="BODY@T:D", help="stop publishing BODY's pose at T for D s")
+    f.add_argument("--nan", action="append", metavar="BODY@T", help="publish a NaN pose of BODY at T")
     r.set_defaults(func=cmd_run)
     sw = sub.add_parser("sweep", help="seeded random starts for each controller (resumable)")
     sw.add_argument("--out", required=True, help="sweep folder (runs.csv there is resumed)")

@@ -22,6 +22,8 @@ from pathlib import Path
 
 from herding_control.scenario import Scenario
 
+PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
+
 
 def find_executable(package: str, executable: str) -> Path:
     """lib/PACKAGE/EXECUTABLE under a prefix of AMENT_PREFIX_PATH, as `ros2 run` finds it."""
@@ -62,6 +64,7 @@ class Graph:
             self.env["ROS_DOMAIN_ID"] = str(random.Random(os.getpid() ^ time.time_ns()).randint(1, 100))
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.env["PYTHONUNBUFFERED"] = "1"
+        self.env[PARENT_ENV] = str(os.getpid())  # nodes end themselves if this launcher dies
         self.procs: list[Proc] = []
         self.events: list[str] = []
         self.peak_rss_mb: dict[str, float] = {}
@@ -96,8 +99,12 @@ class Graph:
             "monitor", "herding_sim", "monitor", {**base, "out_dir": self.out, "animate": str(self.animate).lower()}
         )
         for d in s.dogs:
-            self.start(f"{d.name}_controller", "herding_control", "dog_node", {**base, "name": d.name})
-            self.start(f"{d.name}_bridge", "herding_control", "unicycle_bridge", {**base, "name": d.name})
+            # A dog or bridge that dies is a fault the others survive (issue 6): not essential.
+            for suffix, package, exe in (
+                ("controller", "herding_control", "dog_node"),
+                ("bridge", "herding_control", "unicycle_bridge"),
+            ):
+                self.start(f"{d.name}_{suffix}", package, exe, {**base, "name": d.name}).essential = False
         self.sim = self.start(
             "sheep_sim",
             "herding_sim",
@@ -111,7 +118,12 @@ class Graph:
         )
 
     def died(self) -> list[Proc]:
-        return [p for p in self.procs if p is not self.sim and p.popen.poll() is not None]
+        """Essential processes that have exited (not the simulator: its end is the run's end)."""
+        return [p for p in self.procs if p is not self.sim and p.essential and p.popen.poll() is not None]
+
+    def lost(self) -> list[Proc]:
+        """Dog controllers and bridges that have exited: faults the run carries on through."""
+        return [p for p in self.procs if not p.essential and p.popen.poll() is not None]
 
     def stop(self, procs: list[Proc], grace: float) -> None:
         for p in procs:
@@ -138,6 +150,13 @@ class Graph:
         self.stop([self.monitor], grace=30.0)
 
 
+def _sim_time(out: Path) -> float | None:
+    try:
+        return float((out / "progress").read_text().split()[0])
+    except (OSError, ValueError, IndexError):
+        return None
+
+
 def _progress_line(out: Path, duration: float) -> str | None:
     try:
         t, _ = (out / "progress").read_text().split()
@@ -154,12 +173,23 @@ def run_graph(
     timeout: float | None = None,
     extra_params: dict | None = None,
     animate: bool = False,
+    faults=None,
 ) -> tuple[int, dict]:
-    """Run the whole graph to the end of the scenario. Returns (exit status, summary)."""
+    """Run the whole graph to the end of the scenario. Returns (exit status, summary).
+
+    ``faults`` (``faults.Faults``): injected as node parameters, and kills by this loop at their
+    simulated time. A dog controller or bridge that exits is recorded and the run goes on.
+    """
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sim_summary.json", "progress"):
         (out / stale).unlink(missing_ok=True)
-    g = Graph(scenario, scenario_path, out, clock, extra_params, animate)
+    params = {k: dict(v) for k, v in (extra_params or {}).items()}
+    if faults:
+        for name, ps in faults.node_params(scenario).items():
+            params.setdefault(name, {}).update(ps)
+    g = Graph(scenario, scenario_path, out, clock, params, animate)
+    kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
+    reported: set[str] = set()
     wall0 = time.monotonic()
     how = "completed"
     interrupted = False
@@ -184,6 +214,20 @@ def run_graph(
                     how = "crashed"
                     g.events.append(f"sheep_sim exited with status {g.sim.popen.returncode}")
                 break
+            t_sim = _sim_time(out)
+            while kills and t_sim is not None and t_sim >= kills[0][1]:
+                name, t_kill = kills.pop(0)
+                victim = next(p for p in g.procs if p.name == name)
+                if victim.popen.poll() is None:
+                    os.killpg(victim.popen.pid, signal.SIGKILL)
+                    g.events.append(f"fault injected: SIGKILL to {name} at t = {t_sim:.2f} s (asked for {t_kill:g} s)")
+            for p in g.lost():
+                if p.name not in reported:
+                    reported.add(p.name)
+                    g.events.append(
+                        f"{p.name} exited with status {p.popen.returncode} at t = {t_sim or 0:.2f} s; "
+                        "the run goes on without it"
+                    )
             dead = g.died()
             if dead:
                 how = "crashed"
@@ -210,6 +254,11 @@ def run_graph(
         if tty:
             sys.stderr.write("\n")
     summary = _merge(out, scenario, how, g, time.monotonic() - wall0)
+    if faults:
+        summary["faults"] = faults.describe()
+        from herding_sim.outputs import write_summary
+
+        write_summary(out / "summary.json", summary)
     return (0 if how == "completed" else 1), summary
 
 

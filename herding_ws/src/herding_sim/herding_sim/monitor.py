@@ -37,6 +37,7 @@ from herding_control.ros_common import (
     run_node,
     setpoint_topic,
     stamp_key,
+    stamp_to_sec,
     wheel_topic,
 )
 from herding_msgs.msg import DogStatus, DualMultipliers, WheelSpeeds
@@ -96,6 +97,9 @@ class Monitor(Node):
         self.solve_times: list[float] = []
         self.iterations: list[int] = []
         self.max_speed_asked = 0.0
+        self.stopped_stale_commands = 0
+        self.stale_frames = 0  # frames completed without some body's pose (faults)
+        self.fault_events: list[dict] = []
         self.slack_commands = 0  # robust mode: status messages with a softened barrier row
         self.max_slack = 0.0
         self.saturated = 0
@@ -121,6 +125,7 @@ class Monitor(Node):
         if s.controller == "dual_subgradient":
             sub(DualMultipliers, DUAL_TOPIC, RECORD_RELIABLE)
         self.publish_markers(static_only=True)
+        self.create_timer(0.05, self.flush_partial_frame)
 
     def on_raw(self, topic, type_name, msg_type, raw: bytes, handler) -> None:
         now = time.time_ns()
@@ -132,8 +137,16 @@ class Monitor(Node):
     # -- frames ---------------------------------------------------------------------------
     def on_pose(self, body: str, msg: PoseStamped) -> None:
         frame = self.frames.add(body, msg)
-        if frame is None:
-            return
+        if frame is not None:
+            self.on_frame(frame)
+
+    def flush_partial_frame(self) -> None:
+        frame = self.frames.flush_partial(0.3)
+        if frame is not None:
+            self.stale_frames += 1
+            self.on_frame(frame)
+
+    def on_frame(self, frame) -> None:
         now = time.monotonic()
         if self.first_wall is None:
             self.first_wall = now
@@ -148,6 +161,8 @@ class Monitor(Node):
         self.yaws.append(frame.yaw)
         yaw = frame.yaw
         for j, name in enumerate(self.frames.names):
+            if name in frame.stale:
+                continue  # no pose of this body in this frame: no row (the frame's others are written)
             self._csv.writerow(
                 [f"{frame.t:.4f}", name, f"{frame.x[j, 0]:.6f}", f"{frame.x[j, 1]:.6f}", f"{yaw[j]:.6f}"]
             )
@@ -165,6 +180,10 @@ class Monitor(Node):
         self.iterations.append(msg.iterations)
         self.max_speed_asked = max(self.max_speed_asked, msg.commanded_speed)
         self.saturated += int(msg.saturated)
+        for e in msg.events:
+            self.fault_events.append({"t": round(stamp_to_sec(msg.header.stamp), 4), "dog": msg.dog, "event": e})
+        if msg.stopped_stale:
+            self.stopped_stale_commands += 1
         if msg.slack > 1e-6:
             self.slack_commands += 1
             self.max_slack = max(self.max_slack, msg.slack)
@@ -229,7 +248,7 @@ class Monitor(Node):
             "source": s.source,
             "controller": s.controller,
             "engine": "ros",
-            "ended": "completed" if completed else "interrupted",
+            "ended": "completed" if completed else getattr(self, "ended_by", "interrupted"),
             "breached": bool(clearance.size and clearance.min() < 0),
             "min_h": float(h.min()) if h.size else None,
             "min_zone_clearance": float(clearance.min()) if clearance.size else None,
@@ -247,6 +266,9 @@ class Monitor(Node):
             "max_commanded_speed": self.max_speed_asked,
             "speed_saturated_commands": self.saturated,
             "mode": s.mode,
+            "fault_events": self.fault_events,
+            "frames_with_missing_poses": self.stale_frames,
+            "stopped_stale_commands": self.stopped_stale_commands,
             "slack_commands": self.slack_commands,
             "max_slack": self.max_slack,
             "qp_status_counts": self.status_counts,

@@ -40,6 +40,7 @@ from herding_control.ros_common import (
     setpoint_topic,
     stamp_key,
 )
+from herding_sim.faults import parse_windows
 from herding_sim.integrate import IntegrationError
 from herding_sim.world import World
 
@@ -80,6 +81,19 @@ class SheepSim(Node):
         )
         self.out_dir = declare(self, "out_dir", "", "Folder for sim_summary.json and progress (optional).")
         seed = declare(self, "seed", 0, "Seed of the pose noise.", lo=0, hi=2**31 - 1, integer=True)
+        bodies = [b.name for b in s.sheep + s.dogs]
+        try:
+            self.freeze = parse_windows(
+                declare(self, "fault_freeze", "", "Fault: 'body@t:d,...' poses not published in [t, t+d)."), True
+            )
+            self.nan = parse_windows(declare(self, "fault_nan", "", "Fault: 'body@t,...' a NaN pose at t."), False)
+        except ValueError:
+            raise ParameterError(
+                "parameters 'fault_freeze'/'fault_nan': expected 'body@t:d,...' / 'body@t,...'"
+            ) from None
+        for body, *_ in self.freeze + self.nan:
+            if body not in bodies:
+                raise ParameterError(f"parameters 'fault_freeze'/'fault_nan': no body {body!r} in the scenario")
         self.rng = np.random.default_rng(seed)
 
         self.sheep = [b.name for b in s.sheep]
@@ -108,6 +122,10 @@ class SheepSim(Node):
         self.frame_key = -1
         self.frame_wall = 0.0
         self.missing_commands = 0
+        # Lockstep: a dog that missed a frame's deadline is not waited for again until it answers
+        # (a dead dog must not cost command_timeout on every frame); its robot holds still.
+        self.unresponsive: set[int] = set()
+        self.fault_log: list[str] = []
         self.started_wall = time.monotonic()
         self.discovered = False
         self.finished = False
@@ -165,6 +183,9 @@ class SheepSim(Node):
             # own clock) or a late answer must not replace it.
             if key != self.frame_key:
                 return
+            if k in self.unresponsive:
+                self.unresponsive.discard(k)
+                self.get_logger().info(f"{self.dogs[k]} answers again")
             self.commands[k] = (key, c, time.monotonic())
             self.lockstep_check()
         else:
@@ -184,12 +205,17 @@ class SheepSim(Node):
     def lockstep_check(self) -> None:
         if self.finished or self.k < 0:
             return
-        have = all(self.commands.get(k, (None,))[0] == self.frame_key for k in range(len(self.dogs)))
+        waiting = [k for k in range(len(self.dogs)) if k not in self.unresponsive]
+        have = all(self.commands.get(k, (None,))[0] == self.frame_key for k in waiting)
         if not have and time.monotonic() - self.frame_wall < self.command_timeout:
             return
         if not have:
-            late = [self.dogs[k] for k in range(len(self.dogs)) if self.commands.get(k, (None,))[0] != self.frame_key]
-            self.get_logger().warning(f"frame {self.k}: no command from {late} after {self.command_timeout:g} s")
+            late = [k for k in waiting if self.commands.get(k, (None,))[0] != self.frame_key]
+            names = [self.dogs[k] for k in late]
+            self.unresponsive.update(late)
+            msg = f"t = {self.k * self.scenario.dt:.2f} s: no command from {names} after {self.command_timeout:g} s"
+            self.fault_log.append(msg + "; not waited for until they answer")
+            self.get_logger().warning(msg)
         self.step(self.command_matrix(lambda e: e[0] == self.frame_key))
 
     def realtime_tick(self) -> None:
@@ -219,13 +245,19 @@ class SheepSim(Node):
         yaw = np.concatenate([np.arctan2(f[:, 1], f[:, 0]), st.theta])
         msgs = []
         for j, body in enumerate(self.sheep + self.dogs):
+            if any(b == body and t0 - 1e-9 <= t < t0 + d - 1e-9 for b, t0, d in self.freeze):
+                continue  # fault: this body's pose is not published (a marker lost by the mocap)
+            if any(b == body and abs(t - t0) < 0.5 * self.scenario.dt for b, t0, _ in self.nan):
+                x[j] = np.nan  # fault: one garbage pose
             m = PoseStamped()
             sec_to_stamp(t, m.header.stamp)
             m.header.frame_id = WORLD_FRAME
             m.pose.position.x, m.pose.position.y = float(x[j, 0]), float(x[j, 1])
             set_yaw(m.pose.orientation, float(yaw[j]))
             msgs.append((body, m))
-        self.frame_key = stamp_key(msgs[0][1].header.stamp)
+        probe = PoseStamped()
+        sec_to_stamp(t, probe.header.stamp)
+        self.frame_key = stamp_key(probe.header.stamp)
         self.frame_wall = time.monotonic()
 
         def send() -> None:
@@ -277,6 +309,7 @@ class SheepSim(Node):
             "min_zone_clearance_continuous": float(self.world.min_clearance),
             "integrator_substeps": int(self.world.substeps),
             "missing_commands": int(self.missing_commands),
+            "faults_seen": self.fault_log,
             "clock": self.clock_mode,
         }
         p = Path(self.out_dir, "sim_summary.json")

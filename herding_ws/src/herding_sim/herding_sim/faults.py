@@ -1,0 +1,166 @@
+"""Faults that `herd run` injects into the graph, from its command-line options.
+
+    --kill dog_1@10          SIGKILL that dog's controller process at t = 10 s (or any process
+                             of the run by its name: dog_1_bridge, ...)
+    --drop /herding/dual:0.2 every dog ignores each multiplier message with probability 0.2
+    --delay MOCAP:0.03       every mocap frame reaches the graph 0.03 s late
+    --freeze sheep_2@5:1.5   that body's pose is not published from t = 5 s for 1.5 s
+    --nan dog_0@8            that body's pose at the frame of t = 8 s is NaN
+
+Times are simulated seconds. Each option may be given several times (``--delay`` once). Every
+spec is checked against the scenario before any process starts; a bad one is refused with a
+message naming the option and what is wrong.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from herding_control.scenario import Scenario
+
+DROPPABLE = ("/herding/dual",)
+
+
+class FaultError(ValueError):
+    """A fault option that cannot be injected; the message names the option."""
+
+
+@dataclass(frozen=True)
+class Faults:
+    kill: tuple[tuple[str, float], ...] = ()  # (process name, t)
+    drop: tuple[tuple[str, float], ...] = ()  # (topic, probability)
+    delay: float = 0.0  # mocap latency, s
+    freeze: tuple[tuple[str, float, float], ...] = ()  # (body, t, duration)
+    nan: tuple[tuple[str, float], ...] = ()  # (body, t)
+    notes: list[str] = field(default_factory=list, compare=False)
+
+    def __bool__(self) -> bool:
+        return bool(self.kill or self.drop or self.delay or self.freeze or self.nan)
+
+    def node_params(self, scenario: Scenario) -> dict[str, dict[str, object]]:
+        """Parameters per launcher process name that inject the faults the nodes carry out."""
+        out: dict[str, dict[str, object]] = {}
+        sim: dict[str, object] = {}
+        if self.delay:
+            sim["latency"] = self.delay
+        if self.freeze:
+            sim["fault_freeze"] = ",".join(f"{b}@{t:g}:{d:g}" for b, t, d in self.freeze)
+        if self.nan:
+            sim["fault_nan"] = ",".join(f"{b}@{t:g}" for b, t in self.nan)
+        if sim:
+            out["sheep_sim"] = sim
+        for topic, p in self.drop:
+            if topic == "/herding/dual":
+                for d in scenario.dogs:
+                    out.setdefault(f"{d.name}_controller", {})["fault_drop_dual"] = p
+        return out
+
+    def describe(self) -> list[str]:
+        out = [f"kill {n} at t = {t:g} s" for n, t in self.kill]
+        out += [f"drop {p:.0%} of {topic}" for topic, p in self.drop]
+        out += [f"delay the mocap by {self.delay:g} s"] if self.delay else []
+        out += [f"freeze {b} at t = {t:g} s for {d:g} s" for b, t, d in self.freeze]
+        out += [f"NaN pose of {b} at t = {t:g} s" for b, t in self.nan]
+        return out
+
+
+def _time(opt: str, spec: str, text: str, s: Scenario) -> float:
+    try:
+        t = float(text)
+    except ValueError:
+        raise FaultError(f"{opt} {spec!r}: {text!r} is not a time in seconds") from None
+    if not math.isfinite(t) or t < 0 or t > s.duration:
+        raise FaultError(f"{opt} {spec!r}: t = {text} s is outside the run (0 .. {s.duration:g} s)")
+    return t
+
+
+def _split(opt: str, spec: str, sep: str, form: str, part: str | None = None) -> tuple[str, str]:
+    text = spec if part is None else part
+    if sep not in text:
+        raise FaultError(f"{opt} {spec!r}: expected {form}")
+    a, b = text.rsplit(sep, 1)
+    return a, b
+
+
+def parse_faults(
+    s: Scenario,
+    kill: list[str] | None = None,
+    drop: list[str] | None = None,
+    delay: list[str] | None = None,
+    freeze: list[str] | None = None,
+    nan: list[str] | None = None,
+) -> Faults:
+    bodies = [b.name for b in s.sheep + s.dogs]
+    dogs = [d.name for d in s.dogs]
+    processes = ["monitor", "sheep_sim"] + [f"{d}_{k}" for d in dogs for k in ("controller", "bridge")]
+    kills = []
+    for spec in kill or []:
+        name, t = _split("--kill", spec, "@", "NAME@T, e.g. dog_1@10")
+        proc = f"{name}_controller" if name in dogs else name
+        if proc not in processes:
+            known = ", ".join(dogs + processes)
+            raise FaultError(f"--kill {spec!r}: no process {name!r} (known: {known})")
+        if proc in ("monitor", "sheep_sim"):
+            raise FaultError(f"--kill {spec!r}: killing {proc} ends the run, not a fault it can survive")
+        kills.append((proc, _time("--kill", spec, t, s)))
+    drops = []
+    for spec in drop or []:
+        topic, p = _split("--drop", spec, ":", "TOPIC:P, e.g. /herding/dual:0.2")
+        if topic not in DROPPABLE:
+            raise FaultError(f"--drop {spec!r}: only {', '.join(DROPPABLE)} can be dropped")
+        try:
+            prob = float(p)
+        except ValueError:
+            raise FaultError(f"--drop {spec!r}: {p!r} is not a probability") from None
+        if not 0.0 <= prob <= 1.0:
+            raise FaultError(f"--drop {spec!r}: the probability must be in [0, 1], got {p}")
+        if s.controller != "dual_subgradient":
+            raise FaultError(f"--drop {spec!r}: {s.controller} exchanges no multipliers (dual_subgradient does)")
+        drops.append((topic, prob))
+    lat = 0.0
+    if delay:
+        if len(delay) > 1:
+            raise FaultError("--delay: give it once")
+        topic, d = _split("--delay", delay[0], ":", "MOCAP:SECONDS, e.g. MOCAP:0.03")
+        if topic != "MOCAP":
+            raise FaultError(f"--delay {delay[0]!r}: only MOCAP (every pose) can be delayed")
+        try:
+            lat = float(d)
+        except ValueError:
+            raise FaultError(f"--delay {delay[0]!r}: {d!r} is not a time in seconds") from None
+        if not (math.isfinite(lat) and 0.0 <= lat <= 5.0):
+            raise FaultError(f"--delay {delay[0]!r}: the delay must be in [0, 5] s, got {d}")
+    freezes = []
+    for spec in freeze or []:
+        body, rest = _split("--freeze", spec, "@", "BODY@T:DURATION, e.g. sheep_2@5:1.5")
+        t, d = _split("--freeze", spec, ":", "BODY@T:DURATION, e.g. sheep_2@5:1.5", rest)
+        if body not in bodies:
+            raise FaultError(f"--freeze {spec!r}: no body {body!r} in the scenario ({', '.join(bodies)})")
+        try:
+            dur = float(d)
+        except ValueError:
+            raise FaultError(f"--freeze {spec!r}: {d!r} is not a duration in seconds") from None
+        if not (math.isfinite(dur) and dur > 0):
+            raise FaultError(f"--freeze {spec!r}: the duration must be > 0 s, got {d}")
+        freezes.append((body, _time("--freeze", spec, t, s), dur))
+    nans = []
+    for spec in nan or []:
+        body, t = _split("--nan", spec, "@", "BODY@T, e.g. dog_0@8")
+        if body not in bodies:
+            raise FaultError(f"--nan {spec!r}: no body {body!r} in the scenario ({', '.join(bodies)})")
+        nans.append((body, _time("--nan", spec, t, s)))
+    return Faults(tuple(kills), tuple(drops), lat, tuple(freezes), tuple(nans))
+
+
+def parse_windows(text: str, with_duration: bool) -> list[tuple[str, float, float]]:
+    """The sheep_sim parameters fault_freeze ('b@t:d,...') and fault_nan ('b@t,...')."""
+    out = []
+    for item in filter(None, (x.strip() for x in text.split(","))):
+        body, rest = item.split("@", 1)
+        if with_duration:
+            t, d = rest.split(":", 1)
+            out.append((body, float(t), float(d)))
+        else:
+            out.append((body, float(rest), 0.0))
+    return out
