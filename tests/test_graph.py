@@ -122,8 +122,9 @@ def _pids_with(words: list[str]) -> list[int]:
     return pids
 
 
-def test_a_dying_dog_stops_the_run_and_every_output_is_still_written(tmp_path):
-    """`herd run` as a user runs it; one dog process is killed mid-run."""
+def test_a_crashed_simulator_stops_the_run_and_every_output_is_still_written(tmp_path):
+    """`herd run` as a user runs it; the simulator (an essential node) is killed mid-run. (A dead
+    dog is a fault the run survives: tests/test_faults.py.)"""
     import os
     import signal
     import subprocess
@@ -148,9 +149,9 @@ def test_a_dying_dog_stops_the_run_and_every_output_is_still_written(tmp_path):
         while time.monotonic() < deadline and victim is None:
             time.sleep(0.2)
             if (out / "progress").exists() and float((out / "progress").read_text().split()[0]) > 1.0:
-                pids = _pids_with(["dog_node", "name:=dog_1", f"scenario:={scenario_file}"])
+                pids = _pids_with(["sheep_sim", f"scenario:={scenario_file}"])
                 victim = pids[0] if pids else None
-        assert victim, "the dog process never showed up"
+        assert victim, "the simulator process never showed up"
         os.kill(victim, signal.SIGKILL)
         output, _ = herd.communicate(timeout=90)
     finally:
@@ -159,14 +160,16 @@ def test_a_dying_dog_stops_the_run_and_every_output_is_still_written(tmp_path):
             herd.wait()
     text = output.decode()
     assert herd.returncode != 0, text
-    assert "dog_1_controller exited with status -9" in text, text
+    assert "sheep_sim exited with status -9" in text, text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ended"] == "crashed"
-    assert any("dog_1_controller" in e for e in summary["events"])
-    assert summary["processes"]["dog_1_controller"] == -9
+    assert summary["processes"]["sheep_sim"] == -9
     assert all(code is not None for code in summary["processes"].values())  # nothing left running
-    lines = (out / "trajectory.csv").read_text().splitlines()
-    assert len(lines) > 1 + 4 * 20
+    frames = summary["frames"]
+    rows = list(csv.DictReader((out / "trajectory.csv").open()))
+    per_frame = [sum(1 for r in rows if r["t"] == t) for t in dict.fromkeys(r["t"] for r in rows)]
+    # complete to the last frame (whose poses the killed simulator may not all have sent)
+    assert frames > 20 and len(per_frame) == frames and set(per_frame[:-1]) == {4}
     assert (out / "run.mcap").stat().st_size > 0 and (out / "trajectories.png").exists()
     assert summary["peak_rss_mb"]["dog_0_controller"] > 10
 

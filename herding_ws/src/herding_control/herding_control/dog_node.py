@@ -91,17 +91,25 @@ class DualRounds:
         self.node.dual_pub.publish(m)
 
     def offer(self, sender: int, rnd: int, mu: np.ndarray, residual: float) -> None:
-        if rnd < self.round or mu.shape != self.msgs.shape[1:]:
+        if mu.shape != self.msgs.shape[1:]:
+            return
+        self.node.absent.discard(sender)  # heard from: waited for again
+        if rnd < self.round:
             return
         self.received.setdefault(rnd, {})[sender] = (mu, residual)
 
     def advance(self, timed_out: bool = False) -> None:
-        """Compute as many rounds as the held messages allow."""
+        """Compute as many rounds as the held messages allow. A neighbour that missed a round's
+        timeout is not waited for again (its last values stand in) until a message of it arrives:
+        a dead or cut-off dog costs one round timeout, not one per round."""
+        absent = self.node.absent
         while not self.done:
             got = self.received.get(self.round, {})
             missing = [r for r in self.node.neighbours if r not in got]
-            if missing and not timed_out:
+            if any(r not in absent for r in missing) and not timed_out:
                 return
+            if timed_out:
+                absent.update(missing)
             self.misses += len(missing)
             timed_out = False
             for r, (mu, res) in got.items():
@@ -109,7 +117,7 @@ class DualRounds:
                 self.residual_of[r] = res
             # A neighbour not heard from this round counts with its last residual (inf before
             # its first): one lost message must not hold every dog to K_max rounds.
-            residuals = [self.residual_own, *(self.residual_of[r] for r in self.node.neighbours)]
+            residuals = [self.residual_own, *(self.residual_of[r] for r in self.node.neighbours if r not in absent)]
             if self.round >= 1 and max(residuals) <= self.settings.tol:
                 self._finish(QPStatus.SOLVED)
                 return
@@ -253,6 +261,7 @@ class DogNode(Node):
             self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
             self.dropped_dual = 0
             self.injected_drops = 0
+            self.absent: set[int] = set()  # neighbours not waited for (see DualRounds.advance)
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({s.mode}) on {s.name} "
             f"({len(self.dogs)} dogs, {len(self.sheep)} sheep), "

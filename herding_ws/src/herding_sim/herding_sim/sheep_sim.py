@@ -212,7 +212,8 @@ class SheepSim(Node):
         if not have:
             late = [k for k in waiting if self.commands.get(k, (None,))[0] != self.frame_key]
             names = [self.dogs[k] for k in late]
-            self.unresponsive.update(late)
+            if len(late) < len(waiting):  # others answered: these are silent, not the graph slow
+                self.unresponsive.update(late)
             msg = f"t = {self.k * self.scenario.dt:.2f} s: no command from {names} after {self.command_timeout:g} s"
             self.fault_log.append(msg + "; not waited for until they answer")
             self.get_logger().warning(msg)

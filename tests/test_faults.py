@@ -1,0 +1,215 @@
+"""Faults injected by `herd run` through the real multi-process graph, and what the run does."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+from rosgraph import isolated_env
+
+from conftest import SCENARIOS
+from herding_sim.sweep import Ranges, random_scenario
+
+
+def _scenario(tmp_path, controller="one_to_one", seed=100, n_dogs=3, n_sheep=3, duration=6.0, mode="robust"):
+    data = random_scenario(
+        Ranges(n_dogs=n_dogs, n_sheep=n_sheep, mode=mode, max_speed=0.8, sheep_max_speed=0.2, duration=duration),
+        controller,
+        seed,
+    )
+    f = tmp_path / f"{controller}_{seed}.yaml"
+    f.write_text(yaml.safe_dump(data))
+    return f
+
+
+def herd_run(tmp_path, scenario, *faults, timeout=240):
+    """`scripts/herd run` as a user runs it; always ended by the test, with its process group."""
+    out = tmp_path / "out"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "herding_sim.cli", "run", str(scenario), "--out", str(out), *faults],
+        env=isolated_env(),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+    try:
+        text, _ = p.communicate(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}
+    return p.returncode, text.decode(), summary, out
+
+
+def _bag(out):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with (out / "run.mcap").open("rb") as fh:
+        return [
+            (c.topic, m) for _, c, _, m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+        ]
+
+
+@pytest.mark.parametrize("controller", ["one_to_one", "centralized", "dual_subgradient"])
+def test_a_killed_dog_is_noticed_and_the_others_go_on(controller, tmp_path):
+    f = _scenario(tmp_path, controller)
+    code, text, summary, out = herd_run(tmp_path, f, "--kill", "dog_1@1.5")
+    assert code == 0, text
+    assert summary["ended"] == "completed"
+    assert summary["processes"]["dog_1_controller"] == -9
+    killed = [e for e in summary["events"] if "SIGKILL to dog_1_controller" in e]
+    assert killed and any("the run goes on without it" in e for e in summary["events"])
+    t_kill = float(re.search(r"at t = ([0-9.]+) s", killed[0]).group(1))  # the launcher polls: >= 1.5
+    # Both other dogs counted dog_1 dead, within the liveness timeout (0.5 s) of mocap time, and
+    # said what they did about it.
+    seen = [e for e in summary["fault_events"] if "dog_1 silent" in e["event"]]
+    assert {e["dog"] for e in seen} == {"dog_0", "dog_2"}, summary["fault_events"]
+    assert all(t_kill - 0.2 < e["t"] <= t_kill + 0.5 + 0.2 for e in seen), (t_kill, seen)
+    if controller == "one_to_one":
+        assert all("goes to" in e["event"] for e in seen)  # its sheep has a new dog
+    status = [m for t, m in _bag(out) if t == "/herding/status" and m.dog != "dog_1" and m.header.stamp.sec >= 3]
+    assert status and all(list(m.alive_dogs) == ["dog_0", "dog_2"] for m in status)
+    assert summary["frames"] == 121  # every frame of the run, the dead dog's robot standing still
+
+
+def test_lost_multiplier_messages_leave_the_rounds_going(tmp_path):
+    f = _scenario(tmp_path, "dual_subgradient", duration=3.0)
+    code, text, summary, out = herd_run(tmp_path, f, "--drop", "/herding/dual:0.3")
+    assert code == 0, text
+    assert summary["ended"] == "completed" and summary["frames"] == 61
+    status = [m for t, m in _bag(out) if t == "/herding/status"]
+    assert sum(m.missed_rounds for m in status) > 0  # the last values stood in
+    assert all(np.isfinite(m.commanded_speed) and m.commanded_speed <= 0.8 + 1e-9 for m in status)
+
+
+def test_a_frozen_body_is_predicted_then_the_dogs_stop(tmp_path):
+    f = _scenario(tmp_path, "one_to_one", duration=4.0)
+    code, text, summary, out = herd_run(tmp_path, f, "--freeze", "sheep_0@1:2")
+    assert code == 0, text
+    assert summary["ended"] == "completed"
+    assert summary["frames_with_missing_poses"] >= 30
+    status = [m for t, m in _bag(out) if t == "/herding/status"]
+    predicted = [m for m in status if "sheep_0" in m.stale_bodies and not m.stopped_stale]
+    stopped = [m for m in status if m.stopped_stale]
+    assert predicted and stopped  # first predicted by eq. (1), then, past stale_timeout (1 s), stopped
+    assert all(m.commanded_speed == 0.0 for m in stopped)
+    assert all(1.0 <= m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec < 3.0 for m in predicted + stopped)
+    after = [m for m in status if m.header.stamp.sec >= 3 and m.header.stamp.nanosec > 2e8]
+    assert after and not any(m.stale_bodies for m in after)  # fresh again when the marker is back
+
+
+def test_a_nan_pose_is_dropped_and_no_node_publishes_a_non_finite_command(tmp_path):
+    f = _scenario(tmp_path, "centralized", duration=3.0)
+    code, text, summary, out = herd_run(tmp_path, f, "--nan", "dog_0@1", "--nan", "sheep_1@2")
+    assert code == 0, text
+    assert summary["ended"] == "completed"
+    assert summary["dropped_poses"]["nonfinite"] == 2
+    for topic, m in _bag(out):
+        if topic.endswith("velocity_setpoint"):
+            assert np.isfinite([m.twist.linear.x, m.twist.linear.y]).all()
+
+
+def test_mocap_delay_is_survived(tmp_path):
+    f = _scenario(tmp_path, "one_to_one", duration=3.0)
+    code, text, summary, _ = herd_run(tmp_path, f, "--delay", "MOCAP:0.03")
+    assert code == 0, text
+    assert summary["ended"] == "completed" and not summary["breached"]
+    assert "delay the mocap by 0.03 s" in summary["faults"]
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["--kill", "dog_9@1"], "--kill 'dog_9@1': no process 'dog_9'"),
+        (["--kill", "dog_0"], "--kill 'dog_0': expected NAME@T"),
+        (["--kill", "dog_0@99"], "outside the run"),
+        (["--kill", "sheep_sim@1"], "ends the run"),
+        (["--drop", "/herding/status:0.2"], "only /herding/dual can be dropped"),
+        (["--drop", "/herding/dual:1.5"], "must be in [0, 1]"),
+        (["--delay", "MOCAP:-1"], "must be in [0, 5] s"),
+        (["--freeze", "sheep_0@1"], "expected BODY@T:DURATION"),
+        (["--freeze", "wolf@1:1"], "no body 'wolf'"),
+        (["--nan", "sheep_0@x"], "'x' is not a time"),
+    ],
+)
+def test_bad_fault_options_are_refused_before_anything_starts(args, message, tmp_path):
+    f = SCENARIOS / "paper_2v2.yaml"
+    r = subprocess.run(
+        [sys.executable, "-m", "herding_sim.cli", "run", str(f), "--out", str(tmp_path / "o"), *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and message in r.stderr, r.stderr
+    assert not (tmp_path / "o").exists()
+
+
+def _pids_with_env(key: str, value: str) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            env = open(f"/proc/{d}/environ", "rb").read().split(b"\0")
+        except OSError:
+            continue
+        if f"{key}={value}".encode() in env:
+            out.append(int(d))
+    return out
+
+
+def test_a_killed_launcher_leaves_every_output_complete(tmp_path):
+    """SIGKILL to `herd run` itself: its nodes notice, end cleanly, and the monitor closes the
+    bag and the trajectory; summary.json says how the run ended."""
+    f = _scenario(tmp_path, "one_to_one", duration=60.0)
+    out = tmp_path / "out"
+    p = subprocess.Popen(
+        [sys.executable, "-m", "herding_sim.cli", "run", str(f), "--out", str(out)],
+        env=isolated_env(),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
+    children: list[int] = []
+    try:
+        deadline = time.monotonic() + 90
+        while time.monotonic() < deadline:
+            time.sleep(0.2)
+            try:
+                if float((out / "progress").read_text().split()[0]) > 2.0:
+                    break
+            except (OSError, ValueError, IndexError):
+                pass
+        children = _pids_with_env("HERDING_PARENT_PID", str(p.pid))
+        assert len(children) == 1 + 2 * 3 + 1
+        os.kill(p.pid, signal.SIGKILL)
+        p.wait()
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and _pids_with_env("HERDING_PARENT_PID", str(p.pid)):
+            time.sleep(0.2)
+        assert _pids_with_env("HERDING_PARENT_PID", str(p.pid)) == []  # no orphan left running
+    finally:
+        for pid in _pids_with_env("HERDING_PARENT_PID", str(p.pid)):
+            try:
+                os.killpg(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["ended"] == "launcher_died"
+    frames = summary["frames"]
+    assert frames > 20
+    lines = (out / "trajectory.csv").read_text().splitlines()
+    assert len(lines) == 1 + 6 * frames  # complete to the last frame
+    poses = [m for t, m in _bag(out) if t.endswith("/pose")]
+    assert len(poses) >= 6 * frames  # the bag is readable and holds every frame
