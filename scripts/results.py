@@ -205,6 +205,129 @@ def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
     return lines
 
 
+# Faults through the multi-process graph (robust mode, dogs 0.8 m/s, sheep 0.2 m/s, 20 Hz): per
+# configuration the conditions run on the same seeds. kill: one dog at a random time in 1..4 s.
+FAULT_CONFIGS = [
+    ("3v3 one_to_one", "one_to_one", 3, 3, ["none", "kill", "delay"]),
+    ("2v4 dual_subgradient", "dual_subgradient", 2, 4, ["none", "kill", "drop10", "drop30", "delay"]),
+]
+FAULT_SEEDS = 5
+FAULT_DURATION = 8.0
+
+
+def _fault_run(work: Path, label: str, controller: str, n: int, m: int, cond: str, seed: int) -> dict:
+    """One graph run with a fault; cached as JSON (delete the folder to rerun)."""
+    import json
+
+    import yaml
+
+    from herding_control.scenario import parse_scenario
+    from herding_sim.faults import parse_faults
+    from herding_sim.launcher import run_graph
+    from herding_sim.sweep import Ranges, random_scenario
+
+    cache = work / "faults" / label.replace(" ", "_") / f"{cond}_{seed}.json"
+    if cache.exists():
+        return json.loads(cache.read_text())
+    cache.parent.mkdir(parents=True, exist_ok=True)
+    r = Ranges(n_dogs=n, n_sheep=m, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=FAULT_DURATION)
+    data = random_scenario(r, controller, seed)
+    run_dir = cache.parent / f"{cond}_{seed}"
+    run_dir.mkdir(exist_ok=True)
+    f = run_dir / "scenario.yaml"
+    f.write_text(yaml.safe_dump(data))
+    s = parse_scenario(data, str(f))
+    rng = np.random.default_rng(seed)
+    kw = {}
+    if cond == "kill":
+        kw["kill"] = [f"dog_{int(rng.integers(n))}@{rng.uniform(1.0, 4.0):.2f}"]
+    elif cond.startswith("drop"):
+        kw["drop"] = [f"/herding/dual:{int(cond[4:]) / 100}"]
+    elif cond == "delay":
+        kw["delay"] = ["MOCAP:0.03"]
+    faults = parse_faults(s, **kw)
+    code, summary = run_graph(s, f, run_dir / "out", faults=faults, timeout=600)
+    row = {
+        "code": code,
+        "ended": summary.get("ended"),
+        "breached": summary.get("breached"),
+        "min_zone_clearance": summary.get("min_zone_clearance"),
+        "faults": summary.get("faults", []),
+        "fault_events": len(summary.get("fault_events", [])),
+    }
+    if cond.startswith("drop"):
+        row["command_error"] = _command_error(s, run_dir / "out")
+    cache.write_text(json.dumps(row, indent=2) + "\n")
+    return row
+
+
+def _command_error(s, out: Path) -> list[float]:
+    """|u - u_ref| (m/s) per dog and frame: the commands sent under message loss against the
+    loss-free Algorithm 1 (in-process, converged) on the same recorded frame."""
+    import csv
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from herding_control.herding import HerdingController
+
+    names = [b.name for b in s.sheep + s.dogs]
+    frames: dict[str, dict[str, tuple[float, float]]] = {}
+    for r in csv.DictReader((out / "trajectory.csv").open()):
+        frames.setdefault(r["t"], {})[r["body"]] = (float(r["x"]), float(r["y"]))
+    sent: dict[tuple[int, str], tuple[float, float]] = {}
+    with (out / "run.mcap").open("rb") as fh:
+        for _, ch, _, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            if ch.topic.endswith("/velocity_setpoint"):
+                key = round((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec) / s.dt)
+                sent[(key, ch.topic.split("/")[1])] = (msg.twist.linear.x, msg.twist.linear.y)
+    ref = HerdingController(s.with_(dual=s.dual.__class__(K_max=5000, tol=1e-6)))
+    err = []
+    m = len(s.sheep)
+    for t, bodies in frames.items():
+        if len(bodies) != len(names):
+            continue
+        x = np.array([bodies[nm] for nm in names])
+        res, _ = ref.step(x[:m], x[m:], np.zeros((len(s.dogs), 2)))
+        k = round(float(t) / s.dt)
+        for j, d in enumerate(s.dogs):
+            if (k, d.name) in sent:
+                err.append(float(np.hypot(*(np.array(sent[(k, d.name)]) - res.u[j]))))
+    return err
+
+
+def fault_section(work: Path) -> list[str]:
+    lines = [
+        "## Faults through the ROS graph",
+        "",
+        f"`scripts/herd run` with fault options (herding_sim/faults.py), robust mode, dogs 0.8 m/s, sheep 0.2 m/s, "
+        f"20 Hz, {FAULT_DURATION:g} s, seeds 100..{100 + FAULT_SEEDS - 1} of the sweep ranges, the multi-process "
+        "graph in lockstep. kill: SIGKILL to one dog's controller at a random time in 1..4 s (its robot then "
+        "stands still); dropN: every dog ignores each multiplier message with probability N %; delay: every "
+        "mocap frame 30 ms late. Command error: the commands sent under loss against the loss-free Algorithm 1 "
+        "(converged, in-process) on the same recorded frame.",
+        "",
+        "| configuration | condition | runs | completed | breach rate | median / worst min clearance (m) | "
+        "fault events | command error median / p95 (m/s) |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for label, controller, n, m, conds in FAULT_CONFIGS:
+        for cond in conds:
+            rows = [_fault_run(work, label, controller, n, m, cond, 100 + i) for i in range(FAULT_SEEDS)]
+            ok = [r for r in rows if r["ended"] == "completed"]
+            clear = [r["min_zone_clearance"] for r in ok if r["min_zone_clearance"] is not None]
+            br = sum(bool(r["breached"]) for r in ok)
+            err = [e for r in rows for e in r.get("command_error", [])]
+            err_txt = f"{np.median(err):.2g} / {np.percentile(err, 95):.2g}" if err else "-"
+            lines.append(
+                f"| {label} | {cond} | {len(rows)} | {len(ok)} | {br / max(len(ok), 1):.0%} | "
+                f"{np.median(clear):.3f} / {min(clear):.3f} | {sum(r['fault_events'] for r in rows)} | {err_txt} |"
+                if clear
+                else f"| {label} | {cond} | {len(rows)} | {len(ok)} | - | - | - | {err_txt} |"
+            )
+    return [*lines, ""]
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--runs", type=int, default=200, help="seeded starts per controller")
@@ -212,12 +335,16 @@ def main() -> int:
     p.add_argument("--work", default=str(ROOT / "runs" / "results"), help="folder for the sweeps' rows")
     p.add_argument("--robust-only", action="store_true", help="run only the robust-mode sweeps (no document)")
     p.add_argument("--robust-scale", type=float, default=1.0, help="scale the robust sweeps' run counts")
+    p.add_argument("--faults-only", action="store_true", help="run only the fault runs (no document)")
     a = p.parse_args()
     warnings.filterwarnings("ignore")
     from herding_sim.sweep import Ranges
 
     t0 = time.time()
     work = Path(a.work)
+    if a.faults_only:
+        print("\n".join(fault_section(work)))
+        return 0
     if a.robust_only:
         print("\n".join(robust_section(work, a.jobs, a.robust_scale)))
         return 0
@@ -275,6 +402,7 @@ def main() -> int:
     )
     doc += lines
     doc += robust_section(work, a.jobs, a.robust_scale)
+    doc += fault_section(work)
     doc += [
         "## Approach 2 against the centralized command",
         "",
