@@ -357,3 +357,82 @@ def test_sheep_node_publishes_its_boids_velocity(tmp_path):
     for (_t, x, _yaw), key in zip(frames, keys, strict=True):
         f = sheep_dynamics(x[:m], x[m:], s.x_G, s.gains)[1]
         np.testing.assert_allclose([got[key].twist.linear.x, got[key].twist.linear.y], f, rtol=1e-12)
+
+
+def test_garbage_in_never_gives_a_non_finite_command_out(tmp_path):
+    """NaN, inf and absurd poses, an out-of-order frame, a NaN quaternion and a NaN setpoint, fed
+    to dog nodes, bridges and a sheep node: every message they publish is finite, the bad poses
+    are dropped with a warning, and the nodes still answer the next good frame."""
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    s = load_scenario(path).with_(controller="one_to_one")
+    path = tmp_path / "s.yaml"
+    path.write_text((SCENARIOS / "goal_in_zone_2v2.yaml").read_text().replace("centralized", "one_to_one"))
+    x0 = np.vstack([s.x_S0, s.x_D0])
+    yaw = np.zeros(len(x0))
+    out: list[tuple[str, list[float]]] = []
+    with ros_processes(tmp_path) as procs:
+        for d in s.dogs:
+            ros2_run(procs, f"{d.name}_ctl", "herding_control", "dog_node", f"scenario:={path}", f"name:={d.name}")
+            ros2_run(
+                procs, f"{d.name}_br", "herding_control", "unicycle_bridge", f"scenario:={path}", f"name:={d.name}"
+            )
+        ros2_run(procs, "sheep", "herding_sim", "sheep_node", f"scenario:={path}", "name:=sheep_0")
+        mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
+        try:
+            for d in s.dogs:
+                mocap.node.create_subscription(
+                    TwistStamped,
+                    f"/{d.name}/cmd_vel",
+                    lambda m: out.append(("cmd_vel", [m.twist.linear.x, m.twist.angular.z])),
+                    COMMAND_QOS,
+                )
+            mocap.node.create_subscription(
+                TwistStamped,
+                "/sheep_0/velocity_setpoint",
+                lambda m: out.append(("sheep", [m.twist.linear.x, m.twist.linear.y])),
+                COMMAND_QOS,
+            )
+            bad_setpoint = mocap.node.create_publisher(TwistStamped, "/dog_0/velocity_setpoint", COMMAND_QOS)
+            mocap.wait_for_subscribers(len(s.dogs) + 1, bridges=True)
+            mocap.spin(0.5)
+            k0 = mocap.publish_until(
+                0.0, x0, yaw, lambda k: all(k in mocap.setpoints[d.name] for d in s.dogs), 20, "the first answer"
+            )
+            garbage = [
+                (0.05, 0, np.nan),  # a sheep's position NaN
+                (0.10, 2, np.inf),  # a dog's position inf
+                (0.15, 1, 1e300),  # absurd
+                (0.02, 0, 0.0),  # out of order (older than the last frame)
+            ]
+            for t, j, v in garbage:
+                x = x0.copy()
+                x[j] = v
+                mocap.publish(t, x, yaw)
+                mocap.spin(0.4)
+            m = PoseStamped()  # a NaN quaternion
+            sec_to_stamp(0.2, m.header.stamp)
+            m.pose.orientation.w = float("nan")
+            mocap.pubs["dog_1"].publish(m)
+            sp = TwistStamped()
+            sec_to_stamp(0.2, sp.header.stamp)
+            sp.twist.linear.x = float("nan")
+            bad_setpoint.publish(sp)
+            mocap.spin(0.6)
+            k1 = mocap.publish_until(
+                0.3, x0, yaw, lambda k: all(k in mocap.setpoints[d.name] for d in s.dogs), 20, "an answer after it all"
+            )
+        finally:
+            mocap.close()
+        logs = procs.log("dog_0_ctl") + procs.log("dog_1_ctl")
+    assert k1 > k0  # both frames answered (publish_until waits for it)
+    for n in mocap.setpoints:
+        for key, msg in mocap.setpoints[n].items():
+            if n == "dog_0" and key == round(0.2e9):
+                continue  # the test's own NaN setpoint, sent to the bridge
+            assert np.isfinite([msg.twist.linear.x, msg.twist.linear.y]).all()
+    for n in mocap.wheels:
+        for msg in mocap.wheels[n].values():
+            assert np.isfinite([msg.left, msg.right]).all()
+    assert out and all(np.isfinite(v).all() for _, v in out)
+    assert all(np.isfinite(st.h).all() or st.qp_status == DogStatus.STATUS_FAILED for st in mocap.status)
+    assert "dropped a non-finite or out-of-range pose" in logs

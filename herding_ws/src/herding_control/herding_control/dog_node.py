@@ -273,7 +273,7 @@ class DogNode(Node):
         before = self.frames.dropped_nonfinite
         frame = self.frames.add(body, msg)
         if self.frames.dropped_nonfinite > before:
-            self.get_logger().warning(f"dropped a non-finite pose of {body}", throttle_duration_sec=1.0)
+            self.get_logger().warning(f"dropped a non-finite or out-of-range pose of {body}", throttle_duration_sec=1.0)
         if frame is not None:
             self.on_frame(frame)
 

@@ -27,7 +27,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-from herding_control.scenario import Scenario, ScenarioError, load_scenario
+from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, load_scenario
 
 # INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
 POSE_QOS = QoSProfile(
@@ -93,8 +93,14 @@ def set_yaw(q, yaw: float) -> None:
 
 
 def pose_is_finite(msg: PoseStamped) -> bool:
+    """Finite, and in the arena: a position further than MAX_COORDINATE from the origin, or a
+    quaternion far from unit length, is a garbage sample, not a pose."""
     p, q = msg.pose.position, msg.pose.orientation
-    return all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w))
+    if not all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)):
+        return False
+    if max(abs(p.x), abs(p.y), abs(p.z)) > MAX_COORDINATE:
+        return False
+    return abs(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1.0) < 0.1
 
 
 def descriptor(
