@@ -213,3 +213,20 @@ def test_a_killed_launcher_leaves_every_output_complete(tmp_path):
     assert len(lines) == 1 + 6 * frames  # complete to the last frame
     poses = [m for t, m in _bag(out) if t.endswith("/pose")]
     assert len(poses) >= 6 * frames  # the bag is readable and holds every frame
+
+
+def test_status_says_when_the_speed_limited_command_no_longer_meets_the_barrier(tmp_path):
+    """Faithful approach 1 with a top speed of 0.8 m/s: it asks for far more, the command is cut,
+    and the status says the cut command misses the row (BARRIER_VIOLATED)."""
+    from herding_msgs.msg import DogStatus
+
+    f = _scenario(tmp_path, "one_to_one", duration=3.0, mode="faithful")
+    code, text, summary, out = herd_run(tmp_path, f)
+    assert code == 0, text
+    assert summary["speed_saturated_commands"] > 0
+    assert summary["saturated_commands_violating_barrier"] > 0
+    status = [m for t, m in _bag(out) if t == "/herding/status"]
+    cut = [m for m in status if m.saturated]
+    assert cut and all(m.commanded_speed > 0.8 for m in cut)
+    assert any(m.barrier_met == DogStatus.BARRIER_VIOLATED for m in cut)
+    assert all(m.barrier_met == DogStatus.BARRIER_MET for m in status if m.commanded_speed == 0.0)

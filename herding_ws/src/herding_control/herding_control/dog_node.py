@@ -19,11 +19,13 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.node import Node
 
 from herding_control.controllers import (
+    FEAS_TOL,
     DualState,
     QPStatus,
     dual_round,
     dual_step,
     one_to_one_dog,
+    violation,
 )
 from herding_control.estimation import VelocityEstimator
 from herding_control.herding import HerdingController, communication_weights, predict_sheep
@@ -353,19 +355,23 @@ class DogNode(Node):
         if c == "centralized":  # every dog solves the whole problem and applies its own block
             r = self.ctrl.solve(rows, x_S, x_D, u_est)
             slack = r.extra.get("slack", 0.0)
+            u_all, _ = saturate(np.nan_to_num(r.u), self.scenario.max_speed)  # what every dog sends
+            met = bool(violation(rows, u_all) <= FEAS_TOL * max(1.0, float(np.max(np.abs(rows.b), initial=0.0))))
             self.publish_command(
-                frame.key, frame.stamp, r.u[self.k], r.status, started, r.iterations, 0.0, rows, slack=slack
+                frame.key, frame.stamp, r.u[self.k], r.status, started, r.iterations, 0.0, rows, slack=slack, met=met
             )
         elif c == "one_to_one" and robust:
             u, slacks, status, iters = robust_one_to_one_dog(
                 self.own_qp, rows, self.k, self.ctrl.dog_of, u_est, u_nom[self.k]
             )
             slack = float(np.max(slacks, initial=0.0))
-            self.publish_command(frame.key, frame.stamp, u, status, started, iters, 0.0, rows, slack=slack)
+            met = self.own_rows_met(rows, u, u_est)
+            self.publish_command(frame.key, frame.stamp, u, status, started, iters, 0.0, rows, slack=slack, met=met)
         elif c == "one_to_one":
             u, feasible = one_to_one_dog(rows, self.k, self.ctrl.dog_of, u_est)
             status = QPStatus.SOLVED if feasible else QPStatus.INFEASIBLE
-            self.publish_command(frame.key, frame.stamp, u, status, started, 0, 0.0, rows)
+            met = self.own_rows_met(rows, u, u_est)
+            self.publish_command(frame.key, frame.stamp, u, status, started, 0, 0.0, rows, met=met)
         else:
             if self.dual is not None and not self.dual.done:
                 self.get_logger().warning("a new frame arrived before the dual rounds finished; starting over")
@@ -377,6 +383,15 @@ class DogNode(Node):
                 self._offer(msg)
             self.future = {k: v for k, v in self.future.items() if k > frame.key}
             self.dual.advance()
+
+    def own_rows_met(self, rows, u: np.ndarray, u_est: np.ndarray) -> bool:
+        """Approach 1: this dog's rows (b^H, eq. 13) with the command it sends (speed-limited)."""
+        mine = np.flatnonzero(self.ctrl.dog_of[rows.sheep] == self.k)
+        if mine.size == 0:
+            return True
+        u_sent, _ = saturate(np.nan_to_num(np.asarray(u, float))[None], self.scenario.max_speed)
+        b = rows.b_H(self.k, u_est)[mine]
+        return bool(np.all(rows.A[mine, self.k] @ u_sent[0] - b <= FEAS_TOL * np.maximum(1.0, np.abs(b))))
 
     def assigned(self) -> list[str]:
         if self.ctrl is None or self.ctrl.dog_of is None:
@@ -413,7 +428,18 @@ class DogNode(Node):
 
     # -- output ---------------------------------------------------------------------------
     def publish_command(
-        self, key, stamp, u, status, started, iterations, residual, rows, missed: int = 0, slack: float = 0.0
+        self,
+        key,
+        stamp,
+        u,
+        status,
+        started,
+        iterations,
+        residual,
+        rows,
+        missed: int = 0,
+        slack: float = 0.0,
+        met: bool | None = None,
     ) -> None:
         u = np.asarray(u, dtype=float)
         if not np.all(np.isfinite(u)):
@@ -446,6 +472,7 @@ class DogNode(Node):
             stopped_stale=bool(getattr(self, "stopped_stale", False)),
             alive_dogs=[d for d, a in zip(self.dogs, self.alive, strict=True) if a],
             events=self.pending_events,
+            barrier_met=DogStatus.BARRIER_UNKNOWN if met is None else int(met),
         )
         self.pending_events = []
         st.header.stamp = stamp

@@ -50,3 +50,11 @@ string[] stale_bodies
 bool stopped_stale
 string[] alive_dogs
 string[] events
+
+# Whether the command as sent (after the speed limit) still satisfies the barrier rows this dog
+# solves: BARRIER_MET, BARRIER_VIOLATED, or BARRIER_UNKNOWN (Algorithm 1: a row needs every
+# dog's velocity, which one dog does not have).
+int8 BARRIER_UNKNOWN = -1
+int8 BARRIER_VIOLATED = 0
+int8 BARRIER_MET = 1
+int8 barrier_met

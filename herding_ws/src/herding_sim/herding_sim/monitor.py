@@ -98,6 +98,7 @@ class Monitor(Node):
         self.iterations: list[int] = []
         self.max_speed_asked = 0.0
         self.stopped_stale_commands = 0
+        self.saturated_violating = 0  # speed-limited commands that no longer meet the barrier rows
         self.stale_frames = 0  # frames completed without some body's pose (faults)
         self.fault_events: list[dict] = []
         self.slack_commands = 0  # robust mode: status messages with a softened barrier row
@@ -182,6 +183,8 @@ class Monitor(Node):
         self.saturated += int(msg.saturated)
         for e in msg.events:
             self.fault_events.append({"t": round(stamp_to_sec(msg.header.stamp), 4), "dog": msg.dog, "event": e})
+        if msg.saturated and msg.barrier_met == DogStatus.BARRIER_VIOLATED:
+            self.saturated_violating += 1
         if msg.stopped_stale:
             self.stopped_stale_commands += 1
         if msg.slack > 1e-6:
@@ -265,6 +268,7 @@ class Monitor(Node):
             "max_speed": s.max_speed,
             "max_commanded_speed": self.max_speed_asked,
             "speed_saturated_commands": self.saturated,
+            "saturated_commands_violating_barrier": self.saturated_violating,
             "mode": s.mode,
             "fault_events": self.fault_events,
             "frames_with_missing_poses": self.stale_frames,
