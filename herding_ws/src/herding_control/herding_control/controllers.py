@@ -324,6 +324,8 @@ def dual_round(
     msgs: np.ndarray,
     gamma: float,
     n_D: int | None = None,
+    mu_hi: float = np.inf,
+    primal=None,
 ) -> tuple[np.ndarray, float]:
     """One round of Algorithm 1 for K dogs: the same code in a dog process and in the simulator.
 
@@ -342,24 +344,33 @@ def dual_round(
         y_k = mu^ + gamma (A_k u^ - b / n)
     and the output is -A_k^T mu / 2. On the complete graph (W = 11^T / n) this is exact
     accelerated projected gradient ascent on the dual of eq. (12).
-    ``n_D``: the dogs sharing b (those alive; default all n).
+    ``n_D``: the dogs sharing b (those alive; default all n). The robust mode's dual
+    (``robust.robust_dual_round``) is the same round with the multipliers capped at ``mu_hi``
+    and its own ``primal(mu)`` step (default the unconstrained -A_k^T mu / 2).
     """
     n_D = W_rows.shape[1] if n_D is None else n_D
+    if primal is None:
+
+        def primal(mu: np.ndarray) -> np.ndarray:
+            return -0.5 * np.einsum("kmc,km->kc", A_k, mu)
+
     state.t += 1
     t = state.t
     v = W_rows @ msgs  # (K, M)
     if rule == "diminishing":
-        u = -0.5 * np.einsum("kmc,km->kc", A_k, v)
-        out = np.maximum(v + gamma * (np.einsum("kmc,kc->km", A_k, u) - b / n_D), 0.0)
+        mu_v = np.clip(v, 0.0, mu_hi)  # v >= 0 already: a weighted mean of projected messages
+        state.mu_prev = mu_v
+        u = primal(mu_v)
+        out = np.clip(mu_v + gamma * (np.einsum("kmc,kc->km", A_k, u) - b / n_D), 0.0, mu_hi)
         new_u = state.u_out + (u - state.u_out) / t
         change = u - state.u_out
     elif rule == "accelerated":
-        mu = np.maximum(v, 0.0)
+        mu = np.clip(v, 0.0, mu_hi)
         mu_hat = mu + ((t - 1) / (t + 2)) * (mu - state.mu_prev) if t > 1 else mu
         state.mu_prev = mu
-        u_hat = -0.5 * np.einsum("kmc,km->kc", A_k, mu_hat)
+        u_hat = primal(mu_hat)
         out = mu_hat + gamma * (np.einsum("kmc,kc->km", A_k, u_hat) - b / n_D)
-        new_u = -0.5 * np.einsum("kmc,km->kc", A_k, mu)
+        new_u = primal(mu)
         change = new_u - state.u_out
     else:
         raise ValueError(f"unknown dual step rule {rule!r} (one of {', '.join(DUAL_RULES)})")

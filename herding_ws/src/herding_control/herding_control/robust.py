@@ -28,7 +28,7 @@ import proxsuite
 
 from herding_control.assignment import hungarian
 from herding_control.barrier import HerdingRows, Zones
-from herding_control.controllers import ControlResult, DualState, QPStatus, dual_step, violation
+from herding_control.controllers import ControlResult, DualState, QPStatus, dual_round, dual_step, violation
 from herding_control.unicycle import saturate
 
 # Quadratic weight on the slack beside the L1 weight: keeps the QP strictly convex and leaves
@@ -315,39 +315,14 @@ def robust_dual_round(
     dog's primal step is the projection of -A_k^T mu / 2 on its speed polygon (the minimizer of
     |u|^2 + mu^T A_k u over the polygon). The margin tightens b.
     """
-    W = settings.slack_weight
-    n_D = W_rows.shape[1] if n_D is None else n_D
-    b = b - settings.margin
-    state.t += 1
-    t = state.t
-    v = W_rows @ msgs
-
     u0 = 0.0 if u_nom is None else u_nom
 
-    def primal(mu):  # argmin over the polygon of |u - u_nom|^2 + mu^T A_k u
+    def primal(mu: np.ndarray) -> np.ndarray:  # argmin over the polygon of |u - u_nom|^2 + mu^T A_k u
         return project_polygon(u0 - 0.5 * np.einsum("kmc,km->kc", A_k, mu), N, c)
 
-    if rule == "diminishing":
-        mu_v = np.clip(v, 0.0, W)
-        state.mu_prev = mu_v
-        u = primal(mu_v)
-        out = np.clip(mu_v + gamma * (np.einsum("kmc,kc->km", A_k, u) - b / n_D), 0.0, W)
-        new_u = state.u_out + (u - state.u_out) / t
-        change = u - state.u_out
-    elif rule == "accelerated":
-        mu = np.clip(v, 0.0, W)
-        mu_hat = mu + ((t - 1) / (t + 2)) * (mu - state.mu_prev) if t > 1 else mu
-        state.mu_prev = mu
-        u_hat = primal(mu_hat)
-        out = mu_hat + gamma * (np.einsum("kmc,kc->km", A_k, u_hat) - b / n_D)
-        new_u = primal(mu)
-        change = new_u - state.u_out
-    else:
-        raise ValueError(f"unknown dual step rule {rule!r}")
-    state.u_out = new_u
-    if t == 1:
-        return out, np.inf
-    return out, float(np.max(np.hypot(change[:, 0], change[:, 1])))
+    return dual_round(
+        rule, state, A_k, b - settings.margin, W_rows, msgs, gamma, n_D, mu_hi=settings.slack_weight, primal=primal
+    )
 
 
 class RobustDual:
