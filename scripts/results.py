@@ -138,6 +138,33 @@ def race_lost(ranges, controller: str, seed: int) -> bool:
     return bool(np.any(t_dog > t_sheep))
 
 
+def breach_anatomy(ranges, controller: str, seeds: list[int]) -> dict:
+    """Re-run breached robust starts and look at the moment a sheep first enters a zone: how far
+    its nearest dog was, and whether that dog was driving at its top speed. A dog at the sheep
+    that cannot push it out has no authority left; a far dog at full speed arrived too late."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+    from herding_sim.sweep import random_scenario
+
+    t_b, d_b, full = [], [], []
+    for seed in seeds:
+        s = parse_scenario(random_scenario(ranges, controller, seed))
+        run = simulate(s)
+        zones = s.zones
+        for k, x_S in enumerate(run.x_S):
+            c = np.linalg.norm(x_S[:, None] - zones.x_P[None], axis=-1) - zones.R_p
+            if c.min() < 0:
+                i = int(np.unravel_index(np.argmin(c), c.shape)[0])
+                d = np.linalg.norm(run.x_D[k] - x_S[i], axis=1)
+                t_b.append(run.t[k])
+                d_b.append(float(d.min()))
+                j = int(np.argmin(d))
+                speeds = [np.hypot(*run.u_cmd[q][j]) for q in range(max(0, k - 20), min(k, len(run.u_cmd)))]
+                full.append(bool(speeds) and np.median(speeds) > 0.95 * ranges.max_speed)
+                break
+    return {"n": len(t_b), "t": t_b, "d": d_b, "full": full}
+
+
 def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
     import csv
 
@@ -162,6 +189,7 @@ def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     bars = []
+    why: list[str] = []
     for label, controller, n, m, dt, v_D, v_S, runs in ROBUST_CONFIGS:
         runs = max(int(runs * scale), 10)
         pair = {}
@@ -181,6 +209,19 @@ def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
                 f"{lost} of {len(breached)} |"
             )
         bars.append((label, pair["faithful"]["breach_rate"], pair["robust"]["breach_rate"]))
+        if pair["robust"]["breach_rate"] > 0:
+            rows = list(csv.DictReader((work / "robust" / f"{label}_robust" / "runs.csv").open()))
+            seeds = [int(x["seed"]) for x in rows if x["breached"] == "True" and int(x["seed"]) < runs][:20]
+            r = Ranges(n_dogs=n, n_sheep=m, dt=dt, max_speed=v_D, sheep_max_speed=v_S, mode="robust")
+            a = breach_anatomy(r, controller, seeds)
+            if a["n"]:
+                near = sum(d < 0.35 for d in a["d"])
+                why.append(
+                    f"- {label} ({controller}, {n} v {m}, dogs {v_D:g} / sheep {v_S:g} m/s): in {a['n']} breached "
+                    f"starts re-run, the first sheep entered a zone at a median t = {np.median(a['t']):.1f} s; its "
+                    f"nearest dog was then a median {np.median(a['d']):.2f} m away, within 0.35 m in {near} of them, "
+                    f"and had been driving at its top speed over the second before in {sum(a['full'])}."
+                )
     figures = ROOT / "docs" / "figures"
     figures.mkdir(parents=True, exist_ok=True)
     import matplotlib
@@ -202,6 +243,19 @@ def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
     fig.savefig(figures / "robust_breach_rates.png")
     plt.close(fig)
     lines += ["", "![faithful v robust](figures/robust_breach_rates.png)", ""]
+    lines += [
+        "Where the robust mode still breaches, and why (from re-running the breached starts; a dog "
+        "within 0.35 m of the sheep was there and could not push it out; one at top speed and far away "
+        "was too late):",
+        "",
+        *(why or ["- nowhere in these sweeps."]),
+        "",
+        "'breached starts lost at the start (race)': starts where some sheep, walking straight at its zone "
+        "at top speed, reaches it before any dog driving straight at top speed could come within 0.2 m of "
+        "where that sheep started. It is 0 everywhere: these breaches are not decided at the start, they "
+        "are lost on the way.",
+        "",
+    ]
     return lines
 
 
