@@ -182,29 +182,43 @@ def bench_dual_rounds() -> dict:
 
 
 def bench_core(sizes, repeats: int) -> dict:
+    """One control step, faithful and robust mode (dogs 0.8 m/s, sheep 0.2 m/s), same states."""
     from herding_control.herding import HerdingController
     from herding_control.scenario import parse_scenario
 
     out = {}
-    rng = np.random.default_rng(1)
-    print("\n== core: one control step (rows + solve), microseconds ==")
-    print(f"{'n=m':>5} {'controller':>17} {'median':>10} {'p99':>10} {'rounds':>7}")
+    print("\n== core: one control step (rows + solve), microseconds; robust: dogs 0.8, sheep 0.2 m/s ==")
+    print(
+        f"{'n=m':>5} {'controller':>17} {'faithful med':>13} {'p99':>8} {'rounds':>7} "
+        f"{'robust med':>11} {'p99':>8} {'rounds':>7} {'robust/faithful':>16}"
+    )
     for n in sizes:
         for c in CONTROLLERS:
-            s = parse_scenario(nvn_scenario(n, c, 1.0))
-            ctrl = HerdingController(s)
-            x_S, x_D = s.x_S0.copy(), s.x_D0.copy()
-            times, rounds = [], []
-            for _ in range(repeats):
-                x_S += rng.normal(scale=0.002, size=x_S.shape)
-                x_D += rng.normal(scale=0.002, size=x_D.shape)
-                t0 = time.perf_counter()
-                r, _ = ctrl.step(x_S, x_D, np.zeros_like(x_D))
-                times.append((time.perf_counter() - t0) * 1e6)
-                rounds.append(r.iterations)
-            row = {"median_us": pct(times, 50), "p99_us": pct(times, 99), "rounds_median": pct(rounds, 50)}
-            out[f"{n}v{n}/{c}"] = row
-            print(f"{n:>5} {c:>17} {row['median_us']:>10.0f} {row['p99_us']:>10.0f} {row['rounds_median']:>7.0f}")
+            rows = {}
+            for mode in ("faithful", "robust"):
+                data = nvn_scenario(n, c, 1.0)
+                if mode == "robust":
+                    data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+                s = parse_scenario(data)
+                ctrl = HerdingController(s)
+                rng = np.random.default_rng(1)  # the same states for both modes
+                x_S, x_D = s.x_S0.copy(), s.x_D0.copy()
+                times, rounds = [], []
+                for _ in range(repeats):
+                    x_S += rng.normal(scale=0.002, size=x_S.shape)
+                    x_D += rng.normal(scale=0.002, size=x_D.shape)
+                    t0 = time.perf_counter()
+                    r, _ = ctrl.step(x_S, x_D, np.zeros_like(x_D))
+                    times.append((time.perf_counter() - t0) * 1e6)
+                    rounds.append(r.iterations)
+                rows[mode] = {"median_us": pct(times, 50), "p99_us": pct(times, 99), "rounds_median": pct(rounds, 50)}
+                out[f"{n}v{n}/{c}" + ("" if mode == "faithful" else "/robust")] = rows[mode]
+            f, r = rows["faithful"], rows["robust"]
+            print(
+                f"{n:>5} {c:>17} {f['median_us']:>13.0f} {f['p99_us']:>8.0f} {f['rounds_median']:>7.0f} "
+                f"{r['median_us']:>11.0f} {r['p99_us']:>8.0f} {r['rounds_median']:>7.0f} "
+                f"{r['median_us'] / f['median_us']:>16.2f}"
+            )
 
     out.update(bench_dual_rounds())
     return out
