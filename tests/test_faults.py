@@ -230,3 +230,23 @@ def test_status_says_when_the_speed_limited_command_no_longer_meets_the_barrier(
     assert cut and all(m.commanded_speed > 0.8 for m in cut)
     assert any(m.barrier_met == DogStatus.BARRIER_VIOLATED for m in cut)
     assert all(m.barrier_met == DogStatus.BARRIER_MET for m in status if m.commanded_speed == 0.0)
+
+
+def test_an_infeasible_qp_is_reported_and_the_run_goes_on_with_finite_commands(tmp_path):
+    """Two dogs v four sheep, centralized, faithful: the QP turns infeasible (the paper's own
+    caveat); every dog says so on its status, sends the slack fallback, and the run completes."""
+    from herding_msgs.msg import DogStatus
+
+    f = tmp_path / "under.yaml"
+    f.write_text((SCENARIOS / "underactuated_2v4.yaml").read_text().replace("duration: 15.0", "duration: 3.0"))
+    code, text, summary, out = herd_run(tmp_path, f)
+    assert code == 0, text
+    assert summary["ended"] == "completed" and summary["frames"] == 61
+    counts = summary["qp_status_counts"]
+    assert counts["infeasible"] + counts["failed"] > 0
+    status = [m for t, m in _bag(out) if t == "/herding/status"]
+    bad = [m for m in status if m.qp_status in (DogStatus.STATUS_INFEASIBLE, DogStatus.STATUS_FAILED)]
+    assert bad and all(m.qp_status_text in ("infeasible", "failed") for m in bad)
+    for topic, m in _bag(out):
+        if topic.endswith("velocity_setpoint"):
+            assert np.isfinite([m.twist.linear.x, m.twist.linear.y]).all()
