@@ -282,7 +282,13 @@ def _fault_run(work: Path, label: str, controller: str, n: int, m: int, cond: st
 
     cache = work / "faults" / label.replace(" ", "_") / f"{cond}_{seed}.json"
     if cache.exists():
-        return json.loads(cache.read_text())
+        row = json.loads(cache.read_text())
+        if controller == "dual_subgradient" and "command_error" not in row:  # older cache: add it
+            run_dir = cache.parent / f"{cond}_{seed}"
+            s = parse_scenario(yaml.safe_load((run_dir / "scenario.yaml").read_text()))
+            row["command_error"] = _command_error(s, run_dir / "out")
+            cache.write_text(json.dumps(row, indent=2) + "\n")
+        return row
     cache.parent.mkdir(parents=True, exist_ok=True)
     r = Ranges(n_dogs=n, n_sheep=m, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=FAULT_DURATION)
     data = random_scenario(r, controller, seed)
@@ -309,7 +315,7 @@ def _fault_run(work: Path, label: str, controller: str, n: int, m: int, cond: st
         "faults": summary.get("faults", []),
         "fault_events": len(summary.get("fault_events", [])),
     }
-    if cond.startswith("drop"):
+    if controller == "dual_subgradient":  # loss-free too: the error of the rounds themselves
         row["command_error"] = _command_error(s, run_dir / "out")
     cache.write_text(json.dumps(row, indent=2) + "\n")
     return row
@@ -358,8 +364,9 @@ def fault_section(work: Path) -> list[str]:
         f"20 Hz, {FAULT_DURATION:g} s, seeds 100..{100 + FAULT_SEEDS - 1} of the sweep ranges, the multi-process "
         "graph in lockstep. kill: SIGKILL to one dog's controller at a random time in 1..4 s (its robot then "
         "stands still); dropN: every dog ignores each multiplier message with probability N %; delay: every "
-        "mocap frame 30 ms late. Command error: the commands sent under loss against the loss-free Algorithm 1 "
-        "(converged, in-process) on the same recorded frame.",
+        "mocap frame 30 ms late. Command error (Algorithm 1): the commands the dogs sent against Algorithm 1 "
+        "converged in-process (tol 1e-6) on the same recorded frame; 'none' is the error of the rounds "
+        "themselves (tolerance, warm start), the drop rows add the loss.",
         "",
         "| configuration | condition | runs | completed | breach rate | median / worst min clearance (m) | "
         "fault events | command error median / p95 (m/s) |",

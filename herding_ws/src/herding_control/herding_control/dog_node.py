@@ -52,6 +52,10 @@ from herding_control.scenario import CONTROLLERS, DUAL_STEPS, DualSettings
 from herding_control.unicycle import saturate
 from herding_msgs.msg import DogStatus, DualMultipliers
 
+# Algorithm 1 over topics: rounds a neighbour may miss in a row before its last residual stops
+# holding up the stopping test (with 30 % loss, five losses in a row happen in 0.2 % of rounds).
+ABSENT_ROUNDS = 5
+
 
 class DualRounds:
     """This dog's part of Algorithm 1 for one control step, driven by messages.
@@ -95,7 +99,7 @@ class DualRounds:
     def offer(self, sender: int, rnd: int, mu: np.ndarray, residual: float) -> None:
         if mu.shape != self.msgs.shape[1:]:
             return
-        self.node.absent.discard(sender)  # heard from: waited for again
+        self.node.absent.pop(sender, None)  # heard from: waited for again
         if rnd < self.round:
             return
         self.received.setdefault(rnd, {})[sender] = (mu, residual)
@@ -110,8 +114,8 @@ class DualRounds:
             missing = [r for r in self.node.neighbours if r not in got]
             if any(r not in absent for r in missing) and not timed_out:
                 return
-            if timed_out:
-                absent.update(missing)
+            for r in missing:  # rounds in a row this neighbour has been missing
+                absent[r] = absent.get(r, 0) + 1
             self.misses += len(missing)
             timed_out = False
             for r, (mu, res) in got.items():
@@ -119,7 +123,12 @@ class DualRounds:
                 self.residual_of[r] = res
             # A neighbour not heard from this round counts with its last residual (inf before
             # its first): one lost message must not hold every dog to K_max rounds.
-            residuals = [self.residual_own, *(self.residual_of[r] for r in self.node.neighbours if r not in absent)]
+            # A neighbour not heard from counts with its last residual, so that a lost message does
+            # not end the step early; one missing ABSENT_ROUNDS rounds in a row no longer holds the
+            # others up (it is gone, or cut off: liveness will tell).
+            residuals = [self.residual_own] + [
+                self.residual_of[r] for r in self.node.neighbours if absent.get(r, 0) < ABSENT_ROUNDS
+            ]
             if self.round >= 1 and max(residuals) <= self.settings.tol:
                 self._finish(QPStatus.SOLVED)
                 return
@@ -263,7 +272,7 @@ class DogNode(Node):
             self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
             self.dropped_dual = 0
             self.injected_drops = 0
-            self.absent: set[int] = set()  # neighbours not waited for (see DualRounds.advance)
+            self.absent: dict[int, int] = {}  # neighbours not waited for -> rounds missed in a row
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({s.mode}) on {s.name} "
             f"({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
