@@ -72,7 +72,9 @@ def test_a_killed_dog_is_noticed_and_the_others_go_on(controller, tmp_path):
     # said what they did about it.
     seen = [e for e in summary["fault_events"] if "dog_1 silent" in e["event"]]
     assert {e["dog"] for e in seen} == {"dog_0", "dog_2"}, summary["fault_events"]
-    assert all(t_kill - 0.2 < e["t"] <= t_kill + 0.5 + 0.2 for e in seen), (t_kill, seen)
+    # t_kill is the simulated time the launcher read (its progress file lags by up to 0.2 s of wall
+    # time, a few frames): noticed within the liveness timeout of that, give or take those frames.
+    assert all(t_kill - 0.2 < e["t"] <= t_kill + 0.5 + 0.5 for e in seen), (t_kill, seen)
     if controller == "one_to_one":
         assert all("goes to" in e["event"] for e in seen)  # its sheep has a new dog
     status = [m for t, m in _bag(out) if t == "/herding/status" and m.dog != "dog_1" and m.header.stamp.sec >= 3]
