@@ -369,8 +369,8 @@ def fault_section(work: Path) -> list[str]:
         "themselves (tolerance, warm start), the drop rows add the loss.",
         "",
         "| configuration | condition | runs | completed | breach rate | median / worst min clearance (m) | "
-        "fault events | command error median / p95 (m/s) |",
-        "|---|---|---|---|---|---|---|---|",
+        "fault events | command error median / p95 (m/s) | commands off by > 0.1 m/s |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, controller, n, m, conds in FAULT_CONFIGS:
         for cond in conds:
@@ -380,13 +380,24 @@ def fault_section(work: Path) -> list[str]:
             br = sum(bool(r["breached"]) for r in ok)
             err = [e for r in rows for e in r.get("command_error", [])]
             err_txt = f"{np.median(err):.2g} / {np.percentile(err, 95):.2g}" if err else "-"
+            err_txt += f" | {np.mean(np.array(err) > 0.1):.0%}" if err else " | -"
             lines.append(
                 f"| {label} | {cond} | {len(rows)} | {len(ok)} | {br / max(len(ok), 1):.0%} | "
                 f"{np.median(clear):.3f} / {min(clear):.3f} | {sum(r['fault_events'] for r in rows)} | {err_txt} |"
                 if clear
                 else f"| {label} | {cond} | {len(rows)} | {len(ok)} | - | - | - | {err_txt} |"
             )
-    return [*lines, ""]
+    lines += [
+        "",
+        "Reading it: a killed dog is noticed by the others within the liveness timeout and its sheep handed "
+        "on, but its robot then stands still, and a start that needed it can be lost (the kill rows). The 2 v 4 "
+        "rows breach without any fault too (two dogs for four sheep, the robust table above). Under multiplier "
+        "loss the median command stays within about 1e-6 m/s of the loss-free one, but in some runs a large "
+        "share of commands is far off: a lost message lets the dogs' copies of the multipliers drift apart, and "
+        "the stopping test, which sees only residuals, does not notice. That is not mended.",
+        "",
+    ]
+    return lines
 
 
 def main() -> int:
