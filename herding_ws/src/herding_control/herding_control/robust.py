@@ -21,7 +21,6 @@ slack bounds each multiplier by the weight and each dog projects its primal step
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 import proxsuite
@@ -29,23 +28,12 @@ import proxsuite
 from herding_control.assignment import hungarian
 from herding_control.barrier import HerdingRows, Zones
 from herding_control.controllers import ControlResult, DualState, QPStatus, dual_round, dual_step, violation
+from herding_control.scenario import RobustSettings
 from herding_control.unicycle import saturate
 
 # Quadratic weight on the slack beside the L1 weight: keeps the QP strictly convex and leaves
 # the penalty exact (the slack stays 0 while a row's multiplier is below slack_weight).
 SLACK_CURVATURE = 1.0
-
-
-@dataclass(frozen=True)
-class RobustSettings:
-    """Scenario key ``robust`` (used when ``mode: robust``)."""
-
-    max_speed: float  # m/s, the dogs' top speed (robot.max_speed)
-    slack_weight: float = 1.0e3  # L1 weight on a barrier row's slack (normalized rows, m/s)
-    margin: float = 0.0  # tightening of every normalized row, m/s
-    sides: int = 16  # sides of the speed polygon inscribed in the speed disc
-    guard_distance: float = 0.2  # m; 0 = the paper's min-norm objective, else the guard nominal
-    guard_gain: float = 2.0  # 1/s
 
 
 def speed_polygon(max_speed: float, sides: int) -> tuple[np.ndarray, np.ndarray]:

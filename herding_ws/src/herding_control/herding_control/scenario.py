@@ -17,7 +17,6 @@ import yaml
 
 from herding_control.barrier import Zones
 from herding_control.dynamics import SheepGains
-from herding_control.robust import RobustSettings
 
 CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
 MODES = ("faithful", "robust")
@@ -54,14 +53,16 @@ class DualSettings:
 
 
 @dataclass(frozen=True)
-class RobustOptions:
-    """Scenario key ``robust`` (read when ``mode: robust``); see robust.RobustSettings."""
+class RobustSettings:
+    """Scenario key ``robust`` (used when ``mode: robust``; see robust.py). ``max_speed`` is the
+    dogs' top speed, robot.max_speed, filled in by ``Scenario.robust_settings``."""
 
-    slack_weight: float = 1.0e3
-    margin: float = 0.0
-    sides: int = 16
-    guard_distance: float = 0.2
-    guard_gain: float = 2.0
+    max_speed: float | None = None  # m/s
+    slack_weight: float = 1.0e3  # L1 weight on a barrier row's slack (normalized rows, m/s)
+    margin: float = 0.0  # tightening of every normalized row, m/s
+    sides: int = 16  # sides of the speed polygon inscribed in the speed disc
+    guard_distance: float = 0.2  # m; 0 = the paper's min-norm objective, else the guard nominal
+    guard_gain: float = 2.0  # 1/s
 
 
 @dataclass(frozen=True)
@@ -87,15 +88,14 @@ class Scenario:
     snapshots: tuple[float, ...] = ()  # times (s) of the snapshot panels; () = four, evenly spaced
     dual: DualSettings = field(default_factory=DualSettings)
     mode: str = "faithful"  # the paper's controllers as printed, or with the speed limit inside (robust.py)
-    robust: RobustOptions = field(default_factory=lambda: RobustOptions())
+    robust: RobustSettings = field(default_factory=RobustSettings)
     source: str = "<memory>"
 
     def robust_settings(self) -> RobustSettings:
         """The robust controllers' settings (mode: robust); the top speed is robot.max_speed."""
         if self.max_speed is None:
             raise ValueError(f"{self.source}: mode robust needs robot.max_speed")
-        o = self.robust
-        return RobustSettings(self.max_speed, o.slack_weight, o.margin, o.sides, o.guard_distance, o.guard_gain)
+        return replace(self.robust, max_speed=self.max_speed)
 
     @property
     def zones(self) -> Zones:
@@ -326,12 +326,12 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     return scenario
 
 
-def _robust(r: _Reader) -> RobustOptions:
-    d = RobustOptions()
+def _robust(r: _Reader) -> RobustSettings:
+    d = RobustSettings()
     sides = r.number("sides", d.sides)
     if sides != int(sides) or sides < 4:
         r.fail(f"must be a whole number >= 4, got {sides:g}", "robust.sides")
-    out = RobustOptions(
+    out = RobustSettings(
         slack_weight=r.number("slack_weight", d.slack_weight, positive=True),
         margin=r.number("margin", d.margin, nonneg=True),
         sides=int(sides),
