@@ -229,16 +229,19 @@ def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 3.5), dpi=110)
+    fig, ax = plt.subplots(figsize=(8, 3.8), dpi=110)
     x = np.arange(len(bars))
-    ax.bar(x - 0.2, [b[1] for b in bars], 0.4, label="faithful (paper)", color="tab:red")
-    ax.bar(x + 0.2, [b[2] for b in bars], 0.4, label="robust", color="tab:blue")
+    for off, k, label, color in ((-0.2, 1, "faithful (paper)", "tab:red"), (0.2, 2, "robust", "tab:blue")):
+        vals = [b[k] for b in bars]
+        ax.bar(x + off, vals, 0.4, label=label, color=color)
+        for xi, v in zip(x, vals, strict=True):  # the value on every bar, zero included
+            ax.text(xi + off, v + 0.02, f"{v:.0%}", ha="center", va="bottom", fontsize=8)
     ax.set_xticks(x, [b[0] for b in bars])
     ax.set_ylabel("breach rate")
-    ax.set_ylim(0, 1)
+    ax.set_ylim(0, 1.15)
     ax.grid(alpha=0.3, axis="y")
-    ax.legend()
-    ax.set_title("Same seeds, faithful v robust (ids: table above)", fontsize=10)
+    ax.legend(loc="upper center", ncol=2, fontsize=8, frameon=False)
+    ax.set_title("Same seeds, faithful v robust (ids: the table above)", fontsize=10)
     fig.tight_layout()
     fig.savefig(figures / "robust_breach_rates.png")
     plt.close(fig)
