@@ -142,6 +142,7 @@ def breach_anatomy(ranges, controller: str, seeds: list[int]) -> dict:
     """Re-run breached robust starts and look at the moment a sheep first enters a zone: how far
     its nearest dog was, and whether that dog was driving at its top speed. A dog at the sheep
     that cannot push it out has no authority left; a far dog at full speed arrived too late."""
+    from herding_control.barrier import clearance
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
     from herding_sim.sweep import random_scenario
@@ -152,7 +153,7 @@ def breach_anatomy(ranges, controller: str, seeds: list[int]) -> dict:
         run = simulate(s)
         zones = s.zones
         for k, x_S in enumerate(run.x_S):
-            c = np.linalg.norm(x_S[:, None] - zones.x_P[None], axis=-1) - zones.R_p
+            c = clearance(x_S, zones)
             if c.min() < 0:
                 i = int(np.unravel_index(np.argmin(c), c.shape)[0])
                 d = np.linalg.norm(run.x_D[k] - x_S[i], axis=1)

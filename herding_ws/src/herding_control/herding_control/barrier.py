@@ -40,6 +40,11 @@ def hdef(x_S: np.ndarray, zones: Zones, r: float) -> np.ndarray:
     return np.einsum("izk,izk->iz", rho, rho) - (r + zones.R_p) ** 2
 
 
+def clearance(x_S: np.ndarray, zones: Zones) -> np.ndarray:
+    """Distance of each sheep to each zone's edge, negative inside (m, Z): Problem 1's measure."""
+    return np.linalg.norm(x_S[:, None, :] - zones.x_P[None, :, :], axis=-1) - zones.R_p
+
+
 def hd(x_S: np.ndarray, f: np.ndarray, zones: Zones) -> np.ndarray:
     """dh/dt = 2 (x_Si - x_P)^T f_i, eq. (9). (m, Z)."""
     rho = x_S[:, None, :] - zones.x_P[None, :, :]

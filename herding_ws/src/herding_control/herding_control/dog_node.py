@@ -301,15 +301,14 @@ class DogNode(Node):
     def check_liveness(self, t: float, x_S: np.ndarray, x_D: np.ndarray) -> None:
         """A dog is dead when its last status answers a frame more than liveness_timeout before
         this one (mocap time: a stalled simulator or a slow round does not make anyone dead)."""
-        now = t
         if self.first_frame_t is None:
-            self.first_frame_t = now
+            self.first_frame_t = t
         alive = self.alive.copy()
         for r in range(len(self.dogs)):
             if r == self.k:
                 continue
             last = self.heard.get(r, self.first_frame_t)
-            alive[r] = now - last <= self.liveness_timeout
+            alive[r] = t - last <= self.liveness_timeout
         if np.array_equal(alive, self.alive):
             return
         gone = [self.dogs[r] for r in np.flatnonzero(self.alive & ~alive)]

@@ -11,7 +11,7 @@ import warnings
 import numpy as np
 
 from herding_control.assignment import assign_by_arrival, assign_sheep_to_dogs
-from herding_control.barrier import HerdingRows, PoleChoice, choose_poles, herding_rows
+from herding_control.barrier import HerdingRows, PoleChoice, choose_poles, clearance, herding_rows
 from herding_control.controllers import (
     CentralizedQP,
     ControlResult,
@@ -23,6 +23,7 @@ from herding_control.controllers import (
 from herding_control.dynamics import sheep_dynamics
 from herding_control.robust import RobustCentralized, RobustDual, RobustOneToOne, guard_targets, guard_velocity
 from herding_control.scenario import Scenario
+from herding_control.unicycle import saturate
 
 
 def communication_weights(scenario: Scenario, alive: np.ndarray | None = None) -> np.ndarray:
@@ -62,10 +63,7 @@ def predict_sheep(
     remaining = np.where(stale, age, 0.0)
     while np.any(remaining > 1e-12):
         h = np.minimum(remaining, step)
-        f = sheep_dynamics(x, x_D, s.x_G, s.gains)
-        if s.sheep_max_speed is not None:
-            speed = np.hypot(f[:, 0], f[:, 1])
-            f = f * np.minimum(1.0, s.sheep_max_speed / np.maximum(speed, 1e-300))[:, None]
+        f = saturate(sheep_dynamics(x, x_D, s.x_G, s.gains), s.sheep_max_speed)[0]
         x = x + h[:, None] * f
         remaining = remaining - h
     return x
@@ -101,7 +99,7 @@ class HerdingController:
                 v_S = np.hypot(f0[:, 0], f0[:, 1])
                 if s.sheep_max_speed is not None:
                     v_S = np.minimum(v_S, s.sheep_max_speed)
-                clear = np.min(np.linalg.norm(x_S0[:, None] - self.zones.x_P[None], axis=-1) - self.zones.R_p, axis=1)
+                clear = clearance(x_S0, self.zones).min(axis=1)
                 self.dog_of = assign_by_arrival(x_D0, x_S0, clear, self.robust.max_speed, np.maximum(v_S, 1e-6))
             else:
                 self.dog_of = assign_sheep_to_dogs(x_D0, x_S0)

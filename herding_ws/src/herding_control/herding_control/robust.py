@@ -26,7 +26,7 @@ import numpy as np
 import proxsuite
 
 from herding_control.assignment import hungarian
-from herding_control.barrier import HerdingRows, Zones
+from herding_control.barrier import HerdingRows, Zones, clearance
 from herding_control.controllers import ControlResult, DualState, QPStatus, dual_round, dual_step, violation
 from herding_control.scenario import RobustSettings
 from herding_control.unicycle import saturate
@@ -73,7 +73,7 @@ def guard_targets(x_S: np.ndarray, x_D: np.ndarray, zones: Zones, dog_of: np.nda
     nearest to a zone's edge, one dog per sheep.
     """
     n, m = x_D.shape[0], x_S.shape[0]
-    clear = np.min(np.linalg.norm(x_S[:, None] - zones.x_P[None], axis=-1) - zones.R_p, axis=1)  # (m,)
+    clear = clearance(x_S, zones).min(axis=1)  # (m,)
     out = np.full(n, -1)
     if dog_of is not None:
         for k in range(n):
@@ -212,7 +212,8 @@ def _finite_rows(rows: HerdingRows) -> bool:
     return bool(np.all(np.isfinite(rows.A)) and np.all(np.isfinite(rows.b)))
 
 
-def _result(u, slack, status, t0, iters, original, **extra) -> ControlResult:
+def _result(u, slack, status, t0, iters, original, fallback=None, **extra) -> ControlResult:
+    """A robust solve's result; ``fallback`` defaults to "the solve did not succeed"."""
     viol = violation(original, u)
     return ControlResult(
         u,
@@ -220,7 +221,7 @@ def _result(u, slack, status, t0, iters, original, **extra) -> ControlResult:
         time.perf_counter() - t0,
         iters,
         viol,
-        fallback=status != QPStatus.SOLVED,
+        fallback=status != QPStatus.SOLVED if fallback is None else fallback,
         extra={"slack": float(np.max(slack, initial=0.0)), **extra},
     )
 
@@ -349,6 +350,5 @@ class RobustDual:
         excess = np.einsum("rlk,lk->r", nr.A, u) - (nr.b - self.settings.margin)
         slack = np.where(capped, np.maximum(excess, 0.0), 0.0)
         status = QPStatus.SOLVED if residual <= self.tol else QPStatus.MAX_ITER
-        res = _result(u, slack, status, t0, state.t, rows, residual=residual)
-        res.fallback = False
-        return res
+        # MAX_ITER is the rounds' last iterate, not a fallback (as in DualSubgradient)
+        return _result(u, slack, status, t0, state.t, rows, fallback=False, residual=residual)

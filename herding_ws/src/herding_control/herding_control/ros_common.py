@@ -260,8 +260,7 @@ class FrameAssembler:
         self.latest: dict[str, PoseStamped] = {}
         self._key = {n: -1 for n in self.names}
         self._pending: dict[int, dict[str, PoseStamped]] = {}
-        self._since: dict[int, float] = {}  # wall time a pending frame's first pose arrived
-        self._arrived: dict[int, float] = {}  # the same for 'latest' sync
+        self._since: dict[int, float] = {}  # wall time the first pose of each stamp arrived
         self.last_frame_key = -1
         self.dropped_nonfinite = 0
         self.dropped_old = 0
@@ -276,21 +275,19 @@ class FrameAssembler:
             return None
         self._key[name] = key
         self.latest[name] = msg
-        self._arrived.setdefault(key, time.monotonic())
-        if len(self._arrived) > self.MAX_PENDING:
-            self._arrived.pop(min(self._arrived))
+        self._since.setdefault(key, time.monotonic())
+        if len(self._since) > self.MAX_PENDING:
+            self._since.pop(min(self._since))
         if self.sync == "exact":
             if key <= self.last_frame_key:
                 return None
             bucket = self._pending.setdefault(key, {})
-            self._since.setdefault(key, time.monotonic())
             bucket[name] = msg
             if len(bucket) < len(self.names):
                 if len(self._pending) > self.MAX_PENDING:
                     self._pending.pop(min(self._pending))
                 return None
-            self._pending = {k: v for k, v in self._pending.items() if k > key}
-            self._since = {k: v for k, v in self._since.items() if k > key}
+            self._forget_through(key)
             return self._frame(key, [bucket[n] for n in self.names])
         if len(self.latest) < len(self.names) or min(self._key.values()) <= self.last_frame_key:
             return None
@@ -302,7 +299,8 @@ class FrameAssembler:
         come (a frozen or dropped marker): completed with those bodies' last poses, which the
         frame lists in ``stale`` with their age. None when nothing is due, or a body was never seen."""
         if self.sync == "exact":
-            due = [k for k in self._pending if k > self.last_frame_key and time.monotonic() - self._since[k] >= wait]
+            now = time.monotonic()
+            due = [k for k in self._pending if k > self.last_frame_key and now - self._since.get(k, -np.inf) >= wait]
             if not due:
                 return None
             key = min(due)
@@ -311,8 +309,7 @@ class FrameAssembler:
             if any(n not in self.latest for n in missing):
                 return None
             poses = [bucket.get(n) or self.latest[n] for n in self.names]
-            self._pending = {k: v for k, v in self._pending.items() if k > key}
-            self._since = {k: v for k, v in self._since.items() if k > key}
+            self._forget_through(key)
         else:
             if len(self.latest) < len(self.names):
                 return None
@@ -320,7 +317,7 @@ class FrameAssembler:
             if not fresh or len(fresh) == len(self.names):
                 return None
             key = max(self._key[n] for n in fresh)
-            if time.monotonic() - self._arrived.get(key, time.monotonic()) < wait:
+            if time.monotonic() - self._since.get(key, time.monotonic()) < wait:
                 return None
             poses = [self.latest[n] for n in self.names]
         frame = self._frame(key, poses)
@@ -331,6 +328,11 @@ class FrameAssembler:
             if stamp_key(p.header.stamp) != key
         }
         return frame
+
+    def _forget_through(self, key: int) -> None:
+        """Pending frames up to ``key`` are done (yielded, or overtaken by it)."""
+        self._pending = {k: v for k, v in self._pending.items() if k > key}
+        self._since = {k: v for k, v in self._since.items() if k > key}
 
     def _frame(self, key: int, poses: list[PoseStamped]) -> Frame:
         self.last_frame_key = key

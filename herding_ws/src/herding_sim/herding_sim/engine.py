@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from herding_control.barrier import hdef
 from herding_control.controllers import QPStatus
 from herding_control.estimation import VelocityEstimator
 from herding_control.herding import HerdingController
@@ -120,8 +121,7 @@ def simulate(scenario: Scenario, progress=None) -> Run:
         run.x_S.append(st.x_S.copy())
         run.x_D.append(st.x_D.copy())
         run.theta.append(st.theta.copy())
-        rho = st.x_S[:, None, :] - zones.x_P[None]
-        run.h.append(np.einsum("izk,izk->iz", rho, rho) - (s.r + zones.R_p) ** 2)
+        run.h.append(hdef(st.x_S, zones, s.r))
 
     record_frame(0.0)
     for k in range(s.steps):

@@ -15,7 +15,7 @@ message naming the option and what is wrong.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from herding_control.scenario import Scenario
 
@@ -33,7 +33,6 @@ class Faults:
     delay: float = 0.0  # mocap latency, s
     freeze: tuple[tuple[str, float, float], ...] = ()  # (body, t, duration)
     nan: tuple[tuple[str, float], ...] = ()  # (body, t)
-    notes: list[str] = field(default_factory=list, compare=False)
 
     def __bool__(self) -> bool:
         return bool(self.kill or self.drop or self.delay or self.freeze or self.nan)
@@ -66,13 +65,23 @@ class Faults:
 
 
 def _time(opt: str, spec: str, text: str, s: Scenario) -> float:
-    try:
-        t = float(text)
-    except ValueError:
-        raise FaultError(f"{opt} {spec!r}: {text!r} is not a time in seconds") from None
+    t = _number(opt, spec, text, "a time in seconds")
     if not math.isfinite(t) or t < 0 or t > s.duration:
         raise FaultError(f"{opt} {spec!r}: t = {text} s is outside the run (0 .. {s.duration:g} s)")
     return t
+
+
+def _number(opt: str, spec: str, text: str, what: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise FaultError(f"{opt} {spec!r}: {text!r} is not {what}") from None
+
+
+def _body(opt: str, spec: str, body: str, bodies: list[str]) -> str:
+    if body not in bodies:
+        raise FaultError(f"{opt} {spec!r}: no body {body!r} in the scenario ({', '.join(bodies)})")
+    return body
 
 
 def _split(opt: str, spec: str, sep: str, form: str, part: str | None = None) -> tuple[str, str]:
@@ -109,10 +118,7 @@ def parse_faults(
         topic, p = _split("--drop", spec, ":", "TOPIC:P, e.g. /herding/dual:0.2")
         if topic not in DROPPABLE:
             raise FaultError(f"--drop {spec!r}: only {', '.join(DROPPABLE)} can be dropped")
-        try:
-            prob = float(p)
-        except ValueError:
-            raise FaultError(f"--drop {spec!r}: {p!r} is not a probability") from None
+        prob = _number("--drop", spec, p, "a probability")
         if not 0.0 <= prob <= 1.0:
             raise FaultError(f"--drop {spec!r}: the probability must be in [0, 1], got {p}")
         if s.controller != "dual_subgradient":
@@ -125,31 +131,22 @@ def parse_faults(
         topic, d = _split("--delay", delay[0], ":", "MOCAP:SECONDS, e.g. MOCAP:0.03")
         if topic != "MOCAP":
             raise FaultError(f"--delay {delay[0]!r}: only MOCAP (every pose) can be delayed")
-        try:
-            lat = float(d)
-        except ValueError:
-            raise FaultError(f"--delay {delay[0]!r}: {d!r} is not a time in seconds") from None
+        lat = _number("--delay", delay[0], d, "a time in seconds")
         if not (math.isfinite(lat) and 0.0 <= lat <= 5.0):
             raise FaultError(f"--delay {delay[0]!r}: the delay must be in [0, 5] s, got {d}")
     freezes = []
     for spec in freeze or []:
         body, rest = _split("--freeze", spec, "@", "BODY@T:DURATION, e.g. sheep_2@5:1.5")
         t, d = _split("--freeze", spec, ":", "BODY@T:DURATION, e.g. sheep_2@5:1.5", rest)
-        if body not in bodies:
-            raise FaultError(f"--freeze {spec!r}: no body {body!r} in the scenario ({', '.join(bodies)})")
-        try:
-            dur = float(d)
-        except ValueError:
-            raise FaultError(f"--freeze {spec!r}: {d!r} is not a duration in seconds") from None
+        _body("--freeze", spec, body, bodies)
+        dur = _number("--freeze", spec, d, "a duration in seconds")
         if not (math.isfinite(dur) and dur > 0):
             raise FaultError(f"--freeze {spec!r}: the duration must be > 0 s, got {d}")
         freezes.append((body, _time("--freeze", spec, t, s), dur))
     nans = []
     for spec in nan or []:
         body, t = _split("--nan", spec, "@", "BODY@T, e.g. dog_0@8")
-        if body not in bodies:
-            raise FaultError(f"--nan {spec!r}: no body {body!r} in the scenario ({', '.join(bodies)})")
-        nans.append((body, _time("--nan", spec, t, s)))
+        nans.append((_body("--nan", spec, body, bodies), _time("--nan", spec, t, s)))
     return Faults(tuple(kills), tuple(drops), lat, tuple(freezes), tuple(nans))
 
 

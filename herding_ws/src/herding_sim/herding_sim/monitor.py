@@ -21,6 +21,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
+from herding_control.barrier import hdef
 from herding_control.controllers import QPStatus
 from herding_control.ros_common import (
     DUAL_TOPIC,
@@ -80,7 +81,7 @@ class Monitor(Node):
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
-        zones = s.zones
+        self.zones = zones = s.zones
         self.x_P, self.R_p = zones.x_P, zones.R_p
         self.bag = BagWriter(self.out / "run.mcap") if self.record else None
         self._csv_fh = (self.out / "trajectory.csv").open("w", newline="")
@@ -153,9 +154,7 @@ class Monitor(Node):
             self.first_wall = now
         self.last_wall = now
         m = len(self.sheep)
-        x_S = frame.x[:m]
-        rho = x_S[:, None, :] - self.x_P[None]
-        self.h.append(np.einsum("izk,izk->iz", rho, rho) - (self.scenario.r + self.R_p) ** 2)
+        self.h.append(hdef(frame.x[:m], self.zones, self.scenario.r))
         self.t.append(frame.t)
         self.keys.append(frame.key)
         self.x.append(frame.x)
