@@ -65,8 +65,8 @@ def bench_solvers(sizes, repeats: int) -> dict:
     same QPs, taken from closed-loop states: time per solve and agreement of the answers."""
     import quadprog
 
-    from herding_control.controllers import CentralizedQP
     from herding_control.herding import HerdingController
+    from herding_control.qp import QPForm, QPStatus, SlackQP
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
 
@@ -78,11 +78,11 @@ def bench_solvers(sizes, repeats: int) -> dict:
         run = simulate(s)
         ctrl = HerdingController(s)
         rows = [ctrl.rows(x_S, x_D).normalized() for x_S, x_D in zip(run.x_S, run.x_D, strict=True)][:repeats]
-        qp = CentralizedQP(n, rows[0].b.size)
+        qp = SlackQP(QPForm())  # eq. (12) as the centralized controller solves it
         t_p, t_q, diff = [], [], []
         for r in rows:
             t0 = time.perf_counter()
-            res = qp.solve(r)
+            res = qp.solve(r.A_C, r.b)
             t_p.append((time.perf_counter() - t0) * 1e6)
             G = 2.0 * np.eye(2 * n)
             t0 = time.perf_counter()
@@ -91,7 +91,7 @@ def bench_solvers(sizes, repeats: int) -> dict:
             except ValueError:  # quadprog: "constraints are inconsistent, no solution"
                 x = None
             t_q.append((time.perf_counter() - t0) * 1e6)
-            if x is not None and not res.fallback:
+            if x is not None and res.status == QPStatus.SOLVED:
                 diff.append(np.max(np.abs(x - res.u.ravel())) / max(1.0, np.max(np.abs(x))))
         row = {
             "qps": len(rows),
@@ -111,24 +111,25 @@ def bench_solvers(sizes, repeats: int) -> dict:
 
 def rounds_to(rows, W, step, ref, msgs0, K) -> dict[float, int]:
     """Rounds of Algorithm 1 until |u - u*| <= tol |u*| for tol = 1e-2, 1e-3 (K when never)."""
-    from herding_control.controllers import DualState, dual_round, dual_step
+    from herding_control.dual import DualAgent, solve_dual
+    from herding_control.scenario import DualSettings
 
-    rn = rows.normalized()
-    M, n = rn.A.shape[:2]
-    msgs = np.zeros((n, M)) if msgs0 is None else msgs0.copy()
-    state = DualState(mu_prev=np.maximum(msgs, 0.0), u_out=np.zeros((n, 2)))
-    A_k = np.swapaxes(rn.A, 0, 1)
+    n = rows.A.shape[1]
+    settings = DualSettings(K_max=K, tol=0.0, step=step)
+    agent = DualAgent(range(n), n, settings)
+    agent.warm = None if msgs0 is None else msgs0.copy()
     scale = max(np.linalg.norm(ref), 1e-9)
     hit = {1e-2: K, 1e-3: K}
-    for t in range(1, K + 1):
-        gamma = dual_step(step, 1.0, t, rn)
-        msgs, _ = dual_round(step, state, A_k, rn.b, W, msgs, gamma)
-        err = np.linalg.norm(state.u_out - ref) / scale
+
+    def on_round(u: np.ndarray) -> bool:
+        err = np.linalg.norm(u - ref) / scale
         for tol in hit:
             if hit[tol] == K and err <= tol:
-                hit[tol] = t
-        if err <= 1e-3:
-            break
+                hit[tol] = agent.round
+        return err <= 1e-3
+
+    agent.on_round = on_round
+    solve_dual(rows.normalized(), W, settings, agent=agent)
     return hit
 
 
@@ -138,9 +139,10 @@ def fmt_rounds(r: float, cap: int) -> str:
 
 def bench_dual_rounds() -> dict:
     """Rounds of Algorithm 1 until its command is within 1e-2 / 1e-3 of eq. (12)'s, cold and warm."""
-    from herding_control.controllers import CentralizedQP, DualSubgradient
-    from herding_control.herding import HerdingController, communication_weights
-    from herding_control.scenario import parse_scenario
+    from herding_control.dual import DualAgent, consensus_weights, graph_adjacency, solve_dual
+    from herding_control.herding import HerdingController
+    from herding_control.qp import QPForm, SlackQP
+    from herding_control.scenario import DualSettings, parse_scenario
     from herding_sim.engine import simulate
 
     out = {}
@@ -151,7 +153,7 @@ def bench_dual_rounds() -> dict:
     K = 20000
     for n in (2, 5, 10):
         s = parse_scenario(nvn_scenario(n, "centralized", 5.0))
-        W = communication_weights(s)
+        W = consensus_weights(graph_adjacency(s))
         # States the closed loop passes through, where eq. (12)'s answer is not zero.
         run = simulate(s)
         ctrl = HerdingController(s)
@@ -163,10 +165,11 @@ def bench_dual_rounds() -> dict:
             for k in picks:
                 prev = ctrl.rows(run.x_S[k - 1], run.x_D[k - 1])
                 rows = ctrl.rows(run.x_S[k], run.x_D[k])
-                ref = CentralizedQP(n, rows.b.size).solve(rows).u
-                d = DualSubgradient(W, K_max=K, tol=0.0, step=step)
-                d.solve(prev)
-                for store, start in ((warm, d.msgs), (cold, None)):
+                rn = rows.normalized()
+                ref = SlackQP(QPForm()).solve(rn.A_C, rn.b).u
+                d = DualAgent(range(n), n, DualSettings(K_max=K, tol=0.0, step=step))
+                solve_dual(prev.normalized(), W, d.settings, agent=d)
+                for store, start in ((warm, d.warm), (cold, None)):
                     hit = rounds_to(rows, W, step, ref, start, K)
                     for tol in store:
                         store[tol].append(hit[tol])
@@ -208,9 +211,9 @@ def bench_core(sizes, repeats: int) -> dict:
                     x_S += rng.normal(scale=0.002, size=x_S.shape)
                     x_D += rng.normal(scale=0.002, size=x_D.shape)
                     t0 = time.perf_counter()
-                    r, _ = ctrl.step(x_S, x_D, np.zeros_like(x_D))
+                    cmds, _ = ctrl.step(x_S, x_D, np.zeros_like(x_D))
                     times.append((time.perf_counter() - t0) * 1e6)
-                    rounds.append(r.iterations)
+                    rounds.append(cmds[0].iterations)
                 rows[mode] = {"median_us": pct(times, 50), "p99_us": pct(times, 99), "rounds_median": pct(rounds, 50)}
                 out[f"{n}v{n}/{c}" + ("" if mode == "faithful" else "/robust")] = rows[mode]
             f, r = rows["faithful"], rows["robust"]

@@ -1,24 +1,29 @@
 #!/usr/bin/env python3
-"""Generate docs/RESULTS.md: what the paper's controllers, as printed, do here.
+"""docs/RESULTS.md and docs/results.json: what the paper's controllers do here, as printed and in
+robust mode, and faults through the ROS graph.
 
-Everything in the file is computed by this script from the scenario library and seeded
-sweeps (in-process engine, which the graph tests show equals the multi-process graph).
+Two halves: ``collect`` computes every number (a JSON-able mapping; the sweeps are cached in
+runs/results) and ``render`` writes the document from it. Every sentence of the document that
+states a number reads it from the data.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import shutil
 import sys
 import time
 import warnings
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 SCEN = ROOT / "herding_ws" / "src" / "herding_sim" / "scenarios"
+FIGURES = ROOT / "docs" / "figures"
 
 
 def reproduces(name: str, summary: dict) -> str:
@@ -28,66 +33,59 @@ def reproduces(name: str, summary: dict) -> str:
     return "no: breached" if summary["breached"] else "yes"
 
 
-def library_table() -> list[str]:
+# --------------------------------------------------------------------------------------
+# Data
+# --------------------------------------------------------------------------------------
+
+
+def library_data() -> list[dict]:
+    """Every library scenario at its own dt and at 0.01 s, and without dogs."""
     from herding_control.scenario import Body, load_scenario
     from herding_sim.engine import simulate
 
-    lines = [
-        "| scenario | stands for | controller | dt (s) | without dogs | breached | reproduces the paper | "
-        "min clearance (m) | peak commanded speed (m/s) | dog path (m) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    rows = []
     for f in sorted(SCEN.glob("*.yaml")):
         s = load_scenario(f)
         far = tuple(Body(d.name, (60.0 + 3 * i, 60.0), 0.0) for i, d in enumerate(s.dogs))
         nodog = simulate(s.with_(dogs=far)).min_clearance
         for dt in (s.dt, 0.01):
             x = simulate(s.with_(dt=dt)).summary()
-            peak = x["max_commanded_speed"]
-            path = x["dog_path_length"]
-            lines.append(
-                f"| {s.name} | {s.description} | {s.controller} | {dt:g} | breach ({nodog:.2f} m) | "
-                f"{'**yes**' if x['breached'] else 'no'} | {reproduces(s.name, x)} | {x['min_zone_clearance']:.3f} | "
-                f"{'overflow' if peak is None else f'{peak:.3g}'} | {'overflow' if path is None else f'{path:.3g}'} |"
+            rows.append(
+                {
+                    "scenario": s.name,
+                    "description": s.description,
+                    "controller": s.controller,
+                    "mode": s.mode,
+                    "dt": dt,
+                    "without_dogs_clearance": nodog,
+                    "breached": x["breached"],
+                    "reproduces": reproduces(s.name, x),
+                    "min_zone_clearance": x["min_zone_clearance"],
+                    "max_commanded_speed": x["max_commanded_speed"],
+                    "dog_path_length": x["dog_path_length"],
+                    "steps_over_100_m_s": x["steps_over_100_m_s"],
+                }
             )
-    return lines
+    return rows
 
 
-def sweep_block(title: str, ranges, controllers, runs: int, out: Path, jobs: int) -> tuple[list[str], list[dict]]:
+def sweep_data(title: str, ranges, controllers, runs: int, out: Path, jobs: int) -> dict:
+    from dataclasses import asdict
+
     from herding_sim.sweep import sweep
 
     summ = sweep(ranges, controllers, runs, 0, out, jobs, progress=sys.stderr.isatty())
-    figures = ROOT / "docs" / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
-    shutil.copyfile(out / "comparison.png", figures / f"sweep_{out.name}.png")
-    lines = [
-        f"### {title}",
-        "",
-        f"{runs} seeded starts (seeds 0..{runs - 1}), {ranges.n_dogs} dogs v {ranges.n_sheep} sheep, "
-        f"dt = {ranges.dt} s, {ranges.duration:g} s, {ranges.kinematics}, max speed {ranges.max_speed}; "
-        f"sheep {ranges.sheep_radius[0]}-{ranges.sheep_radius[1]} m from the zone, dogs "
-        f"{ranges.dog_radius[0]}-{ranges.dog_radius[1]} m, goal {list(ranges.goal)}.",
-        "",
-        "| controller | runs | failed | breach rate | runs with an infeasible/failed step | median min clearance (m) "
-        "| worst (m) | median dog path (m) | median step (us) | first breached seeds |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    for s in summ:
-        lines.append(
-            f"| {s['controller']} | {s['runs']} | {s['failed']} | {s['breach_rate']:.1%} | "
-            f"{s['infeasible_rate']:.1%} | {s['min_clearance_median']:.3f} | {s['min_clearance_worst']:.3f} | "
-            f"{s['dog_path_median']:.3g} | {s['step_time_median_us']:.0f} | "
-            f"{' '.join(s['breached_seeds'].split()[:10])} |"
-        )
-    return [*lines, "", f"![{title}](figures/sweep_{out.name}.png)", ""], summ
+    FIGURES.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(out / "comparison.png", FIGURES / f"sweep_{out.name}.png")
+    return {"title": title, "runs": runs, "ranges": asdict(ranges), "summary": summ, "figure": f"sweep_{out.name}.png"}
 
 
-def budget_lines(out: Path) -> list[str]:
+def budget_data(out: Path) -> dict:
     """Centralized against approach 1's dog path length on the same starts (where both held)."""
     import csv
 
     rows = list(csv.DictReader((out / "runs.csv").open()))
-    by = {}
+    by: dict[int, dict] = {}
     for r in rows:
         by.setdefault(int(r["seed"]), {})[r["controller"]] = r
     pairs = [
@@ -99,15 +97,15 @@ def budget_lines(out: Path) -> list[str]:
         and v["one_to_one"]["breached"] == "False"
     ]
     if not pairs:
-        return ["No start where both held: the budget claim cannot be compared on these starts.", ""]
+        return {"pairs": 0}
     c, o = np.array(pairs).T
-    ratio = c / np.maximum(o, 1e-9)
-    return [
-        f"On the {len(pairs)} starts where both held, the centralized dogs drove a median "
-        f"{np.median(c):.2f} m against approach 1's {np.median(o):.2f} m (median ratio {np.median(ratio):.2f}; "
-        f"centralized shorter in {np.mean(c < o):.0%} of them).",
-        "",
-    ]
+    return {
+        "pairs": len(pairs),
+        "centralized_median": float(np.median(c)),
+        "one_to_one_median": float(np.median(o)),
+        "ratio_median": float(np.median(c / np.maximum(o, 1e-9))),
+        "centralized_shorter": float(np.mean(c < o)),
+    }
 
 
 # Robust mode against faithful on the same seeds: (label, controller, n_dogs, n_sheep, dt, dog speed,
@@ -166,101 +164,88 @@ def breach_anatomy(ranges, controller: str, seeds: list[int]) -> dict:
     return {"n": len(t_b), "t": t_b, "d": d_b, "full": full}
 
 
-def robust_section(work: Path, jobs: int, scale: float) -> list[str]:
+def robust_data(work: Path, jobs: int, scale: float) -> dict:
+    """Each robust configuration in both modes on the same seeds, and the anatomy of the breaches left."""
     import csv
 
     from herding_sim.sweep import Ranges, sweep
 
-    lines = [
-        "## Robust mode against the paper's (faithful) mode",
-        "",
-        "`mode: robust` in a scenario (default `faithful`, the paper as printed) solves the same barrier rows "
-        "with, for every controller: each dog's velocity inside the 16-gon inscribed in its speed disc "
-        "(`robot.max_speed`), an exact L1 slack on every row (weight 1000: zero while the hard problem is "
-        "feasible within the limit), the rows built on the speed-capped sheep model the simulator runs "
-        "(`robot.sheep_max_speed`), and a guard nominal in place of the min-norm objective: each dog heads "
-        "for the point 0.2 m from its sheep on the side of the nearest zone, going round the sheep rather "
-        "than through it (`robust.guard_distance`, 0 gives the paper's min-norm objective). The same "
-        "seeds for both modes; in the faithful mode the dogs' commands are cut to the top speed after the "
-        "QP (what a robot would do), the sheep capped the same way.",
-        "",
-        "| id | controller | dogs v sheep | dt (s) | dog / sheep top speed (m/s) | mode | runs | breach rate | "
-        "runs using slack | median min clearance (m) | worst (m) | median dog path (m) | median / max peak "
-        "commanded speed (m/s) | median step (us) | breached starts lost at the start (race) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
-    ]
-    bars = []
-    why: list[str] = []
+    rows, anatomy = [], []
     for label, controller, n, m, dt, v_D, v_S, runs in ROBUST_CONFIGS:
         runs = max(int(runs * scale), 10)
-        pair = {}
         for mode in ("faithful", "robust"):
             r = Ranges(n_dogs=n, n_sheep=m, dt=dt, max_speed=v_D, sheep_max_speed=v_S, mode=mode)
             out = work / "robust" / f"{label}_{mode}"
             summ = sweep(r, [controller], runs, 0, out, jobs, progress=sys.stderr.isatty())[0]
-            rows = list(csv.DictReader((out / "runs.csv").open()))
-            breached = [int(x["seed"]) for x in rows if x["breached"] == "True" and int(x["seed"]) < runs]
+            runs_csv = list(csv.DictReader((out / "runs.csv").open()))
+            breached = [int(x["seed"]) for x in runs_csv if x["breached"] == "True" and int(x["seed"]) < runs]
             lost = sum(race_lost(r, controller, sd) for sd in breached)
-            pair[mode] = summ
-            lines.append(
-                f"| {label} | {controller} | {n} v {m} | {dt:g} | {v_D:g} / {v_S:g} | {mode} | {summ['runs']} | "
-                f"**{summ['breach_rate']:.1%}** | {summ['slack_rate']:.0%} | {summ['min_clearance_median']:.3f} | "
-                f"{summ['min_clearance_worst']:.3f} | {summ['dog_path_median']:.3g} | "
-                f"{summ['peak_speed_median']:.3g} / {summ['peak_speed_max']:.3g} | {summ['step_time_median_us']:.0f} | "
-                f"{lost} of {len(breached)} |"
+            rows.append(
+                {
+                    "id": label,
+                    "controller": controller,
+                    "n_dogs": n,
+                    "n_sheep": m,
+                    "dt": dt,
+                    "dog_speed": v_D,
+                    "sheep_speed": v_S,
+                    "mode": mode,
+                    "summary": summ,
+                    "breached": len(breached),
+                    "race_lost": lost,
+                }
             )
-        bars.append((label, pair["faithful"]["breach_rate"], pair["robust"]["breach_rate"]))
-        if pair["robust"]["breach_rate"] > 0:
-            rows = list(csv.DictReader((work / "robust" / f"{label}_robust" / "runs.csv").open()))
-            seeds = [int(x["seed"]) for x in rows if x["breached"] == "True" and int(x["seed"]) < runs][:20]
-            r = Ranges(n_dogs=n, n_sheep=m, dt=dt, max_speed=v_D, sheep_max_speed=v_S, mode="robust")
-            a = breach_anatomy(r, controller, seeds)
-            if a["n"]:
-                near = sum(d < 0.35 for d in a["d"])
-                why.append(
-                    f"- {label} ({controller}, {n} v {m}, dogs {v_D:g} / sheep {v_S:g} m/s): in {a['n']} breached "
-                    f"starts re-run, the first sheep entered a zone at a median t = {np.median(a['t']):.1f} s; its "
-                    f"nearest dog was then a median {np.median(a['d']):.2f} m away, within 0.35 m in {near} of them, "
-                    f"and had been driving at its top speed over the second before in {sum(a['full'])}."
-                )
-    figures = ROOT / "docs" / "figures"
-    figures.mkdir(parents=True, exist_ok=True)
+            if mode == "robust" and breached:
+                a = breach_anatomy(r, controller, breached[:20])
+                if a["n"]:
+                    anatomy.append(
+                        {
+                            "id": label,
+                            "controller": controller,
+                            "n_dogs": n,
+                            "n_sheep": m,
+                            "dog_speed": v_D,
+                            "sheep_speed": v_S,
+                            "runs": a["n"],
+                            "t_median": float(np.median(a["t"])),
+                            "nearest_dog_median": float(np.median(a["d"])),
+                            "nearest_within_0_35": int(sum(d < 0.35 for d in a["d"])),
+                            "at_top_speed": int(sum(a["full"])),
+                        }
+                    )
+    return {"rows": rows, "anatomy": anatomy}
+
+
+def robust_figure(data: dict) -> str:
+    """Breach rate per configuration, faithful beside robust, the value on every bar."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    ids = list(dict.fromkeys(r["id"] for r in data["rows"]))
+    rate = {(r["id"], r["mode"]): r["summary"]["breach_rate"] for r in data["rows"]}
+    FIGURES.mkdir(parents=True, exist_ok=True)
     fig, ax = plt.subplots(figsize=(8, 3.8), dpi=110)
-    x = np.arange(len(bars))
-    for off, k, label, color in ((-0.2, 1, "faithful (paper)", "tab:red"), (0.2, 2, "robust", "tab:blue")):
-        vals = [b[k] for b in bars]
+    x = np.arange(len(ids))
+    for off, mode, label, color in (
+        (-0.2, "faithful", "faithful (paper)", "tab:red"),
+        (0.2, "robust", "robust", "tab:blue"),
+    ):
+        vals = [rate[(i, mode)] for i in ids]
         ax.bar(x + off, vals, 0.4, label=label, color=color)
         for xi, v in zip(x, vals, strict=True):  # the value on every bar, zero included
             ax.text(xi + off, v + 0.02, f"{v:.0%}", ha="center", va="bottom", fontsize=8)
-    ax.set_xticks(x, [b[0] for b in bars])
+    ax.set_xticks(x, ids)
     ax.set_ylabel("breach rate")
     ax.set_ylim(0, 1.15)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(loc="upper center", ncol=2, fontsize=8, frameon=False)
     ax.set_title("Same seeds, faithful v robust (ids: the table above)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(figures / "robust_breach_rates.png")
+    fig.savefig(FIGURES / "robust_breach_rates.png")
     plt.close(fig)
-    lines += ["", "![faithful v robust](figures/robust_breach_rates.png)", ""]
-    lines += [
-        "Where the robust mode still breaches, and why (from re-running the breached starts; a dog "
-        "within 0.35 m of the sheep was there and could not push it out; one at top speed and far away "
-        "was too late):",
-        "",
-        *(why or ["- nowhere in these sweeps."]),
-        "",
-        "'breached starts lost at the start (race)': starts where some sheep, walking straight at its zone "
-        "at top speed, reaches it before any dog driving straight at top speed could come within 0.2 m of "
-        "where that sheep started: a crude bound on starts no controller within these speeds could save. "
-        "Breached starts outside it were lost on the way, not at the start.",
-        "",
-    ]
-    return lines
+    return "robust_breach_rates.png"
 
 
 # Faults through the multi-process graph (robust mode, dogs 0.8 m/s, sheep 0.2 m/s, 20 Hz): per
@@ -329,11 +314,12 @@ def _command_error(s, out: Path) -> list[float]:
     """|u - u_ref| (m/s) per dog and frame: the commands sent under message loss against the
     loss-free Algorithm 1 (in-process, converged) on the same recorded frame."""
     import csv
+    from dataclasses import replace
 
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
 
-    from herding_control.herding import HerdingController
+    from herding_control.herding import HerdingController, velocities
 
     names = [b.name for b in s.sheep + s.dogs]
     frames: dict[str, dict[str, tuple[float, float]]] = {}
@@ -345,22 +331,223 @@ def _command_error(s, out: Path) -> list[float]:
             if ch.topic.endswith("/velocity_setpoint"):
                 key = round((msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec) / s.dt)
                 sent[(key, ch.topic.split("/")[1])] = (msg.twist.linear.x, msg.twist.linear.y)
-    ref = HerdingController(s.with_(dual=s.dual.__class__(K_max=5000, tol=1e-6)))
+    ref = HerdingController(s.with_(dual=replace(s.dual, K_max=5000, tol=1e-6)))  # the same graph and step rule
     err = []
     m = len(s.sheep)
     for t, bodies in frames.items():
         if len(bodies) != len(names):
             continue
         x = np.array([bodies[nm] for nm in names])
-        res, _ = ref.step(x[:m], x[m:], np.zeros((len(s.dogs), 2)))
+        cmds, _ = ref.step(x[:m], x[m:], np.zeros((len(s.dogs), 2)))
+        u_ref = velocities(cmds, sent=True)
         k = round(float(t) / s.dt)
         for j, d in enumerate(s.dogs):
             if (k, d.name) in sent:
-                err.append(float(np.hypot(*(np.array(sent[(k, d.name)]) - res.u[j]))))
+                err.append(float(np.hypot(*(np.array(sent[(k, d.name)]) - u_ref[j]))))
     return err
 
 
-def fault_section(work: Path) -> list[str]:
+def fault_data(work: Path) -> list[dict]:
+    """Each fault configuration and condition over FAULT_SEEDS graph runs."""
+    out = []
+    for label, controller, n, m, conds in FAULT_CONFIGS:
+        for cond in conds:
+            rows = [_fault_run(work, label, controller, n, m, cond, 100 + i) for i in range(FAULT_SEEDS)]
+            ok = [r for r in rows if r["ended"] == "completed"]
+            clear = [r["min_zone_clearance"] for r in ok if r["min_zone_clearance"] is not None]
+            err = [e for r in rows for e in r.get("command_error", [])]
+            out.append(
+                {
+                    "configuration": label,
+                    "controller": controller,
+                    "condition": cond,
+                    "runs": len(rows),
+                    "completed": len(ok),
+                    "breached": sum(bool(r["breached"]) for r in ok),
+                    "clearance_median": float(np.median(clear)) if clear else None,
+                    "clearance_worst": float(min(clear)) if clear else None,
+                    "fault_events": sum(r["fault_events"] for r in rows),
+                    "command_error_median": float(np.median(err)) if err else None,
+                    "command_error_p95": float(np.percentile(err, 95)) if err else None,
+                    "commands_off_0_1": float(np.mean(np.array(err) > 0.1)) if err else None,
+                }
+            )
+    return out
+
+
+def dual_rounds_data() -> dict:
+    sys.path.insert(0, str(ROOT / "scripts"))
+    from bench import bench_dual_rounds
+
+    return bench_dual_rounds()
+
+
+def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, Any]:
+    """Every number of docs/RESULTS.md."""
+    from herding_sim.sweep import Ranges
+
+    t0 = time.time()
+    data: dict[str, Any] = {"date": time.strftime("%Y-%m-%d"), "runs": runs, "library": library_data(), "sweeps": []}
+    for title, ranges, controllers, n, name in (
+        (
+            "Approach 1 with n = m (Theorem 1's case), against the centralized QP, goal beyond the zone",
+            Ranges(n_dogs=3, n_sheep=3),
+            ["one_to_one", "centralized"],
+            runs,
+            "3v3",
+        ),
+        (
+            "Approach 1 with n = m at dt = 0.01 s",
+            Ranges(n_dogs=3, n_sheep=3, dt=0.01),
+            ["one_to_one"],
+            max(runs // 4, 10),
+            "3v3_dt001",
+        ),
+        (
+            "Underactuated: 2 dogs v 4 sheep, goal beyond the zone",
+            Ranges(n_dogs=2, n_sheep=4),
+            ["centralized", "dual_subgradient"],
+            runs,
+            "2v4",
+        ),
+        (
+            "Adversarial sheep: goal at the zone's centre, 3 v 3",
+            Ranges(n_dogs=3, n_sheep=3, goal=(0.0, 0.0)),
+            ["centralized", "one_to_one", "dual_subgradient"],
+            runs,
+            "3v3_goal_in_zone",
+        ),
+    ):
+        data["sweeps"].append(sweep_data(title, ranges, controllers, n, work / name, jobs))
+    data["budget"] = budget_data(work / "3v3")
+    data["robust"] = robust_data(work, jobs, robust_scale)
+    data["robust"]["figure"] = robust_figure(data["robust"])
+    data["faults"] = fault_data(work)
+    data["dual_rounds"] = dual_rounds_data()
+    data["seconds"] = time.time() - t0
+    return data
+
+
+# --------------------------------------------------------------------------------------
+# The document
+# --------------------------------------------------------------------------------------
+
+
+def _g(v: float | None, fmt: str, none: str = "overflow") -> str:
+    return none if v is None else format(v, fmt)
+
+
+def render_library(rows: list[dict]) -> list[str]:
+    lines = [
+        "## The scenario library",
+        "",
+        "Each library scenario at its own dt and at dt = 0.01 s. 'without dogs' is the clearance the sheep "
+        "reach with the dogs removed (negative: they breach, which every library scenario must).",
+        "",
+        "| scenario | stands for | controller | mode | dt (s) | without dogs | breached | reproduces the paper | "
+        "min clearance (m) | peak commanded speed (m/s) | dog path (m) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['scenario']} | {r['description']} | {r['controller']} | {r['mode']} | {r['dt']:g} | "
+            f"breach ({r['without_dogs_clearance']:.2f} m) | {'**yes**' if r['breached'] else 'no'} | "
+            f"{r['reproduces']} | {_g(r['min_zone_clearance'], '.3f')} | {_g(r['max_commanded_speed'], '.3g')} | "
+            f"{_g(r['dog_path_length'], '.3g')} |"
+        )
+    return [*lines, ""]
+
+
+def render_sweep(d: dict) -> list[str]:
+    r = d["ranges"]
+    lines = [
+        f"### {d['title']}",
+        "",
+        f"{d['runs']} seeded starts (seeds 0..{d['runs'] - 1}), {r['n_dogs']} dogs v {r['n_sheep']} sheep, "
+        f"dt = {r['dt']} s, {r['duration']:g} s, {r['kinematics']}, max speed {r['max_speed']}; "
+        f"sheep {r['sheep_radius'][0]}-{r['sheep_radius'][1]} m from the zone, dogs "
+        f"{r['dog_radius'][0]}-{r['dog_radius'][1]} m, goal {list(r['goal'])}.",
+        "",
+        "| controller | runs | failed | breach rate | runs with an infeasible/failed step | median min clearance (m) "
+        "| worst (m) | median dog path (m) | median step (us) | first breached seeds |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for s in d["summary"]:
+        lines.append(
+            f"| {s['controller']} | {s['runs']} | {s['failed']} | {s['breach_rate']:.1%} | "
+            f"{s['infeasible_rate']:.1%} | {s['min_clearance_median']:.3f} | {s['min_clearance_worst']:.3f} | "
+            f"{s['dog_path_median']:.3g} | {s['step_time_median_us']:.0f} | "
+            f"{' '.join(s['breached_seeds'].split()[:10])} |"
+        )
+    return [*lines, "", f"![{d['title']}](figures/{d['figure']})", ""]
+
+
+def render_budget(b: dict) -> list[str]:
+    lines = ["The paper's budget claim (centralized dogs move less than approach 1's):", ""]
+    if not b["pairs"]:
+        return [*lines, "No start where both held: the budget claim cannot be compared on these starts.", ""]
+    return [
+        *lines,
+        f"On the {b['pairs']} starts where both held, the centralized dogs drove a median "
+        f"{b['centralized_median']:.2f} m against approach 1's {b['one_to_one_median']:.2f} m (median ratio "
+        f"{b['ratio_median']:.2f}; centralized shorter in {b['centralized_shorter']:.0%} of them).",
+        "",
+    ]
+
+
+def render_robust(d: dict) -> list[str]:
+    lines = [
+        "## Robust mode against the paper's (faithful) mode",
+        "",
+        "`mode: robust` in a scenario (default `faithful`, the paper as printed) solves the same barrier rows "
+        "with, for every controller: each dog's velocity inside the 16-gon inscribed in its speed disc "
+        "(`robot.max_speed`), an exact L1 slack on every row (weight 1000: zero while the hard problem is "
+        "feasible within the limit), the rows built on the speed-capped sheep model the simulator runs "
+        "(`robot.sheep_max_speed`), and a guard nominal in place of the min-norm objective: each dog heads "
+        "for the point 0.2 m from its sheep on the side of the nearest zone, going round the sheep rather "
+        "than through it (`robust.guard_distance`, 0 gives the paper's min-norm objective). The same "
+        "seeds for both modes; in the faithful mode the dogs' commands are cut to the top speed after the "
+        "QP (what a robot would do), the sheep capped the same way.",
+        "",
+        "| id | controller | dogs v sheep | dt (s) | dog / sheep top speed (m/s) | mode | runs | breach rate | "
+        "runs using slack | median min clearance (m) | worst (m) | median dog path (m) | median / max peak "
+        "commanded speed (m/s) | median step (us) | breached starts lost at the start (race) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in d["rows"]:
+        s = r["summary"]
+        lines.append(
+            f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dt']:g} | "
+            f"{r['dog_speed']:g} / {r['sheep_speed']:g} | {r['mode']} | {s['runs']} | **{s['breach_rate']:.1%}** | "
+            f"{s['slack_rate']:.0%} | {s['min_clearance_median']:.3f} | {s['min_clearance_worst']:.3f} | "
+            f"{s['dog_path_median']:.3g} | {s['peak_speed_median']:.3g} / {s['peak_speed_max']:.3g} | "
+            f"{s['step_time_median_us']:.0f} | {r['race_lost']} of {r['breached']} |"
+        )
+    why = [
+        f"- {a['id']} ({a['controller']}, {a['n_dogs']} v {a['n_sheep']}, dogs {a['dog_speed']:g} / sheep "
+        f"{a['sheep_speed']:g} m/s): in {a['runs']} breached starts re-run, the first sheep entered a zone at a "
+        f"median t = {a['t_median']:.1f} s; its nearest dog was then a median {a['nearest_dog_median']:.2f} m "
+        f"away, within 0.35 m in {a['nearest_within_0_35']} of them, and had been driving at its top speed over "
+        f"the second before in {a['at_top_speed']}."
+        for a in d["anatomy"]
+    ]
+    return [
+        *lines,
+        "",
+        f"![faithful v robust](figures/{d['figure']})",
+        "",
+        "Where the robust mode still breaches (from re-running up to 20 breached starts of each configuration):",
+        "",
+        *(why or ["- nowhere in these sweeps."]),
+        "",
+        "'breached starts lost at the start (race)': starts where some sheep, walking straight at its zone "
+        "at top speed, reaches it before any dog driving straight at top speed could come within 0.2 m of "
+        "where that sheep started: a crude bound on starts no controller within these speeds could save.",
+        "",
+    ]
+
+
+def render_faults(rows: list[dict]) -> list[str]:
     lines = [
         "## Faults through the ROS graph",
         "",
@@ -376,32 +563,99 @@ def fault_section(work: Path) -> list[str]:
         "fault events | command error median / p95 (m/s) | commands off by > 0.1 m/s |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
-    for label, controller, n, m, conds in FAULT_CONFIGS:
-        for cond in conds:
-            rows = [_fault_run(work, label, controller, n, m, cond, 100 + i) for i in range(FAULT_SEEDS)]
-            ok = [r for r in rows if r["ended"] == "completed"]
-            clear = [r["min_zone_clearance"] for r in ok if r["min_zone_clearance"] is not None]
-            br = sum(bool(r["breached"]) for r in ok)
-            err = [e for r in rows for e in r.get("command_error", [])]
-            err_txt = f"{np.median(err):.2g} / {np.percentile(err, 95):.2g}" if err else "-"
-            err_txt += f" | {np.mean(np.array(err) > 0.1):.0%}" if err else " | -"
-            lines.append(
-                f"| {label} | {cond} | {len(rows)} | {len(ok)} | {br / max(len(ok), 1):.0%} | "
-                f"{np.median(clear):.3f} / {min(clear):.3f} | {sum(r['fault_events'] for r in rows)} | {err_txt} |"
-                if clear
-                else f"| {label} | {cond} | {len(rows)} | {len(ok)} | - | - | - | {err_txt} |"
-            )
-    lines += [
+    for r in rows:
+        err = (
+            f"{r['command_error_median']:.2g} / {r['command_error_p95']:.2g} | {r['commands_off_0_1']:.0%}"
+            if r["command_error_median"] is not None
+            else "- | -"
+        )
+        clear = (
+            f"{r['breached'] / max(r['completed'], 1):.0%} | {r['clearance_median']:.3f} / {r['clearance_worst']:.3f}"
+            if r["clearance_median"] is not None
+            else "- | -"
+        )
+        lines.append(
+            f"| {r['configuration']} | {r['condition']} | {r['runs']} | {r['completed']} | {clear} | "
+            f"{r['fault_events']} | {err} |"
+        )
+    drops = [r for r in rows if r["condition"].startswith("drop") and r["command_error_median"] is not None]
+    if drops:
+        lines += [
+            "",
+            "Under multiplier loss the median command error is "
+            + ", ".join(f"{r['command_error_median']:.2g} m/s ({r['condition']})" for r in drops)
+            + ", and "
+            + ", ".join(f"{r['commands_off_0_1']:.0%} ({r['condition']})" for r in drops)
+            + " of commands are more than 0.1 m/s off: a lost message lets the dogs' copies of the multipliers "
+            "drift apart.",
+        ]
+    return [*lines, ""]
+
+
+def render_dual_rounds(rounds: dict) -> list[str]:
+    lines = [
+        "## Approach 2 against the centralized command",
         "",
-        "Reading it: a killed dog is noticed by the others within the liveness timeout and its sheep handed "
-        "on, but its robot then stands still, and a start that needed it can be lost (the kill rows). The 2 v 4 "
-        "rows breach without any fault too (two dogs for four sheep, the robust table above). Under multiplier "
-        "loss the median command stays within about 1e-6 m/s of the loss-free one, but in some runs a large "
-        "share of commands is far off: a lost message lets the dogs' copies of the multipliers drift apart, and "
-        "the stopping test, which sees only residuals, does not notice. That is not mended.",
+        "Rounds of Algorithm 1 (complete graph, Metropolis weights) until its command is within 1e-2 / 1e-3 "
+        "(relative) of eq. (12)'s, median over states of a closed-loop n v n run where the command is not zero. "
+        "Cold: multipliers from zero; warm: from the previous control step's. 'diminishing' is the paper's rule "
+        "(gamma0 / t, running average); 'accelerated' projects after the consensus step and adds Nesterov "
+        "momentum with step 1/L.",
+        "",
+        "| n = m | step rule | tol | cold rounds | warm rounds |",
+        "|---|---|---|---|---|",
+    ]
+    for key, row in rounds.items():
+        _, size, step, tol = key.split("/")
+        cold = f">{row['cap']}" if row["cold_median"] >= row["cap"] else f"{row['cold_median']:.0f}"
+        warm = f">{row['cap']}" if row["warm_median"] >= row["cap"] else f"{row['warm_median']:.0f}"
+        lines.append(f"| {size} | {step} | {tol.split('=')[1]} | {cold} | {warm} |")
+    return [*lines, ""]
+
+
+def render_reading(data: dict) -> list[str]:
+    lib = data["library"]
+    own_dt = [r for r in lib if r["dt"] == 0.05]
+    runaway = [r["scenario"] for r in own_dt if r["steps_over_100_m_s"] > 0]
+    arena_held = [r["scenario"] for r in own_dt if r["scenario"].startswith("arena_") and not r["breached"]]
+    return [
+        "## Reading these numbers",
+        "",
+        "- A breach here is the controller's: the world is integrated to a tolerance between control steps.",
+        "- The paper's guarantees are continuous-time and assume the dogs can move as fast as the QP asks. At "
+        f"20 Hz, {len(runaway)} of the {len(own_dt)} library runs asked for more than 100 m/s at some step "
+        f"({', '.join(runaway) or 'none'}).",
+        "- The centralized QP has no feasibility guarantee when dogs are fewer than sheep (the paper's own "
+        "caveat): infeasible steps get the slack fallback and are counted.",
+        f"- Arena scenarios held at 20 Hz: {', '.join(arena_held) or 'none'}.",
         "",
     ]
-    return lines
+
+
+def render(data: dict) -> str:
+    doc = [
+        "# Results",
+        "",
+        f"Generated by `scripts/results` on {data['date']} ({data['runs']} runs per controller in the faithful "
+        "sweeps); the numbers are in docs/results.json. Rerun it to regenerate (sweeps are cached in runs/results: "
+        "delete a folder to redo it). First the paper's controllers as printed (faithful mode: no speed limit in "
+        "the QP), then the robust mode against them on the same seeds, then faults through the ROS graph. Sweeps "
+        "use the in-process engine (the graph tests show it equals the multi-process graph), the world integrated "
+        "by adaptive Dormand-Prince between control steps.",
+        "",
+    ]
+    doc += render_library(data["library"])
+    doc += ["## Seeded sweeps", ""]
+    for i, sw in enumerate(data["sweeps"]):
+        doc += render_sweep(sw)
+        if i == 0:
+            doc += render_budget(data["budget"])
+    doc += render_robust(data["robust"])
+    doc += render_faults(data["faults"])
+    doc += render_dual_rounds(data["dual_rounds"])
+    doc += render_reading(data)
+    doc += [f"_Generated in {data['seconds']:.0f} s._", ""]
+    return "\n".join(doc)
 
 
 def main() -> int:
@@ -409,123 +663,20 @@ def main() -> int:
     p.add_argument("--runs", type=int, default=200, help="seeded starts per controller")
     p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
     p.add_argument("--work", default=str(ROOT / "runs" / "results"), help="folder for the sweeps' rows")
-    p.add_argument("--robust-only", action="store_true", help="run only the robust-mode sweeps (no document)")
     p.add_argument("--robust-scale", type=float, default=1.0, help="scale the robust sweeps' run counts")
-    p.add_argument("--faults-only", action="store_true", help="run only the fault runs (no document)")
+    p.add_argument("--out", default=str(ROOT / "docs"), help="folder for RESULTS.md and results.json")
+    p.add_argument("--render-only", action="store_true", help="write RESULTS.md from OUT/results.json")
     a = p.parse_args()
     warnings.filterwarnings("ignore")
-    from herding_sim.sweep import Ranges
-
-    t0 = time.time()
-    work = Path(a.work)
-    if a.faults_only:
-        print("\n".join(fault_section(work)))
-        return 0
-    if a.robust_only:
-        print("\n".join(robust_section(work, a.jobs, a.robust_scale)))
-        return 0
-    doc = [
-        "# Results",
-        "",
-        f"Generated by `scripts/results` on {time.strftime('%Y-%m-%d')} ({a.runs} runs per controller in the "
-        "faithful sweeps); rerun it to regenerate (sweeps are cached in runs/results: delete a folder to redo it). "
-        "First the paper's controllers as printed (faithful mode: no speed limit in the QP), then the robust "
-        "mode against them on the same seeds, then faults through the ROS graph. Sweeps use the in-process "
-        "engine (the graph tests show it equals the multi-process graph), the world integrated by adaptive "
-        "Dormand-Prince between control steps.",
-        "",
-        "## The scenario library",
-        "",
-        "Each library scenario at its own dt and at dt = 0.01 s. 'without dogs' is the clearance the sheep "
-        "reach with the dogs removed (negative: they breach, which every library scenario must).",
-        "",
-    ]
-    doc += library_table()
-    doc += ["", "## Seeded sweeps", ""]
-    lines, _ = sweep_block(
-        "Approach 1 with n = m (Theorem 1's case), against the centralized QP, goal beyond the zone",
-        Ranges(n_dogs=3, n_sheep=3),
-        ["one_to_one", "centralized"],
-        a.runs,
-        work / "3v3",
-        a.jobs,
-    )
-    doc += lines
-    doc += ["The paper's budget claim (centralized dogs move less than approach 1's):", ""]
-    doc += budget_lines(work / "3v3")
-    lines, _ = sweep_block(
-        "Approach 1 with n = m at dt = 0.01 s",
-        Ranges(n_dogs=3, n_sheep=3, dt=0.01),
-        ["one_to_one"],
-        max(a.runs // 4, 10),
-        work / "3v3_dt001",
-        a.jobs,
-    )
-    doc += lines
-    lines, _ = sweep_block(
-        "Underactuated: 2 dogs v 4 sheep, goal beyond the zone",
-        Ranges(n_dogs=2, n_sheep=4),
-        ["centralized", "dual_subgradient"],
-        a.runs,
-        work / "2v4",
-        a.jobs,
-    )
-    doc += lines
-    lines, _ = sweep_block(
-        "Adversarial sheep: goal at the zone's centre, 3 v 3",
-        Ranges(n_dogs=3, n_sheep=3, goal=(0.0, 0.0)),
-        ["centralized", "one_to_one", "dual_subgradient"],
-        a.runs,
-        work / "3v3_goal_in_zone",
-        a.jobs,
-    )
-    doc += lines
-    doc += robust_section(work, a.jobs, a.robust_scale)
-    doc += fault_section(work)
-    doc += [
-        "## Approach 2 against the centralized command",
-        "",
-        "Rounds of Algorithm 1 (complete graph, Metropolis weights) until its command is within 1e-2 / 1e-3 "
-        "(relative) of eq. (12)'s, median over states of a closed-loop n v n run where the command is not zero. "
-        "Cold: multipliers from zero; warm: from the previous control step's. 'diminishing' is the paper's rule "
-        "(gamma0 / t, running average); 'accelerated' projects after the consensus step and adds Nesterov "
-        "momentum with step 1/L. Capped at 20000 rounds.",
-        "",
-        "| n = m | step rule | tol | cold rounds | warm rounds |",
-        "|---|---|---|---|---|",
-    ]
-    sys.path.insert(0, str(ROOT / "scripts"))
-    from bench import bench_dual_rounds
-
-    for key, row in bench_dual_rounds().items():
-        _, size, step, tol = key.split("/")
-        cold = f">{row['cap']}" if row["cold_median"] >= row["cap"] else f"{row['cold_median']:.0f}"
-        warm = f">{row['cap']}" if row["warm_median"] >= row["cap"] else f"{row['warm_median']:.0f}"
-        doc.append(f"| {size} | {step} | {tol.split('=')[1]} | {cold} | {warm} |")
-    doc += [
-        "",
-        "## Reading these numbers",
-        "",
-        "- A breach here is the controller's: the world is integrated to a tolerance between control steps.",
-        "- The paper's guarantees are continuous-time and assume the dogs can move as fast as the QP asks. Held "
-        "at 20 Hz, the min-norm answer is often a huge speed for a whole period, and approach 1's b^H feeds the "
-        "other dogs' last velocities back (Assumption 2), a loop that can diverge; summaries count the steps "
-        "above 100 m/s.",
-        "- The centralized QP has no feasibility guarantee when dogs are fewer than sheep (the paper's own "
-        "caveat): infeasible steps get the slack fallback and are counted.",
-        "- The arena scenarios run Khepera IV unicycles through the near-identity map, their wheels limited "
-        "to 0.8 m/s, while the faithful QPs ask for up to thousands of m/s: the robots cannot follow, and the "
-        "sheep walk in. The paper does not say how its robots' speed limits were handled; the robust "
-        "mode of issue 5 is where speed limits enter the QP. The one arena outcome reproduced is the "
-        "5 v 5 deadlock with the goal at the zone's centre (tests/test_closed_loop.py).",
-        "",
-        f"_Generated in {time.time() - t0:.0f} s._",
-        "",
-    ]
-    out = ROOT / "docs" / "RESULTS.md"
-    out.parent.mkdir(exist_ok=True)
-    out.write_text("\n".join(doc))
-    print(f"written: {out}")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    if a.render_only:
+        data = json.loads((out / "results.json").read_text())
+    else:
+        data = collect(a.runs, a.jobs, Path(a.work), a.robust_scale)
+        (out / "results.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
+    (out / "RESULTS.md").write_text(render(data))
+    print(f"written: {out / 'RESULTS.md'}, {out / 'results.json'}")
     return 0
 
 

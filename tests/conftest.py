@@ -7,8 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from herding_control.barrier import Zones
+from herding_control.barrier import HerdingRows, Zones
+from herding_control.controllers import Controller, DogCommand, Problem, Setup
 from herding_control.dynamics import SheepGains
+from herding_control.registry import controller_class
+from herding_control.scenario import DualSettings, RobustSettings, Scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = ROOT / "herding_ws" / "src" / "herding_sim" / "scenarios"
@@ -36,3 +39,44 @@ def rng() -> np.random.Generator:
 @pytest.fixture
 def zones() -> Zones:
     return Zones.of([[0.0, 0.0], [2.5, 1.0]], [0.6, 0.4])
+
+
+def synthetic_scenario(n: int, m: int, controller: str = "centralized", **over) -> Scenario:
+    """A scenario with n dogs and m sheep on two lines (for controllers built on given rows)."""
+    data = {
+        "name": "synthetic",
+        "controller": controller,
+        "duration": 1.0,
+        "dt": 0.05,
+        "goal": [0.0, 0.0],
+        "zones": [{"center": [0.0, 0.0], "radius": 0.6}],
+        "sheep": [{"name": f"sheep_{i}", "position": [2.0 + 0.5 * i, 1.0]} for i in range(m)],
+        "dogs": [{"name": f"dog_{k}", "position": [2.0 + 0.5 * k, -1.0]} for k in range(n)],
+    }
+    return parse_scenario(data).with_(**over)
+
+
+def make_controller(
+    name: str,
+    n: int,
+    m: int,
+    robust: RobustSettings | None = None,
+    dog_of=None,
+    dual: DualSettings | None = None,
+) -> Controller:
+    """The registered controller ``name`` for n dogs and m sheep, to be fed rows directly."""
+    over = {} if dual is None else {"dual": dual}
+    s = synthetic_scenario(n, m, name, max_speed=robust.max_speed if robust else None, **over)
+    dog_of = None if dog_of is None else np.asarray(dog_of)
+    return controller_class(name)(Setup(s, s.make_sheep_model(), s.x_S0, s.x_D0, robust, dog_of))
+
+
+def solve_rows(
+    ctrl: Controller, rows: HerdingRows, u_est=None, u_nom=None, alive=None
+) -> tuple[np.ndarray, list[DogCommand]]:
+    """Every dog's command on these rows: the velocities asked (n, 2) and the commands."""
+    n = rows.A.shape[1]
+    u_est = np.zeros((n, 2)) if u_est is None else u_est
+    alive = np.ones(n, dtype=bool) if alive is None else alive
+    cmds = ctrl.solve(Problem(rows, rows.normalized(), u_est, alive, u_nom), list(range(n)))
+    return np.array([c.u for c in cmds]), cmds

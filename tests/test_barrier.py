@@ -5,9 +5,10 @@ import pytest
 
 from conftest import PAPER_GAINS, random_state
 from herding_control.barrier import Zones, choose_poles, hd, hdd, hdef, herding_rows
-from herding_control.dynamics import sheep_dynamics, sheep_jacobians
+from herding_control.dynamics import Boids, sheep_dynamics, sheep_jacobians
 
 X_G = np.array([-3.0, 0.5])
+MODEL = Boids(PAPER_GAINS, X_G)
 R = 0.1
 
 
@@ -73,7 +74,7 @@ def test_row_holds_exactly_when_the_second_order_barrier_condition_holds(rng, zo
         m, n = 3, 2
         x_S, x_D = random_state(rng, m, n)
         u_D = rng.normal(scale=3.0, size=(n, 2))
-        rows = herding_rows(x_S, x_D, X_G, PAPER_GAINS, zones, R, alpha, beta)
+        rows = herding_rows(x_S, x_D, MODEL, zones, R, alpha, beta)
         lhs = np.einsum("rlk,lk->r", rows.A, u_D) - rows.b  # <= 0 means the row holds
         tau = 2e-4
         hp = _flow_h(x_S, x_D, u_D, zones, tau).reshape(-1)
@@ -91,12 +92,12 @@ def test_row_holds_exactly_when_the_second_order_barrier_condition_holds(rng, zo
 def test_several_zones_stack_rows_sheep_major(rng):
     zones = Zones.of([[0, 0], [3, 0], [0, 3]], [0.6, 0.5, 0.4])
     x_S, x_D = random_state(rng, 2, 2)
-    rows = herding_rows(x_S, x_D, X_G, PAPER_GAINS, zones, R, 2.0, 1.0)
+    rows = herding_rows(x_S, x_D, MODEL, zones, R, 2.0, 1.0)
     assert rows.A.shape == (6, 2, 2)
     np.testing.assert_array_equal(rows.sheep, [0, 0, 0, 1, 1, 1])
     np.testing.assert_array_equal(rows.zone, [0, 1, 2, 0, 1, 2])
     for z in range(3):
-        single = herding_rows(x_S, x_D, X_G, PAPER_GAINS, Zones.of([zones.x_P[z]], [zones.R_p[z]]), R, 2.0, 1.0)
+        single = herding_rows(x_S, x_D, MODEL, Zones.of([zones.x_P[z]], [zones.R_p[z]]), R, 2.0, 1.0)
         np.testing.assert_allclose(rows.A[rows.zone == z], single.A)
         np.testing.assert_allclose(rows.b[rows.zone == z], single.b)
 
@@ -105,7 +106,7 @@ def test_b_H_moves_the_other_dogs_terms_to_the_right(rng, zones):
     """eq. (13) from eq. (11): A_k u_k <= b^C - sum_{l != k} A_l u_l."""
     x_S, x_D = random_state(rng, 3, 3)
     u = rng.normal(size=(3, 2))
-    rows = herding_rows(x_S, x_D, X_G, PAPER_GAINS, zones, R, 2.0, 1.0)
+    rows = herding_rows(x_S, x_D, MODEL, zones, R, 2.0, 1.0)
     full = np.einsum("rlk,lk->r", rows.A, u) - rows.b
     for k in range(3):
         np.testing.assert_allclose(rows.A[:, k] @ u[k] - rows.b_H(k, u), full, atol=1e-10)
@@ -115,7 +116,7 @@ def test_auto_poles_satisfy_conditions_5_and_7(rng):
     zones = Zones.of([[0, 0]], [0.6])
     for _ in range(20):
         x_S, x_D = random_state(rng, 3, 3)
-        pc = choose_poles(x_S, x_D, X_G, PAPER_GAINS, zones, R)
+        pc = choose_poles(x_S, x_D, MODEL, zones, R)
         assert pc.problems() == []
         h0 = hdef(x_S, zones, R)
         f = sheep_dynamics(x_S, x_D, X_G, PAPER_GAINS)
@@ -131,6 +132,6 @@ def test_given_poles_that_violate_the_conditions_are_reported():
     zones = Zones.of([[0, 0]], [0.6])
     x_S = np.array([[1.5, 0.0]])  # running at the zone
     x_D = np.array([[3.0, 3.0]])
-    pc = choose_poles(x_S, x_D, X_G, PAPER_GAINS, zones, R, p1=0.01, p2=0.01)
+    pc = choose_poles(x_S, x_D, MODEL, zones, R, p1=0.01, p2=0.01)
     problems = pc.problems()
     assert any("condition (5)" in p for p in problems)

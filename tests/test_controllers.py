@@ -6,30 +6,39 @@ import numpy as np
 import proxsuite
 import pytest
 
-from conftest import PAPER_GAINS, random_state
+from conftest import PAPER_GAINS, make_controller, random_state, solve_rows
 from herding_control.assignment import assign_sheep_to_dogs, hungarian
 from herding_control.barrier import Zones, herding_rows
-from herding_control.controllers import (
-    CentralizedQP,
-    DualSubgradient,
-    QPStatus,
-    complete_graph,
-    metropolis_weights,
-    min_norm_halfplanes,
-    one_to_one,
-    one_to_one_dog,
-    violation,
-)
+from herding_control.controllers import Problem, QPStatus, min_norm_halfplanes, violation
+from herding_control.dual import DualAgent, complete_graph, metropolis_weights, solve_dual
+from herding_control.dynamics import Boids
+from herding_control.scenario import DualSettings
 
 X_G0 = np.array([0.0, 0.0])  # goal inside the zone: the constraints bite
 ZONE = Zones.of([[0.0, 0.0]], [0.6])
+MODEL = Boids(PAPER_GAINS, X_G0)
+
+
+def centralized(rows):
+    """eq. (12) on these rows: velocities (n, 2) and the first dog's command (they share status)."""
+    n = rows.A.shape[1]
+    u, cmds = solve_rows(make_controller("centralized", n, 1), rows)
+    return u, cmds[0]
+
+
+def dual(rows, W, K_max=500, tol=1e-4, step="accelerated", agent=None, warm_start=True):
+    """Algorithm 1 for every dog in one agent: its result (u (n, 2), status, rounds)."""
+    n = rows.A.shape[1]
+    settings = DualSettings(K_max=K_max, tol=tol, step=step)
+    agent = agent or DualAgent(range(n), n, settings, warm_start=warm_start)
+    return solve_dual(rows.normalized(), W, settings, agent=agent)
 
 
 def _active_rows(rng, m, n, zones=ZONE, min_active=1, alpha=3.0, beta=2.0):
     """Random states where at least ``min_active`` rows are violated by u = 0."""
     while True:
         x_S, x_D = random_state(rng, m, n)
-        rows = herding_rows(x_S, x_D, X_G0, PAPER_GAINS, zones, 0.1, alpha, beta)
+        rows = herding_rows(x_S, x_D, MODEL, zones, 0.1, alpha, beta)
         if (rows.b < 0).sum() >= min_active:
             return rows
 
@@ -68,14 +77,16 @@ def test_approach_1_equals_proxsuite_on_each_dogs_qp(rng):
         rows = _active_rows(rng, 3, 3, zones)
         dog_of = np.array([2, 0, 1])
         u_est = rng.normal(size=(3, 2))
-        result = one_to_one(rows, dog_of, u_est)
+        ctrl = make_controller("one_to_one", 3, 3, dog_of=dog_of)
+        u, _ = solve_rows(ctrl, rows, u_est)
         for k in range(3):
             mine = np.flatnonzero(dog_of[rows.sheep] == k)
             expected = _proxsuite_min_norm(rows.A[mine, k], rows.b_H(k, u_est)[mine])
-            np.testing.assert_allclose(result.u[k], expected, atol=1e-6)
-            u_k, ok = one_to_one_dog(rows, k, dog_of, u_est)
-            assert ok
-            np.testing.assert_allclose(u_k, result.u[k], atol=1e-12)
+            np.testing.assert_allclose(u[k], expected, atol=1e-6)
+            # what dog k's own process computes: its command alone
+            (own,) = ctrl.solve(Problem(rows, rows.normalized(), u_est, np.ones(3, bool)), [k])
+            assert own.status == QPStatus.SOLVED
+            np.testing.assert_allclose(own.u, u[k], atol=1e-12)
 
 
 def test_hungarian_is_optimal_against_brute_force(rng):
@@ -96,42 +107,42 @@ def test_assignment_refuses_fewer_dogs_than_sheep():
 def test_centralized_qp_meets_every_row_and_is_min_norm(rng):
     for _ in range(20):
         rows = _active_rows(rng, 3, 2, min_active=1)
-        qp = CentralizedQP(2, 3)
-        r = qp.solve(rows)
+        u, r = centralized(rows)
         assert r.status == QPStatus.SOLVED and not r.fallback
-        assert r.violation <= 1e-6 * max(1.0, np.abs(rows.b).max())
+        assert violation(rows, u) <= 1e-6 * max(1.0, np.abs(rows.b).max())
         expected = _proxsuite_min_norm(rows.A_C, rows.b)
-        np.testing.assert_allclose(r.u.ravel(), expected, rtol=1e-4, atol=1e-6 * np.abs(expected).max())
+        np.testing.assert_allclose(u.ravel(), expected, rtol=1e-4, atol=1e-6 * np.abs(expected).max())
         assert r.solve_time > 0
 
 
 def test_centralized_qp_is_warm_started_across_steps(rng):
     rows = _active_rows(rng, 4, 3, min_active=2)
-    qp = CentralizedQP(3, 4)
-    first = qp.solve(rows)
-    again = qp.solve(rows)
+    ctrl = make_controller("centralized", 3, 1)
+    u1, (first, *_) = solve_rows(ctrl, rows)
+    u2, (again, *_) = solve_rows(ctrl, rows)
     assert again.status == QPStatus.SOLVED
     assert again.iterations <= first.iterations
-    np.testing.assert_allclose(again.u, first.u, atol=1e-6)
+    np.testing.assert_allclose(u2, u1, atol=1e-6)
 
 
 def test_infeasible_centralized_qp_says_so_and_gives_the_slack_fallback():
     """Two sheep that need opposite pushes from one dog: no command meets both rows."""
     x_S = np.array([[1.0, 0.0], [-1.0, 0.0]])
     x_D = np.array([[0.0, 0.9]])
-    rows = herding_rows(x_S, x_D, X_G0, PAPER_GAINS, ZONE, 0.1, 1.0, 1.0)
+    rows = herding_rows(x_S, x_D, MODEL, ZONE, 0.1, 1.0, 1.0)
     # Make both rows demand motion the other's row forbids: A_1 = -A_0 direction, b < 0.
     A = rows.A.copy()
     A[1] = -A[0]
     b = np.array([-1.0, -1.0])
     bad = type(rows)(A, b, rows.h, rows.sheep, rows.zone, rows.f)
-    r = CentralizedQP(1, 2).solve(bad)
+    u, r = centralized(bad)
     assert r.status == QPStatus.INFEASIBLE
     assert r.fallback
-    assert np.all(np.isfinite(r.u))
-    assert r.violation > 0
+    assert np.all(np.isfinite(u))
+    assert violation(bad, u) > 0
+    assert r.barrier_met is False
     # The fallback is the penalized least-violation command: here the two rows cancel, u ~ 0.
-    assert np.linalg.norm(r.u) < 1e-3
+    assert np.linalg.norm(u) < 1e-3
 
 
 def test_metropolis_weights_are_doubly_stochastic_and_refuse_a_disconnected_graph():
@@ -154,36 +165,33 @@ def test_dual_subgradient_reaches_the_centralized_solution(rng, n, m):
     """Algorithm 1's output within 1e-3 (relative) of eq. (12)'s solution, complete graph."""
     for _ in range(5):
         rows = _active_rows(rng, m, n, min_active=2)
-        ref = CentralizedQP(n, m).solve(rows)
-        assert ref.status == QPStatus.SOLVED
-        dual = DualSubgradient(metropolis_weights(complete_graph(n)), K_max=5000, tol=1e-7, step="accelerated")
-        r = dual.solve(rows)
-        err = np.linalg.norm(r.u - ref.u) / max(np.linalg.norm(ref.u), 1e-9)
-        assert err < 1e-3, f"relative error {err:.2e} after {r.iterations} rounds"
+        ref, st = centralized(rows)
+        assert st.status == QPStatus.SOLVED
+        r = dual(rows, metropolis_weights(complete_graph(n)), K_max=5000, tol=1e-7, step="accelerated")
+        err = np.linalg.norm(r.u - ref) / max(np.linalg.norm(ref), 1e-9)
+        assert err < 1e-3, f"relative error {err:.2e} after {r.rounds} rounds"
 
 
 def test_dual_subgradient_paper_rule_on_a_line_graph_closes_in(rng):
     """Any connected graph: the paper's rule, with Metropolis weights, gets closer with rounds."""
     rows = _active_rows(rng, 3, 3, min_active=2)
-    ref = CentralizedQP(3, 3).solve(rows)
+    ref, _ = centralized(rows)
     line = np.array([[0, 1, 0], [1, 0, 1], [0, 1, 0]], dtype=bool)
     errs = []
     for K in (10, 1000, 10000):
-        d = DualSubgradient(metropolis_weights(line), K_max=K, tol=0.0, step="diminishing", warm_start=False)
-        errs.append(np.linalg.norm(d.solve(rows).u - ref.u) / np.linalg.norm(ref.u))
+        r = dual(rows, metropolis_weights(line), K_max=K, tol=0.0, step="diminishing", warm_start=False)
+        errs.append(np.linalg.norm(r.u - ref) / np.linalg.norm(ref))
     assert errs[2] < errs[1] < errs[0]
 
 
 def test_dual_subgradient_paper_rule_moves_toward_the_solution(rng):
     """The paper's diminishing step converges, slowly: closer after more rounds."""
     rows = _active_rows(rng, 3, 2, min_active=1)
-    ref = CentralizedQP(2, 3).solve(rows)
+    ref, _ = centralized(rows)
     errs = []
     for K in (10, 300, 3000):
-        d = DualSubgradient(
-            metropolis_weights(complete_graph(2)), K_max=K, tol=0.0, step="diminishing", warm_start=False
-        )
-        errs.append(np.linalg.norm(d.solve(rows).u - ref.u) / np.linalg.norm(ref.u))
+        r = dual(rows, metropolis_weights(complete_graph(2)), K_max=K, tol=0.0, step="diminishing", warm_start=False)
+        errs.append(np.linalg.norm(r.u - ref) / np.linalg.norm(ref))
     assert errs[2] < errs[0]
     assert errs[2] < 0.5
 
@@ -193,21 +201,21 @@ def test_dual_warm_start_takes_fewer_rounds_than_cold(rng):
     x_S, x_D = random_state(rng, 3, 2)
     while True:
         x_S, x_D = random_state(rng, 3, 2)
-        rows = herding_rows(x_S, x_D, X_G0, PAPER_GAINS, ZONE, 0.1, 3.0, 2.0)
+        rows = herding_rows(x_S, x_D, MODEL, ZONE, 0.1, 3.0, 2.0)
         if (rows.b < 0).sum() >= 1:
             break
-    nxt = herding_rows(x_S + 0.002, x_D - 0.001, X_G0, PAPER_GAINS, ZONE, 0.1, 3.0, 2.0)
+    nxt = herding_rows(x_S + 0.002, x_D - 0.001, MODEL, ZONE, 0.1, 3.0, 2.0)
     W = metropolis_weights(complete_graph(2))
-    warm = DualSubgradient(W, K_max=5000, tol=1e-6)
-    warm.solve(rows)
-    warm_r = warm.solve(nxt)
-    cold_r = DualSubgradient(W, K_max=5000, tol=1e-6, warm_start=False).solve(nxt)
-    assert warm_r.iterations < cold_r.iterations
+    agent = DualAgent(range(2), 2, DualSettings(K_max=5000, tol=1e-6))
+    dual(rows, W, K_max=5000, tol=1e-6, agent=agent)
+    warm_r = dual(nxt, W, K_max=5000, tol=1e-6, agent=agent)
+    cold_r = dual(nxt, W, K_max=5000, tol=1e-6, warm_start=False)
+    assert warm_r.rounds < cold_r.rounds
     np.testing.assert_allclose(warm_r.u, cold_r.u, rtol=1e-2, atol=1e-3)
 
 
 def test_violation_is_positive_exactly_when_a_row_fails(rng):
     rows = _active_rows(rng, 2, 2)
     assert violation(rows, np.zeros((2, 2))) > 0
-    ok = CentralizedQP(2, 2).solve(rows)
-    assert violation(rows, ok.u) <= 1e-6 * max(1.0, np.abs(rows.b).max())
+    ok, _ = centralized(rows)
+    assert violation(rows, ok) <= 1e-6 * max(1.0, np.abs(rows.b).max())

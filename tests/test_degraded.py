@@ -8,7 +8,8 @@ from geometry_msgs.msg import PoseStamped
 
 from conftest import SCENARIOS
 from herding_control.controllers import QPStatus, violation
-from herding_control.herding import HerdingController, communication_weights, predict_sheep
+from herding_control.dual import consensus_weights, graph_adjacency
+from herding_control.herding import HerdingController, predict_sheep, velocities
 from herding_control.ros_common import FrameAssembler, sec_to_stamp, set_yaw
 from herding_control.scenario import load_scenario
 from herding_sim.world import World
@@ -21,34 +22,41 @@ def _s(controller, **kw):
 @pytest.mark.parametrize("mode", ["faithful", "robust"])
 @pytest.mark.parametrize("controller", ["one_to_one", "centralized", "dual_subgradient"])
 def test_without_a_dead_dog_the_others_solve_the_problem_of_the_live_dogs(controller, mode):
-    s = _s(controller, mode=mode, max_speed=0.8, sheep_max_speed=1.5)
+    # A top speed the live dogs can meet the rows within, the rows of eq. (1) as printed (no
+    # sheep cap) and a slack weight above the hard problem's multipliers (|u| ~ 500 m/s here), so
+    # that the robust mode needs no slack and the property below is checked in every case.
+    s = _s(controller, mode=mode, max_speed=1000.0)
+    s = s.with_(robust=s.robust.__class__(slack_weight=1e5))
     x_S, x_D = s.x_S0 + np.array([[-0.75, -0.25], [-0.85, 0.0], [-0.75, 0.25]]), s.x_D0  # near the zone: rows bind
     ctrl = HerdingController(s)
     alive = np.array([True, False, True])
     said = ctrl.set_alive(alive, x_S, x_D)
     assert said and "dogs alive: dog_0, dog_2" in said[0]
-    r, rows = ctrl.step(x_S, x_D, np.zeros((3, 2)))
-    np.testing.assert_array_equal(r.u[1], 0.0)  # the dead robot is not commanded
-    assert np.all(np.isfinite(r.u))
+    cmds, p = ctrl.step(x_S, x_D, np.zeros((3, 2)))
+    rows, u = p.rows, velocities(cmds)
+    np.testing.assert_array_equal(u[1], 0.0)  # the dead robot is not commanded
+    assert np.all(np.isfinite(u))
     if controller == "one_to_one":
         assert 1 not in ctrl.dog_of  # its sheep went to a live dog
         assert any("goes to" in line for line in said)
     # The live dogs' commands meet the rows with the dead robot standing still (where the
     # problem is solved without slack: the robust mode may soften rows it cannot meet).
     assert (rows.b < 0).any()
-    if r.status == QPStatus.SOLVED and not r.fallback and r.extra.get("slack", 0.0) <= 1e-9:
-        tol = 1e-3 if controller == "dual_subgradient" else 1e-6
-        if controller == "one_to_one":  # each row by its holder, the others at their estimates (0)
-            for row, i in enumerate(rows.sheep):
-                k = ctrl.dog_of[i]
-                assert rows.A[row, k] @ r.u[k] <= rows.b_H(k, np.zeros((3, 2)))[row] + tol * abs(rows.b[row])
-        else:
-            assert violation(rows, r.u) <= tol * max(1.0, np.abs(rows.b).max())
+    live = [c for k, c in enumerate(cmds) if alive[k]]
+    # The property holds where neither slack nor a fallback was used: make sure that is this case.
+    assert all(c.status == QPStatus.SOLVED and not c.fallback and c.slack <= 1e-9 for c in live), cmds
+    tol = 1e-3 if controller == "dual_subgradient" else 1e-6
+    if controller == "one_to_one":  # each row by its holder, the others at their estimates (0)
+        for row, i in enumerate(rows.sheep):
+            k = ctrl.dog_of[i]
+            assert rows.A[row, k] @ u[k] <= rows.b_H(k, np.zeros((3, 2)))[row] + tol * abs(rows.b[row])
+    else:
+        assert violation(rows, u) <= tol * max(1.0, np.abs(rows.b).max())
 
 
 def test_consensus_weights_of_the_live_dogs_are_doubly_stochastic():
     s = load_scenario(SCENARIOS / "arena_dual_2v4.yaml").with_(dogs=_s("centralized").dogs)
-    W = communication_weights(s, np.array([True, True, False]))
+    W = consensus_weights(graph_adjacency(s), np.array([True, True, False]))
     np.testing.assert_allclose(W.sum(axis=0)[:2], 1.0)
     np.testing.assert_allclose(W.sum(axis=1)[:2], 1.0)
     assert np.all(W[2] == 0) and np.all(W[:, 2] == 0)
@@ -58,11 +66,11 @@ def test_a_stale_sheep_is_predicted_by_its_model():
     """Half a second without a sheep's pose: eq. (1) from its last pose lands near where the
     world (integrated accurately, dogs still) put it, much nearer than holding the old pose."""
     s = _s("one_to_one", sheep_max_speed=0.3)
-    world = World(s.x_S0, s.x_D0, np.zeros(3), s.x_G, s.gains, s.zone_centers, s.zone_radii, "single_integrator", 0.3)
+    world = World(s.x_S0, s.x_D0, np.zeros(3), s.make_sheep_model(), s.zones)
     world.advance(0.5, np.zeros((3, 2)))
     truth = world.state.x_S
     stale = np.array([False, True, False])
-    pred = predict_sheep(s.x_S0, s.x_D0, stale, np.array([0.0, 0.5, 0.0]), s)
+    pred = predict_sheep(s.x_S0, s.x_D0, stale, np.array([0.0, 0.5, 0.0]), s.make_sheep_model())
     np.testing.assert_array_equal(pred[~stale], s.x_S0[~stale])
     err_pred = np.linalg.norm(pred[1] - truth[1])
     err_hold = np.linalg.norm(s.x_S0[1] - truth[1])

@@ -14,7 +14,10 @@ import yaml
 from rosgraph import isolated_env
 
 from conftest import SCENARIOS
+from herding_control.scenario import load_scenario
 from herding_sim.sweep import Ranges, random_scenario
+
+pytestmark = pytest.mark.ros  # starts DDS participants
 
 
 def _scenario(tmp_path, controller="one_to_one", seed=100, n_dogs=3, n_sheep=3, duration=6.0, mode="robust"):
@@ -26,6 +29,11 @@ def _scenario(tmp_path, controller="one_to_one", seed=100, n_dogs=3, n_sheep=3, 
     f = tmp_path / f"{controller}_{seed}.yaml"
     f.write_text(yaml.safe_dump(data))
     return f
+
+
+def frames_of(scenario_file) -> int:
+    """Frames of a whole run of this scenario: one per control period, and the first."""
+    return load_scenario(scenario_file).steps + 1
 
 
 def herd_run(tmp_path, scenario, *faults, timeout=240):
@@ -79,14 +87,14 @@ def test_a_killed_dog_is_noticed_and_the_others_go_on(controller, tmp_path):
         assert all("goes to" in e["event"] for e in seen)  # its sheep has a new dog
     status = [m for t, m in _bag(out) if t == "/herding/status" and m.dog != "dog_1" and m.header.stamp.sec >= 3]
     assert status and all(list(m.alive_dogs) == ["dog_0", "dog_2"] for m in status)
-    assert summary["frames"] == 121  # every frame of the run, the dead dog's robot standing still
+    assert summary["frames"] == frames_of(f)  # every frame of the run, the dead dog's robot standing still
 
 
 def test_lost_multiplier_messages_leave_the_rounds_going(tmp_path):
     f = _scenario(tmp_path, "dual_subgradient", duration=3.0)
     code, text, summary, out = herd_run(tmp_path, f, "--drop", "/herding/dual:0.3")
     assert code == 0, text
-    assert summary["ended"] == "completed" and summary["frames"] == 61
+    assert summary["ended"] == "completed" and summary["frames"] == frames_of(f)
     status = [m for t, m in _bag(out) if t == "/herding/status"]
     assert sum(m.missed_rounds for m in status) > 0  # the last values stood in
     assert all(np.isfinite(m.commanded_speed) and m.commanded_speed <= 0.8 + 1e-9 for m in status)
@@ -97,7 +105,8 @@ def test_a_frozen_body_is_predicted_then_the_dogs_stop(tmp_path):
     code, text, summary, out = herd_run(tmp_path, f, "--freeze", "sheep_0@1:2")
     assert code == 0, text
     assert summary["ended"] == "completed"
-    assert summary["frames_with_missing_poses"] >= 30
+    frozen_frames = 2.0 / load_scenario(f).dt  # sheep_0 unseen for 2 s
+    assert summary["frames_with_missing_poses"] >= 0.75 * frozen_frames
     status = [m for t, m in _bag(out) if t == "/herding/status"]
     predicted = [m for m in status if "sheep_0" in m.stale_bodies and not m.stopped_stale]
     stopped = [m for m in status if m.stopped_stale]
@@ -168,6 +177,9 @@ def _pids_with_env(key: str, value: str) -> list[int]:
     return out
 
 
+KILL_AFTER = 2.0  # simulated seconds the launcher runs before it is killed
+
+
 def test_a_killed_launcher_leaves_every_output_complete(tmp_path):
     """SIGKILL to `herd run` itself: its nodes notice, end cleanly, and the monitor closes the
     bag and the trajectory; summary.json says how the run ended."""
@@ -186,7 +198,7 @@ def test_a_killed_launcher_leaves_every_output_complete(tmp_path):
         while time.monotonic() < deadline:
             time.sleep(0.2)
             try:
-                if float((out / "progress").read_text().split()[0]) > 2.0:
+                if float((out / "progress").read_text().split()[0]) > KILL_AFTER:
                     break
             except (OSError, ValueError, IndexError):
                 pass
@@ -210,7 +222,7 @@ def test_a_killed_launcher_leaves_every_output_complete(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["ended"] == "launcher_died"
     frames = summary["frames"]
-    assert frames > 20
+    assert frames > 0.5 * KILL_AFTER / load_scenario(f).dt  # most of the frames published before the kill
     lines = (out / "trajectory.csv").read_text().splitlines()
     assert len(lines) == 1 + 6 * frames  # complete to the last frame
     poses = [m for t, m in _bag(out) if t.endswith("/pose")]
@@ -243,7 +255,7 @@ def test_an_infeasible_qp_is_reported_and_the_run_goes_on_with_finite_commands(t
     f.write_text((SCENARIOS / "underactuated_2v4.yaml").read_text().replace("duration: 15.0", "duration: 3.0"))
     code, text, summary, out = herd_run(tmp_path, f)
     assert code == 0, text
-    assert summary["ended"] == "completed" and summary["frames"] == 61
+    assert summary["ended"] == "completed" and summary["frames"] == frames_of(f)
     counts = summary["qp_status_counts"]
     assert counts["infeasible"] + counts["failed"] > 0
     status = [m for t, m in _bag(out) if t == "/herding/status"]

@@ -14,6 +14,8 @@ from herding_control.scenario import load_scenario
 from herding_sim.engine import simulate
 from herding_sim.launcher import run_graph
 
+pytestmark = pytest.mark.ros  # starts DDS participants
+
 
 @pytest.fixture
 def isolated(monkeypatch):

@@ -2,7 +2,10 @@
 
 import json
 
+import pytest
 from rosgraph import ros_processes
+
+pytestmark = pytest.mark.ros  # starts DDS participants
 
 PUBLISHER = r"""
 import sys, rclpy

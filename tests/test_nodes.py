@@ -13,12 +13,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph import ros_processes, wait_for
 
 from conftest import SCENARIOS
-from herding_control.controllers import DualSubgradient
-from herding_control.herding import HerdingController, communication_weights
+from herding_control.herding import HerdingController, velocities
 from herding_control.ros_common import COMMAND_QOS, POSE_QOS, sec_to_stamp, set_yaw
 from herding_control.scenario import load_scenario
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import DogStatus, WheelSpeeds
+
+pytestmark = pytest.mark.ros  # starts DDS participants
 
 
 class MocapStandIn:
@@ -208,12 +209,13 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, tmp_pat
     robot = Khepera()
     for (t, x, yaw), key in zip(frames, keys, strict=True):
         u_est = np.zeros((len(s.dogs), 2)) if prev is None else (x[m:] - prev[1][m:]) / (t - prev[0])
-        expected, _ = ctrl.step(x[:m], x[m:], u_est)
+        cmds, _ = ctrl.step(x[:m], x[m:], u_est)
+        expected = velocities(cmds, sent=True)
         for k, d in enumerate(s.dogs):
             sp = mocap.setpoints[d.name][key]
-            np.testing.assert_allclose([sp.twist.linear.x, sp.twist.linear.y], expected.u[k], rtol=1e-9, atol=1e-9)
+            np.testing.assert_allclose([sp.twist.linear.x, sp.twist.linear.y], expected[k], rtol=1e-9, atol=1e-9)
             assert sp.header.frame_id == "world"
-            v, w = si_to_unicycle(expected.u[k], np.array(yaw[m + k]), 0.08)
+            v, w = si_to_unicycle(expected[k], np.array(yaw[m + k]), 0.08)
             left, right, v_s, w_s, sat = unicycle_to_wheels(v, w, robot)
             ws = mocap.wheels[d.name][key]
             np.testing.assert_allclose([ws.left, ws.right], [left, right], rtol=1e-9, atol=1e-12)
@@ -270,12 +272,12 @@ def test_dual_subgradient_across_processes_reaches_the_in_process_command(tmp_pa
             mocap.close()
     m = len(s.sheep)
     ctrl = HerdingController(s, frames[0][1][:m], frames[0][1][m:])
-    dual = DualSubgradient(communication_weights(s), K_max=s.dual.K_max, tol=s.dual.tol, step=s.dual.step)
     for (_t, x, _yaw), key in zip(frames, keys, strict=True):
-        expected = dual.solve(ctrl.rows(x[:m], x[m:]))
+        cmds, _ = ctrl.step(x[:m], x[m:], np.zeros((len(s.dogs), 2)))  # the agents, messages in memory
+        expected = velocities(cmds, sent=True)
         for k, d in enumerate(s.dogs):
             sp = mocap.setpoints[d.name][key]
-            np.testing.assert_allclose([sp.twist.linear.x, sp.twist.linear.y], expected.u[k], rtol=1e-7, atol=1e-9)
+            np.testing.assert_allclose([sp.twist.linear.x, sp.twist.linear.y], expected[k], rtol=1e-7, atol=1e-9)
     rounds = [st.iterations for st in mocap.status]
     assert max(rounds) > 1
     assert all(st.qp_status == DogStatus.STATUS_SOLVED for st in mocap.status)

@@ -3,22 +3,15 @@
 import numpy as np
 import pytest
 
-from conftest import PAPER_GAINS, SCENARIOS, random_state
+from conftest import PAPER_GAINS, SCENARIOS, make_controller, random_state, solve_rows
 from herding_control.assignment import assign_sheep_to_dogs
 from herding_control.barrier import Zones, herding_rows
-from herding_control.controllers import CentralizedQP, complete_graph, metropolis_weights, one_to_one
-from herding_control.dynamics import saturate_model, sheep_dynamics, sheep_jacobians
-from herding_control.robust import (
-    RobustCentralized,
-    RobustDual,
-    RobustOneToOne,
-    RobustSettings,
-    guard_targets,
-    guard_velocity,
-    project_polygon,
-    speed_polygon,
-)
-from herding_control.scenario import ScenarioError, load_scenario, parse_scenario
+from herding_control.controllers import violation
+from herding_control.dual import DualAgent, complete_graph, metropolis_weights, solve_dual
+from herding_control.dynamics import Boids, saturate_model, sheep_dynamics, sheep_jacobians
+from herding_control.qp import project_polygon, speed_polygon
+from herding_control.robust import guard_targets, guard_velocity
+from herding_control.scenario import DualSettings, RobustSettings, ScenarioError, load_scenario, parse_scenario
 from herding_sim.engine import simulate
 
 ZONE = Zones.of([[0.0, 0.0]], [0.6])
@@ -27,7 +20,22 @@ X_G = np.array([0.0, 0.0])
 
 def _rows(rng, m, n, v_S=None, zones=ZONE):
     x_S, x_D = random_state(rng, m, n)
-    return herding_rows(x_S, x_D, X_G, PAPER_GAINS, zones, 0.1, 3.0, 2.0, v_S), x_S, x_D
+    model = Boids(PAPER_GAINS, X_G, v_S)
+    return herding_rows(x_S, x_D, model, zones, 0.1, 3.0, 2.0, capped=v_S is not None), x_S, x_D
+
+
+def _solve(name, rows, st=None, u_est=None, u_nom=None, dog_of=None):
+    """Velocities (n, 2) and commands of the controller ``name`` on these rows (st: robust mode)."""
+    n = rows.A.shape[1]
+    m = int(rows.sheep.max()) + 1
+    return solve_rows(make_controller(name, n, m, robust=st, dog_of=dog_of), rows, u_est, u_nom)
+
+
+def _robust_dual(rows, st, K_max=300, tol=1e-5, u_nom=None):
+    n = rows.A.shape[1]
+    settings = DualSettings(K_max=K_max, tol=tol)
+    agent = DualAgent(range(n), n, settings, st)
+    return solve_dual(rows.normalized(), metropolis_weights(complete_graph(n)), settings, st, u_nom, agent)
 
 
 def _speeds(u):
@@ -44,14 +52,14 @@ def test_robust_never_commands_a_dog_above_its_top_speed(rng, zones, v_max):
         z = ZONE if trial % 2 else zones
         rows, x_S, x_D = _rows(rng, m, n, v_S=0.2, zones=z)
         u_nom = guard_velocity(x_S, x_D, rows.f, z, guard_targets(x_S, x_D, z, None), st) if trial % 3 else None
-        results = [RobustCentralized(st).solve(rows, u_nom)]
-        results.append(RobustDual(st, metropolis_weights(complete_graph(n)), 300, 1e-5, "accelerated", 1.0).solve(rows))
+        results = [_solve("centralized", rows, st, u_nom=u_nom)[0]]
+        results.append(_robust_dual(rows, st).u)
         if n >= m:
             dog_of = assign_sheep_to_dogs(x_D, x_S)
-            results.append(RobustOneToOne(st, dog_of, n).solve(rows, rng.normal(size=(n, 2)), u_nom))
-        for r in results:
-            assert np.all(np.isfinite(r.u))
-            worst = max(worst, _speeds(r.u).max())
+            results.append(_solve("one_to_one", rows, st, rng.normal(size=(n, 2)), u_nom, dog_of)[0])
+        for u in results:
+            assert np.all(np.isfinite(u))
+            worst = max(worst, _speeds(u).max())
     assert worst <= v_max * (1 + 1e-9)
     assert worst > 0.9 * v_max  # the limit was reached: the property was exercised
 
@@ -78,22 +86,22 @@ def test_slack_is_zero_and_the_answer_the_papers_when_the_faithful_qp_is_feasibl
     checked = 0
     for _ in range(3000):
         rows, x_S, x_D = _rows(rng, 3, 3)
-        faithful = CentralizedQP(3, rows.b.size).solve(rows)
-        if faithful.fallback or not np.all(faithful.u @ N.T <= c - 1e-6) or np.abs(faithful.u).max() < 1e-3:
+        u_f, (faithful, *_) = _solve("centralized", rows)
+        if faithful.fallback or not np.all(u_f @ N.T <= c - 1e-6) or np.abs(u_f).max() < 1e-3:
             continue
         checked += 1
-        r = RobustCentralized(st).solve(rows)
-        assert r.extra["slack"] <= 1e-7
-        np.testing.assert_allclose(r.u, faithful.u, atol=1e-6)
-        d = RobustDual(st, metropolis_weights(complete_graph(3)), 20000, 1e-9, "accelerated", 1.0).solve(rows)
-        np.testing.assert_allclose(d.u, faithful.u, atol=1e-3)
+        u_r, (r, *_) = _solve("centralized", rows, st)
+        assert r.slack <= 1e-7
+        np.testing.assert_allclose(u_r, u_f, atol=1e-6)
+        d = _robust_dual(rows, st, K_max=20000, tol=1e-9)
+        np.testing.assert_allclose(d.u, u_f, atol=1e-3)
         dog_of = assign_sheep_to_dogs(x_D, x_S)
         u_est = rng.normal(scale=0.3, size=(3, 2))
-        one = one_to_one(rows, dog_of, u_est)
-        if not one.fallback and np.all(one.u @ N.T <= c - 1e-6):
-            o = RobustOneToOne(st, dog_of, 3).solve(rows, u_est)
-            assert o.extra["slack"] <= 1e-7
-            np.testing.assert_allclose(o.u, one.u, atol=1e-6)
+        u_one, one = _solve("one_to_one", rows, u_est=u_est, dog_of=dog_of)
+        if not any(c_.fallback for c_ in one) and np.all(u_one @ N.T <= c - 1e-6):
+            u_o, o = _solve("one_to_one", rows, st, u_est=u_est, dog_of=dog_of)
+            assert max(c_.slack for c_ in o) <= 1e-7
+            np.testing.assert_allclose(u_o, u_one, atol=1e-6)
         if checked >= 25:
             break
     assert checked >= 25
@@ -103,13 +111,13 @@ def test_slack_is_reported_when_the_limit_makes_a_row_unreachable(rng):
     st = RobustSettings(max_speed=0.05, guard_distance=0.0)
     for _ in range(200):
         rows, *_ = _rows(rng, 3, 3)
-        faithful = CentralizedQP(3, rows.b.size).solve(rows)
-        if not faithful.fallback and _speeds(faithful.u).max() > 1.0:
+        u_f, (faithful, *_) = _solve("centralized", rows)
+        if not faithful.fallback and _speeds(u_f).max() > 1.0:
             break
-    r = RobustCentralized(st).solve(rows)
-    assert r.extra["slack"] > 0
-    assert r.violation > 0  # the rows are not met, and the result says so
-    assert _speeds(r.u).max() <= 0.05 * (1 + 1e-9)
+    u, (r, *_) = _solve("centralized", rows, st)
+    assert r.slack > 0
+    assert violation(rows, u) > 0 and r.barrier_met is False  # the rows are not met, and the result says so
+    assert _speeds(u).max() <= 0.05 * (1 + 1e-9)
 
 
 def test_capped_model_jacobians_match_finite_differences(rng):

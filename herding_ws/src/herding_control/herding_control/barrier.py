@@ -10,8 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
-from herding_control.dynamics import SheepGains, saturate_model, sheep_dynamics, sheep_jacobians
+from herding_control.dynamics import SheepModel
 
 # "auto" gains: each of p1, p2 is this factor above the bound of eq. (5) / (7), and not below
 # P_FLOOR (the bounds only ask for p > 0 when the initial state already satisfies them).
@@ -27,7 +28,7 @@ class Zones:
     R_p: np.ndarray  # (Z,)
 
     @classmethod
-    def of(cls, centers, radii) -> Zones:
+    def of(cls, centers: ArrayLike, radii: ArrayLike) -> Zones:
         return cls(np.asarray(centers, float).reshape(-1, 2), np.asarray(radii, float).reshape(-1))
 
     def __len__(self) -> int:
@@ -104,27 +105,23 @@ class HerdingRows:
 def herding_rows(
     x_S: np.ndarray,
     x_D: np.ndarray,
-    x_G: np.ndarray,
-    gains: SheepGains,
+    model: SheepModel,
     zones: Zones,
     r: float,
     alpha: float,
     beta: float,
-    sheep_max_speed: float | None = None,
+    capped: bool = False,
 ) -> HerdingRows:
     """The linear constraint on all dogs' velocities for every sheep and zone, eq. (11).
 
     A^C_i = (x_P - x_Si)^T [J^D_1i ... J^D_ni]
     b^C_i = f_i^T f_i + (x_Si - x_P)^T sum_j J^S_ji f_j + alpha (x_Si - x_P)^T f_i + beta h / 2
     so that A^C_i u <= b^C_i  <=>  h'' + alpha h' + beta h >= 0 (eq. 8).
-    With ``sheep_max_speed`` (robust mode) the model is the speed-capped eq. (1), as the
-    simulator and the sheep robots run it (``dynamics.saturate_model``).
+    With ``capped`` (robust mode) the rows use the speed-capped model, as the simulator and the
+    sheep robots run it (``SheepModel.linearize``).
     """
     m, Z = x_S.shape[0], len(zones)
-    f = sheep_dynamics(x_S, x_D, x_G, gains)
-    J_S, J_D = sheep_jacobians(x_S, x_D, gains)
-    if sheep_max_speed is not None:
-        f, J_S, J_D = saturate_model(f, J_S, J_D, sheep_max_speed)
+    f, J_S, J_D = model.linearize(x_S, x_D, capped)
     rho = x_S[:, None, :] - zones.x_P[None, :, :]  # (m, Z, 2)
     h = np.einsum("izk,izk->iz", rho, rho) - (r + zones.R_p) ** 2
     A = -np.einsum("iza,liab->izlb", rho, J_D)  # (m, Z, n, 2)
@@ -171,29 +168,25 @@ class PoleChoice:
 def choose_poles(
     x_S: np.ndarray,
     x_D: np.ndarray,
-    x_G: np.ndarray,
-    gains: SheepGains,
+    model: SheepModel,
     zones: Zones,
     r: float,
     p1: float | None = None,
     p2: float | None = None,
     u_D: np.ndarray | None = None,
-    sheep_max_speed: float | None = None,
+    capped: bool = False,
 ) -> PoleChoice:
     """Choose p1 and p2 from the initial state by conditions (5) and (7), or check given ones.
 
     ``None`` means "auto": ``max(P_FLOOR, P_MARGIN * bound)``. The initial dog velocities
     ``u_D`` enter h''(0); dogs start at rest unless given. Every sheep must start with h > 0.
-    ``sheep_max_speed``: the speed-capped model (robust mode), as in ``herding_rows``.
+    ``capped``: the speed-capped model (robust mode), as in ``herding_rows``.
     """
     u_D = np.zeros_like(x_D) if u_D is None else u_D
     h0 = hdef(x_S, zones, r)
     if np.any(h0 <= 0):
         raise ValueError("a sheep starts inside a zone's buffer (h <= 0): conditions (5), (7) need h(0) > 0")
-    f = sheep_dynamics(x_S, x_D, x_G, gains)
-    J_S, J_D = sheep_jacobians(x_S, x_D, gains)
-    if sheep_max_speed is not None:
-        f, J_S, J_D = saturate_model(f, J_S, J_D, sheep_max_speed)
+    f, J_S, J_D = model.linearize(x_S, x_D, capped)
     hd0 = hd(x_S, f, zones)
     hdd0 = hdd(x_S, f, J_S, J_D, u_D, zones)
     p1_bound = float(np.max(-hd0 / h0))

@@ -1,49 +1,104 @@
-"""The three dog controllers of the paper, on the barrier rows of ``barrier.herding_rows``.
+"""The controller interface, and the paper's centralized controller and approach 1 behind it.
 
-- ``CentralizedQP``: the min-norm QP over all dogs, eq. (12), solved with proxsuite.
-- ``one_to_one``: approach 1, eq. (14): each dog holds its assigned sheep's rows and solves a
-  two-variable min-norm QP in closed form.
-- ``DualSubgradient``: approach 2, Algorithm 1, written as one dog's step
-  (``dual_round``) so that a dog process and the in-process simulator run the same code.
+Every controller, in either mode, answers a ``Problem`` (one frame's barrier rows and what the
+dogs know) with a ``DogCommand`` per dog. A dog process asks for its own dog; the in-process
+simulator asks for all of them. The mode is a setting of the same class: ``faithful`` solves
+the paper's problem as printed, ``robust`` the same rows with the speed polygon, an exact slack
+and the guard nominal (``robust.py``). Approach 2 is in ``dual.py``; the names are in
+``registry.py``.
+
+- ``Centralized``: the min-norm QP over all dogs, eq. (12), every dog applying its own block.
+- ``OneToOne``: approach 1, eq. (14): each dog holds its assigned sheep's rows (b^H, eq. 13);
+  a two-variable QP in closed form (faithful) or with the polygon and slack (robust).
 """
 
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from enum import IntEnum
+from typing import Any, ClassVar
 
 import numpy as np
-import proxsuite
 
-from herding_control.barrier import HerdingRows
+from herding_control.assignment import assign_by_arrival, assign_sheep_to_dogs
+from herding_control.barrier import HerdingRows, clearance
+from herding_control.dynamics import SheepModel
+from herding_control.qp import FEAS_TOL, QPForm, QPStatus, SlackQP, speed_polygon
+from herding_control.scenario import RobustSettings, Scenario
+from herding_control.unicycle import saturate
 
-# Penalty on the slack of the fallback QP (min |u|^2 + W |s|^2, A u - s <= b, s >= 0).
+__all__ = [
+    "FEAS_TOL",
+    "SLACK_WEIGHT",
+    "Centralized",
+    "Controller",
+    "DogCommand",
+    "OneToOne",
+    "Problem",
+    "QPStatus",
+    "Setup",
+    "min_norm_halfplanes",
+    "violation",
+]
+
+# Penalty on the slack of the faithful fallback QP (min |u|^2 + W |s|^2, A u - s <= b, s >= 0).
 SLACK_WEIGHT = 1.0e4
-# A returned command is taken as satisfying a row when A u - b <= FEAS_TOL * max(1, |b|).
-FEAS_TOL = 1.0e-7
-
-
-class QPStatus(IntEnum):
-    """Same numbers as herding_msgs/DogStatus STATUS_*."""
-
-    SOLVED = 0
-    MAX_ITER = 1
-    INFEASIBLE = 2
-    FAILED = 3
+# Quadratic weight on the robust slack beside its L1 weight: keeps the QP strictly convex and
+# leaves the penalty exact (the slack stays 0 while a row's multiplier is below slack_weight).
+SLACK_CURVATURE = 1.0
 
 
 @dataclass
-class ControlResult:
-    """A controller's answer for one control step."""
+class DogCommand:
+    """One dog's answer to one frame, the same for every controller and mode."""
 
-    u: np.ndarray  # (n, 2) world-frame velocities, m/s (always finite)
+    u: np.ndarray  # (2,) world-frame velocity the controller asked for, m/s (finite)
+    u_sent: np.ndarray  # (2,) the same after the speed limit robot.max_speed: what the dog sends
+    saturated: bool  # the speed limit cut it
     status: QPStatus
-    solve_time: float  # seconds of wall time
-    iterations: int = 0
-    violation: float = 0.0  # max over rows of (A u - b), positive when a row is not met
-    fallback: bool = False  # True when u is the fallback, not the solution of the stated problem
-    extra: dict = field(default_factory=dict)
+    iterations: int = 0  # solver iterations, or Algorithm 1 rounds
+    residual: float = 0.0  # Algorithm 1's stopping residual (-1: not known)
+    missed_rounds: int = 0  # Algorithm 1: neighbour messages that did not arrive in time
+    slack: float = 0.0  # largest barrier-row slack (robust mode); -1 when the dog cannot know it
+    barrier_met: bool | None = None  # the sent command still meets the rows this dog solves; None: unknown
+    fallback: bool = False  # u is a fallback, not the solution of the stated problem
+    nonfinite: bool = False  # the solver's answer was not finite (replaced by zero, status FAILED)
+    solve_time: float = 0.0  # seconds of wall time of the solve
+
+
+@dataclass
+class Setup:
+    """What a controller is built from: the scenario, and the frame it starts at."""
+
+    scenario: Scenario
+    model: SheepModel
+    x_S0: np.ndarray
+    x_D0: np.ndarray
+    robust: RobustSettings | None  # None: faithful mode
+    dog_of: np.ndarray | None = None  # approach 1: a given assignment instead of the computed one
+
+    @property
+    def n(self) -> int:
+        return self.x_D0.shape[0]
+
+
+@dataclass
+class Problem:
+    """One frame's problem: the barrier rows and what the dogs know about each other."""
+
+    rows: HerdingRows  # eq. (11) as built
+    rows_n: HerdingRows  # the same, each row scaled to |A^C_i| = 1 (same feasible set and solution)
+    u_est: np.ndarray  # (n, 2) the dogs' velocities as estimated from the frames (Assumption 2)
+    alive: np.ndarray  # (n,) bool: dogs that take part (a dead dog is commanded zero)
+    u_nom: np.ndarray | None = None  # (n, 2) robust mode's guard nominal; None = min-norm
+    x_S: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    x_D: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.rows_n.A)) and np.all(np.isfinite(self.rows_n.b)))
 
 
 def violation(rows: HerdingRows, u: np.ndarray) -> float:
@@ -53,113 +108,155 @@ def violation(rows: HerdingRows, u: np.ndarray) -> float:
     return float(np.max(np.einsum("rlk,lk->r", rows.A, u) - rows.b))
 
 
+def rows_met(A: np.ndarray, b: np.ndarray, u: np.ndarray) -> bool:
+    """A u <= b to FEAS_TOL (relative to max(1, |b|)), for A (R, d), u (d,)."""
+    return bool(np.all(A @ u - b <= FEAS_TOL * np.maximum(1.0, np.abs(b))))
+
+
+class Controller(ABC):
+    """A herding controller: one class per entry of ``registry.CONTROLLERS``.
+
+    ``solve`` answers a frame for the dogs asked (a dog process asks for its own dog, the
+    simulator for all); ``set_alive`` goes on without dead dogs. A controller whose dogs talk
+    to each other during a step (``distributed``) also gives each dog a message-driven agent
+    (``dual.DualSubgradient.agent``).
+    """
+
+    name: ClassVar[str]
+    distributed: ClassVar[bool] = False
+
+    def __init__(self, setup: Setup):
+        self.setup = setup
+        self.n = setup.n
+        self.max_speed = setup.scenario.max_speed
+        self.alive = np.ones(self.n, dtype=bool)
+
+    @property
+    def dog_of(self) -> np.ndarray | None:
+        """The sheep-to-dog assignment (m,), for controllers that have one."""
+        return None
+
+    @abstractmethod
+    def solve(self, p: Problem, dogs: Sequence[int]) -> list[DogCommand]:
+        """Commands of ``dogs`` (dog indices) for this frame, in that order."""
+
+    def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
+        """Go on with the dogs that are ``alive`` (n,) bool; returns what changed, in words."""
+        self.alive = np.asarray(alive, dtype=bool).copy()
+        return []
+
+    def command(
+        self,
+        u: np.ndarray,
+        status: QPStatus,
+        t0: float,
+        *,
+        met: bool | None = None,
+        **fields: Any,
+    ) -> DogCommand:
+        """A dog's command from its raw answer: non-finite -> zero (status FAILED), speed limit."""
+        u = np.asarray(u, dtype=float).reshape(2)
+        nonfinite = not bool(np.all(np.isfinite(u)))
+        if nonfinite:
+            u, status, met = np.zeros(2), QPStatus.FAILED, None
+        u_sent, saturated = saturate(u[None], self.max_speed)
+        return DogCommand(
+            u=u,
+            u_sent=u_sent[0],
+            saturated=bool(saturated[0]),
+            status=QPStatus(status),
+            barrier_met=met,
+            nonfinite=nonfinite,
+            solve_time=time.perf_counter() - t0,
+            **fields,
+        )
+
+
+def robust_form(st: RobustSettings) -> QPForm:
+    """The robust problem: the dogs' speed polygons and an exact L1 slack on every row."""
+    assert st.max_speed is not None
+    return QPForm(
+        slack_linear=st.slack_weight,
+        slack_quadratic=SLACK_CURVATURE,
+        polygon=speed_polygon(st.max_speed, st.sides),
+        eps_abs=1e-9,
+        max_iter=2000,
+        max_iter_in=1500,
+        scale_b=False,
+        retry_cold=True,
+    )
+
+
 # --------------------------------------------------------------------------------------
 # Centralized, eq. (12)
 # --------------------------------------------------------------------------------------
 
 
-class CentralizedQP:
+class Centralized(Controller):
     """u^all = argmin |u|^2  s.t.  A^C_i u <= b^C_i for every sheep and zone, eq. (12).
 
-    A proxsuite dense QP of 2n variables and M inequality rows, built once and then updated
-    each step, warm-started from the previous solution. When the QP is infeasible or the solve
-    fails, the command is the fallback: the solution of the same problem with a slack on every
-    row, penalized by SLACK_WEIGHT (the smallest-norm command among those that violate the rows
-    least), or zero if that fails too; the status still says what happened.
+    Every dog solves the whole problem (the same frame, solver and warm start give the same
+    answer) and applies its own block: the centralized algorithm with no central computer.
+    Faithful: when the QP is infeasible or fails, the command is the fallback, the same problem
+    with a quadratic slack on every row (SLACK_WEIGHT), or zero if that fails too; the status
+    still says what happened. Robust: the speed polygons and an exact slack keep it feasible.
+    Dead dogs' columns are left out (their robots stand still).
     """
 
-    def __init__(self, n_dogs: int, n_rows: int, eps_abs: float = 1e-11, max_iter: int = 1000):
-        self.n, self.M = n_dogs, n_rows
-        nv = 2 * n_dogs
-        self._H = 2.0 * np.eye(nv)
-        self._g = np.zeros(nv)
-        self._qp = self._make(nv, n_rows, eps_abs, max_iter)
-        self._soft = self._make(nv + n_rows, 2 * n_rows, eps_abs, max_iter)
-        self._ready = False
-        self._soft_ready = False
-        self._eps = eps_abs
-        self._max_iter = max_iter
+    name = "centralized"
 
-    @staticmethod
-    def _make(nv: int, n_in: int, eps_abs: float, max_iter: int):
-        qp = proxsuite.proxqp.dense.QP(nv, 0, n_in)
-        qp.settings.eps_abs = eps_abs
-        qp.settings.eps_rel = 0.0  # b is scaled to |b|_inf <= 1 before each solve
-        qp.settings.max_iter = max_iter
-        qp.settings.max_iter_in = 200
-        qp.settings.verbose = False
-        qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-        return qp
+    def __init__(self, setup: Setup):
+        super().__init__(setup)
+        rb = setup.robust
+        self.margin = rb.margin if rb else 0.0
+        self.qp = SlackQP(robust_form(rb) if rb else QPForm())
+        self.soft = None if rb else SlackQP(QPForm(slack_linear=0.0, slack_quadratic=SLACK_WEIGHT))
 
-    def solve(self, rows: HerdingRows) -> ControlResult:
-        if rows.A.shape[:2] != (self.M, self.n):
-            raise ValueError(f"CentralizedQP built for {self.M} rows x {self.n} dogs, got {rows.A.shape[:2]}")
+    def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
+        super().set_alive(alive, x_S, x_D)
+        self.qp.reset()
+        if self.soft is not None:
+            self.soft.reset()
+        return []
+
+    def solve(self, p: Problem, dogs: Sequence[int]) -> list[DogCommand]:
         t0 = time.perf_counter()
-        original = rows
-        rows = rows.normalized()  # same solution; the 1/d^3 spread of row scales would stall the solver
-        C, b = rows.A_C, rows.b
-        if not (np.all(np.isfinite(C)) and np.all(np.isfinite(b))):
-            return ControlResult(
-                np.zeros((self.n, 2)),
-                QPStatus.FAILED,
-                time.perf_counter() - t0,
-                fallback=True,
-                violation=np.inf,
-                extra={"reason": "non-finite constraint data"},
-            )
-        # The problem is homogeneous in b: solve for b / s and scale back, so the solver's
-        # tolerances mean the same whether the answer is 0.1 m/s or 1e6 m/s.
-        s = max(1.0, float(np.max(np.abs(b), initial=0.0)))
-        if self._ready:
-            self._qp.update(H=None, g=None, A=None, b=None, C=C, l=None, u=b / s)
+        live = self.alive
+        u = np.zeros((self.n, 2))
+        if not p.finite:
+            return [self.command(np.zeros(2), QPStatus.FAILED, t0, fallback=True) for _ in dogs]
+        A = p.rows_n.A[:, live].reshape(p.rows_n.b.size, -1)
+        b = p.rows_n.b - self.margin
+        u_nom = None if p.u_nom is None else p.u_nom[live]
+        ans = self.qp.solve(A, b, u_nom)
+        iterations, status, fallback = ans.iterations, ans.status, False
+        if self.soft is None:  # robust: always feasible; a failure returns the projected iterate
+            fallback = status != QPStatus.SOLVED
         else:
-            self._qp.init(self._H, self._g, None, None, C, None, b / s)
-            self._ready = True
-        self._qp.solve()
-        info = self._qp.results.info
-        x = np.asarray(self._qp.results.x) * s
-        status = {
-            proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED: QPStatus.SOLVED,
-            proxsuite.proxqp.QPSolverOutput.PROXQP_MAX_ITER_REACHED: QPStatus.MAX_ITER,
-            proxsuite.proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE: QPStatus.INFEASIBLE,
-        }.get(info.status, QPStatus.FAILED)
-        iterations = int(info.iter)
-        u = x.reshape(self.n, 2)
-        finite = bool(np.all(np.isfinite(u)))
-        ok = status == QPStatus.SOLVED and finite and violation(rows, u) <= FEAS_TOL * s
-        if not ok:
-            if status == QPStatus.SOLVED:
-                status = QPStatus.FAILED
-            u, soft_iters = self._fallback(C, b / s)
-            u = u * s
-            iterations += soft_iters
-            # Do not warm-start the next exact solve from an infeasible problem's iterate.
-            self._ready = False
-        return ControlResult(u, status, time.perf_counter() - t0, iterations, violation(original, u), fallback=not ok)
+            s = max(1.0, float(np.max(np.abs(b), initial=0.0)))
+            ok = status == QPStatus.SOLVED and rows_met_scaled(A, b, ans.u.ravel(), s)
+            if not ok:
+                if status == QPStatus.SOLVED:
+                    status = QPStatus.FAILED
+                self.qp.reset()  # do not warm-start the next exact solve from an infeasible problem
+                soft = self.soft.solve(A, b)
+                iterations += soft.iterations
+                ans.u = soft.u if soft.status == QPStatus.SOLVED else np.zeros_like(ans.u)
+                fallback = True
+        u[live] = ans.u
+        slack = float(np.max(ans.slack, initial=0.0)) if self.soft is None else 0.0
+        # Every dog knows every dog's command: the rows' check with the commands as sent.
+        u_sent, _ = saturate(np.nan_to_num(u), self.max_speed)
+        b_raw = p.rows.b
+        met = bool(violation(p.rows, u_sent) <= FEAS_TOL * max(1.0, float(np.max(np.abs(b_raw), initial=0.0))))
+        return [
+            self.command(u[k], status, t0, met=met, iterations=iterations, slack=slack, fallback=fallback) for k in dogs
+        ]
 
-    def _fallback(self, C: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, int]:
-        M, nv = self.M, 2 * self.n
-        H = np.zeros((nv + M, nv + M))
-        H[:nv, :nv] = 2.0 * np.eye(nv)
-        H[nv:, nv:] = 2.0 * SLACK_WEIGHT * np.eye(M)
-        G = np.zeros((2 * M, nv + M))
-        G[:M, :nv] = C
-        G[:M, nv:] = -np.eye(M)
-        G[M:, nv:] = -np.eye(M)
-        ub = np.concatenate([b, np.zeros(M)])
-        if self._soft_ready:
-            self._soft.update(H=None, g=None, A=None, b=None, C=G, l=None, u=ub)
-        else:
-            self._soft.init(H, np.zeros(nv + M), None, None, G, None, ub)
-            self._soft_ready = True
-        self._soft.solve()
-        x = np.asarray(self._soft.results.x)[:nv]
-        if self._soft.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED or not np.all(
-            np.isfinite(x)
-        ):
-            self._soft_ready = False
-            return np.zeros((self.n, 2)), int(self._soft.results.info.iter)
-        return x.reshape(self.n, 2), int(self._soft.results.info.iter)
+
+def rows_met_scaled(A: np.ndarray, b: np.ndarray, u: np.ndarray, s: float) -> bool:
+    """max(A u - b) <= FEAS_TOL * s: the exact QP's answer meets its rows (b scaled by s)."""
+    return bool(b.size == 0 or np.max(A @ u - b) <= FEAS_TOL * s)
 
 
 # --------------------------------------------------------------------------------------
@@ -202,232 +299,100 @@ def min_norm_halfplanes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.nd
     feasible = feasible_c.any(axis=1)
     pick = np.where(feasible, np.argmin(norms, axis=1), np.argmin(worst, axis=1))
     u = np.nan_to_num(c[np.arange(K), pick])
-    return u, feasible
+    return u, np.asarray(feasible)
 
 
-def one_to_one(rows: HerdingRows, dog_of: np.ndarray, u_est: np.ndarray) -> ControlResult:
-    """Approach 1 for every dog at once: dog k holds the rows of the sheep assigned to it.
+class OneToOne(Controller):
+    """Approach 1: dog k holds the rows of the sheep assigned to it and solves them alone, the
+    other dogs' terms moved to the right-hand side with their estimated velocities (b^H, eq. 13).
 
-    ``dog_of`` (m,) is the assignment (``assignment.assign_sheep_to_dogs``); ``u_est`` (n, 2)
-    are the dogs' velocities as each dog estimates them (Assumption 2), used in b^H (eq. 13).
-    A dog holding no sheep commands zero.
-    """
-    t0 = time.perf_counter()
-    n = rows.A.shape[1]
-    holder = dog_of[rows.sheep]  # (M,) dog that holds each row
-    counts = np.bincount(holder, minlength=n)
-    R = max(int(counts.max(initial=0)), 1)
-    # Pack each dog's rows into a (n, R, 2) problem; unused slots are 0 . u <= 1 (always met).
-    a = np.zeros((n, R, 2))
-    b = np.ones((n, R))
-    order = np.argsort(holder, kind="stable")
-    slot = np.arange(holder.size) - np.searchsorted(holder[order], holder[order])
-    h_sorted = holder[order]
-    a[h_sorted, slot] = rows.A[order, h_sorted]
-    others = np.einsum("rlk,lk->r", rows.A, u_est) - np.einsum(
-        "rk,rk->r", rows.A[np.arange(holder.size), holder], u_est[holder]
-    )
-    b[h_sorted, slot] = (rows.b - others)[order]  # b^H of eq. (13)
-    u, feasible = min_norm_halfplanes(a, b)
-    status = QPStatus.SOLVED if feasible.all() else QPStatus.INFEASIBLE
-    return ControlResult(
-        u,
-        status,
-        time.perf_counter() - t0,
-        0,
-        violation(rows, u),
-        fallback=not feasible.all(),
-        extra={"feasible": feasible},
-    )
-
-
-def one_to_one_dog(rows: HerdingRows, k: int, dog_of: np.ndarray, u_est: np.ndarray) -> tuple[np.ndarray, bool]:
-    """Approach 1 for dog k alone (what a dog process solves): its velocity and feasibility."""
-    mine = np.flatnonzero(dog_of[rows.sheep] == k)
-    if mine.size == 0:
-        return np.zeros(2), True
-    a = rows.A[mine, k][None]
-    b = rows.b_H(k, u_est)[mine][None]
-    u, feasible = min_norm_halfplanes(a, b)
-    return u[0], bool(feasible[0])
-
-
-# --------------------------------------------------------------------------------------
-# Approach 2, Algorithm 1
-# --------------------------------------------------------------------------------------
-
-
-def metropolis_weights(adjacency: np.ndarray) -> np.ndarray:
-    """Doubly stochastic consensus weights on a communication graph, own weight included.
-
-    w_kr = 1 / (1 + max(deg_k, deg_r)) for neighbours, w_kk = 1 - sum of the others. (The
-    paper's averaging step, (1/n_D) over the others only, is not a consensus step: its rows do
-    not sum to one, and the literal version does not converge.)
-    """
-    adj = np.asarray(adjacency, dtype=bool)
-    if adj.shape[0] != adj.shape[1] or np.any(adj != adj.T):
-        raise ValueError("communication graph must be a symmetric adjacency matrix")
-    adj = adj & ~np.eye(adj.shape[0], dtype=bool)
-    n = adj.shape[0]
-    reach = np.eye(n, dtype=bool)
-    for _ in range(n):
-        reach = reach | ((reach.astype(int) @ adj.astype(int)) > 0)
-    if not reach.all():
-        raise ValueError("communication graph is not connected: Algorithm 1 needs a connected graph")
-    deg = adj.sum(axis=1)
-    W = np.where(adj, 1.0 / (1.0 + np.maximum(deg[:, None], deg[None, :])), 0.0)
-    W[np.diag_indices(n)] = 1.0 - W.sum(axis=1)
-    return W
-
-
-def complete_graph(n: int) -> np.ndarray:
-    return ~np.eye(n, dtype=bool)
-
-
-DUAL_RULES = ("diminishing", "accelerated")
-
-
-def dual_step(rule: str, gamma0: float, t: int, rows: HerdingRows) -> float:
-    """gamma_t of the multiplier update, on row-normalized constraints.
-
-    - 'diminishing', the paper's rule: gamma0 * s / t with s = 2 n / |A^C|_F^2.
-    - 'accelerated': the constant gamma0 * n / L with L = lambda_max(A^C A^C^T) / 2, the
-      Lipschitz constant of the dual gradient (the dual of a strongly convex QP is smooth).
-    Every dog sees the whole mocap frame, so every dog computes the same number.
-    """
-    n = rows.A.shape[1]
-    if rule == "diminishing":
-        fro2 = float(np.sum(rows.A**2))
-        return gamma0 * (2.0 * n / fro2 if fro2 > 0 else 1.0) / t
-    if rule == "accelerated":
-        C = rows.A_C
-        L = 0.5 * float(np.linalg.eigvalsh(C @ C.T)[-1]) if C.size else 0.0
-        return gamma0 * n / L if L > 0 else gamma0
-    raise ValueError(f"unknown dual step rule {rule!r} (one of {', '.join(DUAL_RULES)})")
-
-
-@dataclass
-class DualState:
-    """What K dogs carry from one round of Algorithm 1 to the next (K = 1 in a dog process)."""
-
-    mu_prev: np.ndarray  # (K, M) last projected multipliers (momentum of 'accelerated')
-    u_out: np.ndarray  # (K, 2) current output: running average ('diminishing') or last iterate
-    t: int = 0
-
-
-def dual_round(
-    rule: str,
-    state: DualState,
-    A_k: np.ndarray,
-    b: np.ndarray,
-    W_rows: np.ndarray,
-    msgs: np.ndarray,
-    gamma: float,
-    n_D: int | None = None,
-    mu_hi: float = np.inf,
-    primal=None,
-) -> tuple[np.ndarray, float]:
-    """One round of Algorithm 1 for K dogs: the same code in a dog process and in the simulator.
-
-    ``A_k`` (K, M, 2) the dogs' blocks of the row-normalized A^C, ``b`` (M,), ``W_rows`` (K, n)
-    their rows of the consensus weights, ``msgs`` (n, M) the multipliers every dog sent in the
-    previous round (a dog's own included; a missing neighbour's last value stands in).
-    Returns the K dogs' messages for this round (K, M) and the largest change of a dog's
-    output in this round (m/s, relative to that dog's speed once it exceeds 1 m/s; inf in round
-    1), the stopping residual. ``state`` is updated in place.
-
-    'diminishing' is Algorithm 1 as printed, with doubly stochastic weights:
-        v = sum_r w_kr mu_r;  u = -A_k^T v / 2;  mu_k = [v + gamma_t (A_k u - b / n)]_+
-    and the output is the running average of u. 'accelerated' projects after the consensus
-    step and adds Nesterov momentum: the messages are the unprojected y_r,
-        mu = [sum_r w_kr y_r]_+;  mu^ = mu + (t-1)/(t+2) (mu - mu_prev);  u^ = -A_k^T mu^ / 2
-        y_k = mu^ + gamma (A_k u^ - b / n)
-    and the output is -A_k^T mu / 2. On the complete graph (W = 11^T / n) this is exact
-    accelerated projected gradient ascent on the dual of eq. (12).
-    ``n_D``: the dogs sharing b (those alive; default all n). The robust mode's dual
-    (``robust.robust_dual_round``) is the same round with the multipliers capped at ``mu_hi``
-    and its own ``primal(mu)`` step (default the unconstrained -A_k^T mu / 2).
-    """
-    n_D = W_rows.shape[1] if n_D is None else n_D
-    if primal is None:
-
-        def primal(mu: np.ndarray) -> np.ndarray:
-            return -0.5 * np.einsum("kmc,km->kc", A_k, mu)
-
-    state.t += 1
-    t = state.t
-    v = W_rows @ msgs  # (K, M)
-    if rule == "diminishing":
-        mu_v = np.clip(v, 0.0, mu_hi)  # v >= 0 already: a weighted mean of projected messages
-        state.mu_prev = mu_v
-        u = primal(mu_v)
-        out = np.clip(mu_v + gamma * (np.einsum("kmc,kc->km", A_k, u) - b / n_D), 0.0, mu_hi)
-        new_u = state.u_out + (u - state.u_out) / t
-        change = u - state.u_out
-    elif rule == "accelerated":
-        mu = np.clip(v, 0.0, mu_hi)
-        mu_hat = mu + ((t - 1) / (t + 2)) * (mu - state.mu_prev) if t > 1 else mu
-        state.mu_prev = mu
-        u_hat = primal(mu_hat)
-        out = mu_hat + gamma * (np.einsum("kmc,kc->km", A_k, u_hat) - b / n_D)
-        new_u = primal(mu)
-        change = new_u - state.u_out
-    else:
-        raise ValueError(f"unknown dual step rule {rule!r} (one of {', '.join(DUAL_RULES)})")
-    state.u_out = new_u
-    if t == 1:
-        return out, np.inf
-    # m/s, relative to the dog's own speed once that exceeds 1 m/s
-    scale = np.maximum(1.0, np.hypot(new_u[:, 0], new_u[:, 1]))
-    return out, float(np.max(np.hypot(change[:, 0], change[:, 1]) / scale))
-
-
-@dataclass
-class DualSubgradient:
-    """Algorithm 1 for all dogs in one process (the simulator, tests and benchmarks).
-
-    The rows are normalized first (same feasible set and solution, a well-conditioned dual).
-    The last control step's multipliers start the next one (warm start) unless ``warm_start``
-    is False. Stops when no dog's output moved by more than ``tol`` (m/s) in a round, or after
-    ``K_max`` rounds.
+    The assignment is fixed at the first frame (Hungarian: on distance as the paper does; in
+    robust mode on arrival time). A dog that holds no sheep commands zero (robust: its nominal).
+    When a dog dies, each of its sheep goes to the live dog that can reach it soonest; a dog
+    may then hold several sheep and solves all their rows together (eq. 14 with several
+    half-planes).
     """
 
-    W: np.ndarray  # (n, n) doubly stochastic weights
-    K_max: int = 500
-    tol: float = 1e-4
-    step: str = "accelerated"
-    gamma0: float = 1.0
-    warm_start: bool = True
-    msgs: np.ndarray | None = None  # (n, M), the last control step's final messages
+    name = "one_to_one"
 
-    def solve(self, rows: HerdingRows) -> ControlResult:
+    def __init__(self, setup: Setup):
+        super().__init__(setup)
+        rb = setup.robust
+        x_S0, x_D0 = setup.x_S0, setup.x_D0
+        if setup.dog_of is not None:
+            self._dog_of = np.array(setup.dog_of, dtype=int)
+        elif rb:  # which dog can reach which sheep before it reaches a zone
+            assert rb.max_speed is not None
+            f0 = setup.model.velocity(x_S0, x_D0)
+            v_S = np.maximum(np.hypot(f0[:, 0], f0[:, 1]), 1e-6)
+            clear = clearance(x_S0, setup.scenario.zones).min(axis=1)
+            self._dog_of = assign_by_arrival(x_D0, x_S0, clear, rb.max_speed, v_S)
+        else:
+            self._dog_of = assign_sheep_to_dogs(x_D0, x_S0)
+        self.robust = rb
+        self.qps = [SlackQP(robust_form(rb)) for _ in range(self.n)] if rb else []
+
+    @property
+    def dog_of(self) -> np.ndarray:
+        return self._dog_of
+
+    def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
+        super().set_alive(alive, x_S, x_D)
+        s = self.setup.scenario
+        names, sheep = [d.name for d in s.dogs], [b.name for b in s.sheep]
+        v = self.robust.max_speed if self.robust and self.robust.max_speed else 1.0
+        out = []
+        for i in np.flatnonzero(~self.alive[self._dog_of]):
+            t = np.linalg.norm(x_D - x_S[i], axis=1) / v
+            t[~self.alive] = np.inf
+            k = int(np.argmin(t))
+            out.append(f"{sheep[i]} (of {names[self._dog_of[i]]}) goes to {names[k]}")
+            self._dog_of[i] = k
+        return out
+
+    def held_rows(self, rows: HerdingRows, k: int) -> np.ndarray:
+        """Indices of the rows dog k holds."""
+        return np.flatnonzero(self._dog_of[rows.sheep] == k)
+
+    def solve(self, p: Problem, dogs: Sequence[int]) -> list[DogCommand]:
         t0 = time.perf_counter()
-        original = rows
-        rows = rows.normalized()
-        M, n = rows.A.shape[:2]
-        if self.msgs is None or not self.warm_start or self.msgs.shape != (n, M):
-            self.msgs = np.zeros((n, M))
-        if not (np.all(np.isfinite(rows.A)) and np.all(np.isfinite(rows.b))):
-            return ControlResult(
-                np.zeros((n, 2)), QPStatus.FAILED, time.perf_counter() - t0, fallback=True, violation=np.inf
-            )
-        A_k = np.swapaxes(rows.A, 0, 1)  # (n, M, 2)
-        state = DualState(mu_prev=np.maximum(self.msgs, 0.0), u_out=np.zeros((n, 2)))
-        msgs, residual = self.msgs, np.inf
-        gamma = dual_step(self.step, self.gamma0, 1, rows)
-        for t in range(1, self.K_max + 1):
-            if self.step == "diminishing":
-                gamma = dual_step(self.step, self.gamma0, t, rows)
-            msgs, residual = dual_round(self.step, state, A_k, rows.b, self.W, msgs, gamma)
-            if residual <= self.tol:
-                break
-        self.msgs = msgs
-        status = QPStatus.SOLVED if residual <= self.tol else QPStatus.MAX_ITER
-        return ControlResult(
-            state.u_out.copy(),
-            status,
-            time.perf_counter() - t0,
-            state.t,
-            violation(original, state.u_out),
-            extra={"residual": residual},
-        )
+        if not p.finite:
+            return [self.command(np.zeros(2), QPStatus.FAILED, t0, fallback=True) for _ in dogs]
+        rows, u_est = p.rows, p.u_est
+        mine = [self.held_rows(rows, k) for k in dogs]
+        b_H = [rows.b_H(k, u_est)[r] for k, r in zip(dogs, mine, strict=True)]  # eq. (13)
+        if self.robust is None:
+            R = max(max((r.size for r in mine), default=0), 1)
+            # Pack each dog's rows into a (K, R, 2) problem; unused slots are 0 . u <= 1 (always met).
+            a, b = np.zeros((len(dogs), R, 2)), np.ones((len(dogs), R))
+            for j, (k, r) in enumerate(zip(dogs, mine, strict=True)):
+                a[j, : r.size], b[j, : r.size] = rows.A[r, k], b_H[j]
+            u, feasible = min_norm_halfplanes(a, b)
+            answers = [
+                (u[j], QPStatus.SOLVED if feasible[j] else QPStatus.INFEASIBLE, 0, 0.0, not feasible[j])
+                for j in range(len(dogs))
+            ]
+        else:
+            answers = [self._robust_dog(k, rows, r, bh, p.u_nom) for k, r, bh in zip(dogs, mine, b_H, strict=True)]
+        out = []
+        for k, r, bh, (u_k, status, iters, slack, fallback) in zip(dogs, mine, b_H, answers, strict=True):
+            cmd = self.command(u_k, status, t0, iterations=iters, slack=slack, fallback=fallback)
+            # this dog's rows (b^H) with the command as sent
+            cmd.barrier_met = None if cmd.nonfinite else rows_met(rows.A[r, k], bh, cmd.u_sent)
+            out.append(cmd)
+        return out
+
+    def _robust_dog(
+        self, k: int, rows: HerdingRows, mine: np.ndarray, b_H: np.ndarray, u_nom: np.ndarray | None
+    ) -> tuple[np.ndarray, QPStatus, int, float, bool]:
+        rb = self.robust
+        assert rb is not None
+        u0 = np.zeros(2) if u_nom is None else np.asarray(u_nom[k], float)
+        if mine.size == 0:
+            return u0, QPStatus.SOLVED, 0, 0.0, False
+        a = rows.A[mine, k]  # (R, 2), normalized by |A^H| (eq. 13)
+        norm = np.hypot(a[:, 0], a[:, 1])
+        s = np.where(norm > 0, 1.0 / np.where(norm > 0, norm, 1.0), 1.0)
+        ans = self.qps[k].solve(a * s[:, None], b_H * s - rb.margin, u0)
+        slack = float(np.max(ans.slack, initial=0.0))
+        return ans.u[0], ans.status, ans.iterations, slack, ans.status != QPStatus.SOLVED

@@ -1,14 +1,22 @@
-"""Sheep dynamics (Reynolds-Boids, eq. 1) and their analytic Jacobians.
+"""Sheep dynamics (Reynolds-Boids, eq. 1), their analytic Jacobians, and the sheep model object.
 
 Arrays hold one agent per row: sheep positions ``x_S`` are (m, 2), dog positions ``x_D``
 are (n, 2), metres in the world frame. Nothing here loops over agents in Python.
+
+Everything that needs the herd's behaviour (the barrier rows, the poles, the simulator, a
+sheep robot's node, the prediction of a stale sheep) asks a ``SheepModel`` for it, so another
+herd model is one subclass and one entry of ``SHEEP_MODELS`` (scenario key ``sheep_model``).
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import ClassVar, Protocol
 
 import numpy as np
+
+from herding_control.unicycle import saturate
 
 _I2 = np.eye(2)
 
@@ -99,3 +107,71 @@ def saturate_model(
         over[:, None, None], scale[:, None, None] * (_I2 - np.einsum("ia,ib->iab", unit, unit)), _I2
     )  # (m, 2, 2)
     return f * scale[:, None], np.einsum("iab,jibc->jiac", D, J_S), np.einsum("iab,libc->liac", D, J_D)
+
+
+# --------------------------------------------------------------------------------------
+# The sheep model as one object
+# --------------------------------------------------------------------------------------
+
+
+class SheepModel(ABC):
+    """A herd model: the sheep velocities f(x_S, x_D) and their Jacobians.
+
+    Subclasses give the model as written (``raw``, ``raw_jacobians``); the speed cap of real
+    sheep robots (``max_speed``, robot.sheep_max_speed) is applied here, the same for every
+    model. ``velocity`` is what the sheep do (capped); ``linearize`` is what the barrier rows
+    use, capped or not (the faithful mode takes the model as printed).
+    """
+
+    name: ClassVar[str]
+
+    def __init__(self, max_speed: float | None = None):
+        self.max_speed = max_speed
+
+    @abstractmethod
+    def raw(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
+        """f_i for every sheep, without the speed cap. (m, 2)."""
+
+    @abstractmethod
+    def raw_jacobians(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``J_S`` (m, m, 2, 2), ``J_S[j, i] = d f_i / d x_Sj``, and ``J_D`` (n, m, 2, 2),
+        ``J_D[l, i] = d f_i / d x_Dl``, of ``raw``."""
+
+    def velocity(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
+        """What the sheep do: ``raw`` capped at ``max_speed``. (m, 2)."""
+        return saturate(self.raw(x_S, x_D), self.max_speed)[0]
+
+    def linearize(
+        self, x_S: np.ndarray, x_D: np.ndarray, capped: bool = False
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """f, J_S, J_D at this state; with ``capped`` (and a ``max_speed``) those of the capped model."""
+        f = self.raw(x_S, x_D)
+        J_S, J_D = self.raw_jacobians(x_S, x_D)
+        if capped and self.max_speed is not None:
+            return saturate_model(f, J_S, J_D, self.max_speed)
+        return f, J_S, J_D
+
+
+class Boids(SheepModel):
+    """Reynolds-Boids, eq. (1): cohesion/repulsion among sheep, goal attraction, dog repulsion."""
+
+    name = "boids"
+
+    def __init__(self, gains: SheepGains, x_G: np.ndarray, max_speed: float | None = None):
+        super().__init__(max_speed)
+        self.gains = gains
+        self.x_G = np.asarray(x_G, float)
+
+    def raw(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
+        return sheep_dynamics(x_S, x_D, self.x_G, self.gains)
+
+    def raw_jacobians(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return sheep_jacobians(x_S, x_D, self.gains)
+
+
+class SheepModelFactory(Protocol):
+    def __call__(self, gains: SheepGains, x_G: np.ndarray, max_speed: float | None = None) -> SheepModel: ...
+
+
+# Scenario key ``sheep_model``: name -> the class, built from (gains, goal, sheep top speed).
+SHEEP_MODELS: dict[str, SheepModelFactory] = {Boids.name: Boids}

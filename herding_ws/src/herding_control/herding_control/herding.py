@@ -1,70 +1,43 @@
-"""One object that turns a scenario into dog commands: poles, rows, assignment, controller.
+"""One object that turns a scenario into dog commands: the sheep model, poles, rows, the
+registered controller, liveness and the consensus graph.
 
-The in-process simulator uses it for all dogs at once; a dog process builds the same object
-from the same scenario and first frame, so every dog computes the same rows and assignment.
+The in-process simulator asks it for every dog at once; a dog process builds the same object
+from the same scenario and first frame and asks for its own dog, so every dog computes the same
+rows, assignment and weights.
+
+    ctrl = HerdingController(scenario, x_S0, x_D0)
+    problem = ctrl.problem(x_S, x_D, u_est)     # eq. (11) rows, nominal, who is alive
+    commands = ctrl.command(problem)            # a DogCommand per dog (or ctrl.command(problem, [k]))
 """
 
 from __future__ import annotations
 
 import warnings
+from collections.abc import Sequence
 
 import numpy as np
 
-from herding_control.assignment import assign_by_arrival, assign_sheep_to_dogs
-from herding_control.barrier import HerdingRows, PoleChoice, choose_poles, clearance, herding_rows
-from herding_control.controllers import (
-    CentralizedQP,
-    ControlResult,
-    DualSubgradient,
-    complete_graph,
-    metropolis_weights,
-    one_to_one,
-)
-from herding_control.dynamics import sheep_dynamics
-from herding_control.robust import RobustCentralized, RobustDual, RobustOneToOne, guard_targets, guard_velocity
+from herding_control.barrier import HerdingRows, PoleChoice, choose_poles, herding_rows
+from herding_control.controllers import Controller, DogCommand, Problem, Setup
+from herding_control.dynamics import SheepModel
+from herding_control.registry import controller_class
+from herding_control.robust import guard_targets, guard_velocity
 from herding_control.scenario import Scenario
-from herding_control.unicycle import saturate
-
-
-def communication_weights(scenario: Scenario, alive: np.ndarray | None = None) -> np.ndarray:
-    """Metropolis weights on the scenario's dog graph (complete unless ``dual.graph`` is set).
-
-    With ``alive`` (n,) bool, the weights of the graph of the live dogs only (dead dogs' rows and
-    columns zero): the consensus goes on among the others. Raises ValueError if that graph is
-    not connected.
-    """
-    names = [d.name for d in scenario.dogs]
-    n = len(names)
-    if scenario.dual.graph is None:
-        adj = complete_graph(n)
-    else:
-        adj = np.zeros((n, n), dtype=bool)
-        for a, b in scenario.dual.graph:
-            i, j = names.index(a), names.index(b)
-            adj[i, j] = adj[j, i] = True
-    if alive is None or alive.all():
-        return metropolis_weights(adj)
-    idx = np.flatnonzero(alive)
-    W = np.zeros((n, n))
-    W[np.ix_(idx, idx)] = metropolis_weights(adj[np.ix_(idx, idx)])
-    return W
 
 
 def predict_sheep(
-    x_S: np.ndarray, x_D: np.ndarray, stale: np.ndarray, age: np.ndarray, scenario: Scenario, step: float = 0.01
+    x_S: np.ndarray, x_D: np.ndarray, stale: np.ndarray, age: np.ndarray, model: SheepModel, step: float = 0.01
 ) -> np.ndarray:
-    """Positions of the sheep whose pose is ``age`` (m,) seconds old (``stale`` (m,) bool):
-    eq. (1) (capped at the sheep's top speed) integrated forward from their last pose, the other
+    """Positions of the sheep whose pose is ``age`` (m,) seconds old (``stale`` (m,) bool): the
+    model (capped at the sheep's top speed) integrated forward from their last pose, the other
     bodies where they are now. The others are returned unchanged."""
     x = np.array(x_S, float)
     if not stale.any():
         return x
-    s = scenario
     remaining = np.where(stale, age, 0.0)
     while np.any(remaining > 1e-12):
         h = np.minimum(remaining, step)
-        f = saturate(sheep_dynamics(x, x_D, s.x_G, s.gains), s.sheep_max_speed)[0]
-        x = x + h[:, None] * f
+        x = x + h[:, None] * model.velocity(x, x_D)
         remaining = remaining - h
     return x
 
@@ -73,52 +46,54 @@ class HerdingController:
     """The configured controller of a scenario, for all dogs.
 
     ``x_S0``/``x_D0`` are the positions at the first frame: p1, p2 ("auto") and approach 1's
-    assignment are fixed from them, as the paper does.
+    assignment are fixed from them, as the paper does. The controller is the scenario's entry
+    of ``registry.CONTROLLERS``; the mode (faithful or robust) is a setting of it.
     """
 
     def __init__(self, scenario: Scenario, x_S0: np.ndarray | None = None, x_D0: np.ndarray | None = None):
         self.scenario = s = scenario
-        x_S0 = s.x_S0 if x_S0 is None else x_S0
-        x_D0 = s.x_D0 if x_D0 is None else x_D0
+        x_S0 = s.x_S0 if x_S0 is None else np.asarray(x_S0, float)
+        x_D0 = s.x_D0 if x_D0 is None else np.asarray(x_D0, float)
         self.zones = s.zones
+        self.model = s.make_sheep_model()
         self.robust = s.robust_settings() if s.mode == "robust" else None
         # Both modes take the poles of the paper's rule on eq. (1) as printed (robust mode too: the
         # capped model's smaller |h'| gives poles near P_FLOOR, and those breached more, RESULTS.md).
-        self.poles: PoleChoice = choose_poles(x_S0, x_D0, s.x_G, s.gains, self.zones, s.r, s.p1, s.p2)
+        self.poles: PoleChoice = choose_poles(x_S0, x_D0, self.model, self.zones, s.r, s.p1, s.p2)
         for problem in self.poles.problems():
             warnings.warn(f"{s.source}: {problem}", stacklevel=2)
-        n, M = x_D0.shape[0], x_S0.shape[0] * len(self.zones)
-        self.dog_of: np.ndarray | None = None
-        self._qp: CentralizedQP | None = None
-        self._dual: DualSubgradient | None = None
-        self._robust = None
-        d = s.dual
-        if s.controller == "one_to_one":
-            if self.robust:  # on arrival time: which dog can reach which sheep before it reaches a zone
-                f0 = sheep_dynamics(x_S0, x_D0, s.x_G, s.gains)
-                v_S = np.hypot(f0[:, 0], f0[:, 1])
-                if s.sheep_max_speed is not None:
-                    v_S = np.minimum(v_S, s.sheep_max_speed)
-                clear = clearance(x_S0, self.zones).min(axis=1)
-                self.dog_of = assign_by_arrival(x_D0, x_S0, clear, self.robust.max_speed, np.maximum(v_S, 1e-6))
-            else:
-                self.dog_of = assign_sheep_to_dogs(x_D0, x_S0)
-            if self.robust:
-                self._robust = RobustOneToOne(self.robust, self.dog_of, n)
-        elif s.controller == "centralized":
-            self._qp = CentralizedQP(n, M)
-            if self.robust:
-                self._robust = RobustCentralized(self.robust)
-        elif s.controller == "dual_subgradient":
-            W = communication_weights(s)
-            self._dual = DualSubgradient(W, K_max=d.K_max, tol=d.tol, step=d.step, gamma0=d.gamma0)
-            if self.robust:
-                self._robust = RobustDual(self.robust, W, d.K_max, d.tol, d.step, d.gamma0)
-        else:
-            raise ValueError(f"unknown controller {s.controller!r}")
-        self.alive = np.ones(n, dtype=bool)
-        self._n = n
+        self.n = x_D0.shape[0]
+        self.controller: Controller = controller_class(s.controller)(Setup(s, self.model, x_S0, x_D0, self.robust))
+        self.alive = np.ones(self.n, dtype=bool)
 
+    # -- what the controller holds --------------------------------------------------------
+    @property
+    def dog_of(self) -> np.ndarray | None:
+        """Approach 1's sheep-to-dog assignment (m,); None for the other controllers."""
+        return self.controller.dog_of
+
+    @property
+    def distributed(self) -> bool:
+        """The dogs exchange messages during a step (approach 2)."""
+        return self.controller.distributed
+
+    def weights(self) -> np.ndarray:
+        """Consensus weights (n, n) on the live dogs' communication graph (dead dogs: zero)."""
+        W = getattr(self.controller, "W", None)
+        if W is None:
+            raise AttributeError(f"{self.scenario.controller} has no communication graph")
+        return W
+
+    def neighbours(self, k: int) -> list[int]:
+        """The live dogs dog k exchanges multipliers with."""
+        W = self.weights()
+        return [r for r in range(self.n) if r != k and W[k, r] > 0]
+
+    def assigned(self, k: int) -> list[int]:
+        """The sheep dog k holds (approach 1), else []."""
+        return [] if self.dog_of is None else [int(i) for i in np.flatnonzero(self.dog_of == k)]
+
+    # -- liveness -------------------------------------------------------------------------
     def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
         """Go on without the dogs that are not ``alive`` (n,) bool. Returns what changed, in words.
 
@@ -133,76 +108,83 @@ class HerdingController:
             return []
         if not alive.any():
             raise ValueError("no dog is alive")
-        s = self.scenario
-        names = [d.name for d in s.dogs]
-        sheep = [b.name for b in s.sheep]
+        names = [d.name for d in self.scenario.dogs]
         out = [f"dogs alive: {', '.join(n for n, a in zip(names, alive, strict=True) if a)}"]
-        self.alive = alive
-        if self.dog_of is not None:
-            v = self.robust.max_speed if self.robust else 1.0
-            for i in np.flatnonzero(~alive[self.dog_of]):
-                d = np.linalg.norm(x_D - x_S[i], axis=1) / v
-                d[~alive] = np.inf
-                k = int(np.argmin(d))
-                out.append(f"{sheep[i]} (of {names[self.dog_of[i]]}) goes to {names[k]}")
-                self.dog_of[i] = k
-            if self._robust is not None:
-                self._robust.dog_of = self.dog_of
-        if self._dual is not None:  # solved over the live dogs' columns (see solve)
-            idx = np.flatnonzero(alive)
-            self._dual.W = communication_weights(s, alive)[np.ix_(idx, idx)]
-            self._dual.msgs = None
-            if self._robust is not None:
-                self._robust.W = self._dual.W
-                self._robust.msgs = None
-        if self._qp is not None:
-            self._qp = CentralizedQP(int(alive.sum()), self._qp.M)
-        return out
+        self.alive = alive.copy()
+        return out + self.controller.set_alive(self.alive, x_S, x_D)
 
-    def _live_rows(self, rows: HerdingRows) -> HerdingRows:
-        a = self.alive
-        return HerdingRows(rows.A[:, a], rows.b, rows.h, rows.sheep, rows.zone, rows.f)
+    # -- one frame ------------------------------------------------------------------------
+    def rows(self, x_S: np.ndarray, x_D: np.ndarray) -> HerdingRows:
+        """The barrier rows of eq. (11) at this frame (robust mode: on the speed-capped model)."""
+        s = self.scenario
+        return herding_rows(
+            x_S, x_D, self.model, self.zones, s.r, self.poles.alpha, self.poles.beta, capped=self.robust is not None
+        )
 
     def nominal(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows) -> np.ndarray:
-        """Robust mode's nominal velocities: each dog toward the guard point of its sheep."""
+        """Robust mode's nominal velocities (n, 2): each live dog toward the guard point of its sheep."""
         assert self.robust is not None
-        targets = guard_targets(x_S, x_D, self.zones, self.dog_of)
-        return guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust)
+        live = self.alive
+        u = np.zeros((self.n, 2))
+        dog_of = self.dog_of
+        if dog_of is None:  # the live dogs are matched to the most threatened sheep
+            targets = guard_targets(x_S, x_D[live], self.zones, None)
+            u[live] = guard_velocity(x_S, x_D[live], rows.f, self.zones, targets, self.robust)
+        else:  # a dead dog holds no sheep
+            targets = guard_targets(x_S, x_D, self.zones, dog_of)
+            u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust)
+        return u
 
-    def rows(self, x_S: np.ndarray, x_D: np.ndarray) -> HerdingRows:
-        s = self.scenario
-        v_S = s.sheep_max_speed if self.robust else None  # robust mode knows the sheep's top speed
-        return herding_rows(x_S, x_D, s.x_G, s.gains, self.zones, s.r, self.poles.alpha, self.poles.beta, v_S)
-
-    def step(self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> tuple[ControlResult, HerdingRows]:
-        """Commands for every dog at one frame. ``u_est`` are the dogs' estimated velocities."""
+    def problem(self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> Problem:
+        """This frame's problem: rows, normalized rows, the nominal (robust) and the live dogs."""
         rows = self.rows(x_S, x_D)
-        return self.solve(rows, x_S, x_D, u_est), rows
+        u_nom = self.nominal(x_S, x_D, rows) if self.robust else None
+        return Problem(rows, rows.normalized(), np.asarray(u_est, float), self.alive.copy(), u_nom, x_S, x_D)
 
-    def solve(self, rows: HerdingRows, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> ControlResult:
-        """The configured controller on this frame's rows, for every dog (dead dogs: zero)."""
-        if not self.alive.all() and self.dog_of is None:
-            live = self._live_rows(rows)
-            x_live = x_D[self.alive]
-            result = self._solve(live, x_S, x_live, u_est[self.alive])
-            u = np.zeros((self._n, 2))
-            u[self.alive] = result.u
-            result.u = u
-            return result
-        return self._solve(rows, x_S, x_D, u_est)
+    def command(self, problem: Problem, dogs: Sequence[int] | None = None) -> list[DogCommand]:
+        """The commands of ``dogs`` (default: every dog) for this frame; dead dogs get zero."""
+        dogs = range(self.n) if dogs is None else dogs
+        return self.controller.solve(problem, list(dogs))
 
-    def _solve(self, rows: HerdingRows, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> ControlResult:
-        if self._robust is not None:
-            u_nom = self.nominal(x_S, x_D, rows)
-            if self.dog_of is not None:
-                result = self._robust.solve(rows, u_est, u_nom)
-            else:
-                result = self._robust.solve(rows, u_nom)
-        elif self.dog_of is not None:
-            result = one_to_one(rows, self.dog_of, u_est)
-        elif self._qp is not None:
-            result = self._qp.solve(rows)
-        else:
-            assert self._dual is not None
-            result = self._dual.solve(rows)
-        return result
+    def step(self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> tuple[list[DogCommand], Problem]:
+        """Every dog's command at one frame. ``u_est`` are the dogs' estimated velocities."""
+        p = self.problem(x_S, x_D, u_est)
+        return self.command(p), p
+
+
+def velocities(commands: Sequence[DogCommand], sent: bool = False) -> np.ndarray:
+    """The commands' velocities stacked (n, 2): as asked, or as sent (speed-limited)."""
+    return np.array([c.u_sent if sent else c.u for c in commands], dtype=float).reshape(-1, 2)
+
+
+class Liveness:
+    """Which dogs are alive, as dog ``me`` sees it: another dog is dead when its last status
+    answers a frame more than ``timeout`` seconds of mocap time before the current one (a
+    stalled simulator or a slow round does not make anyone dead)."""
+
+    def __init__(self, names: Sequence[str], me: int, timeout: float):
+        self.names = list(names)
+        self.me = me
+        self.timeout = timeout
+        self.heard: dict[int, float] = {}  # dog -> newest frame time its status answered
+        self.first_t: float | None = None
+
+    def heard_from(self, r: int, t: float) -> None:
+        self.heard[r] = max(self.heard.get(r, -np.inf), t)
+
+    def update(self, t: float, ctrl: HerdingController, x_S: np.ndarray, x_D: np.ndarray) -> str | None:
+        """At the frame of time ``t``: tell ``ctrl`` who is alive; returns the event, if any."""
+        if self.first_t is None:
+            self.first_t = t
+        alive = np.array(
+            [r == self.me or t - self.heard.get(r, self.first_t) <= self.timeout for r in range(len(self.names))]
+        )
+        before = ctrl.alive.copy()
+        if np.array_equal(alive, before):
+            return None
+        what = ctrl.set_alive(alive, x_S, x_D)
+        gone = [self.names[r] for r in np.flatnonzero(before & ~alive)]
+        back = [self.names[r] for r in np.flatnonzero(~before & alive)]
+        head = f"{', '.join(gone)} silent for more than {self.timeout:g} s: counted dead" if gone else ""
+        head += ("; " if head and back else "") + (f"{', '.join(back)} heard again" if back else "")
+        return f"{head}; {'; '.join(what)}"

@@ -27,9 +27,9 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, load_scenario
+from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, load_scenario, with_mode
 
-# INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
+# docs/INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
 POSE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -142,15 +142,23 @@ class Common:
 
 def common_parameters(node: Node, need_name: bool = True) -> Common:
     """The parameters every node takes: ``scenario`` (file), ``name`` (body), ``mocap_prefix``."""
-    path = declare(node, "scenario", "", "Path of the scenario YAML file (INTERFACES.md).", read_only=True)
+    path = declare(node, "scenario", "", "Path of the scenario YAML file (docs/INTERFACES.md).", read_only=True)
     name = declare(node, "name", "", "Body this node serves, e.g. dog_0.", read_only=True)
     prefix = declare(node, "mocap_prefix", "/vrpn_mocap", "Prefix of the mocap pose topics: PREFIX/<body>/pose.")
     if not path:
         raise ParameterError("parameter 'scenario': required (e.g. -p scenario:=paper_2v2.yaml)")
+    mode = declare(node, "mode", "", "Override the scenario's mode (faithful | robust); empty: the scenario's.")
+    max_speed = declare(
+        node, "max_speed", 0.0, "Override the dogs' top speed robot.max_speed (m/s); 0: the scenario's.", lo=0.0, hi=1e3
+    )
     try:
         scenario = load_scenario(path)
     except ScenarioError as e:
         raise ParameterError(f"parameter 'scenario': {e}") from None
+    try:
+        scenario = with_mode(scenario, mode, max_speed or None)
+    except ScenarioError as e:
+        raise ParameterError(f"parameters 'mode'/'max_speed': {e}") from None
     if need_name:
         bodies = [b.name for b in scenario.sheep + scenario.dogs]
         if name not in bodies:
@@ -173,11 +181,21 @@ def common_parameters(node: Node, need_name: bool = True) -> Common:
 PARENT_ENV = "HERDING_PARENT_PID"
 
 
+class HerdingNode(Node):
+    """Base of this stack's nodes: ``close`` (called once at the end, however the node ends)
+    and ``ended_by``, how it ended when it did not complete ("interrupted" or "launcher_died")."""
+
+    ended_by: str = "interrupted"
+
+    def close(self) -> None:
+        """Release what the node holds (files, bags); called once before the node is destroyed."""
+
+
 class LauncherGoneError(Exception):
     """The launcher that started this node has died."""
 
 
-def _watch_parent(node: Node) -> None:
+def _watch_parent(node: HerdingNode) -> None:
     pid = os.environ.get(PARENT_ENV)
     if not pid or not pid.isdigit():
         return
@@ -191,7 +209,7 @@ def _watch_parent(node: Node) -> None:
     node.create_timer(0.5, check)
 
 
-def run_node(factory: Callable[[], Node]) -> None:
+def run_node(factory: Callable[[], HerdingNode]) -> None:
     """The whole lifecycle of a node: init, build, spin, and a clean end on SIGINT or SIGTERM,
     or when the launcher that started it dies (``PARENT_ENV``).
 
@@ -215,9 +233,7 @@ def run_node(factory: Callable[[], Node]) -> None:
         pass
     finally:
         if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
+            node.close()
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)

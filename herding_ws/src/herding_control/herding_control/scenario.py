@@ -16,9 +16,9 @@ import numpy as np
 import yaml
 
 from herding_control.barrier import Zones
-from herding_control.dynamics import SheepGains
+from herding_control.dynamics import SHEEP_MODELS, SheepGains, SheepModel
+from herding_control.registry import CONTROLLERS
 
-CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
 MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
 DUAL_STEPS = ("diminishing", "accelerated")
@@ -89,7 +89,12 @@ class Scenario:
     dual: DualSettings = field(default_factory=DualSettings)
     mode: str = "faithful"  # the paper's controllers as printed, or with the speed limit inside (robust.py)
     robust: RobustSettings = field(default_factory=RobustSettings)
+    sheep_model: str = "boids"  # the herd model (dynamics.SHEEP_MODELS); eq. (1) by default
     source: str = "<memory>"
+
+    def make_sheep_model(self) -> SheepModel:
+        """The herd model of this scenario, with the sheep's top speed (robot.sheep_max_speed)."""
+        return SHEEP_MODELS[self.sheep_model](self.gains, self.x_G, self.sheep_max_speed)
 
     def robust_settings(self) -> RobustSettings:
         """The robust controllers' settings (mode: robust); the top speed is robot.max_speed."""
@@ -149,13 +154,13 @@ class _Reader:
             return default
         return self.data[k]
 
-    def number(
-        self, k: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False, allow_none: bool = False
-    ) -> float | None:
-        v = self.raw(k, default)
-        if v is None and allow_none:
-            return None
-        return _number(self, self.key(k), v, positive=positive, nonneg=nonneg)
+    def number(self, k: str, default: Any = ..., *, positive: bool = False, nonneg: bool = False) -> float:
+        return _number(self, self.key(k), self.raw(k, default), positive=positive, nonneg=nonneg)
+
+    def optional_number(self, k: str, *, positive: bool = False) -> float | None:
+        """A number, or None where the key is absent or null."""
+        v = self.raw(k, None)
+        return None if v is None else _number(self, self.key(k), v, positive=positive)
 
     def string(self, k: str, default: Any = ..., choices: tuple[str, ...] | None = None) -> str:
         v = self.raw(k, default)
@@ -217,9 +222,11 @@ def _bodies(top: _Reader, k: str, with_heading: bool) -> tuple[Body, ...]:
 def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     """Check a scenario mapping (as read from YAML) and build the Scenario."""
     top = _Reader(source, "", data)
+    top.used.add("base")  # an overlay's base file, merged underneath by scenario_data
     name = top.string("name")
-    controller = top.string("controller", choices=CONTROLLERS)
+    controller = top.string("controller", choices=tuple(CONTROLLERS))
     mode = top.string("mode", "faithful", choices=MODES)
+    sheep_model = top.string("sheep_model", "boids", choices=tuple(SHEEP_MODELS))
     duration = top.number("duration", positive=True)
     dt = top.number("dt", positive=True)
     if dt > duration:
@@ -267,9 +274,9 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
 
     rb = _Reader(source, "robot", top.raw("robot", {}))
     kinematics = rb.string("kinematics", "single_integrator", choices=KINEMATICS)
-    max_speed = rb.number("max_speed", None, positive=True, allow_none=True)
+    max_speed = rb.optional_number("max_speed", positive=True)
     lookahead = rb.number("lookahead", 0.05, positive=True)
-    sheep_max_speed = rb.number("sheep_max_speed", None, positive=True, allow_none=True)
+    sheep_max_speed = rb.optional_number("sheep_max_speed", positive=True)
     rb.done()
 
     dr = _Reader(source, "dual", top.raw("dual", {}))
@@ -320,6 +327,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         dual=dual,
         mode=mode,
         robust=robust,
+        sheep_model=sheep_model,
         source=source,
     )
     _check_geometry(scenario)
@@ -372,7 +380,7 @@ def _check_geometry(s: Scenario) -> None:
     bodies = list(s.sheep + s.dogs)
     pos = np.array([b.position for b in bodies])
     dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.diag(np.full(len(bodies), np.inf))
-    i, j = np.unravel_index(np.argmin(dist), dist.shape)
+    i, j = (int(v) for v in np.unravel_index(np.argmin(dist), dist.shape))
     if dist[i, j] < MIN_SEPARATION:
         raise ScenarioError(
             f"{src}: key 'sheep'/'dogs': {bodies[i].name} and {bodies[j].name} start "
@@ -385,15 +393,63 @@ def _check_geometry(s: Scenario) -> None:
         )
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and check a scenario file."""
-    path = Path(path)
+def _read_yaml(path: Path) -> Any:
     try:
         text = path.read_text()
     except OSError as e:
         raise ScenarioError(f"{path}: cannot read scenario file: {e.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as e:
         raise ScenarioError(f"{path}: not valid YAML: {e}") from None
-    return parse_scenario(data, str(path))
+
+
+def _merge(base: dict, over: dict) -> dict:
+    """``over`` on top of ``base``: mappings merge key by key, anything else is replaced."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def scenario_data(path: str | Path, _seen: tuple[Path, ...] = ()) -> Any:
+    """The mapping of a scenario file, with its ``base:`` file (a path relative to it) underneath:
+    an overlay names only what differs from its base (mappings merge key by key)."""
+    path = Path(path)
+    data = _read_yaml(path)
+    if not isinstance(data, dict) or "base" not in data:
+        return data
+    base = data["base"]
+    if not isinstance(base, str):
+        raise ScenarioError(f"{path}: key 'base': must be the path of a scenario file, got {base!r}")
+    base_path = (path.parent / base).resolve()
+    if base_path in _seen or base_path == path.resolve():
+        raise ScenarioError(f"{path}: key 'base': {base} is already an overlay above it (a cycle)")
+    under = scenario_data(base_path, (*_seen, path.resolve()))
+    if not isinstance(under, dict):
+        raise ScenarioError(f"{path}: key 'base': {base_path} is not a scenario mapping")
+    return _merge(under, {k: v for k, v in data.items() if k != "base"})
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and check a scenario file (an overlay on its ``base:`` file, if it names one)."""
+    return parse_scenario(scenario_data(path), str(path))
+
+
+def with_mode(s: Scenario, mode: str | None, max_speed: float | None = None) -> Scenario:
+    """The scenario in another mode (``herd run --mode``, the nodes' ``mode`` parameter), and with
+    another dogs' top speed if given. ScenarioError names what is missing."""
+    if max_speed is not None:
+        if not (math.isfinite(max_speed) and max_speed > 0):
+            raise ScenarioError(f"{s.source}: robot.max_speed must be > 0, got {max_speed:g}")
+        s = s.with_(max_speed=float(max_speed))
+    if not mode:
+        return s
+    if mode not in MODES:
+        raise ScenarioError(f"{s.source}: mode must be one of {', '.join(MODES)}; got {mode!r}")
+    if mode == "robust" and s.max_speed is None:
+        raise ScenarioError(
+            f"{s.source}: mode robust puts the dogs' top speed inside the controller, and robot.max_speed is "
+            "not set: give it in the scenario or with --max-speed"
+        )
+    return s.with_(mode=mode)

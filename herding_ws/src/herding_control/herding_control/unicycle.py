@@ -29,7 +29,9 @@ def si_to_unicycle(u: np.ndarray, theta: np.ndarray, d: float) -> tuple[np.ndarr
     return v, omega
 
 
-def unicycle_to_wheels(v: np.ndarray, omega: np.ndarray, robot: Khepera = Khepera()):
+def unicycle_to_wheels(
+    v: np.ndarray, omega: np.ndarray, robot: Khepera = Khepera()
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """(v, omega) to rim speeds (left, right), m/s, scaled down together to the wheel limit.
 
     omega > 0 turns left (counter-clockwise, REP-103), so the right wheel runs faster.

@@ -13,11 +13,11 @@ from collections import OrderedDict
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.node import Node
 
 from herding_control.ros_common import (
     COMMAND_QOS,
     POSE_QOS,
+    HerdingNode,
     cmd_vel_topic,
     common_parameters,
     declare,
@@ -33,7 +33,7 @@ from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
 from herding_msgs.msg import WheelSpeeds
 
 
-class UnicycleBridge(Node):
+class UnicycleBridge(HerdingNode):
     def __init__(self) -> None:
         super().__init__("unicycle_bridge")
         common = common_parameters(self)

@@ -28,16 +28,27 @@ def _progress(duration: float):
     return show
 
 
+def _num(summary: dict, key: str, fmt: str) -> str:
+    """A summary number for the CLI line; "unknown" where the summary has none (null or absent)."""
+    v = summary.get(key)
+    return "unknown" if v is None else format(v, fmt)
+
+
 def cmd_run(args: argparse.Namespace) -> int:
-    from herding_control.scenario import ScenarioError, load_scenario
+    from herding_control.scenario import ScenarioError, load_scenario, with_mode
     from herding_sim.catalog import resolve
 
     try:
         path = resolve(args.scenario)
-        scenario = load_scenario(path)
+        scenario = with_mode(load_scenario(path), args.mode, args.max_speed)
     except (FileNotFoundError, ScenarioError) as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2
+    overrides: dict[str, object] = {}
+    if args.mode:
+        overrides["mode"] = args.mode
+    if args.max_speed is not None:
+        overrides["max_speed"] = args.max_speed
     from herding_sim.faults import FaultError, parse_faults
 
     try:
@@ -51,7 +62,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     print(
         f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
-        f"{scenario.duration:g} s, {args.engine}) -> {out}",
+        f"{scenario.duration:g} s, {scenario.mode}, {args.engine}) -> {out}",
         file=sys.stderr,
     )
     if args.engine == "ros":
@@ -59,7 +70,9 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         if faults:
             print(f"herd: faults: {'; '.join(faults.describe())}", file=sys.stderr)
-        code, summary = run_graph(scenario, path, out, clock=args.clock, animate=args.animate, faults=faults)
+        code, summary = run_graph(
+            scenario, path, out, clock=args.clock, animate=args.animate, faults=faults, overrides=overrides
+        )
     else:
         from herding_sim.engine import simulate
         from herding_sim.outputs import write_run
@@ -71,12 +84,11 @@ def cmd_run(args: argparse.Namespace) -> int:
         verdict = "no result"
     else:
         verdict = "BREACHED" if summary["breached"] else "no breach"
-    clearance = summary.get("min_zone_clearance")
     print(
-        f"herd: {verdict}; min clearance {clearance if clearance is None else round(clearance, 3)} m, "
-        f"dog path {summary.get('dog_path_length') or 0:.2f} m, peak commanded speed "
-        f"{summary.get('max_commanded_speed') or 0:.3g} m/s, {summary.get('steps')} steps "
-        f"in {summary.get('wall_time') or 0:.1f} s; outputs in {out}",
+        f"herd: {verdict}; min clearance {_num(summary, 'min_zone_clearance', '.3f')} m, "
+        f"dog path {_num(summary, 'dog_path_length', '.2f')} m, peak commanded speed "
+        f"{_num(summary, 'max_commanded_speed', '.3g')} m/s, {_num(summary, 'steps', 'd')} steps "
+        f"in {_num(summary, 'wall_time', '.1f')} s; outputs in {out}",
         file=sys.stderr,
     )
     if code != 0:
@@ -88,7 +100,8 @@ def cmd_run(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     import yaml
 
-    from herding_control.scenario import CONTROLLERS, ScenarioError
+    from herding_control.registry import CONTROLLERS
+    from herding_control.scenario import ScenarioError
     from herding_sim.sweep import Ranges, print_table, sweep
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -126,8 +139,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_list(_args: argparse.Namespace) -> int:
     from herding_sim.catalog import listing
 
-    for name, desc in listing():
-        print(f"{name:28s} {desc}")
+    entries = listing()
+    width = max((len(name) for name, _ in entries), default=0)
+    for name, desc in entries:
+        print(f"{name:{width}s}  {desc}")
     return 0
 
 
@@ -144,6 +159,8 @@ def main(argv: list[str] | None = None) -> int:
         help="ros: the multi-process ROS 2 graph (default); in_process: the same core, one process",
     )
     r.add_argument("--animate", action="store_true", help="also write run.gif, the run as an animation")
+    r.add_argument("--mode", choices=("faithful", "robust"), help="override the scenario's mode")
+    r.add_argument("--max-speed", dest="max_speed", type=float, metavar="M_S", help="override robot.max_speed (m/s)")
     r.add_argument(
         "--clock",
         choices=("lockstep", "realtime"),

@@ -53,8 +53,10 @@ class Graph:
         clock: str = "lockstep",
         extra_params: dict[str, dict[str, str]] | None = None,
         animate: bool = False,
+        overrides: dict[str, object] | None = None,
     ):
         self.animate = animate
+        self.overrides = overrides or {}  # parameters every node takes (mode, max_speed)
         self.s, self.path, self.out, self.clock = scenario, scenario_path.resolve(), out, clock
         self.extra = extra_params or {}
         self.logs = out / "logs"
@@ -94,7 +96,7 @@ class Graph:
 
     def launch(self) -> None:
         s = self.s
-        base = {"scenario": self.path}
+        base = {"scenario": self.path, **self.overrides}
         self.monitor = self.start(
             "monitor", "herding_sim", "monitor", {**base, "out_dir": self.out, "animate": str(self.animate).lower()}
         )
@@ -174,11 +176,13 @@ def run_graph(
     extra_params: dict | None = None,
     animate: bool = False,
     faults=None,
+    overrides: dict[str, object] | None = None,
 ) -> tuple[int, dict]:
     """Run the whole graph to the end of the scenario. Returns (exit status, summary).
 
     ``faults`` (``faults.Faults``): injected as node parameters, and kills by this loop at their
-    simulated time. A dog controller or bridge that exits is recorded and the run goes on.
+    simulated time. ``overrides``: parameters given to every node (``mode``, ``max_speed``), which
+    ``scenario`` must already have applied. A dog controller or bridge that exits is recorded and the run goes on.
     """
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sim_summary.json", "progress"):
@@ -187,7 +191,7 @@ def run_graph(
     if faults:
         for name, ps in faults.node_params(scenario).items():
             params.setdefault(name, {}).update(ps)
-    g = Graph(scenario, scenario_path, out, clock, params, animate)
+    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides)
     kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
     reported: set[str] = set()
     wall0 = time.monotonic()

@@ -1,6 +1,6 @@
 """monitor: breach check, metrics, markers and recording of a run.
 
-Subscribes to every topic of INTERFACES.md, records them to DIR/run.mcap (raw CDR, as
+Subscribes to every topic of docs/INTERFACES.md, records them to DIR/run.mcap (raw CDR, as
 rosbag2 would), checks every mocap frame for breaches, writes DIR/trajectory.csv as frames
 come (flushed per frame), publishes /herding/markers, and on shutdown writes
 DIR/summary.json and the plots.
@@ -16,13 +16,11 @@ from pathlib import Path
 import numpy as np
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point, PoseStamped, TwistStamped
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 from herding_control.barrier import hdef
-from herding_control.controllers import QPStatus
 from herding_control.ros_common import (
     DUAL_TOPIC,
     LATCHED_QOS,
@@ -30,6 +28,7 @@ from herding_control.ros_common import (
     STATUS_TOPIC,
     WORLD_FRAME,
     FrameAssembler,
+    HerdingNode,
     ParameterError,
     cmd_vel_topic,
     common_parameters,
@@ -44,6 +43,7 @@ from herding_control.ros_common import (
 from herding_msgs.msg import DogStatus, DualMultipliers, WheelSpeeds
 from herding_sim.bag import BagWriter
 from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_summary
+from herding_sim.summary import CommandRecord, summarize
 
 # Deep queues: the monitor must not lose a frame even when it is briefly slower than the dogs.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
@@ -63,7 +63,7 @@ def header_stamp_ns(raw: bytes, msg_type, default: int) -> int:
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec if header is not None else default
 
 
-class Monitor(Node):
+class Monitor(HerdingNode):
     def __init__(self) -> None:
         super().__init__("monitor")
         common = common_parameters(self, need_name=False)
@@ -81,8 +81,7 @@ class Monitor(Node):
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
-        self.zones = zones = s.zones
-        self.x_P, self.R_p = zones.x_P, zones.R_p
+        self.zones = s.zones
         self.bag = BagWriter(self.out / "run.mcap") if self.record else None
         self._csv_fh = (self.out / "trajectory.csv").open("w", newline="")
         self._csv = csv.writer(self._csv_fh)
@@ -94,17 +93,9 @@ class Monitor(Node):
         self.x: list[np.ndarray] = []
         self.h: list[np.ndarray] = []
         self.speeds: dict[int, np.ndarray] = {}
-        self.status_counts = {st.name.lower(): 0 for st in QPStatus}
-        self.solve_times: list[float] = []
-        self.iterations: list[int] = []
-        self.max_speed_asked = 0.0
-        self.stopped_stale_commands = 0
-        self.saturated_violating = 0  # speed-limited commands that no longer meet the barrier rows
+        self.commands: list[CommandRecord] = []  # one per dog status: the summary's input
         self.stale_frames = 0  # frames completed without some body's pose (faults)
         self.fault_events: list[dict] = []
-        self.slack_commands = 0  # robust mode: status messages with a softened barrier row
-        self.max_slack = 0.0
-        self.saturated = 0
         self.first_wall: float | None = None
         self.last_wall = 0.0
         self._markers_at = 0.0
@@ -174,24 +165,27 @@ class Monitor(Node):
     def on_status(self, msg: DogStatus) -> None:
         if msg.dog not in self.dogs:
             return
-        name = QPStatus(msg.qp_status).name.lower() if msg.qp_status in iter(QPStatus) else "failed"
-        self.status_counts[name] += 1
-        self.solve_times.append(msg.solve_time)
-        self.iterations.append(msg.iterations)
-        self.max_speed_asked = max(self.max_speed_asked, msg.commanded_speed)
-        self.saturated += int(msg.saturated)
+        key = stamp_key(msg.header.stamp)
+        k = self.dogs.index(msg.dog)
         for e in msg.events:
             self.fault_events.append({"t": round(stamp_to_sec(msg.header.stamp), 4), "dog": msg.dog, "event": e})
-        if msg.saturated and msg.barrier_met == DogStatus.BARRIER_VIOLATED:
-            self.saturated_violating += 1
-        if msg.stopped_stale:
-            self.stopped_stale_commands += 1
-        if msg.slack > 1e-6:
-            self.slack_commands += 1
-            self.max_slack = max(self.max_slack, msg.slack)
-        key = stamp_key(msg.header.stamp)
+        met = None if msg.barrier_met == DogStatus.BARRIER_UNKNOWN else msg.barrier_met == DogStatus.BARRIER_MET
+        self.commands.append(
+            CommandRecord(
+                step=key,
+                dog=k,
+                status=msg.qp_status,
+                speed_asked=msg.commanded_speed,
+                saturated=msg.saturated,
+                slack=msg.slack,
+                barrier_met=met,
+                stopped_stale=msg.stopped_stale,
+                solve_time=msg.solve_time,
+                iterations=msg.iterations,
+            )
+        )
         speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
-        speeds[self.dogs.index(msg.dog)] = msg.commanded_speed
+        speeds[k] = msg.commanded_speed
 
     # -- markers --------------------------------------------------------------------------
     def publish_markers(self, static_only: bool = False) -> None:
@@ -235,52 +229,24 @@ class Monitor(Node):
     # -- end ------------------------------------------------------------------------------
     def summary(self) -> dict:
         s = self.scenario
-        h = np.array(self.h)
-        x = np.array(self.x)
         m = len(self.sheep)
-        if x.size:
-            clearance = np.linalg.norm(x[:, :m, None, :] - self.x_P[None, None], axis=-1) - self.R_p
-            path = float(np.linalg.norm(np.diff(x[:, m:], axis=0), axis=-1).sum()) if len(x) > 1 else 0.0
-        else:
-            clearance, path = np.zeros(0), 0.0
+        x = np.array(self.x).reshape(len(self.t), len(self.frames.names), 2)
         sim_time = self.t[-1] if self.t else 0.0
         completed = bool(self.t) and sim_time >= s.duration - 0.5 * s.dt
-        return {
-            "scenario": s.name,
-            "source": s.source,
-            "controller": s.controller,
-            "engine": "ros",
-            "ended": "completed" if completed else getattr(self, "ended_by", "interrupted"),
-            "breached": bool(clearance.size and clearance.min() < 0),
-            "min_h": float(h.min()) if h.size else None,
-            "min_zone_clearance": float(clearance.min()) if clearance.size else None,
-            "dog_path_length": path,
-            "sim_time": sim_time,
-            "wall_time": (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0,
-            "steps": max(len(self.t) - 1, 0),
-            "frames": len(self.t),
-            "dt": s.dt,
-            "n_dogs": len(self.dogs),
-            "n_sheep": m,
-            "n_zones": len(s.zone_radii),
-            "kinematics": s.kinematics,
-            "max_speed": s.max_speed,
-            "max_commanded_speed": self.max_speed_asked,
-            "speed_saturated_commands": self.saturated,
-            "saturated_commands_violating_barrier": self.saturated_violating,
-            "mode": s.mode,
-            "fault_events": self.fault_events,
-            "frames_with_missing_poses": self.stale_frames,
-            "stopped_stale_commands": self.stopped_stale_commands,
-            "slack_commands": self.slack_commands,
-            "max_slack": self.max_slack,
-            "qp_status_counts": self.status_counts,
-            "solve_time_median_us": float(np.median(self.solve_times) * 1e6) if self.solve_times else 0.0,
-            "solve_time_p99_us": float(np.percentile(self.solve_times, 99) * 1e6) if self.solve_times else 0.0,
-            "iterations_median": float(np.median(self.iterations)) if self.iterations else 0.0,
-            "dropped_poses": {"nonfinite": self.frames.dropped_nonfinite, "out_of_order": self.frames.dropped_old},
-            "bag_messages": self.bag.count if self.bag is not None else 0,
-        }
+        return summarize(
+            s,
+            "ros",
+            self.t,
+            x[:, :m],
+            x[:, m:],
+            self.commands,
+            "completed" if completed else self.ended_by,
+            (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0,
+            fault_events=self.fault_events,
+            frames_with_missing_poses=self.stale_frames,
+            dropped_poses={"nonfinite": self.frames.dropped_nonfinite, "out_of_order": self.frames.dropped_old},
+            bag_messages=self.bag.count if self.bag is not None else 0,
+        ).to_dict()
 
     def close(self) -> None:
         if self.closed:

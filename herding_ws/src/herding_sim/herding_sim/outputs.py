@@ -52,6 +52,10 @@ def write_trajectory(path: Path, t, names, positions, yaws) -> None:
                 w.writerow([f"{tk:.4f}", name, f"{x:.6f}", f"{y:.6f}", f"{yaws[k][j]:.6f}"])
 
 
+# Commanded speeds are drawn up to this (m/s); the summary keeps the real peak.
+SPEED_PLOT_CAP = 1e100
+
+
 def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = "") -> list[Path]:
     """The figures of a run: trajectories with zones and goal, h(t), each dog's speed."""
     import matplotlib
@@ -113,9 +117,12 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     plt.close(fig)
     out.append(p)
 
-    speeds = np.asarray(speeds)
+    speeds = np.asarray(speeds, float)
     if speeds.size:
         fig, ax = plt.subplots(figsize=(8, 3.5), dpi=120)
+        if np.nanmax(speeds) > SPEED_PLOT_CAP:  # a runaway run: matplotlib's symlog overflows near 1e300
+            ax.set_title(f"commanded speeds above {SPEED_PLOT_CAP:.0e} m/s drawn at it", fontsize=9)
+            speeds = np.minimum(speeds, SPEED_PLOT_CAP)
         for k, d in enumerate(scenario.dogs):
             ax.plot(t[1 : speeds.shape[0] + 1], speeds[:, k], lw=1.2, label=d.name)
         if scenario.max_speed:

@@ -9,24 +9,22 @@ from __future__ import annotations
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.node import Node
 
-from herding_control.dynamics import sheep_dynamics
 from herding_control.ros_common import (
     COMMAND_QOS,
     POSE_QOS,
     WORLD_FRAME,
     FrameAssembler,
+    HerdingNode,
     ParameterError,
     common_parameters,
     pose_topic,
     run_node,
     setpoint_topic,
 )
-from herding_control.unicycle import saturate
 
 
-class SheepNode(Node):
+class SheepNode(HerdingNode):
     def __init__(self) -> None:
         super().__init__("sheep_node")
         common = common_parameters(self)
@@ -36,6 +34,7 @@ class SheepNode(Node):
         if common.name not in self.sheep:
             raise ParameterError(f"parameter 'name': {common.name!r} is not a sheep of the scenario")
         self.i = self.sheep.index(common.name)
+        self.model = s.make_sheep_model()
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
         self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_QOS)
         for b in self.frames.names:
@@ -48,8 +47,7 @@ class SheepNode(Node):
         if frame is None:
             return
         m = len(self.sheep)
-        f = sheep_dynamics(frame.x[:m], frame.x[m:], self.scenario.x_G, self.scenario.gains)
-        u, _ = saturate(f[self.i : self.i + 1], self.scenario.sheep_max_speed)
+        u = self.model.velocity(frame.x[:m], frame.x[m:])[self.i : self.i + 1]  # capped at its top speed
         if not np.all(np.isfinite(u)):
             return
         out = TwistStamped()

@@ -22,13 +22,13 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.node import Node
 
 from herding_control.ros_common import (
     COMMAND_QOS,
     DUAL_TOPIC,
     POSE_QOS,
     WORLD_FRAME,
+    HerdingNode,
     ParameterError,
     cmd_vel_topic,
     common_parameters,
@@ -47,7 +47,7 @@ from herding_sim.world import World
 CLOCKS = ("lockstep", "realtime")
 
 
-class SheepSim(Node):
+class SheepSim(HerdingNode):
     def __init__(self) -> None:
         super().__init__("sheep_sim")
         common = common_parameters(self, need_name=False)
@@ -98,17 +98,7 @@ class SheepSim(Node):
 
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
-        self.world = World(
-            s.x_S0,
-            s.x_D0,
-            [d.heading for d in s.dogs],
-            s.x_G,
-            s.gains,
-            s.zone_centers,
-            s.zone_radii,
-            s.kinematics,
-            s.sheep_max_speed,
-        )
+        self.world = World(s.x_S0, s.x_D0, [d.heading for d in s.dogs], s.make_sheep_model(), s.zones, s.kinematics)
         self.pubs = {
             b: self.create_publisher(PoseStamped, pose_topic(common.mocap_prefix, b), POSE_QOS)
             for b in self.sheep + self.dogs
@@ -242,7 +232,7 @@ class SheepSim(Node):
         if self.noise > 0:
             x = x + self.rng.normal(scale=self.noise, size=x.shape)
         # Sheep face where they walk (eq. 1); dogs have their own heading.
-        f = self.world.sheep_velocity(st.x_S, st.x_D)
+        f = self.world.model.velocity(st.x_S, st.x_D)
         yaw = np.concatenate([np.arctan2(f[:, 1], f[:, 0]), st.theta])
         msgs = []
         for j, body in enumerate(self.sheep + self.dogs):

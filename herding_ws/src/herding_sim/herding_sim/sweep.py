@@ -134,7 +134,6 @@ def run_one(job: tuple[Ranges, str, int, str]) -> dict:
             from herding_sim.engine import simulate
 
             summary = simulate(s).summary()
-        counts = summary.get("qp_status_counts", {})
         ended = summary.get("ended")
         row.update(
             status="ok" if ended == "completed" else ended,
@@ -144,10 +143,10 @@ def run_one(job: tuple[Ranges, str, int, str]) -> dict:
             min_h=summary["min_h"],
             dog_path_length=summary["dog_path_length"],
             max_commanded_speed=summary.get("max_commanded_speed"),
-            infeasible_steps=counts.get("infeasible", 0) + counts.get("failed", 0),
-            fallback_steps=summary.get("fallback_steps", 0),
-            slack_steps=summary.get("slack_steps", summary.get("slack_commands", 0)),
-            max_slack=summary.get("max_slack", 0.0),
+            infeasible_steps=summary["infeasible_steps"],
+            fallback_steps=summary["fallback_steps"],  # null through the ROS graph (not reported there)
+            slack_steps=summary["slack_steps"],
+            max_slack=summary["max_slack"],
             steps=summary["steps"],
             solve_time_median_us=summary.get("solve_time_median_us"),
             iterations_median=summary.get("iterations_median"),

@@ -1,4 +1,4 @@
-"""The continuous world the dogs act in: sheep by eq. (1), dogs as single integrators or
+"""The continuous world the dogs act in: sheep by their model (eq. 1 by default), dogs as single integrators or
 unicycles, each dog's command held over a control period (zero-order hold)."""
 
 from __future__ import annotations
@@ -7,8 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from herding_control.dynamics import SheepGains, sheep_dynamics
-from herding_control.unicycle import saturate
+from herding_control.barrier import Zones, clearance
+from herding_control.dynamics import SheepModel
 from herding_sim.integrate import dopri45
 
 RTOL = 1e-7
@@ -30,38 +30,16 @@ class World:
     integrator step, the smallest distance of a sheep to a zone's edge (negative inside).
     """
 
-    def __init__(
-        self,
-        x_S,
-        x_D,
-        theta,
-        x_G,
-        gains: SheepGains,
-        zone_centers,
-        zone_radii,
-        kinematics: str = "single_integrator",
-        sheep_max_speed: float | None = None,
-    ):
+    def __init__(self, x_S, x_D, theta, model: SheepModel, zones: Zones, kinematics: str = "single_integrator"):
         self.state = WorldState(
             np.array(x_S, float).reshape(-1, 2), np.array(x_D, float).reshape(-1, 2), np.array(theta, float).reshape(-1)
         )
-        self.x_G = np.asarray(x_G, float)
-        self.gains = gains
-        self.x_P = np.asarray(zone_centers, float).reshape(-1, 2)
-        self.R_p = np.asarray(zone_radii, float).reshape(-1)
+        self.model = model  # the sheep move as the model says, capped at their top speed
+        self.zones = zones
         self.kinematics = kinematics
-        self.sheep_max_speed = sheep_max_speed
-        self.min_clearance = self.clearance(self.state.x_S).min()
+        self.min_clearance = float(clearance(self.state.x_S, zones).min())
         self.substeps = 0
         self._h: float | None = None
-
-    def clearance(self, x_S: np.ndarray) -> np.ndarray:
-        """Distance of each sheep to each zone's edge (m, Z); negative inside the zone."""
-        return np.linalg.norm(x_S[:, None, :] - self.x_P[None], axis=-1) - self.R_p
-
-    def sheep_velocity(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
-        f = sheep_dynamics(x_S, x_D, self.x_G, self.gains)
-        return saturate(f, self.sheep_max_speed)[0]
 
     def advance(self, T: float, command: np.ndarray) -> None:
         """Integrate over T seconds. ``command``: (n, 2) velocities, or (n, 2) of (v, omega)."""
@@ -74,7 +52,7 @@ class World:
             x_S = y[: 2 * m].reshape(m, 2)
             x_D = y[2 * m : 2 * m + 2 * n].reshape(n, 2)
             dy = np.empty_like(y)
-            dy[: 2 * m] = self.sheep_velocity(x_S, x_D).ravel()
+            dy[: 2 * m] = self.model.velocity(x_S, x_D).ravel()
             if unicycle:
                 th = y[2 * m + 2 * n :]
                 v, w = command[:, 0], command[:, 1]
@@ -86,7 +64,7 @@ class World:
             return dy
 
         def observe(y: np.ndarray) -> None:
-            c = self.clearance(y[: 2 * m].reshape(m, 2)).min()
+            c = clearance(y[: 2 * m].reshape(m, 2), self.zones).min()
             if c < self.min_clearance:
                 self.min_clearance = float(c)
 

@@ -1,0 +1,132 @@
+"""The core's shape: ROS-free, one controller interface, one sheep-model interface."""
+
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS, random_state
+from herding_control.controllers import Controller, DogCommand, Problem, QPStatus
+from herding_control.dynamics import SHEEP_MODELS, SheepGains
+from herding_control.herding import HerdingController, velocities
+from herding_control.registry import CONTROLLERS, controller_class
+from herding_control.scenario import load_scenario
+from herding_sim.engine import simulate
+
+CORE = [
+    "assignment",
+    "barrier",
+    "controllers",
+    "dual",
+    "dynamics",
+    "estimation",
+    "herding",
+    "qp",
+    "registry",
+    "robust",
+    "scenario",
+    "unicycle",
+]
+
+
+def test_the_core_imports_no_ros():
+    """The mathematics runs without rclpy or DDS: importing every core module loads neither."""
+    code = (
+        "import sys\n"
+        + "".join(f"import herding_control.{m}\n" for m in CORE)
+        + "import herding_sim.summary, herding_sim.world, herding_sim.engine\n"
+        + "bad = sorted(m for m in sys.modules if m.split('.')[0] in ('rclpy', 'rmw', 'rcl', 'rosidl_runtime_py'))\n"
+        + "print(','.join(bad))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "", f"the core imported {out.stdout.strip()}"
+
+
+def test_reading_a_scenario_does_not_load_the_solver():
+    code = (
+        "import sys\nfrom herding_control.scenario import load_scenario\n"
+        f"load_scenario({str(SCENARIOS / 'paper_2v2.yaml')!r})\nprint('proxsuite' in sys.modules)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_qp_status_numbers_are_the_status_message_constants():
+    from herding_msgs.msg import DogStatus
+
+    for st in QPStatus:
+        assert getattr(DogStatus, f"STATUS_{st.name}") == int(st)
+    assert {k for k in dir(DogStatus) if k.startswith("STATUS_")} == {f"STATUS_{st.name}" for st in QPStatus}
+
+
+@pytest.mark.parametrize("name", sorted(SHEEP_MODELS))
+@pytest.mark.parametrize("capped", [False, True])
+def test_every_sheep_model_has_the_jacobians_of_its_velocity(rng, name, capped):
+    """Central differences of each registered model (capped at a top speed that binds too)."""
+    gains = SheepGains(k_S=0.5, k_G=1.0, k_D=0.1, R_S=0.4)
+    model = SHEEP_MODELS[name](gains, np.array([-3.0, 0.2]), 0.3 if capped else None)
+    fun = model.velocity if capped else model.raw
+    eps = 1e-6
+    for _ in range(5):
+        x_S, x_D = random_state(rng, 3, 2)
+        f, J_S, J_D = model.linearize(x_S, x_D, capped=capped)
+        np.testing.assert_allclose(f, fun(x_S, x_D))
+        for j in range(3):
+            for c in range(2):
+                d = np.zeros_like(x_S)
+                d[j, c] = eps
+                fd = (fun(x_S + d, x_D) - fun(x_S - d, x_D)) / (2 * eps)
+                np.testing.assert_allclose(J_S[j, :, :, c], fd, rtol=1e-5, atol=1e-6 * max(1.0, np.abs(J_S).max()))
+        for lo in range(2):
+            for c in range(2):
+                d = np.zeros_like(x_D)
+                d[lo, c] = eps
+                fd = (fun(x_S, x_D + d) - fun(x_S, x_D - d)) / (2 * eps)
+                np.testing.assert_allclose(J_D[lo, :, :, c], fd, rtol=1e-5, atol=1e-6 * max(1.0, np.abs(J_D).max()))
+
+
+class Stay(Controller):
+    """A fourth controller, as a user would add one: every dog stands still (the no-dog baseline)."""
+
+    name = "stay"
+
+    def solve(self, p: Problem, dogs: Sequence[int]) -> list[DogCommand]:
+        t0 = time.perf_counter()
+        return [self.command(np.zeros(2), QPStatus.SOLVED, t0, met=None) for _ in dogs]
+
+
+def test_a_fourth_controller_is_one_class_and_one_registry_line(monkeypatch):
+    monkeypatch.setitem(CONTROLLERS, "stay", Stay)
+    assert controller_class("stay") is Stay
+    s = load_scenario(SCENARIOS / "paper_2v2.yaml").with_(controller="stay", duration=0.5)
+    run = simulate(s)
+    assert run.ended == "completed" and len(run.commands) == s.steps
+    assert all(np.all(u == 0) for u in run.u_cmd)
+    np.testing.assert_allclose(run.x_D[-1], s.x_D0)  # the dogs stayed
+    assert run.summary()["qp_status_counts"]["solved"] == s.steps * len(s.dogs)
+
+
+def test_unknown_controller_names_the_known_ones():
+    with pytest.raises(KeyError, match="known: centralized, one_to_one, dual_subgradient"):
+        controller_class("nope")
+
+
+@pytest.mark.parametrize("mode", ["faithful", "robust"])
+@pytest.mark.parametrize("controller", ["centralized", "one_to_one", "dual_subgradient"])
+def test_a_dog_alone_computes_what_the_simulator_computes_for_it(controller, mode):
+    """The same core object: one dog's command (as its process asks) equals its row of the
+    all-dog answer (as the simulator asks), for every controller and mode."""
+    s = load_scenario(SCENARIOS / "paper_3v3.yaml").with_(controller=controller, mode=mode, max_speed=0.8)
+    s = s.with_(sheep_max_speed=0.2)
+    x_S = s.x_S0 + np.array([[-0.75, -0.25], [-0.85, 0.0], [-0.75, 0.25]])
+    every = HerdingController(s)
+    cmds, _ = every.step(x_S, s.x_D0, np.zeros((3, 2)))
+    for k in range(3):
+        alone = HerdingController(s)
+        (own,) = alone.command(alone.problem(x_S, s.x_D0, np.zeros((3, 2))), [k])
+        np.testing.assert_allclose(own.u, cmds[k].u, atol=1e-12)
+        assert own.status == cmds[k].status and own.barrier_met == cmds[k].barrier_met
+    assert np.all(np.hypot(*velocities(cmds, sent=True).T) <= 0.8 + 1e-9)
