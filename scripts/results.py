@@ -40,14 +40,13 @@ def reproduces(name: str, summary: dict) -> str:
 
 def library_data() -> list[dict]:
     """Every library scenario at its own dt and at 0.01 s, and without dogs."""
-    from herding_control.scenario import Body, load_scenario
-    from herding_sim.engine import simulate
+    from herding_control.scenario import load_scenario
+    from herding_sim.engine import clearance_without_dogs, simulate
 
     rows = []
     for f in sorted(SCEN.glob("*.yaml")):
         s = load_scenario(f)
-        far = tuple(Body(d.name, (60.0 + 3 * i, 60.0), 0.0) for i, d in enumerate(s.dogs))
-        nodog = simulate(s.with_(dogs=far)).min_clearance
+        nodog = clearance_without_dogs(s)
         for dt in (s.dt, 0.01):
             x = simulate(s.with_(dt=dt)).summary()
             rows.append(

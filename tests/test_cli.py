@@ -4,6 +4,8 @@ import json
 import subprocess
 import sys
 
+import pytest
+
 from conftest import SCENARIOS
 
 
@@ -20,6 +22,7 @@ def test_list_shows_every_library_scenario_with_its_description():
     assert "Fig. 1(a)" in out and "Arena: approach 2" in out
 
 
+@pytest.mark.slow
 def test_run_takes_a_library_name(tmp_path):
     r = herd("run", "arena_dual_2v4", "--engine", "in_process", "--out", str(tmp_path / "o"))
     assert r.returncode == 0, r.stderr
@@ -36,3 +39,32 @@ def test_run_refuses_an_unknown_scenario_and_a_bad_file(tmp_path):
     r = herd("run", str(bad), "--engine", "in_process", "--out", str(tmp_path / "o"))
     assert r.returncode == 2 and "key 'zones[0].radius': must be > 0" in r.stderr
     assert not (tmp_path / "o").exists()  # refused before anything ran
+
+
+def test_run_overrides_the_mode_and_refuses_robust_without_a_top_speed(tmp_path):
+    short = tmp_path / "short.yaml"
+    short.write_text((SCENARIOS / "paper_2v2.yaml").read_text().replace("duration: 15.0", "duration: 1.0"))
+    r = herd("run", str(short), "--mode", "robust", "--engine", "in_process", "--out", str(tmp_path / "a"))
+    assert r.returncode == 2 and "robot.max_speed" in r.stderr and "--max-speed" in r.stderr
+    r = herd(
+        "run",
+        str(short),
+        "--mode",
+        "robust",
+        "--max-speed",
+        "0.8",
+        "--engine",
+        "in_process",
+        "--out",
+        str(tmp_path / "b"),
+    )
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert summary["mode"] == "robust" and summary["max_speed"] == 0.8
+    assert summary["max_commanded_speed"] <= 0.8 + 1e-9
+
+
+def test_list_aligns_its_columns():
+    lines = [ln for ln in herd("list").stdout.splitlines() if ln.strip()]
+    starts = {len(ln) - len(ln.split(None, 1)[1]) for ln in lines if len(ln.split(None, 1)) == 2}
+    assert len(starts) == 1, starts  # every description starts in the same column

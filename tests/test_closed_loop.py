@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
-from herding_control.scenario import Body, load_scenario
-from herding_sim.engine import simulate
+from herding_control.scenario import load_scenario
+from herding_sim.engine import clearance_without_dogs, simulate
 from herding_sim.outputs import write_run
 
 
@@ -25,10 +25,8 @@ def _scenario(name, **changes):
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.yaml")), ids=lambda p: p.stem)
 def test_without_dogs_the_sheep_breach(path):
     s = load_scenario(path)
-    far = tuple(Body(d.name, (60.0 + 3 * i, 60.0), 0.0) for i, d in enumerate(s.dogs))
-    run = simulate(s.with_(dogs=far))
-    assert run.ended == "completed"
-    assert run.summary()["breached"], f"{s.name}: sheep stay out even without dogs (clearance {run.min_clearance:.3f})"
+    clear = clearance_without_dogs(s)
+    assert clear < 0, f"{s.name}: sheep stay out even without dogs (clearance {clear:.3f})"
 
 
 HELD = [
@@ -129,6 +127,7 @@ def test_run_writes_the_contract_outputs(tmp_path):
     assert summary["steps"] == 40 and summary["sim_time"] == pytest.approx(2.0)
 
 
+@pytest.mark.slow
 def test_animate_writes_a_gif_of_the_run(tmp_path):
     from PIL import Image
 

@@ -7,7 +7,7 @@ import pytest
 import yaml
 
 from conftest import SCENARIOS
-from herding_control.scenario import ScenarioError, load_scenario, parse_scenario
+from herding_control.scenario import ScenarioError, load_scenario, parse_scenario, with_mode
 
 GOOD = {
     "name": "t",
@@ -122,3 +122,39 @@ def test_file_errors_name_the_file(tmp_path: Path):
     top.write_text(yaml.safe_dump([1, 2]))
     with pytest.raises(ScenarioError, match="must be a mapping"):
         load_scenario(top)
+
+
+def test_an_overlay_is_its_base_with_its_own_keys_on_top(tmp_path):
+    base = SCENARIOS / "arena_dual_2v4.yaml"
+    over = tmp_path / "over.yaml"
+    over.write_text(f"base: {base}\nname: over\nmode: robust\nrobot: {{max_speed: 0.5}}\n")
+    s, b = load_scenario(over), load_scenario(base)
+    assert s.name == "over" and s.mode == "robust" and s.max_speed == 0.5
+    assert s.kinematics == b.kinematics == "unicycle" and s.sheep_max_speed == b.sheep_max_speed  # merged, not replaced
+    assert s.dogs == b.dogs and s.zone_centers == b.zone_centers
+    loop = tmp_path / "loop.yaml"
+    loop.write_text("base: loop.yaml\nname: loop\n")
+    with pytest.raises(ScenarioError, match=r"key 'base'.*cycle"):
+        load_scenario(loop)
+    missing = tmp_path / "missing.yaml"
+    missing.write_text("base: nowhere.yaml\n")
+    with pytest.raises(ScenarioError, match=r"nowhere\.yaml: cannot read"):
+        load_scenario(missing)
+
+
+def test_the_robust_twins_are_overlays_of_the_arena_scenarios():
+    for twin in sorted(SCENARIOS.glob("arena_robust_*.yaml")):
+        base = SCENARIOS / twin.name.replace("arena_robust_", "arena_")
+        s, b = load_scenario(twin), load_scenario(base)
+        assert "base:" in twin.read_text()
+        assert s.with_(name=b.name, description=b.description, mode=b.mode, max_speed=b.max_speed, source=b.source) == b
+
+
+def test_another_mode_needs_a_top_speed():
+    s = load_scenario(SCENARIOS / "paper_2v2.yaml")
+    with pytest.raises(ScenarioError, match=r"robot\.max_speed.*--max-speed"):
+        with_mode(s, "robust")
+    r = with_mode(s, "robust", 0.8)
+    assert r.mode == "robust" and r.max_speed == 0.8 and r.robust_settings().max_speed == 0.8
+    with pytest.raises(ScenarioError, match="mode must be one of"):
+        with_mode(s, "fast")

@@ -137,3 +137,16 @@ def simulate(scenario: Scenario, progress=None) -> Run:
     run.substeps = world.substeps
     run.wall_time = time.perf_counter() - wall0
     return run
+
+
+def clearance_without_dogs(scenario: Scenario, distance: float = 60.0) -> float:
+    """The smallest clearance the sheep reach with the dogs taken away: every dog parked
+    ``distance`` m off, standing still, the world integrated as in ``simulate``. Negative: the
+    sheep walk into a zone by themselves (every library scenario must be such a case)."""
+    s = scenario
+    far = np.array([[distance + 3.0 * i, distance] for i in range(len(s.dogs))])
+    world = World(s.x_S0, far, np.zeros(len(s.dogs)), s.make_sheep_model(), s.zones, s.kinematics)
+    command = np.zeros((len(s.dogs), 2))
+    for _ in range(s.steps):
+        world.advance(s.dt, command)
+    return float(world.min_clearance)
