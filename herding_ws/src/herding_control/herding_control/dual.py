@@ -261,7 +261,6 @@ class DualAgent:
         self.key = -1
         self.done = True
         self.result: DualResult | None = None
-        self.dropped = 0  # messages of a finished or earlier step
         # Called with the local dogs' output (K, 2) after every round; True ends the step
         # (SOLVED). For studies of the rounds (scripts/bench): the agent's own test is unchanged.
         self.on_round: Callable[[np.ndarray], bool] | None = None
@@ -325,8 +324,7 @@ class DualAgent:
             self._future.setdefault(msg.key, []).append(msg)  # a neighbour already on the next frame
             return
         if msg.key < self.key or self.done:
-            self.dropped += 1  # late: a finished step's round
-            return
+            return  # late: a finished step's round
         if msg.dog not in self.residual_of or np.shape(msg.mu) != self.msgs.shape[1:]:
             return
         self.absent.pop(msg.dog, None)  # heard from: waited for again
