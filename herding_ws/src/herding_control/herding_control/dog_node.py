@@ -14,15 +14,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from std_msgs.msg import Empty
 
 from herding_control.controllers import DogCommand, QPStatus
 from herding_control.dual import DualMessage
 from herding_control.estimation import VelocityEstimator
 from herding_control.herding import HerdingController, Liveness, predict_sheep
 from herding_control.ros_common import (
-    COMMAND_QOS,
+    COMMAND_PUB_QOS,
     DUAL_QOS,
     DUAL_TOPIC,
+    LIVENESS_LEASE,
     POSE_QOS,
     STATUS_QOS,
     STATUS_TOPIC,
@@ -31,16 +33,21 @@ from herding_control.ros_common import (
     FrameAssembler,
     HerdingNode,
     ParameterError,
+    alive_topic,
+    all_matched,
     common_parameters,
     declare,
+    liveliness_qos,
     pose_topic,
     run_node,
     setpoint_topic,
     stamp_key,
-    stamp_to_sec,
+    watch_liveliness,
 )
 from herding_control.scenario import CONTROLLERS, DUAL_STEPS, DualSettings
 from herding_msgs.msg import DogStatus, DualMultipliers
+
+READY_TIMEOUT = 10.0  # s a new dog waits for its readers to match before it answers anyway
 
 
 @dataclass
@@ -92,8 +99,9 @@ class DogNode(HerdingNode):
         self.liveness_timeout = declare(
             self,
             "liveness_timeout",
-            0.5,
-            "Mocap seconds a dog's last status may lag the current frame before it counts as dead.",
+            LIVENESS_LEASE,
+            "Seconds a dog's process (or link) may be gone before it counts as dead: the DDS liveliness "
+            "lease of /<dog>/alive, offered and watched (give every dog the same).",
             lo=0.01,
             hi=600.0,
         )
@@ -129,18 +137,27 @@ class DogNode(HerdingNode):
         self.pending_events: list[str] = []
         self.step: StepContext | None = None
         self.round_started = 0.0  # when this dog last sent a round (round_timeout counts from it)
+        self.ready = False  # its readers have matched (see matched)
+        self.created = time.monotonic()
+        self.waiting_frame: Frame | None = None
         self.published_key = -1  # frame of the last dual command published
-        self.setpoint_pub = self.create_publisher(TwistStamped, setpoint_topic(self.name), COMMAND_QOS)
+        self.setpoint_pub = self.create_publisher(TwistStamped, setpoint_topic(self.name), COMMAND_PUB_QOS)
         self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS)
+        # Never written: DDS asserts its liveliness; the other dogs (and the simulator) watch it.
+        self.alive_pub = self.create_publisher(Empty, alive_topic(self.name), liveliness_qos(self.liveness_timeout))
+        for r, other in enumerate(self.dogs):
+            if r != self.k:
+                watch_liveliness(
+                    self, Empty, alive_topic(other), lambda a, r=r: self.liveness.report(r, a), self.liveness_timeout
+                )
         for body in self.frames.names:
             self.create_subscription(
                 PoseStamped, pose_topic(common.mocap_prefix, body), lambda m, b=body: self.on_pose(b, m), POSE_QOS
             )
-        self.create_subscription(DogStatus, STATUS_TOPIC, self.on_status, STATUS_QOS)
         self.create_timer(0.02, self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
-            self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS)
+            self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS)
             self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({self.scenario.mode}) on {s.name} "
@@ -159,14 +176,32 @@ class DogNode(HerdingNode):
 
     def flush_partial_frame(self) -> None:
         frame = self.frames.flush_partial(self.pose_wait)
+        if frame is None and self.waiting_frame is not None and self.matched():
+            frame, self.waiting_frame = self.waiting_frame, None
         if frame is not None:
             self.on_frame(frame)
 
-    def on_status(self, msg: DogStatus) -> None:
-        if msg.dog in self.dogs and msg.dog != self.name:
-            self.liveness.heard_from(self.dogs.index(msg.dog), stamp_to_sec(msg.header.stamp))
+    def matched(self) -> bool:
+        """Every reliable topic this dog answers on has matched (in DDS) every reader the graph
+        knows of: the setpoint, and for Algorithm 1 the rounds of every other dog (else a round
+        sent now would be lost to a dog that joins later, and the step would wait for it)."""
+        if self.ready:
+            return True
+        ok = all_matched(self, self.setpoint_pub)
+        if self.scenario.controller == "dual_subgradient":
+            n = len(self.dogs)
+            ok = ok and all_matched(self, self.dual_pub, n) and self.dual_sub.get_publisher_count() >= n
+        waited = time.monotonic() - self.created
+        if not ok and waited > READY_TIMEOUT:
+            self.get_logger().warning(f"answering although not every reader matched after {waited:.1f} s")
+            ok = True
+        self.ready = ok
+        return ok
 
     def on_frame(self, frame: Frame) -> None:
+        if not self.matched():  # the first frames wait (lockstep: the simulator waits too)
+            self.waiting_frame = frame
+            return
         started = time.perf_counter()
         m = len(self.sheep)
         x_S, x_D = frame.x[:m].copy(), frame.x[m:].copy()
@@ -186,7 +221,7 @@ class DogNode(HerdingNode):
                 f"poles p1 = {self.ctrl.poles.p1:.4g}, p2 = {self.ctrl.poles.p2:.4g}"
                 + (f"; holds {self.assigned()}" if self.ctrl.dog_of is not None else "")
             )
-        event = self.liveness.update(frame.t, self.ctrl, x_S, x_D)
+        event = self.liveness.update(self.ctrl, x_S, x_D)
         if event:
             self.pending_events.append(event)
             self.get_logger().warning(event)

@@ -158,30 +158,29 @@ def velocities(commands: Sequence[DogCommand], sent: bool = False) -> np.ndarray
 
 
 class Liveness:
-    """Which dogs are alive, as dog ``me`` sees it: another dog is dead when its last status
-    answers a frame more than ``timeout`` seconds of mocap time before the current one (a
-    stalled simulator or a slow round does not make anyone dead)."""
+    """Which dogs are alive, as dog ``me`` sees it. The transport reports each other dog's
+    liveliness as it changes (a dog process gone, or its link, for longer than ``timeout``
+    seconds: DDS liveliness in a dog node); ``update`` applies it at a frame, so that a dog's
+    set of live dogs changes only between control steps. A dog not yet reported is alive."""
 
     def __init__(self, names: Sequence[str], me: int, timeout: float):
         self.names = list(names)
         self.me = me
         self.timeout = timeout
-        self.heard: dict[int, float] = {}  # dog -> newest frame time its status answered
-        self.first_t: float | None = None
+        self.reported: dict[int, bool] = {}
 
-    def heard_from(self, r: int, t: float) -> None:
-        self.heard[r] = max(self.heard.get(r, -np.inf), t)
+    def report(self, r: int, alive: bool) -> None:
+        if r != self.me:
+            self.reported[r] = alive
 
-    def update(self, t: float, ctrl: HerdingController, x_S: np.ndarray, x_D: np.ndarray) -> str | None:
-        """At the frame of time ``t``: tell ``ctrl`` who is alive; returns the event, if any."""
-        if self.first_t is None:
-            self.first_t = t
-        alive = np.array(
-            [r == self.me or t - self.heard.get(r, self.first_t) <= self.timeout for r in range(len(self.names))]
-        )
+    def update(self, ctrl: HerdingController, x_S: np.ndarray, x_D: np.ndarray) -> str | None:
+        """Tell ``ctrl`` who is alive now; returns the event, in words, if anything changed."""
+        alive = np.array([self.reported.get(r, True) for r in range(len(self.names))])
         before = ctrl.alive.copy()
         if np.array_equal(alive, before):
             return None
+        if not alive.any():
+            return None  # cannot be: this dog is alive
         what = ctrl.set_alive(alive, x_S, x_D)
         gone = [self.names[r] for r in np.flatnonzero(before & ~alive)]
         back = [self.names[r] for r in np.flatnonzero(~before & alive)]

@@ -17,11 +17,14 @@ import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.duration import Duration
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
     HistoryPolicy,
+    LivelinessPolicy,
     QoSProfile,
     ReliabilityPolicy,
     qos_profile_sensor_data,
@@ -37,6 +40,30 @@ POSE_QOS = QoSProfile(
     durability=qos_profile_sensor_data.durability,
 )
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+
+# Liveliness (DDS, not messages): every dog controller has a writer on /<dog>/alive that is never
+# written; DDS asserts its liveliness from its own threads, so a busy Python executor cannot make
+# a healthy dog look dead, and a reader learns within the lease that a writer's process (or its
+# link) is gone. The commands' publishers (setpoints, cmd_vel) offer the same lease, so that the
+# simulator can watch its bridges; any reader with a longer lease (the default: infinite) is
+# compatible with them.
+LIVENESS_LEASE = 0.5  # s: a controller silent for longer counts as dead
+
+
+def liveliness_qos(lease: float = LIVENESS_LEASE, base: QoSProfile | None = None) -> QoSProfile:
+    """``base`` (default: reliable, keep last 1) with automatic liveliness and this lease."""
+    base = base or COMMAND_QOS
+    return QoSProfile(
+        history=base.history,
+        depth=base.depth,
+        reliability=base.reliability,
+        durability=base.durability,
+        liveliness=LivelinessPolicy.AUTOMATIC,
+        liveliness_lease_duration=Duration(seconds=lease),
+    )
+
+
+COMMAND_PUB_QOS = liveliness_qos()  # what a setpoint or cmd_vel publisher offers
 # Dual rounds: every round of every neighbour matters, so keep a deeper reliable queue.
 DUAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
@@ -67,6 +94,34 @@ def cmd_vel_topic(robot: str) -> str:
 
 def wheel_topic(robot: str) -> str:
     return f"/{robot}/wheel_speeds"
+
+
+def alive_topic(robot: str) -> str:
+    return f"/{robot}/alive"
+
+
+def watch_liveliness(
+    node: Node, msg_type: Any, topic: str, on_change: Callable[[bool], None], lease: float = LIVENESS_LEASE
+) -> Any:
+    """Subscribe to ``topic`` only to learn whether its writer is alive: ``on_change(alive)`` when
+    its DDS liveliness is gained or lost. Messages on the topic, if any, are taken raw and dropped."""
+
+    best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+    return node.create_subscription(
+        msg_type,
+        topic,
+        lambda _raw: None,
+        liveliness_qos(lease, best_effort),  # Fast DDS times a writer out by the reader's lease: the same number
+        raw=True,
+        event_callbacks=SubscriptionEventCallbacks(liveliness=lambda info: on_change(info.alive_count > 0)),
+    )
+
+
+def all_matched(node: Node, publisher: Any, at_least: int = 1) -> bool:
+    """``publisher`` has matched (DDS, not just seen in the graph) every subscription the graph
+    knows of on its topic, and at least ``at_least``: a reliable message sent now reaches them all."""
+    known = node.count_subscribers(publisher.topic_name)
+    return publisher.get_subscription_count() >= max(at_least, known)
 
 
 def stamp_to_sec(stamp) -> float:
@@ -286,7 +341,9 @@ class FrameAssembler:
             self.dropped_nonfinite += 1
             return None
         key = stamp_key(msg.header.stamp)
-        if key <= self._key[name]:
+        if key == self._key[name]:
+            return None  # the same pose again (a simulator re-sends frame 0 until everyone has it)
+        if key < self._key[name]:
             self.dropped_old += 1
             return None
         self._key[name] = key

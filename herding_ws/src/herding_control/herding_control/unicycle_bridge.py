@@ -15,6 +15,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 
 from herding_control.ros_common import (
+    COMMAND_PUB_QOS,
     COMMAND_QOS,
     POSE_QOS,
     HerdingNode,
@@ -63,8 +64,8 @@ class UnicycleBridge(HerdingNode):
         self.pending: TwistStamped | None = None
         self.last_setpoint = time.monotonic()
         self.stopped = True
-        self.cmd_pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.name), COMMAND_QOS)
-        self.wheel_pub = self.create_publisher(WheelSpeeds, wheel_topic(self.name), COMMAND_QOS)
+        self.cmd_pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.name), COMMAND_PUB_QOS)
+        self.wheel_pub = self.create_publisher(WheelSpeeds, wheel_topic(self.name), COMMAND_PUB_QOS)
         self.create_subscription(PoseStamped, pose_topic(common.mocap_prefix, self.name), self.on_pose, POSE_QOS)
         self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_setpoint, COMMAND_QOS)
         self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)

@@ -47,6 +47,8 @@ class Faults:
             sim["fault_freeze"] = ",".join(f"{b}@{t:g}:{d:g}" for b, t, d in self.freeze)
         if self.nan:
             sim["fault_nan"] = ",".join(f"{b}@{t:g}" for b, t in self.nan)
+        if self.kill:  # the simulator holds each kill's frame until the launcher has done it
+            sim["fault_kill"] = ",".join(f"{n}@{t:g}" for n, t in self.kill)
         if sim:
             out["sheep_sim"] = sim
         for topic, p in self.drop:

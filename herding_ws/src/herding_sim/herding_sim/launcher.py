@@ -185,7 +185,7 @@ def run_graph(
     ``scenario`` must already have applied. A dog controller or bridge that exits is recorded and the run goes on.
     """
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("summary.json", "sim_summary.json", "progress"):
+    for stale in ("summary.json", "sim_summary.json", "progress", "hold", "hold.done"):
         (out / stale).unlink(missing_ok=True)
     params = {k: dict(v) for k, v in (extra_params or {}).items()}
     if faults:
@@ -219,7 +219,10 @@ def run_graph(
                     g.events.append(f"sheep_sim exited with status {g.sim.popen.returncode}")
                 break
             t_sim = _sim_time(out)
-            while kills and t_sim is not None and t_sim >= kills[0][1]:
+            if clock == "lockstep":  # the simulator holds the kill's frame until it is done
+                t_held = _do_held_kills(out, g, kills)
+                t_sim = t_held if t_held is not None else t_sim
+            while clock != "lockstep" and kills and t_sim is not None and t_sim >= kills[0][1]:
                 name, t_kill = kills.pop(0)
                 victim = next(p for p in g.procs if p.name == name)
                 if victim.popen.poll() is None:
@@ -264,6 +267,32 @@ def run_graph(
 
         write_summary(out / "summary.json", summary)
     return (0 if how == "completed" else 1), summary
+
+
+def _do_held_kills(out: Path, g: Graph, kills: list[tuple[str, float]]) -> float | None:
+    """Lockstep kills: the simulator holds frame T (out/hold: "T name,..."); kill those processes,
+    wait until they are gone, and confirm (out/hold.done). Returns T once done, else None."""
+    try:
+        stamp, names = (out / "hold").read_text().split()
+    except (OSError, ValueError):
+        return None
+    done = out / "hold.done"
+    if done.exists() and done.read_text().split()[:1] == [stamp]:
+        return None
+    t = float(stamp)
+    for name in names.split(","):
+        victim = next((p for p in g.procs if p.name == name), None)
+        kills[:] = [k for k in kills if k[0] != name]
+        if victim is None or victim.popen.poll() is not None:
+            continue
+        os.killpg(victim.popen.pid, signal.SIGKILL)
+        try:
+            victim.popen.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pass
+        g.events.append(f"fault injected: SIGKILL to {name} at t = {t:.2f} s (the frame of t = {t:.2f} s held for it)")
+    done.write_text(f"{stamp}\n")
+    return t
 
 
 def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> dict:

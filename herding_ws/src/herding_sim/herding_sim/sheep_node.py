@@ -11,7 +11,7 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
 
 from herding_control.ros_common import (
-    COMMAND_QOS,
+    COMMAND_PUB_QOS,
     POSE_QOS,
     WORLD_FRAME,
     FrameAssembler,
@@ -36,7 +36,7 @@ class SheepNode(HerdingNode):
         self.i = self.sheep.index(common.name)
         self.model = s.make_sheep_model()
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
-        self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_QOS)
+        self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_PUB_QOS)
         for b in self.frames.names:
             self.create_subscription(
                 PoseStamped, pose_topic(common.mocap_prefix, b), lambda msg, b=b: self.on_pose(b, msg), POSE_QOS

@@ -5,9 +5,13 @@ integrator), each command held over the period, the world integrated accurately 
 frames (``World``). Stamps are simulated time from 0.
 
 Clocks:
-- lockstep: frame k+1 is published once every dog's command for frame k has arrived (or
-  ``command_timeout`` passed; a missing command reads as zero): deterministic, as fast as
-  the graph allows.
+- lockstep: frame k+1 is published once every live dog's command for frame k has arrived: as
+  fast as the graph allows, and the same run every time. A dog is live while DDS says its
+  controller (/<dog>/alive) and its command's publisher are alive; one that is gone is not waited
+  for and its robot holds still. ``command_timeout`` is a last resort (a hung process).
+  Frame 0 goes out once every pose publisher has matched (DDS) every subscriber it needs.
+  A kill of the launcher's (``fault_kill``) takes effect at its frame: the simulator holds that
+  frame until the launcher confirms the process is gone (``out_dir/hold``, ``hold.done``).
 - realtime: frames at 1/dt of wall time with the latest command held; a command older than
   ``command_timeout`` reads as zero.
 Optional pose noise and latency make it look like a Vicon.
@@ -22,29 +26,35 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.event_handler import SubscriptionEventCallbacks
+from std_msgs.msg import Empty
 
 from herding_control.ros_common import (
-    COMMAND_QOS,
     DUAL_TOPIC,
     POSE_QOS,
     WORLD_FRAME,
     HerdingNode,
     ParameterError,
+    alive_topic,
     cmd_vel_topic,
     common_parameters,
     declare,
+    liveliness_qos,
     pose_topic,
     run_node,
     sec_to_stamp,
     set_yaw,
     setpoint_topic,
     stamp_key,
+    watch_liveliness,
 )
 from herding_sim.faults import parse_windows
 from herding_sim.integrate import IntegrationError
 from herding_sim.world import World
 
 CLOCKS = ("lockstep", "realtime")
+HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
+RESEND_FIRST = 0.5  # s between re-sends of frame 0 until every live dog has answered it
 
 
 class SheepSim(HerdingNode):
@@ -58,8 +68,8 @@ class SheepSim(HerdingNode):
         self.command_timeout = declare(
             self,
             "command_timeout",
-            2.0 if self.clock_mode == "lockstep" else 0.5,
-            "Seconds to wait for (lockstep) or to hold (realtime) a dog's command.",
+            30.0 if self.clock_mode == "lockstep" else 0.5,
+            "Seconds to wait for a live dog's command (lockstep: a last resort) or to hold one (realtime).",
             lo=1e-3,
             hi=600.0,
         )
@@ -87,6 +97,10 @@ class SheepSim(HerdingNode):
                 declare(self, "fault_freeze", "", "Fault: 'body@t:d,...' poses not published in [t, t+d)."), True
             )
             self.nan = parse_windows(declare(self, "fault_nan", "", "Fault: 'body@t,...' a NaN pose at t."), False)
+            kills = declare(
+                self, "fault_kill", "", "Fault: 'process@t,...' the launcher kills at t; the frame is held for it."
+            )
+            self.kills = sorted(((name, t) for name, t, _ in parse_windows(kills, False)), key=lambda x: x[1])
         except ValueError:
             raise ParameterError(
                 "parameters 'fault_freeze'/'fault_nan': expected 'body@t:d,...' / 'body@t,...'"
@@ -103,12 +117,34 @@ class SheepSim(HerdingNode):
             b: self.create_publisher(PoseStamped, pose_topic(common.mocap_prefix, b), POSE_QOS)
             for b in self.sheep + self.dogs
         }
+        self.pubs_by_topic = {p.topic_name: p for p in self.pubs.values()}
         unicycle = s.kinematics == "unicycle"
         self.command_topics = [cmd_vel_topic(d) if unicycle else setpoint_topic(d) for d in self.dogs]
         self.commands: dict[int, tuple[int, np.ndarray, float]] = {}
+        # DDS liveliness of each dog's controller and of its command's publisher (None: not yet seen)
+        self.controller_alive: dict[int, bool] = {}
+        self.command_alive: dict[int, bool] = {}
+        self.command_subs = []
         for k, topic in enumerate(self.command_topics):
-            self.create_subscription(TwistStamped, topic, lambda m, k=k: self.on_command(k, m), COMMAND_QOS)
+            self.command_subs.append(
+                self.create_subscription(
+                    TwistStamped,
+                    topic,
+                    lambda m, k=k: self.on_command(k, m),
+                    liveliness_qos(),
+                    event_callbacks=SubscriptionEventCallbacks(
+                        liveliness=lambda info, k=k: self.on_liveliness(self.command_alive, k, info.alive_count > 0)
+                    ),
+                )
+            )
+            watch_liveliness(
+                self, Empty, alive_topic(self.dogs[k]), lambda a, k=k: self.on_liveliness(self.controller_alive, k, a)
+            )
+        self.killed: set[int] = set()  # dogs whose controller or bridge the launcher killed
+        self.held_at: float | None = None
         self.k = -1  # last published frame
+        self.sent_wall = 0.0
+        self.resend = lambda: None
         self.frame_key = -1
         self.frame_wall = 0.0
         self.missing_commands = 0
@@ -133,8 +169,9 @@ class SheepSim(HerdingNode):
             topic: self.expected + (1 if s.kinematics == "unicycle" and b in self.dogs else 0)
             for b, topic in ((b, self.pubs[b].topic_name) for b in self.pubs)
         }
-        short = [t for t, n in need.items() if self.count_subscribers(t) < n]
-        short += [t for t in self.command_topics if self.count_publishers(t) < 1]
+        # matched in DDS, not only seen in the graph: a frame sent now reaches every reader
+        short = [t for t, n in need.items() if self.pubs_by_topic[t].get_subscription_count() < n]
+        short += [sub.topic_name for sub in self.command_subs if sub.get_publisher_count() < 1]
         if s.controller == "dual_subgradient" and self.count_publishers(DUAL_TOPIC) < len(self.dogs):
             short.append(DUAL_TOPIC)
         waited = time.monotonic() - self.started_wall
@@ -192,21 +229,37 @@ class SheepSim(HerdingNode):
         return out
 
     # -- clocks -----------------------------------------------------------------------------
+    def on_liveliness(self, table: dict[int, bool], k: int, alive: bool) -> None:
+        before = table.get(k)
+        table[k] = alive
+        if before and not alive:
+            what = "controller" if table is self.controller_alive else "command publisher"
+            self.fault_log.append(f"t = {max(self.k, 0) * self.scenario.dt:.2f} s: {self.dogs[k]}'s {what} is gone")
+            self.get_logger().warning(self.fault_log[-1] + "; its robot holds still")
+        if self.clock_mode == "lockstep":
+            self.lockstep_check()
+
+    def live(self, k: int) -> bool:
+        """Dog k is waited for: not killed, and DDS has not said its controller or command publisher is gone."""
+        return k not in self.killed and self.controller_alive.get(k, True) and self.command_alive.get(k, True)
+
     def lockstep_check(self) -> None:
-        if self.finished or self.k < 0:
+        if self.finished or self.k < 0 or self.held_at is not None:
             return
-        waiting = [k for k in range(len(self.dogs)) if k not in self.unresponsive]
+        waiting = [k for k in range(len(self.dogs)) if self.live(k) and k not in self.unresponsive]
         have = all(self.commands.get(k, (None,))[0] == self.frame_key for k in waiting)
+        if not have and self.k == 0 and time.monotonic() - self.sent_wall > RESEND_FIRST:
+            # A reader matches the writer on its own side a little after the writer matched it:
+            # frame 0 (best effort) can reach a dog before that and be lost. Send it again.
+            self.resend()
         if not have and time.monotonic() - self.frame_wall < self.command_timeout:
             return
-        if not have:
+        if not have:  # a live process that does not answer: hung; not waited for until it answers
             late = [k for k in waiting if self.commands.get(k, (None,))[0] != self.frame_key]
-            names = [self.dogs[k] for k in late]
-            if len(late) < len(waiting):  # others answered: these are silent, not the graph slow
-                self.unresponsive.update(late)
-            msg = f"t = {self.k * self.scenario.dt:.2f} s: no command from {names} after {self.command_timeout:g} s"
-            self.fault_log.append(msg + "; not waited for until they answer")
-            self.get_logger().warning(msg)
+            self.unresponsive.update(late)
+            msg = f"t = {self.k * self.scenario.dt:.2f} s: no command from {[self.dogs[k] for k in late]}"
+            self.fault_log.append(f"{msg} after {self.command_timeout:g} s; not waited for until they answer")
+            self.get_logger().warning(self.fault_log[-1])
         self.step(self.command_matrix(lambda e: e[0] == self.frame_key))
 
     def realtime_tick(self) -> None:
@@ -224,7 +277,52 @@ class SheepSim(HerdingNode):
             return
         self.publish_frame()
 
+    # -- kills on time ---------------------------------------------------------------------
+    def hold_for_kills(self, t: float) -> bool:
+        """Lockstep: before the frame of time t, the kills due by then. The frame is held (True)
+        until the launcher has confirmed them (hold.done) and DDS has reported the killed
+        processes gone, so that they take effect at this frame for everyone."""
+        due = [(name, t0) for name, t0 in self.kills if t0 <= t + 1e-9]
+        if not due or self.clock_mode != "lockstep" or not self.out_dir:
+            return False
+        if self.held_at is None:
+            self.held_at = t
+            self.hold_since = time.monotonic()
+            self.hold_confirmed: float | None = None
+            Path(self.out_dir, "hold").write_text(f"{t:.6f} {','.join(n for n, _ in due)}\n")
+            self._hold_timer = self.create_timer(0.02, self.check_hold)
+        return True
+
+    def check_hold(self) -> None:
+        t = self.held_at
+        if t is None:
+            return
+        now = time.monotonic()
+        due = [name for name, t0 in self.kills if t0 <= t + 1e-9]
+        done = Path(self.out_dir, "hold.done")
+        if self.hold_confirmed is None:
+            if done.exists() and done.read_text().split()[:1] == [f"{t:.6f}"]:
+                self.hold_confirmed = now
+            elif now - self.hold_since < HOLD_TIMEOUT:
+                return
+            else:
+                self.fault_log.append(f"t = {t:.2f} s: the launcher did not confirm the kill of {due}")
+                self.hold_confirmed = now - HOLD_TIMEOUT  # go on at once
+        dogs = {self.dogs.index(n.rsplit("_", 1)[0]): n for n in due if n.rsplit("_", 1)[0] in self.dogs}
+        self.killed.update(dogs)
+        table = {k: self.controller_alive if n.endswith("_controller") else self.command_alive for k, n in dogs.items()}
+        gone = all(not table[k].get(k, True) for k in dogs)
+        if not gone and now - self.hold_confirmed < 3.0:
+            return  # the other dogs learn of it the same way, from DDS: give it the lease
+        self._hold_timer.cancel()
+        self.kills = [(n, t0) for n, t0 in self.kills if t0 > t + 1e-9]
+        self.fault_log.append(f"t = {t:.2f} s: frame held until {', '.join(due)} was killed")
+        self.held_at = self.hold_confirmed = None
+        self.publish_frame()
+
     def publish_frame(self) -> None:
+        if self.hold_for_kills((self.k + 1) * self.scenario.dt):
+            return
         self.k += 1
         t = self.k * self.scenario.dt
         st = self.world.state
@@ -254,7 +352,9 @@ class SheepSim(HerdingNode):
         def send() -> None:
             for body, m in msgs:
                 self.pubs[body].publish(m)
+            self.sent_wall = time.monotonic()
 
+        self.resend = send
         if self.latency > 0:
             timer = None
 
