@@ -248,19 +248,91 @@ def bag_latency(path: Path) -> tuple[list[float], int]:
     return lat, len(n_dogs)
 
 
+PONG = r"""
+import rclpy
+from rclpy.node import Node
+from geometry_msgs.msg import PoseStamped
+rclpy.init()
+n = Node("pong")
+pub = n.create_publisher(PoseStamped, "/bench/pong", 10)
+n.create_subscription(PoseStamped, "/bench/ping", pub.publish, 10)
+try:
+    rclpy.spin(n)
+except KeyboardInterrupt:
+    pass
+"""
+
+
+def bench_floor(samples: int = 500) -> dict:
+    """The floor of any graph figure: a PoseStamped round trip between two rclpy processes
+    (SingleThreadedExecutor), on this machine, now."""
+    import subprocess
+
+    import rclpy
+    from geometry_msgs.msg import PoseStamped
+    from rclpy.node import Node
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(90 + os.getpid() % 10), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    pong = subprocess.Popen([sys.executable, "-c", PONG], env=env, start_new_session=True)
+    old = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE")}
+    os.environ.update({k: env[k] for k in old})
+    rtt: list[float] = []
+    try:
+        rclpy.init()
+        node = Node("ping")
+        got: list[float] = []
+        pub = node.create_publisher(PoseStamped, "/bench/ping", 10)
+        node.create_subscription(PoseStamped, "/bench/pong", lambda _m: got.append(time.perf_counter()), 10)
+        deadline = time.monotonic() + 20
+        while pub.get_subscription_count() < 1 or node.count_publishers("/bench/pong") < 1:
+            rclpy.spin_once(node, timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise RuntimeError("the pong process did not come up")
+        time.sleep(0.5)
+        for i in range(samples + 20):
+            got.clear()
+            t0 = time.perf_counter()
+            pub.publish(PoseStamped())
+            while not got and time.perf_counter() - t0 < 1.0:
+                rclpy.spin_once(node, timeout_sec=0.01)
+            if got and i >= 20:  # the first ones warm up
+                rtt.append((got[0] - t0) * 1e3)
+        node.destroy_node()
+        rclpy.shutdown()
+    finally:
+        pong.terminate()
+        pong.wait(10)
+        for k, v in old.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    row = {"round_trip_p50_ms": pct(rtt, 50), "round_trip_p99_ms": pct(rtt, 99), "samples": len(rtt)}
+    print("\n== floor: PoseStamped round trip between two rclpy processes ==")
+    print(f"  p50 {row['round_trip_p50_ms']:.3f} ms, p99 {row['round_trip_p99_ms']:.3f} ms ({len(rtt)} samples)")
+    return row
+
+
 def bench_graph(sizes, controllers, duration: float) -> dict:
     from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
     from herding_sim.launcher import run_graph
 
-    out = {}
+    out: dict = {"floor": bench_floor()}
+    rtt = out["floor"]["round_trip_p50_ms"]
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
+    print(f"   (beside: the in-process engine on the same scenario, and the latency over the {rtt:.2f} ms round trip)")
     print(
-        f"{'n=m':>5} {'controller':>17} {'fps':>7} {'lat p50 ms':>11} {'lat p99 ms':>11} {'rounds':>7} "
-        f"{'ms/round':>9} {'dog MB':>7} {'procs':>6} {'breached':>8}"
+        f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'in-proc fps':>11} {'wall ratio':>10} "
+        f"{'lat p50 ms':>11} {'/ rtt':>6} {'lat p99 ms':>11} {'rounds':>7} {'ms/round':>9} {'dog MB':>7} "
+        f"{'total MB':>8} {'procs':>6} {'faults':>6}"
     )
     for n in sizes:
-        for c in controllers:
+        for c, mode in [(c, m) for c in controllers for m in ("faithful", "robust")]:
             data = nvn_scenario(n, c, duration)
+            if mode == "robust":
+                data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+            ref = simulate(parse_scenario(data))
             with tempfile.TemporaryDirectory() as tmp:
                 path = Path(tmp) / "scenario.yaml"
                 path.write_text(yaml.safe_dump(data))
@@ -272,10 +344,17 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             frames = summary.get("frames", 0)
             wall = summary.get("wall_time") or float("nan")
             dog_mb = [v for k, v in summary.get("peak_rss_mb", {}).items() if k.endswith("_controller")]
+            sim = summary.get("simulator", {})
             row = {
                 "ok": code == 0,
+                "mode": mode,
                 "frames": frames,
                 "fps": frames / wall if wall else float("nan"),
+                "in_process_fps": len(ref.t) / ref.wall_time,
+                "wall_ratio_graph_to_in_process": wall / ref.wall_time,
+                "total_peak_rss_mb": sum(summary.get("peak_rss_mb", {}).values()),
+                "fault_events": len(summary.get("fault_events", [])),
+                "missing_commands": sim.get("missing_commands"),
                 "latency_p50_ms": pct(lat, 50),
                 "latency_p99_ms": pct(lat, 99),
                 "dual_rounds_median": statuses if c == "dual_subgradient" else None,
@@ -288,13 +367,16 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 "processes": len(summary.get("processes", {})),
                 "breached": summary.get("breached"),
             }
-            out[f"{n}v{n}/{c}"] = row
+            out[f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else "")] = row
             rounds = f"{row['dual_rounds_median']:.0f}" if row["dual_rounds_median"] else "-"
             per = f"{row['dual_ms_per_round']:.2f}" if row["dual_ms_per_round"] else "-"
             print(
-                f"{n:>5} {c:>17} {row['fps']:>7.1f} {row['latency_p50_ms']:>11.2f} {row['latency_p99_ms']:>11.2f} "
-                f"{rounds:>7} {per:>9} {row['dog_peak_rss_mb'] or 0:>7.0f} {row['processes']:>6} "
-                f"{row['breached']!s:>8}" + ("" if row["ok"] else "  (run did not complete)")
+                f"{n:>5} {c:>17} {mode:>8} {row['fps']:>7.1f} {row['in_process_fps']:>11.0f} "
+                f"{row['wall_ratio_graph_to_in_process']:>10.1f} {row['latency_p50_ms']:>11.2f} "
+                f"{row['latency_p50_ms'] / rtt:>6.1f} {row['latency_p99_ms']:>11.2f} {rounds:>7} {per:>9} "
+                f"{row['dog_peak_rss_mb'] or 0:>7.0f} {row['total_peak_rss_mb']:>8.0f} {row['processes']:>6} "
+                f"{row['fault_events'] + (row['missing_commands'] or 0):>6}"
+                + ("" if row["ok"] else "  (did not complete)")
             )
     return out
 

@@ -106,3 +106,32 @@ def test_a_frame_missing_a_body_completes_after_the_wait_with_its_last_pose_mark
     assert fa.add("a", _pose(0.15, float("nan"), 0.0)) is None
     assert fa.add("b", _pose(0.15, 5e3, 0.0)) is None
     assert fa.dropped_nonfinite == 2
+
+
+def test_poses_are_read_and_written_as_rclpy_serializes_them(rng):
+    """The raw CDR reader/writer of PoseStamped (the nodes skip rclpy's (de)serializer for
+    poses, the most frequent message) agree with rclpy (byte for byte but for the padding,
+    which rclpy leaves uninitialized)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from herding_control.ros_common import MocapPose, parse_pose, serialize_pose, stamp_key
+
+    for frame_id in ("world", "", "a", "mocap_frame_x", "vicon/world"):
+        for _ in range(20):
+            x, y, yaw = rng.normal(size=3).tolist()
+            t = float(rng.uniform(0, 2e9))
+            m = _pose(t, x, y)
+            m.header.frame_id = frame_id
+            set_yaw(m.pose.orientation, yaw)
+            m.pose.position.z = float(rng.normal())
+            raw = serialize_message(m)
+            assert parse_pose(raw) == MocapPose.of(m)
+            m.pose.position.z = 0.0  # what the writer sends: a planar pose
+            mine = serialize_pose(stamp_key(m.header.stamp), frame_id, x, y, yaw)
+            theirs = serialize_message(m)
+            pad = range(16 + len(frame_id) + 1, len(theirs) - 56)
+            assert len(mine) == len(theirs)
+            assert all(a == b for i, (a, b) in enumerate(zip(mine, theirs, strict=True)) if i not in pad)
+            assert deserialize_message(mine, PoseStamped) == m
+    assert parse_pose(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here
+    assert parse_pose(serialize_message(_pose(1.0, 1.0, 2.0))[:30]) is None  # cut short

@@ -75,14 +75,17 @@ def test_a_killed_dog_is_noticed_and_the_others_go_on(controller, tmp_path):
     assert summary["processes"]["dog_1_controller"] == -9
     killed = [e for e in summary["events"] if "SIGKILL to dog_1_controller" in e]
     assert killed and any("the run goes on without it" in e for e in summary["events"])
-    t_kill = float(re.search(r"at t = ([0-9.]+) s", killed[0]).group(1))  # the launcher polls: >= 1.5
-    # Both other dogs counted dog_1 dead, within the liveness timeout (0.5 s) of mocap time, and
-    # said what they did about it.
+    t_kill = float(re.search(r"at t = ([0-9.]+) s", killed[0]).group(1))
+    assert t_kill == pytest.approx(1.5)  # lockstep: the frame of t = 1.5 s was held for the kill
+    # Both other dogs counted dog_1 dead (DDS liveliness), at that frame or within a few after,
+    # and said what they did about it.
     seen = [e for e in summary["fault_events"] if "dog_1 silent" in e["event"]]
     assert {e["dog"] for e in seen} == {"dog_0", "dog_2"}, summary["fault_events"]
-    # t_kill is the simulated time the launcher read (its progress file lags by up to 0.2 s of wall
-    # time, a few frames): noticed within the liveness timeout of that, give or take those frames.
-    assert all(t_kill - 0.2 < e["t"] <= t_kill + 0.5 + 0.5 for e in seen), (t_kill, seen)
+    assert all(t_kill - 1e-9 <= e["t"] <= t_kill + 0.25 for e in seen), (t_kill, seen)
+    # its robot stands still from the kill on
+    rows = [r.split(",") for r in (out / "trajectory.csv").read_text().splitlines()[1:]]
+    after = [(float(x), float(y)) for t, b, x, y, _ in rows if b == "dog_1" and float(t) >= t_kill - 1e-9]
+    assert len(after) >= 10 and np.ptp(np.array(after), axis=0).max() < 1e-9
     if controller == "one_to_one":
         assert all("goes to" in e["event"] for e in seen)  # its sheep has a new dog
     status = [m for t, m in _bag(out) if t == "/herding/status" and m.dog != "dog_1" and m.header.stamp.sec >= 3]

@@ -2,6 +2,7 @@
 Vicon, bridges; compared with the in-process simulator, which shares the core."""
 
 import csv
+import dataclasses
 import json
 from pathlib import Path
 
@@ -34,6 +35,136 @@ def read_trajectory(path: Path, names: list[str]) -> tuple[np.ndarray, np.ndarra
     return np.array(t), x
 
 
+def assert_fault_free(summary: dict) -> None:
+    """A run without injected faults has no fault event, no missing command and nothing the
+    simulator had to give up on."""
+    assert summary["fault_events"] == [], summary["fault_events"]
+    assert summary["simulator"]["missing_commands"] == 0, summary["simulator"]
+    assert summary["simulator"]["faults_seen"] == [], summary["simulator"]["faults_seen"]
+
+
+def graph_and_in_process(tmp_path, data: dict, **kw) -> tuple[dict, np.ndarray, object, np.ndarray]:
+    """Run the scenario ``data`` through the graph and in-process: the summary, the graph's
+    positions per frame, the in-process run and its positions."""
+    import yaml
+
+    from herding_control.scenario import parse_scenario
+
+    f = tmp_path / "scenario.yaml"
+    f.write_text(yaml.safe_dump(data))
+    s = parse_scenario(data, str(f))
+    code, summary = run_graph(s, f, tmp_path / "out", timeout=300, **kw)
+    assert code == 0, summary.get("events")
+    _, x = read_trajectory(tmp_path / "out" / "trajectory.csv", [b.name for b in s.sheep + s.dogs])
+    ref = simulate(s)
+    return summary, x, ref, np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+
+
+@pytest.mark.parametrize("controller", ["centralized", "one_to_one", "dual_subgradient"])
+def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(controller, tmp_path, isolated):
+    """The paper's scale, robust mode: a process per dog and per bridge, lockstep, the same
+    trajectory as the in-process engine at every frame, and no fault where none was injected."""
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, random_scenario(r, controller, 7))
+    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert_fault_free(summary)
+
+
+def test_ten_dogs_composed_five_per_process_equal_the_in_process_run(tmp_path, isolated):
+    """--compose: several dogs and their bridges in one process, one executor; the same run."""
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=10, n_sheep=10, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=1.5)
+    r = dataclasses.replace(r, sheep_radius=(1.2, 3.0), dog_radius=(0.9, 3.5), sheep_angle=(-90.0, 90.0))
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, random_scenario(r, "one_to_one", 11), compose=5)
+    assert {p for p in summary["processes"] if p.startswith("dogs_")} == {"dogs_0_4", "dogs_5_9"}
+    assert not any(p.endswith(("_controller", "_bridge")) for p in summary["processes"])
+    assert summary["frames"] == len(ref.t)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert_fault_free(summary)
+
+
+def test_poses_at_100_hz_control_at_20_hz_realtime(tmp_path, isolated):
+    """A Vicon's rate: the simulator publishes poses at 100 Hz, the dogs run Algorithm 1 at the
+    scenario's 20 Hz: 20 setpoints a second each, and every step's rounds finish."""
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=3, n_sheep=3, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=4.0)
+    data = random_scenario(r, "dual_subgradient", 3)
+    summary, _, _, _ = graph_and_in_process(
+        tmp_path, data, clock="realtime", extra_params={"sheep_sim": {"mocap_rate": 100.0}}
+    )
+    assert summary["ended"] == "completed"
+    assert summary["frames"] >= 0.9 * 100 * 4.0  # every pose frame recorded
+    msgs = _bag(tmp_path / "out")
+    for d in ("dog_0", "dog_1", "dog_2"):
+        stamps = [m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for t, m in msgs if t == f"/{d}/velocity_setpoint"]
+        assert 0.9 * 20 * 4.0 <= len(stamps) <= 20 * 4.0 + 1, (d, len(stamps))  # one per control period
+        periods = np.floor(np.array(stamps) / 0.05 + 1e-6)
+        assert len(set(periods)) == len(periods), (d, stamps)  # never two in one control period
+    status = [m for t, m in msgs if t == "/herding/status"]
+    assert status and all(m.qp_status == 0 for m in status)  # every step's rounds finished (solved)
+
+
+def test_a_recorder_killed_mid_run_leaves_a_bag_the_mcap_reader_opens(tmp_path, isolated):
+    """SIGKILL to the monitor: the run ends (it is essential), and `herd run` recovers run.mcap
+    into a file the standard reader opens, holding the messages recorded before the kill."""
+    import os
+    import signal
+    import threading
+    import time
+
+    from mcap.reader import make_reader
+
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    f = tmp_path / "long.yaml"
+    f.write_text(path.read_text().replace("duration: 15.0", "duration: 60.0"))
+    s = load_scenario(f)
+    out = tmp_path / "out"
+
+    def kill_monitor() -> None:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if float((out / "progress").read_text().split()[0]) > 3.0:
+                    break
+            except (OSError, ValueError, IndexError):
+                pass
+            time.sleep(0.1)
+        for pid in _pids_with(["monitor", str(f)]):
+            os.kill(pid, signal.SIGKILL)
+
+    killer = threading.Thread(target=kill_monitor)
+    killer.start()
+    code, summary = run_graph(s, f, out, timeout=120)
+    killer.join()
+    assert code != 0 and summary["ended"] == "crashed"
+    assert summary["processes"]["monitor"] == -9
+    assert summary["bag_recovered"]["messages"] > 0 and (out / "run.mcap.unclosed").exists()
+    with (out / "run.mcap").open("rb") as fh:
+        reader = make_reader(fh)
+        info = reader.get_summary()
+        n = sum(info.statistics.channel_message_counts.values())
+        poses = sum(1 for _ in reader.iter_messages(topics=["/vrpn_mocap/sheep_0/pose"]))
+    assert n == summary["bag_recovered"]["messages"]
+    assert poses > 20  # frames of the first seconds (the last chunk, up to 64 KiB, is lost with the process)
+    rows = (out / "trajectory.csv").read_text().splitlines()
+    assert len(rows) > 1 + 20 * (len(s.sheep) + len(s.dogs))  # flushed per frame: nothing lost there
+
+
+def _bag(out: Path) -> list:
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    with (out / "run.mcap").open("rb") as fh:
+        return [
+            (c.topic, m) for _, c, _, m in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages()
+        ]
+
+
 @pytest.mark.parametrize("controller", ["centralized", "one_to_one", "dual_subgradient"])
 def test_each_controller_through_the_graph_matches_the_in_process_run(controller, tmp_path, isolated):
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
@@ -60,6 +191,7 @@ def test_each_controller_through_the_graph_matches_the_in_process_run(controller
     np.testing.assert_allclose(t, ref.t, atol=1e-9)
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert summary["min_zone_clearance"] == pytest.approx(ref.min_clearance, abs=1e-6)
+    assert_fault_free(summary)
 
 
 def test_realtime_clock_runs_at_20_hz_without_breach(tmp_path, isolated):
@@ -74,6 +206,7 @@ def test_realtime_clock_runs_at_20_hz_without_breach(tmp_path, isolated):
     # 5 s of simulated time took about 5 s of wall time
     assert 4.5 < summary["wall_time"] < 8.0
     assert summary["frames"] >= 0.9 * (s.steps + 1)
+    assert summary["fault_events"] == []  # realtime: commands may miss a frame's 50 ms, dogs stay alive
 
 
 def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
@@ -233,7 +366,7 @@ def test_unicycle_robots_through_bridges_match_the_in_process_run(tmp_path, isol
     ref = simulate(s)
     x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
-    assert summary["simulator"]["missing_commands"] == 0
+    assert_fault_free(summary)
 
 
 # Seeded random starts (herd sweep's ranges, 6 s) where the faithful mode breaches and the robust
@@ -267,5 +400,6 @@ def test_robust_mode_holds_through_the_graph_where_the_faithful_mode_breaches(co
             tol = 1e-4 if controller == "dual_subgradient" else 1e-6
             np.testing.assert_allclose(x, x_ref, atol=tol)
             assert summary["max_commanded_speed"] <= 0.8 + 1e-9
+        assert_fault_free(summary)
     assert outcome["faithful"]["breached"] is True
     assert outcome["robust"]["breached"] is False and outcome["robust"]["min_zone_clearance"] > 0

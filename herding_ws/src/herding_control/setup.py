@@ -20,6 +20,7 @@ setup(
         "console_scripts": [
             "dog_node = herding_control.dog_node:main",
             "unicycle_bridge = herding_control.unicycle_bridge:main",
+            "compose = herding_control.compose:main",
         ],
     },
 )

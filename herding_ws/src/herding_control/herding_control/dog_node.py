@@ -11,9 +11,10 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 from std_msgs.msg import Empty
 
 from herding_control.controllers import DogCommand, QPStatus
@@ -25,23 +26,23 @@ from herding_control.ros_common import (
     DUAL_QOS,
     DUAL_TOPIC,
     LIVENESS_LEASE,
-    POSE_QOS,
     STATUS_QOS,
     STATUS_TOPIC,
     WORLD_FRAME,
     Frame,
     FrameAssembler,
     HerdingNode,
+    MocapPose,
     ParameterError,
     alive_topic,
     all_matched,
     common_parameters,
     declare,
     liveliness_qos,
-    pose_topic,
     run_node,
     setpoint_topic,
-    stamp_key,
+    stamp_to_sec,
+    subscribe_poses,
     watch_liveliness,
 )
 from herding_control.scenario import CONTROLLERS, DUAL_STEPS, DualSettings
@@ -65,8 +66,8 @@ class StepContext:
 class DogNode(HerdingNode):
     """One dog: frames in, the core's command out; approach 2's multipliers over /herding/dual."""
 
-    def __init__(self) -> None:
-        super().__init__("dog_node")
+    def __init__(self, node_name: str = "dog_node", **node_options: Any) -> None:
+        super().__init__(node_name, **node_options)
         common = common_parameters(self)
         s = common.scenario
         controller = declare(self, "controller", "", f"Override the scenario's controller ({' | '.join(CONTROLLERS)}).")
@@ -140,7 +141,10 @@ class DogNode(HerdingNode):
         self.ready = False  # its readers have matched (see matched)
         self.created = time.monotonic()
         self.waiting_frame: Frame | None = None
-        self.published_key = -1  # frame of the last dual command published
+        self.next_control: int | None = None  # the next control period to act in
+        self.answered: tuple[int, TwistStamped] | None = None  # the last frame answered, and the setpoint
+        self.due_frame: Frame | None = None
+        self.published_key = -1  # control period of the last dual command published
         self.setpoint_pub = self.create_publisher(TwistStamped, setpoint_topic(self.name), COMMAND_PUB_QOS)
         self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS)
         # Never written: DDS asserts its liveliness; the other dogs (and the simulator) watch it.
@@ -148,12 +152,9 @@ class DogNode(HerdingNode):
         for r, other in enumerate(self.dogs):
             if r != self.k:
                 watch_liveliness(
-                    self, Empty, alive_topic(other), lambda a, r=r: self.liveness.report(r, a), self.liveness_timeout
+                    self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
                 )
-        for body in self.frames.names:
-            self.create_subscription(
-                PoseStamped, pose_topic(common.mocap_prefix, body), lambda m, b=body: self.on_pose(b, m), POSE_QOS
-            )
+        subscribe_poses(self, common.mocap_prefix, self.frames.names, self.on_pose)
         self.create_timer(0.02, self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
@@ -166,7 +167,15 @@ class DogNode(HerdingNode):
         )
 
     # -- frames -------------------------------------------------------------------------
-    def on_pose(self, body: str, msg: PoseStamped) -> None:
+    def on_pose(self, body: str, msg: MocapPose | None) -> None:
+        if (
+            msg is not None
+            and self.answered is not None
+            and msg.key == self.answered[0]
+            and body == self.frames.names[0]
+        ):
+            self.setpoint_pub.publish(self.answered[1])  # the frame sent again: the answer may have been lost
+            return
         before = self.frames.dropped_nonfinite
         frame = self.frames.add(body, msg)
         if self.frames.dropped_nonfinite > before:
@@ -181,13 +190,20 @@ class DogNode(HerdingNode):
         if frame is not None:
             self.on_frame(frame)
 
+    def on_liveliness(self, r: int, alive: bool) -> None:
+        self.get_logger().info(f"DDS: {self.dogs[r]} {'alive' if alive else 'gone (its liveliness lapsed)'}")
+        self.liveness.report(r, alive)
+
     def matched(self) -> bool:
         """Every reliable topic this dog answers on has matched (in DDS) every reader the graph
         knows of: the setpoint, and for Algorithm 1 the rounds of every other dog (else a round
-        sent now would be lost to a dog that joins later, and the step would wait for it)."""
+        sent now would be lost to a dog that joins later, and the step would wait for it); and
+        DDS has reported every other dog alive (so that its loss, later, is reported too)."""
         if self.ready:
             return True
         ok = all_matched(self, self.setpoint_pub)
+        # every other dog seen alive once (a later loss is then an event) ...
+        ok = ok and all(self.liveness.reported.get(r) is True for r in range(len(self.dogs)) if r != self.k)
         if self.scenario.controller == "dual_subgradient":
             n = len(self.dogs)
             ok = ok and all_matched(self, self.dual_pub, n) and self.dual_sub.get_publisher_count() >= n
@@ -198,9 +214,29 @@ class DogNode(HerdingNode):
         self.ready = ok
         return ok
 
+    def period(self, t: float) -> int:
+        """The control period of mocap time t: k for k dt <= t < (k + 1) dt, the same grid for
+        every dog. Algorithm 1's messages are grouped by it, so dogs that acted on different
+        frames of one period (the mocap faster than control) still run one step together."""
+        return int(np.floor(t / self.scenario.dt + 1e-6))
+
+    def due(self, frame: Frame) -> bool:
+        """Control runs at the scenario's rate, whatever the mocap's: a dog acts on the first
+        frame of each control period. Frames in between only refresh the latest. A frame due
+        while approach 2's rounds still run waits for them to finish (it never cuts them short)."""
+        if self.next_control is not None and self.period(frame.t) < self.next_control:
+            return False
+        if self.ctrl is not None and self.ctrl.distributed and not self.ctrl.controller.agent(self.k).done:
+            self.due_frame = frame  # the latest due frame: taken when the rounds end
+            return False
+        self.next_control = self.period(frame.t) + 1
+        return True
+
     def on_frame(self, frame: Frame) -> None:
         if not self.matched():  # the first frames wait (lockstep: the simulator waits too)
             self.waiting_frame = frame
+            return
+        if not self.due(frame):
             return
         started = time.perf_counter()
         m = len(self.sheep)
@@ -234,11 +270,8 @@ class DogNode(HerdingNode):
             self.publish(self.ctrl.controller.command(np.zeros(2), QPStatus.FAILED, started))
         elif self.ctrl.distributed:
             dual = self.ctrl.controller
-            agent = dual.agent(self.k)
-            if not agent.done:
-                self.get_logger().warning("a new frame arrived before the dual rounds finished; starting over")
-            self.send(dual.start(self.k, frame.key, problem))
-            self.send(agent.advance())
+            self.send(dual.start(self.k, self.period(frame.t), problem))
+            self.send(dual.agent(self.k).advance())
             self.finish_dual()
         else:
             self.publish(self.ctrl.command(problem, [self.k])[0])
@@ -263,7 +296,8 @@ class DogNode(HerdingNode):
             return  # fault injection: this message is lost
         agent = self.ctrl.controller.agent(self.k)
         r = self.dogs.index(msg.dog)
-        agent.receive(DualMessage(r, stamp_key(msg.header.stamp), msg.round, np.asarray(msg.mu, float), msg.residual))
+        key = self.period(stamp_to_sec(msg.header.stamp))
+        agent.receive(DualMessage(r, key, msg.round, np.asarray(msg.mu, float), msg.residual))
         if not agent.done:
             self.send(agent.advance())
             self.finish_dual()
@@ -280,9 +314,17 @@ class DogNode(HerdingNode):
         """Publish the command once the agent has stopped on the current frame (once per frame)."""
         agent = self.ctrl.controller.agent(self.k)
         step = self.step
-        if agent.done and step is not None and agent.key == step.frame.key and self.published_key != agent.key:
+        if (
+            agent.done
+            and step is not None
+            and agent.key == self.period(step.frame.t)
+            and self.published_key != agent.key
+        ):
             self.published_key = agent.key
             self.publish(self.ctrl.controller.result_command(self.k, step.started))
+            if self.due_frame is not None:  # a frame came due during the rounds: act on it now
+                frame, self.due_frame = self.due_frame, None
+                self.on_frame(frame)
 
     # -- output ---------------------------------------------------------------------------
     def publish(self, cmd: DogCommand) -> None:
@@ -296,6 +338,7 @@ class DogNode(HerdingNode):
         msg.header.frame_id = WORLD_FRAME
         msg.twist.linear.x, msg.twist.linear.y = float(cmd.u_sent[0]), float(cmd.u_sent[1])
         self.setpoint_pub.publish(msg)
+        self.answered = (step.frame.key, msg)
         alive = self.ctrl.alive if self.ctrl is not None else np.ones(len(self.dogs), dtype=bool)
         st = DogStatus(
             dog=self.name,

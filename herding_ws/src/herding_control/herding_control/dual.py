@@ -320,6 +320,7 @@ class DualAgent:
 
     def receive(self, msg: DualMessage) -> None:
         """A message from another process's dog (own dogs' and non-neighbours' are ignored)."""
+        self.absent.pop(msg.dog, None)  # heard from, on any step: waited for again
         if msg.key > self.key:
             self._future.setdefault(msg.key, []).append(msg)  # a neighbour already on the next frame
             return
@@ -327,7 +328,6 @@ class DualAgent:
             return  # late: a finished step's round
         if msg.dog not in self.residual_of or np.shape(msg.mu) != self.msgs.shape[1:]:
             return
-        self.absent.pop(msg.dog, None)  # heard from: waited for again
         if msg.round < self.round:
             return
         self.received.setdefault(msg.round, {})[msg.dog] = (np.asarray(msg.mu, float), msg.residual)

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+import struct
 import sys
 import time
 from collections.abc import Callable
@@ -15,10 +16,11 @@ from typing import Any
 
 import numpy as np
 import rclpy
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import (
@@ -33,6 +35,10 @@ from rclpy.qos import (
 from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, load_scenario, with_mode
 
 # docs/INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
+# Best effort asks nothing of a writer: no QoS is incompatible with it, so the pose readers and
+# writers go without rclpy's default QoS-event handlers (each costs every executor wake-up).
+QUIET_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
+QUIET_PUB = PublisherEventCallbacks(use_default_callbacks=False)
 POSE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
@@ -65,7 +71,14 @@ def liveliness_qos(lease: float = LIVENESS_LEASE, base: QoSProfile | None = None
 
 COMMAND_PUB_QOS = liveliness_qos()  # what a setpoint or cmd_vel publisher offers
 # Dual rounds: every round of every neighbour matters, so keep a deeper reliable queue.
-DUAL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE)
+# Transient local: a dog whose reader matches another's writer a moment late (the start of a run)
+# still gets the rounds sent before, instead of waiting out a round timeout for them.
+DUAL_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -96,6 +109,21 @@ def wheel_topic(robot: str) -> str:
     return f"/{robot}/wheel_speeds"
 
 
+def subscribe_poses(
+    node: Node, prefix: str, bodies: list[str], on_pose: Callable[[str, MocapPose | None], None]
+) -> None:
+    """A raw subscription per body's mocap topic, read without rclpy's deserializer."""
+    for body in bodies:
+        node.create_subscription(
+            PoseStamped,
+            pose_topic(prefix, body),
+            lambda raw, b=body: on_pose(b, parse_pose(raw)),
+            POSE_QOS,
+            raw=True,
+            event_callbacks=QUIET_SUB,
+        )
+
+
 def alive_topic(robot: str) -> str:
     return f"/{robot}/alive"
 
@@ -113,7 +141,9 @@ def watch_liveliness(
         lambda _raw: None,
         liveliness_qos(lease, best_effort),  # Fast DDS times a writer out by the reader's lease: the same number
         raw=True,
-        event_callbacks=SubscriptionEventCallbacks(liveliness=lambda info: on_change(info.alive_count > 0)),
+        event_callbacks=SubscriptionEventCallbacks(
+            liveliness=lambda info: on_change(info.alive_count > 0), use_default_callbacks=False
+        ),
     )
 
 
@@ -134,6 +164,11 @@ def sec_to_stamp(t: float, stamp) -> None:
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
+def time_key(t: float) -> int:
+    """The stamp key (ns) of a time in seconds, as ``sec_to_stamp`` rounds it."""
+    return round(t * 1e9)
+
+
 def stamp_key(stamp) -> int:
     """An exact key for a stamp (nanoseconds), for matching answers to frames."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
@@ -147,15 +182,67 @@ def set_yaw(q, yaw: float) -> None:
     q.x, q.y, q.z, q.w = 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
 
 
-def pose_is_finite(msg: PoseStamped) -> bool:
+@dataclass(frozen=True)
+class MocapPose:
+    """One body's pose from the mocap: its stamp (ns) and what the stack reads of a PoseStamped."""
+
+    key: int  # header.stamp in ns
+    x: float
+    y: float
+    z: float
+    qx: float
+    qy: float
+    qz: float
+    qw: float
+
+    @classmethod
+    def of(cls, msg: PoseStamped) -> MocapPose:
+        p, q = msg.pose.position, msg.pose.orientation
+        return cls(stamp_key(msg.header.stamp), p.x, p.y, p.z, q.x, q.y, q.z, q.w)
+
+    @property
+    def yaw(self) -> float:
+        return math.atan2(2.0 * (self.qw * self.qz + self.qx * self.qy), 1.0 - 2.0 * (self.qy**2 + self.qz**2))
+
+
+# geometry_msgs/PoseStamped in little-endian CDR (XCDR1): encapsulation header, stamp (int32
+# sec, uint32 nanosec), frame_id (uint32 length with the NUL, bytes), padding to 8 (counted
+# from after the encapsulation header), then position and orientation, seven float64.
+_CDR_LE = b"\x00\x01\x00\x00"
+_POSE_HEAD = struct.Struct("<iII")
+_POSE_BODY = struct.Struct("<7d")
+
+
+def parse_pose(raw: bytes) -> MocapPose | None:
+    """A serialized PoseStamped (as a raw subscription takes it) without rclpy's deserializer;
+    None when it is not little-endian CDR or is cut short."""
+    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+        return None
+    sec, nanosec, n = _POSE_HEAD.unpack_from(raw, 4)
+    off = 4 + ((12 + n + 7) & ~7)
+    if len(raw) < off + 56:
+        return None
+    return MocapPose(sec * 1_000_000_000 + nanosec, *_POSE_BODY.unpack_from(raw, off))
+
+
+def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:
+    """A PoseStamped at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as CDR bytes (what
+    Publisher.publish sends for a message, at a fraction of the cost)."""
+    sec, nanosec = divmod(key, 1_000_000_000)
+    name = frame_id.encode() + b"\x00"
+    head = _CDR_LE + _POSE_HEAD.pack(sec, nanosec, len(name)) + name
+    head += b"\x00" * ((-(len(head) - 4)) % 8)
+    return head + _POSE_BODY.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+
+
+def pose_is_finite(p: MocapPose) -> bool:
     """Finite, and in the arena: a position further than MAX_COORDINATE from the origin, or a
     quaternion far from unit length, is a garbage sample, not a pose."""
-    p, q = msg.pose.position, msg.pose.orientation
-    if not all(math.isfinite(v) for v in (p.x, p.y, p.z, q.x, q.y, q.z, q.w)):
+    if not all(math.isfinite(v) for v in (p.x, p.y, p.z, p.qx, p.qy, p.qz, p.qw)):
         return False
     if max(abs(p.x), abs(p.y), abs(p.z)) > MAX_COORDINATE:
         return False
-    return abs(q.x * q.x + q.y * q.y + q.z * q.z + q.w * q.w - 1.0) < 0.1
+    return abs(p.qx * p.qx + p.qy * p.qy + p.qz * p.qz + p.qw * p.qw - 1.0) < 0.1
 
 
 def descriptor(
@@ -250,7 +337,8 @@ class LauncherGoneError(Exception):
     """The launcher that started this node has died."""
 
 
-def _watch_parent(node: HerdingNode) -> None:
+def watch_parent(node: HerdingNode) -> None:
+    """End the process cleanly (LauncherGoneError from its spin) once its launcher is gone."""
     pid = os.environ.get(PARENT_ENV)
     if not pid or not pid.isdigit():
         return
@@ -279,7 +367,7 @@ def run_node(factory: Callable[[], HerdingNode]) -> None:
     code = 0
     try:
         node = factory()
-        _watch_parent(node)
+        watch_parent(node)
         rclpy.spin(node)
     except ParameterError as e:
         print(f"[FATAL] {e}", file=sys.stderr, flush=True)
@@ -299,18 +387,22 @@ class Frame:
     """One complete mocap frame: every body's latest pose, all newer than the previous frame."""
 
     key: int  # stamp in ns (the newest body stamp)
-    stamp: Any  # builtin_interfaces/Time of that stamp
     t: float
     x: np.ndarray  # (N, 2) in the order of the assembler's names
     yaw: np.ndarray  # (N,)
     stale: dict[str, float] = field(default_factory=dict)  # body -> age (s) of the pose used for it
+
+    @property
+    def stamp(self) -> Time:
+        """builtin_interfaces/Time of the frame (what an answer to it is stamped with)."""
+        return Time(sec=self.key // 1_000_000_000, nanosec=self.key % 1_000_000_000)
 
 
 FRAME_SYNC = ("exact", "latest")
 
 
 class FrameAssembler:
-    """Collects PoseStamped per body and yields complete frames.
+    """Collects poses per body (``MocapPose``, or PoseStamped) and yields complete frames.
 
     - ``exact`` (the simulator, or a driver that stamps a whole mocap frame once): a frame is
       the set of poses that carry the same stamp, yielded once every body has one, in stamp
@@ -328,19 +420,22 @@ class FrameAssembler:
             raise ValueError(f"frame sync must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
         self.names = list(names)
         self.sync = sync
-        self.latest: dict[str, PoseStamped] = {}
+        self.latest: dict[str, MocapPose] = {}
         self._key = {n: -1 for n in self.names}
-        self._pending: dict[int, dict[str, PoseStamped]] = {}
+        self._pending: dict[int, dict[str, MocapPose]] = {}
         self._since: dict[int, float] = {}  # wall time the first pose of each stamp arrived
         self.last_frame_key = -1
         self.dropped_nonfinite = 0
         self.dropped_old = 0
 
-    def add(self, name: str, msg: PoseStamped) -> Frame | None:
-        if not pose_is_finite(msg):
+    def add(self, name: str, msg: MocapPose | PoseStamped | None) -> Frame | None:
+        """A body's pose (None: a message that could not be read, counted as garbage)."""
+        if msg is not None and not isinstance(msg, MocapPose):
+            msg = MocapPose.of(msg)
+        if msg is None or not pose_is_finite(msg):
             self.dropped_nonfinite += 1
             return None
-        key = stamp_key(msg.header.stamp)
+        key = msg.key
         if key == self._key[name]:
             return None  # the same pose again (a simulator re-sends frame 0 until everyone has it)
         if key < self._key[name]:
@@ -394,12 +489,7 @@ class FrameAssembler:
                 return None
             poses = [self.latest[n] for n in self.names]
         frame = self._frame(key, poses)
-        t = stamp_to_sec(frame.stamp)
-        frame.stale = {
-            n: t - stamp_to_sec(p.header.stamp)
-            for n, p in zip(self.names, poses, strict=True)
-            if stamp_key(p.header.stamp) != key
-        }
+        frame.stale = {n: (key - p.key) * 1e-9 for n, p in zip(self.names, poses, strict=True) if p.key != key}
         return frame
 
     def _forget_through(self, key: int) -> None:
@@ -407,9 +497,9 @@ class FrameAssembler:
         self._pending = {k: v for k, v in self._pending.items() if k > key}
         self._since = {k: v for k, v in self._since.items() if k > key}
 
-    def _frame(self, key: int, poses: list[PoseStamped]) -> Frame:
+    def _frame(self, key: int, poses: list[MocapPose]) -> Frame:
         self.last_frame_key = key
-        x = np.array([[p.pose.position.x, p.pose.position.y] for p in poses])
-        yaw = np.array([yaw_of(p.pose.orientation) for p in poses])
-        stamp = max(poses, key=lambda p: stamp_key(p.header.stamp)).header.stamp
-        return Frame(key, stamp, stamp_to_sec(stamp), x, yaw)
+        x = np.array([[p.x, p.y] for p in poses])
+        yaw = np.array([p.yaw for p in poses])
+        newest = max(p.key for p in poses)
+        return Frame(newest, newest * 1e-9, x, yaw)

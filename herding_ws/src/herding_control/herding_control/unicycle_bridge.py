@@ -10,33 +10,33 @@ from __future__ import annotations
 import math
 import time
 from collections import OrderedDict
+from typing import Any
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
     COMMAND_QOS,
-    POSE_QOS,
     HerdingNode,
+    MocapPose,
     cmd_vel_topic,
     common_parameters,
     declare,
     pose_is_finite,
-    pose_topic,
     run_node,
     setpoint_topic,
     stamp_key,
+    subscribe_poses,
     wheel_topic,
-    yaw_of,
 )
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import WheelSpeeds
 
 
 class UnicycleBridge(HerdingNode):
-    def __init__(self) -> None:
-        super().__init__("unicycle_bridge")
+    def __init__(self, node_name: str = "unicycle_bridge", **node_options: Any) -> None:
+        super().__init__(node_name, **node_options)
         common = common_parameters(self)
         s = common.scenario
         self.name = common.name
@@ -66,15 +66,15 @@ class UnicycleBridge(HerdingNode):
         self.stopped = True
         self.cmd_pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.name), COMMAND_PUB_QOS)
         self.wheel_pub = self.create_publisher(WheelSpeeds, wheel_topic(self.name), COMMAND_PUB_QOS)
-        self.create_subscription(PoseStamped, pose_topic(common.mocap_prefix, self.name), self.on_pose, POSE_QOS)
+        subscribe_poses(self, common.mocap_prefix, [self.name], lambda _b, p: self.on_pose(p))
         self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_setpoint, COMMAND_QOS)
         self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
 
-    def on_pose(self, msg: PoseStamped) -> None:
-        if not pose_is_finite(msg):
+    def on_pose(self, msg: MocapPose | None) -> None:
+        if msg is None or not pose_is_finite(msg):
             return
-        key = stamp_key(msg.header.stamp)
-        self.yaw = yaw_of(msg.pose.orientation)
+        key = msg.key
+        self.yaw = msg.yaw
         self.pose_key = max(self.pose_key, key)
         self.yaw_at[key] = self.yaw
         while len(self.yaw_at) > 64:

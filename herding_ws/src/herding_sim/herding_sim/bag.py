@@ -97,3 +97,68 @@ class BagWriter:
             self.closed = True
             self._writer.finish()
             self._fh.close()
+
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def bag_is_complete(path: Path) -> bool:
+    """The file ends with the MCAP footer magic: it was closed (a SIGKILLed recorder's is not)."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            fh.seek(0, 2)
+            if fh.tell() < 2 * len(MCAP_MAGIC):
+                return False
+            fh.seek(-len(MCAP_MAGIC), 2)
+            return fh.read() == MCAP_MAGIC
+    except OSError:
+        return False
+
+
+def recover_bag(path: Path) -> dict:
+    """Rewrite an unclosed MCAP (its recorder was killed) into one that any MCAP reader opens.
+
+    Every complete record is kept: schemas, channels and messages are read in order until the
+    file ends mid-record; they are written to a new file, which takes ``path``'s place; the
+    original is kept beside it as ``<name>.unclosed``. Returns what was recovered.
+    """
+    from mcap.exceptions import McapError
+    from mcap.records import Channel, Message, Schema
+    from mcap.stream_reader import StreamReader
+
+    path = Path(path)
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[Message] = []
+    ended = "end of file"
+    with path.open("rb") as fh:
+        try:
+            for rec in StreamReader(fh, emit_chunks=False).records:
+                if isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    messages.append(rec)
+        except (McapError, EOFError, ValueError, OSError) as e:  # the file ends mid-record
+            ended = f"{type(e).__name__} after the last complete record"
+    kept = path.with_name(path.name + ".unclosed")
+    tmp = path.with_name(path.name + ".recovering")
+    with tmp.open("wb") as out:
+        w = Writer(out, compression=CompressionType.ZSTD)
+        w.start(profile="ros2", library="herding_sim (recovered)")
+        schema_id = {sid: w.register_schema(s.name, s.encoding, s.data) for sid, s in schemas.items()}
+        channel_id = {
+            cid: w.register_channel(c.topic, c.message_encoding, schema_id.get(c.schema_id, 0), c.metadata)
+            for cid, c in channels.items()
+        }
+        written = 0
+        for m in messages:
+            if m.channel_id in channel_id:
+                w.add_message(channel_id[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
+                written += 1
+        w.finish()
+    path.replace(kept)
+    tmp.replace(path)
+    return {"messages": written, "channels": len(channel_id), "original": kept.name, "read_until": ended}

@@ -56,6 +56,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     except FaultError as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2
+    if args.compose < 0:
+        print("herd: --compose: dogs per process must be >= 0", file=sys.stderr)
+        return 2
+    if args.compose and faults.kill:
+        print("herd: --kill needs a process per dog (leave out --compose)", file=sys.stderr)
+        return 2
     if faults and args.engine != "ros":
         print("herd: fault options need the ROS graph (--engine ros)", file=sys.stderr)
         return 2
@@ -70,8 +76,17 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         if faults:
             print(f"herd: faults: {'; '.join(faults.describe())}", file=sys.stderr)
+        sim = {"sheep_sim": {"mocap_rate": args.mocap_rate}} if args.mocap_rate else None
         code, summary = run_graph(
-            scenario, path, out, clock=args.clock, animate=args.animate, faults=faults, overrides=overrides
+            scenario,
+            path,
+            out,
+            clock=args.clock,
+            animate=args.animate,
+            faults=faults,
+            overrides=overrides,
+            extra_params=sim,
+            compose=args.compose,
         )
     else:
         from herding_sim.engine import simulate
@@ -136,6 +151,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_recover(args: argparse.Namespace) -> int:
+    from herding_sim.bag import bag_is_complete, recover_bag
+
+    path = Path(args.run)
+    bag = path / "run.mcap" if path.is_dir() else path
+    if not bag.exists():
+        print(f"herd: {bag}: no such bag", file=sys.stderr)
+        return 2
+    if bag_is_complete(bag):
+        print(f"herd: {bag} is complete; nothing to recover", file=sys.stderr)
+        return 0
+    info = recover_bag(bag)
+    print(
+        f"herd: {bag}: recovered {info['messages']} messages on {info['channels']} channels "
+        f"(read until {info['read_until']}); the original is {bag.parent / info['original']}",
+        file=sys.stderr,
+    )
+    return 0
+
+
 def cmd_list(_args: argparse.Namespace) -> int:
     from herding_sim.catalog import listing
 
@@ -161,6 +196,20 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--animate", action="store_true", help="also write run.gif, the run as an animation")
     r.add_argument("--mode", choices=("faithful", "robust"), help="override the scenario's mode")
     r.add_argument("--max-speed", dest="max_speed", type=float, metavar="M_S", help="override robot.max_speed (m/s)")
+    r.add_argument(
+        "--compose",
+        type=int,
+        default=0,
+        metavar="K",
+        help="run K dogs (with their bridges) per process on one executor (default 0: a process each)",
+    )
+    r.add_argument(
+        "--mocap-rate",
+        dest="mocap_rate",
+        type=float,
+        metavar="HZ",
+        help="pose frames per second of the simulator (default: one per control period); ROS graph only",
+    )
     r.add_argument(
         "--clock",
         choices=("lockstep", "realtime"),
@@ -189,6 +238,9 @@ def main(argv: list[str] | None = None) -> int:
     sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
     sw.set_defaults(func=cmd_sweep)
+    rc = sub.add_parser("recover", help="make an unclosed run.mcap (its recorder was killed) readable")
+    rc.add_argument("run", help="a run folder, or the path of its run.mcap")
+    rc.set_defaults(func=cmd_recover)
     ls = sub.add_parser("list", help="list the scenario library")
     ls.set_defaults(func=cmd_list)
     args = parser.parse_args(argv)

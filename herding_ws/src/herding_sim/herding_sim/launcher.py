@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from herding_control.scenario import Scenario
+from herding_sim.bag import bag_is_complete, recover_bag
 
 PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
 
@@ -54,8 +55,10 @@ class Graph:
         extra_params: dict[str, dict[str, str]] | None = None,
         animate: bool = False,
         overrides: dict[str, object] | None = None,
+        compose: int = 0,
     ):
         self.animate = animate
+        self.compose = compose  # dogs (with their bridges) per process; 0: a process per dog and per bridge
         self.overrides = overrides or {}  # parameters every node takes (mode, max_speed)
         self.s, self.path, self.out, self.clock = scenario, scenario_path.resolve(), out, clock
         self.extra = extra_params or {}
@@ -82,8 +85,8 @@ class Graph:
             except (OSError, ValueError, IndexError):
                 pass
 
-    def start(self, name: str, package: str, executable: str, params: dict[str, object]) -> Proc:
-        argv = [str(find_executable(package, executable)), "--ros-args", "-r", f"__node:={name}"]
+    def start(self, name: str, package: str, executable: str, params: dict[str, object], remap: bool = True) -> Proc:
+        argv = [str(find_executable(package, executable)), "--ros-args"] + (["-r", f"__node:={name}"] if remap else [])
         for k, v in {**params, **self.extra.get(name, {})}.items():
             argv += ["-p", f"{k}:={v}"]
         log = (self.logs / f"{name}.log").open("w")
@@ -100,7 +103,14 @@ class Graph:
         self.monitor = self.start(
             "monitor", "herding_sim", "monitor", {**base, "out_dir": self.out, "animate": str(self.animate).lower()}
         )
-        for d in s.dogs:
+        dogs = [d.name for d in s.dogs]
+        for i in range(0, len(dogs) if self.compose else 0, max(self.compose, 1)):
+            group = dogs[i : i + self.compose]
+            params = {**base, "dogs": ",".join(group), "bridges": "true"}
+            self.start(
+                f"dogs_{i}_{i + len(group) - 1}", "herding_control", "compose", params, remap=False
+            ).essential = False
+        for d in s.dogs if not self.compose else ():
             # A dog or bridge that dies is a fault the others survive (issue 6): not essential.
             for suffix, package, exe in (
                 ("controller", "herding_control", "dog_node"),
@@ -177,6 +187,7 @@ def run_graph(
     animate: bool = False,
     faults=None,
     overrides: dict[str, object] | None = None,
+    compose: int = 0,
 ) -> tuple[int, dict]:
     """Run the whole graph to the end of the scenario. Returns (exit status, summary).
 
@@ -191,7 +202,7 @@ def run_graph(
     if faults:
         for name, ps in faults.node_params(scenario).items():
             params.setdefault(name, {}).update(ps)
-    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides)
+    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose)
     kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
     reported: set[str] = set()
     wall0 = time.monotonic()
@@ -261,6 +272,15 @@ def run_graph(
         if tty:
             sys.stderr.write("\n")
     summary = _merge(out, scenario, how, g, time.monotonic() - wall0)
+    bag = out / "run.mcap"
+    if bag.exists() and not bag_is_complete(bag):  # the monitor did not close it (killed)
+        summary["bag_recovered"] = recover_bag(bag)
+        g.events.append(
+            f"run.mcap was not closed by the monitor: recovered ({summary['bag_recovered']['messages']} messages)"
+        )
+        from herding_sim.outputs import write_summary
+
+        write_summary(out / "summary.json", summary)
     if faults:
         summary["faults"] = faults.describe()
         from herding_sim.outputs import write_summary

@@ -25,14 +25,17 @@ from herding_control.ros_common import (
     DUAL_TOPIC,
     LATCHED_QOS,
     MARKERS_TOPIC,
+    QUIET_SUB,
     STATUS_TOPIC,
     WORLD_FRAME,
     FrameAssembler,
     HerdingNode,
+    MocapPose,
     ParameterError,
     cmd_vel_topic,
     common_parameters,
     declare,
+    parse_pose,
     pose_topic,
     run_node,
     setpoint_topic,
@@ -102,14 +105,21 @@ class Monitor(HerdingNode):
         self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
         self.closed = False
 
-        def sub(msg_type, topic: str, qos, handler=None) -> None:
+        def sub(msg_type, topic: str, qos, handler=None, parse=None, **kw) -> None:
             type_name = f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+            read = parse or (lambda raw: deserialize_message(raw, msg_type))
             self.create_subscription(
-                msg_type, topic, lambda raw: self.on_raw(topic, type_name, msg_type, raw, handler), qos, raw=True
+                msg_type,
+                topic,
+                lambda raw: self.on_raw(topic, type_name, msg_type, raw, handler, read),
+                qos,
+                raw=True,
+                **kw,
             )
 
         for b in self.sheep + self.dogs:
-            sub(PoseStamped, pose_topic(common.mocap_prefix, b), RECORD_BE, lambda m, b=b: self.on_pose(b, m))
+            topic = pose_topic(common.mocap_prefix, b)
+            sub(PoseStamped, topic, RECORD_BE, lambda m, b=b: self.on_pose(b, m), parse_pose, event_callbacks=QUIET_SUB)
         for d in self.dogs:
             sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE)
             sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE)
@@ -120,15 +130,15 @@ class Monitor(HerdingNode):
         self.publish_markers(static_only=True)
         self.create_timer(0.05, self.flush_partial_frame)
 
-    def on_raw(self, topic, type_name, msg_type, raw: bytes, handler) -> None:
+    def on_raw(self, topic, type_name, msg_type, raw: bytes, handler, read) -> None:
         now = time.time_ns()
         if self.bag is not None:
             self.bag.write(topic, type_name, raw, now, header_stamp_ns(raw, msg_type, now))
         if handler is not None:
-            handler(deserialize_message(raw, msg_type))
+            handler(read(raw))
 
     # -- frames ---------------------------------------------------------------------------
-    def on_pose(self, body: str, msg: PoseStamped) -> None:
+    def on_pose(self, body: str, msg: MocapPose | None) -> None:
         frame = self.frames.add(body, msg)
         if frame is not None:
             self.on_frame(frame)
@@ -214,7 +224,7 @@ class Monitor(HerdingNode):
         if not static_only and self.x:
             m = len(self.sheep)
             x = self.x[-1]
-            trail = np.array(self.x[-400:])
+            trail = np.array(self.x[-400:])[::-4][::-1]  # the last 400 frames, every 4th (building Points is slow)
             for j, name in enumerate(self.frames.names):
                 rgba = (0.85, 0.2, 0.2, 1.0) if j < m else (0.15, 0.4, 0.85, 1.0)
                 a = marker("agents", j, Marker.SPHERE, rgba, (0.1, 0.1, 0.05))

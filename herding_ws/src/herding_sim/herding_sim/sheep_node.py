@@ -8,19 +8,19 @@ so a sheep robot runs through the same unicycle bridge as a dog. Not used with s
 from __future__ import annotations
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped, TwistStamped
+from geometry_msgs.msg import TwistStamped
 
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
-    POSE_QOS,
     WORLD_FRAME,
     FrameAssembler,
     HerdingNode,
+    MocapPose,
     ParameterError,
     common_parameters,
-    pose_topic,
     run_node,
     setpoint_topic,
+    subscribe_poses,
 )
 
 
@@ -37,12 +37,9 @@ class SheepNode(HerdingNode):
         self.model = s.make_sheep_model()
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
         self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_PUB_QOS)
-        for b in self.frames.names:
-            self.create_subscription(
-                PoseStamped, pose_topic(common.mocap_prefix, b), lambda msg, b=b: self.on_pose(b, msg), POSE_QOS
-            )
+        subscribe_poses(self, common.mocap_prefix, self.frames.names, self.on_pose)
 
-    def on_pose(self, body: str, msg: PoseStamped) -> None:
+    def on_pose(self, body: str, msg: MocapPose | None) -> None:
         frame = self.frames.add(body, msg)
         if frame is None:
             return

@@ -32,6 +32,7 @@ from std_msgs.msg import Empty
 from herding_control.ros_common import (
     DUAL_TOPIC,
     POSE_QOS,
+    QUIET_PUB,
     WORLD_FRAME,
     HerdingNode,
     ParameterError,
@@ -42,10 +43,10 @@ from herding_control.ros_common import (
     liveliness_qos,
     pose_topic,
     run_node,
-    sec_to_stamp,
-    set_yaw,
+    serialize_pose,
     setpoint_topic,
     stamp_key,
+    time_key,
     watch_liveliness,
 )
 from herding_sim.faults import parse_windows
@@ -77,6 +78,22 @@ class SheepSim(HerdingNode):
             self, "pose_noise", 0.0, "Std of Gaussian noise on published positions, m.", lo=0.0, hi=1.0
         )
         self.latency = declare(self, "latency", 0.0, "Delay before a frame is published, s.", lo=0.0, hi=5.0)
+        rate = declare(
+            self,
+            "mocap_rate",
+            0.0,
+            "Pose frames per second (a Vicon's 100 Hz); 0: one per control period (1/dt). A whole "
+            "number of frames per period: the dogs answer every one that starts a period.",
+            lo=0.0,
+            hi=1000.0,
+        )
+        self.sub = max(1, round(rate * s.dt)) if rate > 0 else 1
+        if rate > 0 and abs(self.sub - rate * s.dt) > 1e-6:
+            raise ParameterError(
+                f"parameter 'mocap_rate': {rate:g} Hz is not a whole number of frames per control period "
+                f"(dt = {s.dt:g} s)"
+            )
+        self.j = 0  # mocap frames since the last control frame
         self.expected = declare(
             self,
             "expected_subscribers",
@@ -114,7 +131,9 @@ class SheepSim(HerdingNode):
         self.dogs = [b.name for b in s.dogs]
         self.world = World(s.x_S0, s.x_D0, [d.heading for d in s.dogs], s.make_sheep_model(), s.zones, s.kinematics)
         self.pubs = {
-            b: self.create_publisher(PoseStamped, pose_topic(common.mocap_prefix, b), POSE_QOS)
+            b: self.create_publisher(
+                PoseStamped, pose_topic(common.mocap_prefix, b), POSE_QOS, event_callbacks=QUIET_PUB
+            )
             for b in self.sheep + self.dogs
         }
         self.pubs_by_topic = {p.topic_name: p for p in self.pubs.values()}
@@ -191,7 +210,7 @@ class SheepSim(HerdingNode):
             return
         self.publish_frame()
         if self.clock_mode == "realtime":
-            self.create_timer(self.scenario.dt, self.realtime_tick)
+            self.create_timer(self.scenario.dt / self.sub, self.realtime_tick)
         else:
             self.create_timer(0.05, self.lockstep_check)  # commands trigger the check; this catches timeouts
 
@@ -218,13 +237,14 @@ class SheepSim(HerdingNode):
         else:
             self.commands[k] = (key, c, time.monotonic())
 
-    def command_matrix(self, fresh) -> np.ndarray:
+    def command_matrix(self, fresh, count: bool = True) -> np.ndarray:
+        """The commands to hold (zero where a dog's is not fresh; ``count``: count those missing)."""
         out = np.zeros((len(self.dogs), 2))
         for k in range(len(self.dogs)):
             entry = self.commands.get(k)
             if entry is not None and fresh(entry):
                 out[k] = entry[1]
-            else:
+            elif count:
                 self.missing_commands += 1
         return out
 
@@ -263,19 +283,39 @@ class SheepSim(HerdingNode):
         self.step(self.command_matrix(lambda e: e[0] == self.frame_key))
 
     def realtime_tick(self) -> None:
+        """One mocap period of wall time: the world advances by it with the latest commands held;
+        every ``sub``-th frame is a control instant."""
         if self.finished:
             return
         now = time.monotonic()
-        self.step(self.command_matrix(lambda e: now - e[2] <= self.command_timeout))
+        command = self.command_matrix(lambda e: now - e[2] <= self.command_timeout, count=self.j == 0)
+        if not self.advance(self.scenario.dt / self.sub, command):
+            return
+        self.j = (self.j + 1) % self.sub
+        if self.j == 0:
+            self.publish_frame()
+        else:
+            self.send_poses((self.k + self.j / self.sub) * self.scenario.dt)
 
     def step(self, command: np.ndarray) -> None:
+        """Lockstep: the control period with these commands held, the mocap frames in between
+        published as they come (nobody answers them), then the next control frame."""
+        h = self.scenario.dt / self.sub
+        for j in range(1, self.sub + 1):
+            if not self.advance(h, command):
+                return
+            if j < self.sub:
+                self.send_poses((self.k + j / self.sub) * self.scenario.dt)
+        self.publish_frame()
+
+    def advance(self, h: float, command: np.ndarray) -> bool:
         try:
-            self.world.advance(self.scenario.dt, command)
+            self.world.advance(h, command)
         except IntegrationError as e:
             self.get_logger().error(f"integrator stopped: {e}")
             self.finish("integration_failed")
-            return
-        self.publish_frame()
+            return False
+        return True
 
     # -- kills on time ---------------------------------------------------------------------
     def hold_for_kills(self, t: float) -> bool:
@@ -321,10 +361,19 @@ class SheepSim(HerdingNode):
         self.publish_frame()
 
     def publish_frame(self) -> None:
+        """The next control frame (the one the dogs answer)."""
         if self.hold_for_kills((self.k + 1) * self.scenario.dt):
             return
         self.k += 1
         t = self.k * self.scenario.dt
+        self.send_poses(t)
+        self.frame_key = time_key(t)
+        self.frame_wall = time.monotonic()
+        if self.k >= self.scenario.steps:
+            self.finish("completed")
+
+    def send_poses(self, t: float) -> None:
+        """Every body's pose at time t, as a mocap driver publishes a frame."""
         st = self.world.state
         x = np.vstack([st.x_S, st.x_D])
         if self.noise > 0:
@@ -333,21 +382,14 @@ class SheepSim(HerdingNode):
         f = self.world.model.velocity(st.x_S, st.x_D)
         yaw = np.concatenate([np.arctan2(f[:, 1], f[:, 0]), st.theta])
         msgs = []
+        key = time_key(t)
         for j, body in enumerate(self.sheep + self.dogs):
             if any(b == body and t0 - 1e-9 <= t < t0 + d - 1e-9 for b, t0, d in self.freeze):
                 continue  # fault: this body's pose is not published (a marker lost by the mocap)
-            if any(b == body and abs(t - t0) < 0.5 * self.scenario.dt for b, t0, _ in self.nan):
+            if any(b == body and abs(t - t0) < 0.5 * self.scenario.dt / self.sub for b, t0, _ in self.nan):
                 x[j] = np.nan  # fault: one garbage pose
-            m = PoseStamped()
-            sec_to_stamp(t, m.header.stamp)
-            m.header.frame_id = WORLD_FRAME
-            m.pose.position.x, m.pose.position.y = float(x[j, 0]), float(x[j, 1])
-            set_yaw(m.pose.orientation, float(yaw[j]))
-            msgs.append((body, m))
-        probe = PoseStamped()
-        sec_to_stamp(t, probe.header.stamp)
-        self.frame_key = stamp_key(probe.header.stamp)
-        self.frame_wall = time.monotonic()
+            # serialized here: a PoseStamped's Python-to-C conversion was a third of this node's time
+            msgs.append((body, serialize_pose(key, WORLD_FRAME, float(x[j, 0]), float(x[j, 1]), float(yaw[j]))))
 
         def send() -> None:
             for body, m in msgs:
@@ -366,8 +408,6 @@ class SheepSim(HerdingNode):
         else:
             send()
         self.write_progress(t)
-        if self.k >= self.scenario.steps:
-            self.finish("completed")
 
     # -- end --------------------------------------------------------------------------------
     def write_progress(self, t: float, force: bool = False) -> None:

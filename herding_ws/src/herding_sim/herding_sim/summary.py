@@ -10,7 +10,7 @@ per dog command; every number of the summary is computed here from those, once:
   ``breached`` is ``min_zone_clearance < 0``.
 - **dog path length**: the length of each dog's polyline through the recorded frames, summed
   over the dogs (metres).
-- **steps**: control periods, ``frames - 1``.
+- **steps**: control periods simulated (``frames - 1`` when the mocap runs at the control rate).
 - counts named ``*_commands`` count dog commands (one per dog per step), ``*_steps`` count steps
   in which at least one dog's command had the property.
 """
@@ -185,7 +185,7 @@ def summarize(
         dog_path_length=dog_path_length(xd),
         sim_time=float(t[-1]) if len(t) else 0.0,
         wall_time=float(wall_time),
-        steps=max(len(t) - 1, 0),
+        steps=round(float(t[-1]) / s.dt) if len(t) else 0,  # control periods (frames may come faster)
         frames=len(t),
         dt=s.dt,
         n_dogs=len(s.dogs),
