@@ -381,9 +381,50 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
     return out
 
 
+def bench_scale(sizes, compose: int, duration: float) -> dict:
+    """Past 10 dogs: K dogs (and their bridges) per process (herd run --compose K), one_to_one,
+    lockstep; frames per second against the in-process engine, and memory per process and in total."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+    from herding_sim.launcher import run_graph
+
+    out = {}
+    print(f"\n== ROS 2 graph past 10 dogs: {compose} dogs per process, one_to_one, lockstep ==")
+    print(f"{'n=m':>5} {'done':>5} {'fps':>7} {'in-proc fps':>11} {'procs':>6} {'max MB/proc':>11} {'total MB':>9}")
+    for n in sizes:
+        data = nvn_scenario(n, "one_to_one", duration)
+        ref = simulate(parse_scenario(data))
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / "scenario.yaml"
+            path.write_text(yaml.safe_dump(data))
+            s = parse_scenario(data, str(path))
+            os.environ.pop("ROS_DOMAIN_ID", None)
+            code, summary = run_graph(s, path, Path(tmp) / "out", timeout=1800, compose=compose)
+        rss = summary.get("peak_rss_mb", {})
+        wall = summary.get("wall_time") or float("nan")
+        row = {
+            "completed": code == 0,
+            "frames": summary.get("frames", 0),
+            "fps": summary.get("frames", 0) / wall if wall else float("nan"),
+            "in_process_fps": len(ref.t) / ref.wall_time,
+            "processes": len(summary.get("processes", {})),
+            "peak_rss_mb": rss,
+            "total_peak_rss_mb": sum(rss.values()),
+            "fault_events": len(summary.get("fault_events", [])),
+        }
+        out[f"{n}v{n}/one_to_one/compose{compose}"] = row
+        print(
+            f"{n:>5} {row['completed']!s:>5} {row['fps']:>7.1f} {row['in_process_fps']:>11.0f} {row['processes']:>6} "
+            f"{max(rss.values(), default=0):>11.0f} {row['total_peak_rss_mb']:>9.0f}"
+        )
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("parts", nargs="*", help="core and/or graph (default: both)")
+    p.add_argument("parts", nargs="*", help="core, graph and/or scale (default: core and graph)")
+    p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
+    p.add_argument("--compose", type=int, default=10, help="dogs per process in the scale figures")
     p.add_argument("--sizes", default="2,5,10,20,50", help="n = m for the core figures")
     p.add_argument("--graph-sizes", default="2,5,10", help="n = m for the graph figures")
     p.add_argument("--repeats", type=int, default=200)
@@ -391,9 +432,9 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    unknown = sorted(set(a.parts) - {"core", "graph"})
+    unknown = sorted(set(a.parts) - {"core", "graph", "scale"})
     if unknown:
-        p.error(f"unknown part(s) {', '.join(unknown)}: choose core and/or graph")
+        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph and/or scale")
     results = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -406,6 +447,8 @@ def main() -> int:
         results["solvers"] = bench_solvers([int(x) for x in a.sizes.split(",")], a.repeats)
     if "graph" in a.parts:
         results["graph"] = bench_graph([int(x) for x in a.graph_sizes.split(",")], CONTROLLERS, a.duration)
+    if "scale" in a.parts:
+        results["scale"] = bench_scale([int(x) for x in a.scale_sizes.split(",")], a.compose, 1.0)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwritten: {out_path}")

@@ -33,7 +33,7 @@ def build(host: Node) -> list[HerdingNode]:
     bridges = declare(host, "bridges", True, "Also run each dog's unicycle bridge here.")
     nodes: list[HerdingNode] = []
     for d in dogs:  # the process's -p parameters reach every node; each has its own name
-        own = [Parameter("name", value=d)]
+        own = [Parameter("name", value=d), Parameter("colocated_dogs", value=dogs)]
         nodes.append(DogNode(f"{d}_controller", parameter_overrides=own))
         if bridges:
             nodes.append(UnicycleBridge(f"{d}_bridge", parameter_overrides=own))

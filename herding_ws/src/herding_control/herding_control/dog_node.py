@@ -149,8 +149,13 @@ class DogNode(HerdingNode):
         self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS)
         # Never written: DDS asserts its liveliness; the other dogs (and the simulator) watch it.
         self.alive_pub = self.create_publisher(Empty, alive_topic(self.name), liveliness_qos(self.liveness_timeout))
+        colocated = set(
+            declare(self, "colocated_dogs", [""], "Dogs in this process (compose): not watched.", read_only=True)
+        )
         for r, other in enumerate(self.dogs):
-            if r != self.k:
+            if other in colocated and r != self.k:
+                self.liveness.report(r, True)  # the same process: they live and die together
+            elif r != self.k:
                 watch_liveliness(
                     self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
                 )

@@ -53,7 +53,7 @@ COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=R
 # link) is gone. The commands' publishers (setpoints, cmd_vel) offer the same lease, so that the
 # simulator can watch its bridges; any reader with a longer lease (the default: infinite) is
 # compatible with them.
-LIVENESS_LEASE = 0.5  # s: a controller silent for longer counts as dead
+LIVENESS_LEASE = 2.0  # s: a controller silent for longer counts as dead (shorter lapsed under start-up load)
 
 
 def liveliness_qos(lease: float = LIVENESS_LEASE, base: QoSProfile | None = None) -> QoSProfile:

@@ -191,6 +191,8 @@ class SheepSim(HerdingNode):
         # matched in DDS, not only seen in the graph: a frame sent now reaches every reader
         short = [t for t, n in need.items() if self.pubs_by_topic[t].get_subscription_count() < n]
         short += [sub.topic_name for sub in self.command_subs if sub.get_publisher_count() < 1]
+        # every dog's controller seen alive (DDS): a process still starting up does not lapse later
+        short += [alive_topic(d) for k, d in enumerate(self.dogs) if not self.controller_alive.get(k, False)]
         if s.controller == "dual_subgradient" and self.count_publishers(DUAL_TOPIC) < len(self.dogs):
             short.append(DUAL_TOPIC)
         waited = time.monotonic() - self.started_wall
