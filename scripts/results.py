@@ -457,6 +457,30 @@ def render_library(rows: list[dict]) -> list[str]:
     return [*lines, ""]
 
 
+def sweep_command(ranges: dict, controllers: list[str], runs: int, out: str) -> str:
+    """The `herd sweep` command that reproduces a table row (the flags that differ from the defaults)."""
+    from dataclasses import asdict
+
+    from herding_sim.sweep import Ranges
+
+    default = asdict(Ranges())
+    flags = []
+    for key, v in ranges.items():
+        if key == "robust":
+            continue
+        v = list(v) if isinstance(v, (list, tuple)) else v
+        d = list(default[key]) if isinstance(default[key], (list, tuple)) else default[key]
+        if v == d:
+            continue
+        if isinstance(v, list):
+            text = " ".join(f"{x:g}" for x in v)
+        else:
+            text = f"{v:g}" if isinstance(v, float) else str(v)
+        flags.append(f"--{key.replace('_', '-')} {text}")
+    head = f"scripts/herd sweep --out {out} --runs {runs} --controllers {','.join(controllers)}"
+    return " ".join([head, *flags])
+
+
 def render_sweep(d: dict) -> list[str]:
     r = d["ranges"]
     lines = [
@@ -478,7 +502,9 @@ def render_sweep(d: dict) -> list[str]:
             f"{s['dog_path_median']:.3g} | {s['step_time_median_us']:.0f} | "
             f"{' '.join(s['breached_seeds'].split()[:10])} |"
         )
-    return [*lines, "", f"![{d['title']}](figures/{d['figure']})", ""]
+    controllers = [x["controller"] for x in d["summary"]]
+    cmd = sweep_command(r, controllers, d["runs"], f"runs/{d['figure'][6:-4]}")
+    return [*lines, "", f"Reproduce: `{cmd}`", "", f"![{d['title']}](figures/{d['figure']})", ""]
 
 
 def render_budget(b: dict) -> list[str]:
@@ -513,8 +539,20 @@ def render_robust(d: dict) -> list[str]:
         "commanded speed (m/s) | median step (us) | breached starts lost at the start (race) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
+    cmds = []
     for r in d["rows"]:
         s = r["summary"]
+        ranges = {
+            "n_dogs": r["n_dogs"],
+            "n_sheep": r["n_sheep"],
+            "dt": r["dt"],
+            "max_speed": r["dog_speed"],
+            "sheep_max_speed": r["sheep_speed"],
+            "mode": r["mode"],
+        }
+        cmds.append(
+            f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], s['runs'], 'runs/' + r['id'])}`"
+        )
         lines.append(
             f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dt']:g} | "
             f"{r['dog_speed']:g} / {r['sheep_speed']:g} | {r['mode']} | {s['runs']} | **{s['breach_rate']:.1%}** | "
@@ -532,6 +570,10 @@ def render_robust(d: dict) -> list[str]:
     ]
     return [
         *lines,
+        "",
+        "Reproduce a row:",
+        "",
+        *cmds,
         "",
         f"![faithful v robust](figures/{d['figure']})",
         "",

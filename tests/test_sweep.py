@@ -68,3 +68,21 @@ def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
 def test_unknown_range_keys_are_refused():
     with pytest.raises(ScenarioError, match="key 'dog_count'"):
         sw.Ranges.from_mapping({"dog_count": 3}, "ranges.yaml")
+
+
+def test_every_range_is_a_flag_of_herd_sweep(tmp_path, capsys):
+    """A table row of docs/RESULTS.md is one command: every Ranges key but `robust` is a flag."""
+    from herding_sim.cli import RANGE_FLAGS, main
+
+    assert set(RANGE_FLAGS) == set(sw.Ranges.__dataclass_fields__) - {"robust"}
+    argv = ["sweep", "--out", str(tmp_path), "--runs", "2", "--jobs", "1", "--controllers", "one_to_one"]
+    argv += ["--n-dogs", "2", "--n-sheep", "2", "--duration", "0.5", "--mode", "robust", "--max-speed", "0.8"]
+    argv += ["--sheep-max-speed", "0.2", "--goal", "0", "0", "--sheep-radius", "1.3", "1.9"]
+    assert main(argv) == 0
+    rows = _rows(tmp_path)
+    assert len(rows) == 2 and all(x["status"] == "ok" for x in rows)
+    s = parse_scenario(
+        sw.random_scenario(sw.Ranges(n_dogs=2, n_sheep=2, mode="robust", max_speed=0.8), "one_to_one", 0)
+    )
+    assert s.mode == "robust"
+    assert float(rows[0]["max_commanded_speed"]) <= 0.8 + 1e-9  # robust mode at 0.8 m/s ran

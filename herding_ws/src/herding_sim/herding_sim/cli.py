@@ -10,6 +10,25 @@ from pathlib import Path
 
 DEFAULT_SCENARIO = "paper_2v2"
 
+# herd sweep: a flag for every key of sweep.Ranges but `robust` (give that one with --ranges)
+RANGE_FLAGS: dict[str, tuple[object, str]] = {
+    "n_dogs": (int, "dogs per start"),
+    "n_sheep": (int, "sheep per start"),
+    "sheep_radius": ("pair", "sheep's distance from the zone's centre (m)"),
+    "sheep_angle": ("pair", "sheep's bearing from the zone's centre (degrees, 0 = +x)"),
+    "dog_radius": ("pair", "dogs' distance from the zone's centre (m)"),
+    "dog_angle": ("pair", "dogs' bearing (degrees)"),
+    "goal": ("pair", "the sheep's goal, x y (m)"),
+    "zone_radius": (float, "the zone's radius R_p (m)"),
+    "min_separation": (float, "no two bodies closer at the start (m)"),
+    "duration": (float, "simulated seconds per start"),
+    "dt": (float, "control period (s)"),
+    "kinematics": ("single_integrator", "dogs' kinematics"),
+    "max_speed": (float, "dogs' top speed (m/s)"),
+    "sheep_max_speed": (float, "sheep's top speed (m/s)"),
+    "mode": ("faithful", "faithful (the paper) or robust"),
+}
+
 
 def _progress(duration: float):
     if not sys.stderr.isatty():
@@ -131,7 +150,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         except (OSError, yaml.YAMLError) as e:
             print(f"herd: --ranges {args.ranges}: {e}", file=sys.stderr)
             return 2
-    for key in ("n_dogs", "n_sheep", "duration", "dt", "kinematics", "max_speed"):
+    for key in RANGE_FLAGS:
         v = getattr(args, key)
         if v is not None:
             data[key] = v
@@ -228,13 +247,17 @@ def main(argv: list[str] | None = None) -> int:
     sw.add_argument("--controllers", default="centralized,one_to_one,dual_subgradient")
     sw.add_argument("--runs", type=int, default=20, help="seeded starts per controller")
     sw.add_argument("--seed", type=int, default=0, help="first seed (seeds are SEED .. SEED+RUNS-1)")
-    sw.add_argument("--ranges", help="YAML file of the ranges (see herding_sim/sweep.py: Ranges)")
-    sw.add_argument("--n-dogs", dest="n_dogs", type=int)
-    sw.add_argument("--n-sheep", dest="n_sheep", type=int)
-    sw.add_argument("--duration", type=float)
-    sw.add_argument("--dt", type=float)
-    sw.add_argument("--kinematics", choices=("single_integrator", "unicycle"))
-    sw.add_argument("--max-speed", dest="max_speed", type=float)
+    sw.add_argument("--ranges", help="YAML file of the ranges (see herding_sim/sweep.py: Ranges); flags override it")
+    for key, (kind, help_text) in RANGE_FLAGS.items():
+        flag = "--" + key.replace("_", "-")
+        if kind == "pair":
+            names = ("X", "Y") if key == "goal" else ("LO", "HI")
+            sw.add_argument(flag, dest=key, type=float, nargs=2, metavar=names, help=help_text)
+        elif kind in ("faithful", "single_integrator"):
+            choices = ("faithful", "robust") if kind == "faithful" else ("single_integrator", "unicycle")
+            sw.add_argument(flag, dest=key, choices=choices, help=help_text)
+        else:
+            sw.add_argument(flag, dest=key, type=kind, help=help_text)
     sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
     sw.set_defaults(func=cmd_sweep)
