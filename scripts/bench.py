@@ -250,6 +250,7 @@ def bag_latency(path: Path) -> tuple[list[float], int]:
 
 PONG = r"""
 import rclpy
+from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from geometry_msgs.msg import PoseStamped
 rclpy.init()
@@ -258,7 +259,7 @@ pub = n.create_publisher(PoseStamped, "/bench/pong", 10)
 n.create_subscription(PoseStamped, "/bench/ping", pub.publish, 10)
 try:
     rclpy.spin(n)
-except KeyboardInterrupt:
+except (KeyboardInterrupt, ExternalShutdownException):
     pass
 """
 
