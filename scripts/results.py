@@ -550,9 +550,8 @@ def render_robust(d: dict) -> list[str]:
             "sheep_max_speed": r["sheep_speed"],
             "mode": r["mode"],
         }
-        cmds.append(
-            f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], s['runs'], 'runs/' + r['id'])}`"
-        )
+        out = "runs/" + r["id"] + "_" + r["mode"]
+        cmds.append(f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], s['runs'], out)}`")
         lines.append(
             f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dt']:g} | "
             f"{r['dog_speed']:g} / {r['sheep_speed']:g} | {r['mode']} | {s['runs']} | **{s['breach_rate']:.1%}** | "
@@ -627,8 +626,12 @@ def render_faults(rows: list[dict]) -> list[str]:
             + ", ".join(f"{r['command_error_median']:.2g} m/s ({r['condition']})" for r in drops)
             + ", and "
             + ", ".join(f"{r['commands_off_0_1']:.0%} ({r['condition']})" for r in drops)
-            + " of commands are more than 0.1 m/s off: a lost message lets the dogs' copies of the multipliers "
-            "drift apart.",
+            + " of commands are more than 0.1 m/s off"
+            + (
+                ": a lost message lets the dogs' copies of the multipliers drift apart."
+                if max(r["commands_off_0_1"] for r in drops) > 0.01
+                else "."
+            ),
         ]
     return [*lines, ""]
 
