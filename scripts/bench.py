@@ -382,6 +382,45 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
     return out
 
 
+def bench_realtime(sizes, controllers, duration: float) -> dict:
+    """20 Hz of wall time, robust mode (dogs 0.8, sheep 0.2 m/s): commands that missed their frame,
+    frame-to-setpoint latency, and each dog's step time (p99), against the round-trip floor."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.launcher import run_graph
+
+    out = {}
+    print(f"\n== ROS 2 graph, realtime 20 Hz for {duration:g} s, robust mode ==")
+    print(
+        f"{'n=m':>5} {'controller':>17} {'missed':>7} {'faults':>7} {'lat p50 ms':>11} {'lat p99 ms':>11} "
+        f"{'step p99 ms':>12}"
+    )
+    for n in sizes:
+        for c in controllers:
+            data = nvn_scenario(n, c, duration)
+            data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+            with tempfile.TemporaryDirectory() as tmp:
+                path = Path(tmp) / "scenario.yaml"
+                path.write_text(yaml.safe_dump(data))
+                s = parse_scenario(data, str(path))
+                os.environ.pop("ROS_DOMAIN_ID", None)
+                code, summary = run_graph(s, path, Path(tmp) / "out", clock="realtime", timeout=duration + 300)
+                lat, _ = bag_latency(Path(tmp) / "out" / "run.mcap")
+            row = {
+                "completed": code == 0,
+                "missed_commands": summary.get("simulator", {}).get("missing_commands"),
+                "fault_events": len(summary.get("fault_events", [])),
+                "latency_p50_ms": pct(lat, 50),
+                "latency_p99_ms": pct(lat, 99),
+                "step_p99_ms": (summary.get("solve_time_p99_us") or float("nan")) / 1e3,
+            }
+            out[f"{n}v{n}/{c}/robust/realtime"] = row
+            print(
+                f"{n:>5} {c:>17} {row['missed_commands']!s:>7} {row['fault_events']:>7} {row['latency_p50_ms']:>11.2f} "
+                f"{row['latency_p99_ms']:>11.2f} {row['step_p99_ms']:>12.1f}"
+            )
+    return out
+
+
 def bench_scale(sizes, compose: int, duration: float) -> dict:
     """Past 10 dogs: K dogs (and their bridges) per process (herd run --compose K), one_to_one,
     lockstep; frames per second against the in-process engine, and memory per process and in total."""
@@ -423,8 +462,9 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("parts", nargs="*", help="core, graph and/or scale (default: core and graph)")
+    p.add_argument("parts", nargs="*", help="core, graph, realtime and/or scale (default: core and graph)")
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
+    p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
     p.add_argument("--compose", type=int, default=10, help="dogs per process in the scale figures")
     p.add_argument("--sizes", default="2,5,10,20,50", help="n = m for the core figures")
     p.add_argument("--graph-sizes", default="2,5,10", help="n = m for the graph figures")
@@ -433,9 +473,9 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    unknown = sorted(set(a.parts) - {"core", "graph", "scale"})
+    unknown = sorted(set(a.parts) - {"core", "graph", "scale", "realtime"})
     if unknown:
-        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph and/or scale")
+        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph, scale and/or realtime")
     results = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -448,6 +488,9 @@ def main() -> int:
         results["solvers"] = bench_solvers([int(x) for x in a.sizes.split(",")], a.repeats)
     if "graph" in a.parts:
         results["graph"] = bench_graph([int(x) for x in a.graph_sizes.split(",")], CONTROLLERS, a.duration)
+    if "realtime" in a.parts:  # rows of other controllers from an earlier run are kept
+        rt = bench_realtime([int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), 60.0)
+        results["realtime"] = {**results.get("realtime", {}), **rt}
     if "scale" in a.parts:
         results["scale"] = bench_scale([int(x) for x in a.scale_sizes.split(",")], a.compose, 1.0)
     out_path.parent.mkdir(parents=True, exist_ok=True)

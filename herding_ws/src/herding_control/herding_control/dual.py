@@ -320,7 +320,8 @@ class DualAgent:
 
     def receive(self, msg: DualMessage) -> None:
         """A message from another process's dog (own dogs' and non-neighbours' are ignored)."""
-        self.absent.pop(msg.dog, None)  # heard from, on any step: waited for again
+        if msg.key == self.key:  # on this step, even one already finished: waited for again next round
+            self.absent.pop(msg.dog, None)
         if msg.key > self.key:
             self._future.setdefault(msg.key, []).append(msg)  # a neighbour already on the next frame
             return
