@@ -15,6 +15,7 @@ from __future__ import annotations
 import sys
 
 import rclpy
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -61,6 +62,10 @@ def main() -> None:
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException, LauncherGoneError):
         pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
     finally:
         for n in nodes:
             n.close()

@@ -19,6 +19,7 @@ import rclpy
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.executors import ExternalShutdownException
@@ -374,6 +375,10 @@ def run_node(factory: Callable[[], HerdingNode]) -> None:
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException, LauncherGoneError):
         pass
+    except RCLError:
+        if rclpy.ok():
+            raise
+        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
     finally:
         if node is not None:
             node.close()
