@@ -314,10 +314,25 @@ def bench_floor(samples: int = 500) -> dict:
     return row
 
 
+def graph_run(data: dict, **kw) -> tuple[int, dict, list[float]]:
+    """The scenario ``data`` through the whole graph (a domain of the launcher's choosing):
+    exit status, summary, and the frame-to-last-setpoint latencies (ms) from its bag."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.launcher import run_graph
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "scenario.yaml"
+        path.write_text(yaml.safe_dump(data))
+        os.environ.pop("ROS_DOMAIN_ID", None)
+        code, summary = run_graph(parse_scenario(data, str(path)), path, Path(tmp) / "out", **kw)
+        bag = Path(tmp) / "out" / "run.mcap"
+        lat = bag_latency(bag)[0] if bag.exists() else []
+    return code, summary, lat
+
+
 def bench_graph(sizes, controllers, duration: float) -> dict:
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
-    from herding_sim.launcher import run_graph
 
     out: dict = {"floor": bench_floor()}
     rtt = out["floor"]["round_trip_p50_ms"]
@@ -334,14 +349,8 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             if mode == "robust":
                 data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
             ref = simulate(parse_scenario(data))
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "scenario.yaml"
-                path.write_text(yaml.safe_dump(data))
-                s = parse_scenario(data, str(path))
-                os.environ.pop("ROS_DOMAIN_ID", None)
-                code, summary = run_graph(s, path, Path(tmp) / "out", timeout=600)
-                lat, _ = bag_latency(Path(tmp) / "out" / "run.mcap")
-                statuses = summary.get("iterations_median", 0.0)
+            code, summary, lat = graph_run(data, timeout=600)
+            statuses = summary.get("iterations_median", 0.0)
             frames = summary.get("frames", 0)
             wall = summary.get("wall_time") or float("nan")
             dog_mb = [v for k, v in summary.get("peak_rss_mb", {}).items() if k.endswith("_controller")]
@@ -385,8 +394,6 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
 def bench_realtime(sizes, controllers, duration: float) -> dict:
     """20 Hz of wall time, robust mode (dogs 0.8, sheep 0.2 m/s): commands that missed their frame,
     frame-to-setpoint latency, and each dog's step time (p99), against the round-trip floor."""
-    from herding_control.scenario import parse_scenario
-    from herding_sim.launcher import run_graph
 
     out = {}
     print(f"\n== ROS 2 graph, realtime 20 Hz for {duration:g} s, robust mode ==")
@@ -398,13 +405,7 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
         for c in controllers:
             data = nvn_scenario(n, c, duration)
             data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
-            with tempfile.TemporaryDirectory() as tmp:
-                path = Path(tmp) / "scenario.yaml"
-                path.write_text(yaml.safe_dump(data))
-                s = parse_scenario(data, str(path))
-                os.environ.pop("ROS_DOMAIN_ID", None)
-                code, summary = run_graph(s, path, Path(tmp) / "out", clock="realtime", timeout=duration + 300)
-                lat, _ = bag_latency(Path(tmp) / "out" / "run.mcap")
+            code, summary, lat = graph_run(data, clock="realtime", timeout=duration + 300)
             row = {
                 "completed": code == 0,
                 "missed_commands": summary.get("simulator", {}).get("missing_commands"),
@@ -426,7 +427,6 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
     lockstep; frames per second against the in-process engine, and memory per process and in total."""
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
-    from herding_sim.launcher import run_graph
 
     out = {}
     print(f"\n== ROS 2 graph past 10 dogs: {compose} dogs per process, one_to_one, lockstep ==")
@@ -434,12 +434,7 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
     for n in sizes:
         data = nvn_scenario(n, "one_to_one", duration)
         ref = simulate(parse_scenario(data))
-        with tempfile.TemporaryDirectory() as tmp:
-            path = Path(tmp) / "scenario.yaml"
-            path.write_text(yaml.safe_dump(data))
-            s = parse_scenario(data, str(path))
-            os.environ.pop("ROS_DOMAIN_ID", None)
-            code, summary = run_graph(s, path, Path(tmp) / "out", timeout=1800, compose=compose)
+        code, summary, _ = graph_run(data, timeout=1800, compose=compose)
         rss = summary.get("peak_rss_mb", {})
         wall = summary.get("wall_time") or float("nan")
         row = {

@@ -12,27 +12,23 @@ Every other parameter given (``-p key:=value``) goes to every node of the proces
 
 from __future__ import annotations
 
-import sys
-
-import rclpy
-from rclpy._rclpy_pybind11 import RCLError
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from herding_control.dog_node import DogNode
-from herding_control.ros_common import HerdingNode, LauncherGoneError, ParameterError, declare, watch_parent
+from herding_control.ros_common import HerdingNode, ParameterError, declare, run_node
 from herding_control.unicycle_bridge import UnicycleBridge
 
 
-def build(host: Node) -> list[HerdingNode]:
-    """The nodes the host's parameters ask for: a controller per dog of ``dogs``, and its bridge."""
+def build() -> list[HerdingNode]:
+    """The process's nodes: the host (its parameters ``dogs`` and ``bridges``), a controller per
+    dog of ``dogs``, and its bridge."""
+    host = HerdingNode("compose")
     dogs = [d.strip() for d in declare(host, "dogs", "", "Dogs of this process, e.g. dog_0,dog_1.").split(",")]
     dogs = [d for d in dogs if d]
     if not dogs:
         raise ParameterError("parameter 'dogs': required (e.g. -p dogs:=dog_0,dog_1)")
     bridges = declare(host, "bridges", True, "Also run each dog's unicycle bridge here.")
-    nodes: list[HerdingNode] = []
+    nodes: list[HerdingNode] = [host]
     for d in dogs:  # the process's -p parameters reach every node; each has its own name
         own = [Parameter("name", value=d), Parameter("colocated_dogs", value=dogs)]
         nodes.append(DogNode(f"{d}_controller", parameter_overrides=own))
@@ -42,37 +38,7 @@ def build(host: Node) -> list[HerdingNode]:
 
 
 def main() -> None:
-    try:
-        rclpy.init(args=sys.argv)
-    except Exception as e:
-        print(f"[FATAL] could not start: {e}", file=sys.stderr, flush=True)
-        sys.exit(2)
-    host = Node("compose")
-    nodes: list[HerdingNode] = []
-    code = 0
-    executor = SingleThreadedExecutor()
-    try:
-        nodes = build(host)
-        for n in nodes:
-            executor.add_node(n)
-        watch_parent(nodes[0])
-        executor.spin()
-    except ParameterError as e:
-        print(f"[FATAL] {e}", file=sys.stderr, flush=True)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException, LauncherGoneError):
-        pass
-    except RCLError:
-        if rclpy.ok():
-            raise
-        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
-    finally:
-        for n in nodes:
-            n.close()
-            n.destroy_node()
-        host.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(code)
+    run_node(build)
 
 
 if __name__ == "__main__":

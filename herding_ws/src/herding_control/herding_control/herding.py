@@ -179,8 +179,6 @@ class Liveness:
         before = ctrl.alive.copy()
         if np.array_equal(alive, before):
             return None
-        if not alive.any():
-            return None  # cannot be: this dog is alive
         what = ctrl.set_alive(alive, x_S, x_D)
         gone = [self.names[r] for r in np.flatnonzero(before & ~alive)]
         back = [self.names[r] for r in np.flatnonzero(~before & alive)]

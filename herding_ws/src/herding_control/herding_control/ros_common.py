@@ -22,7 +22,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -353,9 +353,10 @@ def watch_parent(node: HerdingNode) -> None:
     node.create_timer(0.5, check)
 
 
-def run_node(factory: Callable[[], HerdingNode]) -> None:
-    """The whole lifecycle of a node: init, build, spin, and a clean end on SIGINT or SIGTERM,
-    or when the launcher that started it dies (``PARENT_ENV``).
+def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
+    """The whole lifecycle of a process's node (or nodes, on one executor: compose): init,
+    build, spin, and a clean end on SIGINT or SIGTERM, or when the launcher that started it dies
+    (``PARENT_ENV``).
 
     A ParameterError at construction ends the process with status 2 and a message naming it.
     """
@@ -364,12 +365,16 @@ def run_node(factory: Callable[[], HerdingNode]) -> None:
     except Exception as e:  # e.g. a params file rcl cannot parse
         print(f"[FATAL] could not start: {e}", file=sys.stderr, flush=True)
         sys.exit(2)
-    node = None
+    nodes: list[HerdingNode] = []
     code = 0
     try:
-        node = factory()
-        watch_parent(node)
-        rclpy.spin(node)
+        built = factory()
+        nodes = built if isinstance(built, list) else [built]
+        watch_parent(nodes[0])
+        executor = SingleThreadedExecutor()
+        for n in nodes:
+            executor.add_node(n)
+        executor.spin()
     except ParameterError as e:
         print(f"[FATAL] {e}", file=sys.stderr, flush=True)
         code = 2
@@ -380,9 +385,9 @@ def run_node(factory: Callable[[], HerdingNode]) -> None:
             raise
         # SIGINT/SIGTERM shut the context down while the executor was building its wait set
     finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
+        for n in nodes:
+            n.close()
+            n.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
 
