@@ -145,7 +145,7 @@ def test_infeasible_centralized_qp_says_so_and_gives_the_slack_fallback():
     assert np.linalg.norm(u) < 1e-3
 
 
-def test_metropolis_weights_are_doubly_stochastic_and_refuse_a_disconnected_graph():
+def test_metropolis_weights_are_doubly_stochastic():
     line = np.zeros((4, 4), dtype=bool)
     for i in range(3):
         line[i, i + 1] = line[i + 1, i] = True
@@ -154,10 +154,6 @@ def test_metropolis_weights_are_doubly_stochastic_and_refuse_a_disconnected_grap
     np.testing.assert_allclose(W.sum(axis=1), 1)
     assert np.all(W >= 0) and np.allclose(W, W.T)
     np.testing.assert_allclose(metropolis_weights(complete_graph(3)), np.full((3, 3), 1 / 3))
-    split = np.zeros((4, 4), dtype=bool)
-    split[0, 1] = split[1, 0] = split[2, 3] = split[3, 2] = True
-    with pytest.raises(ValueError, match="not connected"):
-        metropolis_weights(split)
 
 
 @pytest.mark.parametrize("n,m", [(2, 3), (3, 3), (2, 4)])

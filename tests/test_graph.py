@@ -73,6 +73,29 @@ def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(con
     assert_fault_free(summary)
 
 
+@pytest.mark.parametrize("dual", [{"graph": "ring"}, {"comm_radius": 1.0}], ids=["ring", "comm_radius"])
+def test_approach_2_on_a_sparse_graph_through_the_graph_equals_the_in_process_run(dual, tmp_path, isolated):
+    """5 dogs that talk only to their ring neighbours, or only within 1 m (recomputed every
+    frame from the poses), relaying blocks over /herding/dual: the in-process run at every
+    frame (whose commands are eq. (12)'s, tests/test_graphs.py), the graph in use reported, and
+    a split of the graph reported as an event, never a fault."""
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
+    data = {**random_scenario(r, "dual_subgradient", 7), "dual": dual}
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, data)
+    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert summary["dual_graph"] == ("ring" if "graph" in dual else "complete, comm_radius 1 m")
+    splits = [e for e in summary["fault_events"] if e["event"].startswith("communication graph")]
+    assert summary["fault_events"] == splits
+    assert summary["simulator"]["missing_commands"] == 0 and summary["simulator"]["faults_seen"] == []
+    if "graph" in dual:
+        assert summary["graph_pieces_max"] == 1 and not splits
+    else:  # this start's dogs drift apart: the graph splits in 36 of its 60 steps (in-process)
+        assert summary["graph_pieces_max"] > 1 and splits
+
+
 def test_ten_dogs_composed_five_per_process_equal_the_in_process_run(tmp_path, isolated):
     """--compose: several dogs and their bridges in one process, one executor; the same run."""
     from herding_sim.sweep import Ranges, random_scenario

@@ -35,6 +35,7 @@ __all__ = [
     "Centralized",
     "Controller",
     "DogCommand",
+    "Eq12",
     "OneToOne",
     "Problem",
     "QPStatus",
@@ -66,6 +67,8 @@ class DogCommand:
     fallback: bool = False  # u is a fallback, not the solution of the stated problem
     nonfinite: bool = False  # the solver's answer was not finite (replaced by zero, status FAILED)
     solve_time: float = 0.0  # seconds of wall time of the solve
+    graph_pieces: int = 0  # approach 2: connected pieces of the live communication graph (0: no graph)
+    neighbours: tuple[int, ...] = ()  # approach 2: the dogs this one exchanged messages with
 
 
 @dataclass
@@ -192,6 +195,55 @@ def robust_form(st: RobustSettings) -> QPForm:
 # --------------------------------------------------------------------------------------
 
 
+@dataclass
+class Eq12Answer:
+    u: np.ndarray  # (K, 2)
+    status: QPStatus
+    iterations: int
+    slack: float  # largest row slack (robust; 0 in faithful mode, whose fallback is not exact)
+    fallback: bool
+
+
+class Eq12:
+    """Eq. (12) over some dogs' columns, in either mode, as every caller solves it.
+
+    Faithful: min |u|^2 s.t. A u <= b; when that is infeasible or fails, the same problem with a
+    quadratic slack on every row (SLACK_WEIGHT), or zero if that fails too (the status still
+    says what happened). Robust: the speed polygons, an exact L1 slack and the guard nominal.
+    """
+
+    def __init__(self, robust: RobustSettings | None):
+        self.margin = robust.margin if robust else 0.0
+        self.qp = SlackQP(robust_form(robust) if robust else QPForm())
+        self.soft = None if robust else SlackQP(QPForm(slack_linear=0.0, slack_quadratic=SLACK_WEIGHT))
+
+    def reset(self) -> None:
+        self.qp.reset()
+        if self.soft is not None:
+            self.soft.reset()
+
+    def solve(self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None = None) -> Eq12Answer:
+        """``A`` (M, K, 2) the K dogs' blocks of the normalized rows, ``b`` (M,), ``u_nom`` (K, 2)."""
+        M, K, _ = A.shape
+        A2 = A.reshape(M, 2 * K)
+        b = b - self.margin
+        ans = self.qp.solve(A2, b, u_nom)
+        iterations, status, fallback = ans.iterations, ans.status, False
+        u = ans.u.reshape(K, 2)
+        if self.soft is None:  # robust: always feasible; a failure returns the projected iterate
+            return Eq12Answer(u, status, iterations, float(np.max(ans.slack, initial=0.0)), status != QPStatus.SOLVED)
+        s = max(1.0, float(np.max(np.abs(b), initial=0.0)))
+        if not (status == QPStatus.SOLVED and rows_met_scaled(A2, b, u.ravel(), s)):
+            if status == QPStatus.SOLVED:
+                status = QPStatus.FAILED
+            self.qp.reset()  # do not warm-start the next exact solve from an infeasible problem
+            soft = self.soft.solve(A2, b)
+            iterations += soft.iterations
+            u = soft.u.reshape(K, 2) if soft.status == QPStatus.SOLVED else np.zeros((K, 2))
+            fallback = True
+        return Eq12Answer(u, status, iterations, 0.0, fallback)
+
+
 class Centralized(Controller):
     """u^all = argmin |u|^2  s.t.  A^C_i u <= b^C_i for every sheep and zone, eq. (12).
 
@@ -207,16 +259,11 @@ class Centralized(Controller):
 
     def __init__(self, setup: Setup):
         super().__init__(setup)
-        rb = setup.robust
-        self.margin = rb.margin if rb else 0.0
-        self.qp = SlackQP(robust_form(rb) if rb else QPForm())
-        self.soft = None if rb else SlackQP(QPForm(slack_linear=0.0, slack_quadratic=SLACK_WEIGHT))
+        self.eq12 = Eq12(setup.robust)
 
     def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
         super().set_alive(alive, x_S, x_D)
-        self.qp.reset()
-        if self.soft is not None:
-            self.soft.reset()
+        self.eq12.reset()
         return []
 
     def solve(self, p: Problem, dogs: Sequence[int]) -> list[DogCommand]:
@@ -225,26 +272,10 @@ class Centralized(Controller):
         u = np.zeros((self.n, 2))
         if not p.finite:
             return [self.command(np.zeros(2), QPStatus.FAILED, t0, fallback=True) for _ in dogs]
-        A = p.rows_n.A[:, live].reshape(p.rows_n.b.size, -1)
-        b = p.rows_n.b - self.margin
         u_nom = None if p.u_nom is None else p.u_nom[live]
-        ans = self.qp.solve(A, b, u_nom)
-        iterations, status, fallback = ans.iterations, ans.status, False
-        if self.soft is None:  # robust: always feasible; a failure returns the projected iterate
-            fallback = status != QPStatus.SOLVED
-        else:
-            s = max(1.0, float(np.max(np.abs(b), initial=0.0)))
-            ok = status == QPStatus.SOLVED and rows_met_scaled(A, b, ans.u.ravel(), s)
-            if not ok:
-                if status == QPStatus.SOLVED:
-                    status = QPStatus.FAILED
-                self.qp.reset()  # do not warm-start the next exact solve from an infeasible problem
-                soft = self.soft.solve(A, b)
-                iterations += soft.iterations
-                ans.u = soft.u if soft.status == QPStatus.SOLVED else np.zeros_like(ans.u)
-                fallback = True
+        ans = self.eq12.solve(p.rows_n.A[:, live], p.rows_n.b, u_nom)
         u[live] = ans.u
-        slack = float(np.max(ans.slack, initial=0.0)) if self.soft is None else 0.0
+        status, iterations, slack, fallback = ans.status, ans.iterations, ans.slack, ans.fallback
         # Every dog knows every dog's command: the rows' check with the commands as sent.
         u_sent, _ = saturate(np.nan_to_num(u), self.max_speed)
         b_raw = p.rows.b

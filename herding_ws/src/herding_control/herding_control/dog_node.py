@@ -18,7 +18,7 @@ from geometry_msgs.msg import TwistStamped
 from std_msgs.msg import Empty
 
 from herding_control.controllers import DogCommand, QPStatus
-from herding_control.dual import DualMessage
+from herding_control.dual import DualMessage, graph_event
 from herding_control.estimation import VelocityEstimator
 from herding_control.herding import HerdingController, Liveness, predict_sheep
 from herding_control.ros_common import (
@@ -87,6 +87,8 @@ class DogNode(HerdingNode):
             step=step,
             gamma0=declare(self, "dual.gamma0", d.gamma0, "Step scale of the multiplier update.", lo=1e-6, hi=100.0),
             graph=d.graph,
+            graph_kind=d.graph_kind,
+            comm_radius=d.comm_radius,
             round_timeout=declare(
                 self,
                 "dual.round_timeout",
@@ -136,6 +138,7 @@ class DogNode(HerdingNode):
         self.estimator = VelocityEstimator(len(self.dogs))
         self.liveness = Liveness(self.dogs, self.k, self.liveness_timeout)
         self.pending_events: list[str] = []
+        self.graph_pieces = 1  # approach 2: pieces of the communication graph at the last command
         self.step: StepContext | None = None
         self.round_started = 0.0  # when this dog last sent a round (round_timeout counts from it)
         self.ready = False  # its readers have matched (see matched)
@@ -290,6 +293,10 @@ class DogNode(HerdingNode):
             self.round_started = time.monotonic()
         for d in messages:
             msg = DualMultipliers(dog=self.dogs[d.dog], round=d.round, mu=d.mu.tolist(), residual=float(d.residual))
+            if d.blocks is not None:  # the relay
+                msg.block_dogs = [self.dogs[k] for k in d.blocks]
+                msg.blocks = np.concatenate(list(d.blocks.values())).tolist()
+                msg.complete = d.complete
             msg.header.stamp = self.step.frame.stamp
             msg.header.frame_id = WORLD_FRAME
             self.dual_pub.publish(msg)
@@ -302,7 +309,15 @@ class DogNode(HerdingNode):
         agent = self.ctrl.controller.agent(self.k)
         r = self.dogs.index(msg.dog)
         key = self.period(stamp_to_sec(msg.header.stamp))
-        agent.receive(DualMessage(r, key, msg.round, np.asarray(msg.mu, float), msg.residual))
+        blocks = None
+        if msg.block_dogs:
+            flat = np.asarray(msg.blocks, float)
+            if flat.size % len(msg.block_dogs) or any(d not in self.dogs for d in msg.block_dogs):
+                self.get_logger().warning(f"malformed relay message from {msg.dog}: dropped", throttle_duration_sec=1.0)
+                return
+            parts = np.split(flat, len(msg.block_dogs))
+            blocks = {self.dogs.index(d): p for d, p in zip(msg.block_dogs, parts, strict=True)}
+        agent.receive(DualMessage(r, key, msg.round, np.asarray(msg.mu, float), msg.residual, blocks, msg.complete))
         if not agent.done:
             self.send(agent.advance())
             self.finish_dual()
@@ -345,6 +360,12 @@ class DogNode(HerdingNode):
         self.setpoint_pub.publish(msg)
         self.answered = (step.frame.key, msg)
         alive = self.ctrl.alive if self.ctrl is not None else np.ones(len(self.dogs), dtype=bool)
+        if cmd.graph_pieces != self.graph_pieces and self.ctrl is not None:
+            if cmd.graph_pieces > 1 or self.graph_pieces > 1:
+                event = graph_event(self.ctrl.controller.pieces, self.dogs)
+                self.pending_events.append(event)
+                self.get_logger().warning(event)
+            self.graph_pieces = cmd.graph_pieces
         st = DogStatus(
             dog=self.name,
             controller=self.scenario.controller,
@@ -366,6 +387,8 @@ class DogNode(HerdingNode):
             alive_dogs=[d for d, a in zip(self.dogs, alive, strict=True) if a],
             events=self.pending_events,
             barrier_met=DogStatus.BARRIER_UNKNOWN if cmd.barrier_met is None else int(cmd.barrier_met),
+            neighbours=[self.dogs[r] for r in cmd.neighbours],
+            graph_pieces=int(cmd.graph_pieces),
         )
         self.pending_events = []
         st.header.stamp = step.frame.stamp

@@ -20,14 +20,15 @@ from functools import partial
 import numpy as np
 
 from herding_control.barrier import HerdingRows
-from herding_control.controllers import Controller, DogCommand, Problem, QPStatus, Setup
+from herding_control.controllers import Controller, DogCommand, Eq12, Problem, QPStatus, Setup
 from herding_control.qp import project_polygon, speed_polygon
 from herding_control.scenario import DualSettings, RobustSettings, Scenario
 
 DUAL_RULES = ("diminishing", "accelerated")
-# Rounds a neighbour may miss in a row before its last residual stops holding up the stopping
-# test (with 30 % loss, five losses in a row happen in 0.2 % of rounds).
-ABSENT_ROUNDS = 5
+# Timeouts in a row after which a silent neighbour is taken for gone (its last message stands
+# in) until heard from again; with 30 % loss, ten losses of one message in a row happen once in
+# 170 000 waits. A dead dog costs this many round_timeouts once; DDS liveliness then drops it.
+ABSENT_ROUNDS = 10
 
 
 # --------------------------------------------------------------------------------------
@@ -39,12 +40,29 @@ def complete_graph(n: int) -> np.ndarray:
     return ~np.eye(n, dtype=bool)
 
 
-def connected(adj: np.ndarray) -> bool:
+def components(adj: np.ndarray, alive: np.ndarray | None = None) -> list[list[int]]:
+    """The connected pieces of the graph of the live dogs (each a sorted list of dog indices)."""
     n = adj.shape[0]
-    reach = np.eye(n, dtype=bool)
-    for _ in range(n):
-        reach = reach | ((reach.astype(int) @ adj.astype(int)) > 0)
-    return bool(reach.all())
+    live = np.ones(n, dtype=bool) if alive is None else np.asarray(alive, dtype=bool)
+    seen = ~live
+    pieces = []
+    for k in range(n):
+        if seen[k]:
+            continue
+        piece, todo = [], [k]
+        seen[k] = True
+        while todo:
+            i = todo.pop()
+            piece.append(i)
+            for j in np.flatnonzero(adj[i] & ~seen):
+                seen[j] = True
+                todo.append(int(j))
+        pieces.append(sorted(piece))
+    return pieces
+
+
+def connected(adj: np.ndarray) -> bool:
+    return len(components(adj)) <= 1
 
 
 def metropolis_weights(adjacency: np.ndarray) -> np.ndarray:
@@ -52,15 +70,14 @@ def metropolis_weights(adjacency: np.ndarray) -> np.ndarray:
 
     w_kr = 1 / (1 + max(deg_k, deg_r)) for neighbours, w_kk = 1 - sum of the others. (The
     paper's averaging step, (1/n_D) over the others only, is not a consensus step: its rows do
-    not sum to one, and the literal version does not converge.)
+    not sum to one, and the literal version does not converge.) On a graph in pieces the
+    weights are block diagonal: each piece averages on its own.
     """
     adj = np.asarray(adjacency, dtype=bool)
     if adj.shape[0] != adj.shape[1] or np.any(adj != adj.T):
         raise ValueError("communication graph must be a symmetric adjacency matrix")
     adj = adj & ~np.eye(adj.shape[0], dtype=bool)
     n = adj.shape[0]
-    if not connected(adj):
-        raise ValueError("communication graph is not connected: Algorithm 1 needs a connected graph")
     deg = adj.sum(axis=1)
     W = np.where(adj, 1.0 / (1.0 + np.maximum(deg[:, None], deg[None, :])), 0.0)
     W[np.diag_indices(n)] = 1.0 - W.sum(axis=1)
@@ -68,7 +85,8 @@ def metropolis_weights(adjacency: np.ndarray) -> np.ndarray:
 
 
 def graph_adjacency(scenario: Scenario) -> np.ndarray:
-    """The scenario's dog graph (``dual.graph``; complete when it is not set), (n, n) bool."""
+    """The scenario's dog graph (``dual.graph``; complete when it is not set), (n, n) bool,
+    before the range limit ``dual.comm_radius`` (see ``in_range``)."""
     names = [d.name for d in scenario.dogs]
     n = len(names)
     if scenario.dual.graph is None:
@@ -80,10 +98,25 @@ def graph_adjacency(scenario: Scenario) -> np.ndarray:
     return adj
 
 
+def graph_event(pieces: Sequence[Sequence[int]], names: Sequence[str]) -> str:
+    """A change of the graph's pieces, in words (a DogStatus event)."""
+    if len(pieces) <= 1:
+        return "communication graph connected"
+    parts = " | ".join("{" + ", ".join(names[k] for k in p) + "}" for p in pieces)
+    return f"communication graph in {len(pieces)} pieces: {parts}; each piece shares b in proportion to its dogs"
+
+
+def in_range(adj: np.ndarray, x_D: np.ndarray, radius: float | None) -> np.ndarray:
+    """The edges of ``adj`` between dogs at most ``radius`` m apart (all of them for None)."""
+    if radius is None:
+        return adj
+    d = np.linalg.norm(x_D[:, None, :] - x_D[None, :, :], axis=-1)
+    return adj & (d <= radius)
+
+
 def consensus_weights(adj: np.ndarray, alive: np.ndarray | None = None) -> np.ndarray:
     """Metropolis weights (n, n) on the graph of the live dogs; dead dogs' rows and columns are
-    zero, so the consensus goes on among the others. Raises ValueError if that graph is not
-    connected."""
+    zero, so the consensus goes on among the others."""
     n = adj.shape[0]
     if alive is None or np.all(alive):
         return metropolis_weights(adj)
@@ -214,6 +247,10 @@ class DualMessage:
     round: int
     mu: np.ndarray  # (M,)
     residual: float  # the sender's stopping residual after this round (inf before its first)
+    # dual.step 'relay': the blocks the sender holds (dog -> its columns of A^C and nominal, see
+    # RelayAgent), and whether that is every block of the sender's piece of the graph
+    blocks: dict[int, np.ndarray] | None = None
+    complete: bool = False
 
 
 @dataclass
@@ -226,18 +263,21 @@ class DualResult:
     residual: float
     missed: int
     mu: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (K, M) last projected multipliers
+    slack: float | None = None  # largest row slack, where the agent solved the rows itself (relay)
 
 
 class DualAgent:
     """Algorithm 1 for the local dogs ``dogs`` of one process, one control step at a time.
 
     Round 0 sends the multipliers the dogs ended the previous step with (warm start). The agent
-    computes round t+1 once it holds round t from every remote neighbour, or when the caller says
-    the round timed out (then a missing neighbour's last multipliers and residual stand in, the
-    miss is counted, and that neighbour is not waited for again until it is heard from). It
-    stops when its own residual and its remote neighbours' latest are all under the tolerance
-    (a neighbour missing ABSENT_ROUNDS rounds in a row no longer holds it up), or after K_max
-    rounds. Messages of a later step are kept for it; those of an earlier one are dropped.
+    computes round t+1 once it holds round t from every remote neighbour. When the caller says
+    the round timed out, it sends its last two rounds again rather than going on with a stale
+    stand-in (a lost message costs time, not agreement); a neighbour silent for ABSENT_ROUNDS
+    timeouts in a row is taken for gone (its last multipliers stand in; liveness will tell) until
+    it is heard from again. It stops when its own residual and its remote neighbours' residuals
+    of the same round are all under the tolerance, or after K_max rounds, and then says so to
+    its neighbours (a message flagged ``complete``: its final multipliers stand in for it).
+    Messages of a later step are kept for it; those of an earlier one are dropped.
     """
 
     def __init__(
@@ -294,8 +334,11 @@ class DualAgent:
         self.residual_own = np.inf
         self.residual_of = dict.fromkeys(self.neighbours, np.inf)
         self.misses = 0
+        self.finished: dict[int, int] = {}  # neighbours that ended this step -> their last round
+        self.reply = False
         self._primal = self._make_primal(u_nom)
         out = self._messages(self.msgs[local], np.inf)
+        self._last_sent = list(out)  # the last two rounds' messages, sent again after a timeout
         for msg in self._future.pop(key, []):
             self.receive(msg)
         self._future = {k: v for k, v in self._future.items() if k > key}
@@ -313,60 +356,83 @@ class DualAgent:
 
         return primal
 
-    def _messages(self, mu: np.ndarray, residual: float) -> list[DualMessage]:
-        if not self.neighbours and len(self.dogs) == self.n:
-            return []  # every dog is here: nobody to tell
-        return [DualMessage(k, self.key, self.round, mu[j], residual) for j, k in enumerate(self.dogs)]
+    def _messages(self, mu: np.ndarray, residual: float, complete: bool = False) -> list[DualMessage]:
+        if not self.neighbours:
+            return []  # every dog is here, or none is in reach: nobody to tell
+        return [
+            DualMessage(k, self.key, self.round, mu[j], residual, complete=complete) for j, k in enumerate(self.dogs)
+        ]
 
     def receive(self, msg: DualMessage) -> None:
         """A message from another process's dog (own dogs' and non-neighbours' are ignored)."""
-        if msg.key == self.key:  # on this step, even one already finished: waited for again next round
-            self.absent.pop(msg.dog, None)
         if msg.key > self.key:
             self._future.setdefault(msg.key, []).append(msg)  # a neighbour already on the next frame
             return
-        if msg.key < self.key or self.done:
-            return  # late: a finished step's round
-        if msg.dog not in self.residual_of or np.shape(msg.mu) != self.msgs.shape[1:]:
+        if msg.key < self.key or msg.dog not in self.residual_of or np.shape(msg.mu) != self.msgs.shape[1:]:
+            return  # late (a finished step's round), or not for this dog
+        self.absent.pop(msg.dog, None)
+        if self.done:
+            # a neighbour still on this step is waiting for this dog's rounds: tell it they ended
+            self.reply = self.reply or (not msg.complete and msg.round >= self.round)
             return
+        if msg.complete:
+            self.finished[msg.dog] = msg.round
         if msg.round < self.round:
             return
         self.received.setdefault(msg.round, {})[msg.dog] = (np.asarray(msg.mu, float), msg.residual)
 
     def waiting_for(self) -> list[int]:
-        """Remote neighbours whose message of the current round has not arrived."""
+        """Remote neighbours whose message of the current round has not arrived (and that have
+        neither finished the step nor gone silent for ABSENT_ROUNDS timeouts)."""
         got = self.received.get(self.round, {})
-        return [r for r in self.neighbours if r not in got]
+        return [
+            r
+            for r in self.neighbours
+            if r not in got and r not in self.finished and self.absent.get(r, 0) < ABSENT_ROUNDS
+        ]
 
     def advance(self, timed_out: bool = False) -> list[DualMessage]:
         """Compute as many rounds as the held messages allow; returns the messages to send.
-        When the step ends, ``done`` is set and ``result`` holds the answer."""
+        When the step ends, ``done`` is set and ``result`` holds the answer.
+
+        A round is computed only from every neighbour's message of the round before: after a
+        timeout the agent sends its last two rounds again (a neighbour that lost one is waiting
+        for it; duplicates are ignored) instead of going on with a stale stand-in, so a lost
+        message costs time, not agreement. A neighbour that has finished the step stands in with
+        its final multipliers; one silent for ABSENT_ROUNDS timeouts in a row with its last.
+        """
+        if self.done:
+            if self.reply:
+                self.reply = False
+                return self._messages(self.msgs[self.dogs], self.residual_own, complete=True)
+            return []
         sent: list[DualMessage] = []
-        absent, st = self.absent, self.settings
+        st = self.settings
         while not self.done:
+            if self.waiting_for():
+                if not timed_out:
+                    return sent
+                timed_out = False
+                for r in self.waiting_for():
+                    self.absent[r] = self.absent.get(r, 0) + 1
+                    self.misses += 1
+                if self.waiting_for():
+                    return sent + self._last_sent
+                # the silent neighbours are gone (dead or cut off: liveness will tell); go on
             got = self.received.get(self.round, {})
-            missing = [r for r in self.neighbours if r not in got]
-            if any(r not in absent for r in missing) and not timed_out:
-                return sent
-            for r in missing:  # rounds in a row this neighbour has been missing
-                absent[r] = absent.get(r, 0) + 1
-            self.misses += len(missing)
-            timed_out = False
             for r, (mu, res) in got.items():
                 self.msgs[r] = mu
                 self.residual_of[r] = res
-            # A neighbour not heard from counts with its last residual (inf before its first), so
-            # that a lost message does not end the step early; one missing ABSENT_ROUNDS rounds
-            # in a row no longer holds the others up (it is gone, or cut off: liveness will tell).
+            # Neighbours that finished or are gone no longer hold the stopping test up.
             residuals = [self.residual_own] + [
-                self.residual_of[r] for r in self.neighbours if absent.get(r, 0) < ABSENT_ROUNDS
+                self.residual_of[r] for r in self.neighbours if r in got and r not in self.finished
             ]
             if self.round >= 1 and max(residuals) <= st.tol:
                 self._finish(QPStatus.SOLVED)
-                return sent
+                return sent + self._messages(self.msgs[self.dogs], self.residual_own, complete=True)
             if self.round >= st.K_max:
                 self._finish(QPStatus.MAX_ITER)
-                return sent
+                return sent + self._messages(self.msgs[self.dogs], self.residual_own, complete=True)
             if st.step == "diminishing":
                 self.gamma = dual_step("diminishing", st.gamma0, self.round + 1, self.rows)
             out, self.residual_own = dual_round(
@@ -384,7 +450,9 @@ class DualAgent:
             self.received.pop(self.round, None)
             self.round += 1
             self.msgs[self.dogs] = out
-            sent += self._messages(out, self.residual_own)
+            new = self._messages(out, self.residual_own)
+            self._last_sent = self._last_sent[-len(new) :] + new if new else []
+            sent += new
             if self.on_round is not None and self.on_round(self.state.u_out):
                 self._finish(QPStatus.SOLVED)
         return sent
@@ -398,24 +466,194 @@ class DualAgent:
         )
 
 
+class RelayAgent:
+    """``dual.step: relay``: eq. (12) split across the dogs, solved exactly on any graph.
+
+    The problem min sum_k |u_k - u0_k|^2 s.t. sum_k A_k u_k <= b couples the dogs only through
+    their blocks: dog k's columns A_k (M, 2) of the normalized A^C and its nominal u0_k. A block
+    is 2M + 2 numbers, about two multiplier vectors. So instead of iterating on multipliers the
+    dogs relay blocks: every message carries all the blocks its sender holds for this step, and a
+    dog that holds every block of its piece of the graph solves eq. (12) over that piece itself.
+    This is flooding, the simplest member of the "constraints consensus" family (Notarstefano &
+    Bullo, IEEE TAC 56(10), 2011): exact after at most diameter + 2 message rounds, on any
+    connected graph, cold or warm, where a first-order method that exchanges multipliers needs
+    rounds that grow with the graph's mixing time and the dual's conditioning (scripts/bench
+    prints both). Every dog of a piece solves the same QP on the same blocks, so the copies
+    agree exactly, and each dog knows when they do: it stops once it holds every block, has said
+    so, and every neighbour has said so too. A lost message costs a retransmission after
+    round_timeout, never a wrong answer; a step that runs out of rounds (K_max messages) solves
+    with the blocks it holds, the missing ones from the last step where known, and says so
+    (status MAX_ITER). A graph in pieces: each piece shares b in proportion to its live dogs.
+    """
+
+    def __init__(self, dogs: Sequence[int], n: int, settings: DualSettings, robust: RobustSettings | None = None):
+        self.dogs = list(dogs)
+        self.n = n
+        self.settings = settings
+        self.robust = robust
+        self.eq12 = Eq12(robust)
+        self.warm: dict[int, np.ndarray] | None = None  # last step's blocks (stand-ins for a step cut short)
+        self.absent: dict[int, int] = {}  # neighbours not heard after a retransmission -> how many in a row
+        self.key = -1
+        self.done = True
+        self.result: DualResult | None = None
+        self.on_round: Callable[[np.ndarray], bool] | None = None  # unused: the relay has no iterate
+        self._future: dict[int, list[DualMessage]] = {}
+
+    def start(
+        self, key: int, rows_n: HerdingRows, W: np.ndarray, n_D: int, u_nom: np.ndarray | None = None
+    ) -> list[DualMessage]:
+        """Begin the step of frame ``key``: round 0 sends the local dogs' own blocks.
+        ``W`` is read for the graph only (its support; dead dogs have zero rows)."""
+        self.key, self.done, self.result = key, False, None
+        self.M = rows_n.b.size
+        self.b = rows_n.b
+        self.n_D = n_D
+        local = self.dogs
+        adj = (W > 0) & ~np.eye(self.n, dtype=bool)
+        pieces = components(adj, np.diag(W) > 0)
+        self.piece = sorted({k for p in pieces if set(p) & set(local) for k in p})
+        self.pieces = len(pieces)
+        self.neighbours = [r for r in range(self.n) if r not in local and np.any(adj[local, r])]
+        u0 = np.zeros((self.n, 2)) if u_nom is None else np.asarray(u_nom, float)
+        self.known = {k: np.concatenate([rows_n.A[:, k].ravel(), u0[k]]) for k in local}
+        self.complete_of = dict.fromkeys(self.neighbours, False)
+        self.round = 0
+        self.said_complete = False
+        self.fresh = False
+        self.reply = False
+        self.misses = 0
+        out = self._send()
+        for msg in self._future.pop(key, []):
+            self.receive(msg)
+        self._future = {k: v for k, v in self._future.items() if k > key}
+        if not self.neighbours:
+            self._finish()
+        return out
+
+    @property
+    def complete(self) -> bool:
+        return all(k in self.known for k in self.piece)
+
+    def _send(self) -> list[DualMessage]:
+        self.said_complete = self.complete
+        if not self.neighbours:
+            return []
+        waiting = float(len(self._waiting()))
+        msgs = [
+            DualMessage(k, self.key, self.round, np.zeros(0), waiting, dict(self.known), self.said_complete)
+            for k in self.dogs
+        ]
+        self.round += 1
+        return msgs
+
+    def receive(self, msg: DualMessage) -> None:
+        """A message from another process's dog (own dogs' and non-neighbours' are ignored)."""
+        if msg.key > self.key:
+            self._future.setdefault(msg.key, []).append(msg)
+            return
+        if msg.key < self.key or msg.dog not in self.complete_of or msg.blocks is None:
+            return
+        self.absent.pop(msg.dog, None)
+        if self.done:
+            # a neighbour still short of blocks, or still waiting (perhaps for this dog's lost last
+            # word; the residual of a relay message counts the neighbours its sender waits for)
+            self.reply = self.reply or not msg.complete or msg.residual > 0
+            return
+        for k, blk in msg.blocks.items():
+            if k not in self.known and 0 <= k < self.n and np.shape(blk) == (2 * self.M + 2,):
+                self.known[k] = np.asarray(blk, float)
+                self.fresh = True
+        self.complete_of[msg.dog] = bool(msg.complete)
+
+    def waiting_for(self) -> list[int]:
+        """Neighbours that have not said they hold every block."""
+        return [r for r, c in self.complete_of.items() if not c]
+
+    def _waiting(self) -> list[int]:
+        """Neighbours this dog waits for: not yet complete, and not gone (ABSENT_ROUNDS
+        retransmissions unanswered: dead or cut off, liveness will tell)."""
+        return [r for r in self.waiting_for() if self.absent.get(r, 0) < ABSENT_ROUNDS]
+
+    def advance(self, timed_out: bool = False) -> list[DualMessage]:
+        """Relay what is new (or, after ``timed_out``, everything again); stop when the piece agrees."""
+        if self.done:
+            if self.reply:
+                self.reply = False
+                return self._send()
+            return []
+        sent: list[DualMessage] = []
+        if self.fresh or self.complete != self.said_complete:
+            self.fresh = False
+            sent = self._send()
+        elif timed_out:
+            for r in self.waiting_for():
+                self.absent[r] = self.absent.get(r, 0) + 1
+                self.misses += 1
+            sent = self._send()
+        if self.said_complete and not self._waiting():
+            self._finish()
+        elif self.round > self.settings.K_max:
+            self._finish()
+        return sent
+
+    def _finish(self) -> None:
+        """Solve eq. (12) over the piece with the blocks held (the last step's where one is missing)."""
+        self.done = True
+        blocks, stale = dict(self.known), []
+        for k in self.piece:
+            if k not in blocks and self.warm is not None and k in self.warm:
+                blocks[k] = self.warm[k]
+                stale.append(k)
+        cols = [k for k in self.piece if k in blocks]
+        B = np.stack([blocks[k] for k in cols])  # (K, 2M + 2)
+        A = np.swapaxes(B[:, : 2 * self.M].reshape(len(cols), self.M, 2), 0, 1)  # (M, K, 2)
+        u_nom = B[:, 2 * self.M :] if self.robust else None
+        # each piece its share of b (all of b when the graph is connected)
+        ans = self.eq12.solve(A, self.b * (len(self.piece) / self.n_D), u_nom)
+        status = ans.status
+        if status == QPStatus.SOLVED and (len(cols) < len(self.piece) or stale):
+            status = QPStatus.MAX_ITER
+        u = np.zeros((len(self.dogs), 2))
+        for j, k in enumerate(self.dogs):
+            if k in cols:
+                u[j] = ans.u[cols.index(k)]
+        self.warm = {k: v for k, v in self.known.items()}
+        missing = len(self.piece) - len(self.known)
+        self.result = DualResult(u, status, self.round, float(missing), self.misses, slack=ans.slack)
+        self.eq12_answer = ans
+
+
+Agent = DualAgent | RelayAgent
+
+
+def make_agent(dogs: Sequence[int], n: int, settings: DualSettings, robust: RobustSettings | None = None) -> Agent:
+    """The agent of ``settings.step`` for the local dogs ``dogs`` of n."""
+    if settings.step == "relay":
+        return RelayAgent(dogs, n, settings, robust)
+    return DualAgent(dogs, n, settings, robust)
+
+
 def run_in_memory(
-    agents: Sequence[DualAgent],
+    agents: Sequence[Agent],
     key: int,
     rows_n: HerdingRows,
     W: np.ndarray,
     n_D: int,
     u_nom: np.ndarray | None = None,
+    lost: Callable[[DualMessage, int], bool] | None = None,
 ) -> None:
-    """One step of Algorithm 1 with the agents' messages passed in memory, round by round, as
-    DDS would pass them when none is lost. An agent left waiting for one that has stopped is
-    told its round timed out (what its round_timeout does over topics)."""
+    """One step of approach 2 with the agents' messages passed in memory, round by round, as
+    DDS would pass them. An agent left waiting for one that has stopped, or for a lost message,
+    is told its round timed out (what its round_timeout does over topics). ``lost(msg, j)``:
+    True drops ``msg`` on its way to agent j (loss studies; None: nothing is lost)."""
     outbox = [m for a in agents for m in a.start(key, rows_n, W, n_D, u_nom)]
     while not all(a.done for a in agents):
         for msg in outbox:
-            for a in agents:
-                if msg.dog not in a.dogs:
+            for j, a in enumerate(agents):
+                if msg.dog not in a.dogs and (lost is None or not lost(msg, j)):
                     a.receive(msg)
-        outbox = [m for a in agents if not a.done for m in a.advance()]
+        outbox = [m for a in agents for m in a.advance()]  # a stopped relay may answer
         if not outbox:
             outbox = [m for a in agents if not a.done for m in a.advance(timed_out=True)]
 
@@ -426,12 +664,12 @@ def solve_dual(
     settings: DualSettings,
     robust: RobustSettings | None = None,
     u_nom: np.ndarray | None = None,
-    agent: DualAgent | None = None,
+    agent: Agent | None = None,
 ) -> DualResult:
     """Algorithm 1 for every dog in one agent (vectorized; nobody to wait for). Pass the same
     ``agent`` again to warm-start from its last step."""
     n = rows_n.A.shape[1]
-    agent = agent or DualAgent(range(n), n, settings, robust)
+    agent = agent or make_agent(range(n), n, settings, robust)
     agent.start(agent.key + 1, rows_n, W, n, u_nom)
     agent.advance()
     assert agent.result is not None
@@ -439,12 +677,15 @@ def solve_dual(
 
 
 class DualSubgradient(Controller):
-    """Approach 2 (Algorithm 1), in either mode: the controller of the registry.
+    """Approach 2, in either mode: the controller of the registry.
 
     In a dog process the node drives ``agent(k)`` over /herding/dual; ``solve`` (the in-process
-    simulator) runs one agent per dog with their messages passed in memory. The robust mode's
-    dual differs in two places: the L1 slack caps every multiplier at ``slack_weight``, and a
-    dog's primal step is the projection of its nominal less -A_k^T mu / 2 on its speed polygon.
+    simulator) runs one agent per dog with their messages passed in memory. ``dual.step``
+    chooses the agent: Algorithm 1 (``DualAgent``, 'diminishing' or 'accelerated') or the exact
+    relay of blocks (``RelayAgent``). The robust mode's Algorithm 1 differs in two places: the
+    L1 slack caps every multiplier at ``slack_weight``, and a dog's primal step is the
+    projection of its nominal less -A_k^T mu / 2 on its speed polygon. The communication graph
+    is ``dual.graph`` among the live dogs, cut to ``dual.comm_radius`` on every frame.
     """
 
     name = "dual_subgradient"
@@ -453,36 +694,48 @@ class DualSubgradient(Controller):
     def __init__(self, setup: Setup):
         super().__init__(setup)
         self.adjacency = graph_adjacency(setup.scenario)
-        self.W = consensus_weights(self.adjacency)
-        self._agents: dict[int, DualAgent] = {}
+        self.radius = setup.scenario.dual.comm_radius
+        self.W = consensus_weights(in_range(self.adjacency, setup.x_D0, self.radius))
+        self.pieces = components(self.W > 0)
+        self._agents: dict[int, Agent] = {}
         self._steps = 0  # in-process steps (the key of their messages)
 
-    def agent(self, k: int) -> DualAgent:
+    def agent(self, k: int) -> Agent:
         """Dog k's agent (one per dog, kept across steps for the warm start)."""
         if k not in self._agents:
-            self._agents[k] = DualAgent([k], self.n, self.setup.scenario.dual, self.setup.robust)
+            self._agents[k] = make_agent([k], self.n, self.setup.scenario.dual, self.setup.robust)
         return self._agents[k]
 
     def neighbours(self, k: int) -> list[int]:
-        """The dogs k exchanges multipliers with (live dogs only)."""
+        """The dogs k exchanges multipliers with on the current frame (live dogs only)."""
         return [r for r in range(self.n) if r != k and self.W[k, r] > 0]
 
     def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
         super().set_alive(alive, x_S, x_D)
-        self.W = consensus_weights(self.adjacency, self.alive)  # b shared among the live dogs
+        self.graph_at(x_D)  # b shared among the live dogs
         for a in self._agents.values():
             a.warm = None
         return []
 
+    def graph_at(self, x_D: np.ndarray) -> np.ndarray:
+        """The consensus weights of this frame (every dog sees the same poses, so every dog
+        derives the same graph); keeps its pieces in ``pieces``."""
+        adj = in_range(self.adjacency, x_D, self.radius)
+        self.W = consensus_weights(adj, self.alive)
+        self.pieces = components(adj, self.alive)
+        return self.W
+
     def start(self, k: int, key: int, p: Problem) -> list[DualMessage]:
         """Dog k's round 0 of the step of frame ``key``."""
-        return self.agent(k).start(key, p.rows_n, self.W, int(self.alive.sum()), p.u_nom)
+        W = self.graph_at(p.x_D)
+        return self.agent(k).start(key, p.rows_n, W, int(self.alive.sum()), p.u_nom)
 
     def result_command(self, k: int, t0: float) -> DogCommand:
         """Dog k's command once its agent is done. A row's slack needs every dog's velocity:
-        a dog alone cannot know it (-1 in robust mode)."""
+        Algorithm 1's dog alone cannot know it (-1 in robust mode); the relay's can."""
         r = self.agent(k).result
         assert r is not None
+        slack = (-1.0 if r.slack is None else r.slack) if self.setup.robust else 0.0
         return self.command(
             r.u[0],
             r.status,
@@ -490,7 +743,9 @@ class DualSubgradient(Controller):
             iterations=r.rounds,
             residual=r.residual,
             missed_rounds=r.missed,
-            slack=-1.0 if self.setup.robust else 0.0,
+            slack=slack,
+            graph_pieces=len(self.pieces),
+            neighbours=tuple(self.neighbours(k)),
         )
 
     def solve(self, p: Problem, dogs: Sequence[int]) -> list[DogCommand]:
@@ -500,7 +755,7 @@ class DualSubgradient(Controller):
             return [self.command(np.zeros(2), QPStatus.FAILED, t0, fallback=True) for _ in dogs]
         agents = [self.agent(k) for k in live]
         self._steps += 1
-        run_in_memory(agents, self._steps, p.rows_n, self.W, len(live), p.u_nom)
+        run_in_memory(agents, self._steps, p.rows_n, self.graph_at(p.x_D), len(live), p.u_nom)
         out = {k: self.result_command(k, t0) for k in live}
         if self.setup.robust:  # every dog is here: the rows' slack is known
             slack = self._slack(p, live)
@@ -511,10 +766,13 @@ class DualSubgradient(Controller):
 
     def _slack(self, p: Problem, live: list[int]) -> float:
         """A row is softened only where its multiplier reached the slack weight; elsewhere a small
-        excess is the tolerance of the rounds, as in the faithful Algorithm 1."""
+        excess is the tolerance of the rounds, as in the faithful Algorithm 1. The relay's
+        dogs solved the rows themselves: their slack is exact."""
         rb = self.setup.robust
         assert rb is not None
         results = [self._agents[k].result for k in live]
+        if all(r is not None and r.slack is not None for r in results):
+            return max(float(r.slack) for r in results if r is not None and r.slack is not None)
         u = np.concatenate([r.u for r in results if r is not None])
         mu = np.concatenate([r.mu for r in results if r is not None])
         capped = np.mean(mu, axis=0) >= rb.slack_weight * (1.0 - 1e-3)

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -21,7 +22,8 @@ from herding_control.registry import CONTROLLERS
 
 MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
-DUAL_STEPS = ("diminishing", "accelerated")
+DUAL_STEPS = ("diminishing", "accelerated", "relay")
+GRAPH_KINDS = ("complete", "ring", "path", "star")
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 # Bodies closer than this at the start are "on top of each other" (1/d^3 couplings blow up).
 MIN_SEPARATION = 0.05
@@ -46,9 +48,11 @@ class DualSettings:
 
     K_max: int = 500  # rounds per control step at most
     tol: float = 1e-4  # stop when no dog's output moves more than this in a round, m/s
-    step: str = "accelerated"  # or the paper's 'diminishing' (gamma0 / t)
+    step: str = "accelerated"  # the paper's 'diminishing' (gamma0 / t), or 'relay' (any graph, exact)
     gamma0: float = 1.0
     graph: tuple[tuple[str, str], ...] | None = None  # communication edges; None = complete graph
+    graph_kind: str = "complete"  # how the edges were given: complete | ring | path | star | edges
+    comm_radius: float | None = None  # m: only dogs this close talk (recomputed every frame)
     round_timeout: float = 0.25  # s to wait for a neighbour's round before using its last value
 
 
@@ -284,22 +288,29 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     if K_max != int(K_max):
         dr.fail(f"must be a whole number, got {K_max:g}", "dual.K_max")
     graph_raw = dr.raw("graph", "complete")
+    graph = _graph(dr, graph_raw, [d.name for d in dogs])
+    comm_radius = dr.optional_number("comm_radius", positive=True)
+    sparse = graph is not None or comm_radius is not None
     dual = DualSettings(
         K_max=int(K_max),
         tol=dr.number("tol", 1e-4, positive=True),
-        step=dr.string("step", "accelerated", choices=DUAL_STEPS),
+        # on a graph other than the complete one the default is the exact relay
+        step=dr.string("step", "relay" if sparse else "accelerated", choices=DUAL_STEPS),
         gamma0=dr.number("gamma0", 1.0, positive=True),
-        graph=_graph(dr, graph_raw, [d.name for d in dogs]),
+        graph=graph,
+        graph_kind=graph_raw if isinstance(graph_raw, str) else "edges",
+        comm_radius=comm_radius,
         round_timeout=dr.number("round_timeout", 0.25, positive=True),
     )
     dr.done()
     robust = _robust(_Reader(source, "robust", top.raw("robust", {})))
     if mode == "robust" and max_speed is None:
         rb.fail("mode: robust puts the dogs' top speed inside the controller: set it (m/s)", "robot.max_speed")
-    if dual.graph is not None and dual.step == "accelerated":
+    if sparse and dual.step == "accelerated":
         dr.fail(
             "the 'accelerated' step is exact only on the complete graph (it projects after the consensus "
-            "step); with a communication graph set dual.step: diminishing (the paper's rule)",
+            "step); with a communication graph set dual.step: relay (exact on any graph) or diminishing "
+            "(the paper's rule)",
             "dual.step",
         )
     top.done()
@@ -350,15 +361,37 @@ def _robust(r: _Reader) -> RobustSettings:
     return out
 
 
-def _graph(r: _Reader, raw: Any, dogs: list[str]) -> tuple[tuple[str, str], ...] | None:
-    if raw == "complete":
+def named_edges(kind: str, dogs: Sequence[str]) -> tuple[tuple[str, str], ...] | None:
+    """The edges of a named communication graph over the dogs in scenario order (None: complete).
+    ring: each dog talks to the next, the last to the first; path: the same without the last
+    edge; star: the first dog talks to every other."""
+    n = len(dogs)
+    if kind == "complete":
         return None
+    if kind == "ring":
+        return tuple((dogs[i], dogs[(i + 1) % n]) for i in range(n if n > 2 else n - 1))
+    if kind == "path":
+        return tuple((dogs[i], dogs[i + 1]) for i in range(n - 1))
+    if kind == "star":
+        return tuple((dogs[0], d) for d in dogs[1:])
+    raise ValueError(f"unknown graph {kind!r} (one of {', '.join(GRAPH_KINDS)}, or a list of edges)")
+
+
+def _graph(r: _Reader, raw: Any, dogs: list[str]) -> tuple[tuple[str, str], ...] | None:
+    if isinstance(raw, str):
+        if raw not in GRAPH_KINDS:
+            r.fail(
+                f"must be one of {', '.join(GRAPH_KINDS)} or a list of [dog_a, dog_b] edges, got {raw!r}", "dual.graph"
+            )
+        return named_edges(raw, dogs)
     if not isinstance(raw, list) or not all(isinstance(e, list) and len(e) == 2 for e in raw):
-        r.fail("must be 'complete' or a list of [dog_a, dog_b] edges", "dual.graph")
+        r.fail(f"must be one of {', '.join(GRAPH_KINDS)} or a list of [dog_a, dog_b] edges", "dual.graph")
     for e in raw:
         for d in e:
             if d not in dogs:
                 r.fail(f"edge {e} names {d!r}, which is not a dog", "dual.graph")
+        if e[0] == e[1]:
+            r.fail(f"edge {e} joins {e[0]} to itself", "dual.graph")
     return tuple((str(a), str(b)) for a, b in raw)
 
 

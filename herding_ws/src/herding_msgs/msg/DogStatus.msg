@@ -58,3 +58,10 @@ int8 BARRIER_UNKNOWN = -1
 int8 BARRIER_VIOLATED = 0
 int8 BARRIER_MET = 1
 int8 barrier_met
+
+# Approach 2: the communication graph this step ran on (dual.graph among the live dogs, cut to
+# dual.comm_radius on this frame): the dogs this one exchanged messages with, and the connected
+# pieces of the graph (1: connected; more: each piece shared b in proportion to its dogs, and
+# the coupling between pieces was lost). graph_pieces is 0 for the other controllers.
+string[] neighbours
+uint32 graph_pieces

@@ -1,4 +1,5 @@
-# One dog's Lagrange multipliers for one round of Algorithm 1 (distributed dual subgradient).
+# One dog's message for one round of approach 2: its Lagrange multipliers (Algorithm 1, the
+# distributed dual subgradient), or the problem blocks it relays (dual.step: relay).
 # header.stamp is the stamp of the mocap frame the control step answers: a receiver drops
 # messages of another control step, so rounds of different steps are never mixed.
 std_msgs/Header header
@@ -12,5 +13,15 @@ uint32 round
 # mu_k^t, one multiplier per coupling constraint (row of A^C): sheep-major, zone-minor.
 float64[] mu
 
-# Sender's local residual after this round (change of its primal iterate, m/s).
+# Sender's local residual after this round (change of its primal iterate, m/s). Relay: the
+# number of neighbours the sender still waits for.
 float64 residual
+
+# dual.step relay (empty otherwise): the blocks the sender holds for this step, one per dog
+# named in block_dogs. A dog's block is its columns of the normalized A^C, sheep-major rows of
+# (x, y), then its nominal velocity (x, y): 2 M + 2 numbers, concatenated in block_dogs order.
+string[] block_dogs
+float64[] blocks
+
+# Relay: the sender holds the block of every dog of its piece of the communication graph.
+bool complete

@@ -192,6 +192,7 @@ class Monitor(HerdingNode):
                 stopped_stale=msg.stopped_stale,
                 solve_time=msg.solve_time,
                 iterations=msg.iterations,
+                graph_pieces=msg.graph_pieces,
             )
         )
         speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))

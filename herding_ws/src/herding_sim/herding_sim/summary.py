@@ -50,6 +50,7 @@ class CommandRecord:
     stopped_stale: bool = False
     solve_time: float = 0.0
     iterations: int = 0
+    graph_pieces: int = 0  # approach 2: pieces of the communication graph (0: no graph)
 
     @classmethod
     def of(cls, step: int, dog: int, c: DogCommand) -> CommandRecord:
@@ -66,7 +67,15 @@ class CommandRecord:
             False,
             c.solve_time,
             c.iterations,
+            c.graph_pieces,
         )
+
+
+def describe_graph(s: Scenario) -> str:
+    """Approach 2's communication graph in words, e.g. 'ring, comm_radius 1.5 m'."""
+    d = s.dual
+    kind = d.graph_kind if d.graph_kind != "edges" else f"edges {[list(e) for e in d.graph or ()]}"
+    return kind + (f", comm_radius {d.comm_radius:g} m" if d.comm_radius is not None else "")
 
 
 def dog_path_length(x_D: np.ndarray) -> float:
@@ -125,6 +134,9 @@ class RunSummary:
     solve_time_median_us: float
     solve_time_p99_us: float
     iterations_median: float
+    dual_graph: str | None  # approach 2's communication graph (dual.graph, dual.comm_radius); None otherwise
+    graph_pieces_max: int  # most pieces the graph fell into (1: always connected; 0: no graph)
+    graph_split_steps: int  # steps in which some dog's graph was in more than one piece
     extra: dict[str, Any] = field(default_factory=dict)  # engine-specific keys, merged into the top level
 
     def to_dict(self) -> dict[str, Any]:
@@ -212,5 +224,8 @@ def summarize(
         solve_time_median_us=float(np.median(solve) * 1e6) if solve else 0.0,
         solve_time_p99_us=float(np.percentile(solve, 99) * 1e6) if solve else 0.0,
         iterations_median=float(np.median(iters)) if iters else 0.0,
+        dual_graph=describe_graph(s) if s.controller == "dual_subgradient" else None,
+        graph_pieces_max=max((c.graph_pieces for c in commands), default=0),
+        graph_split_steps=per_step(lambda c: c.graph_pieces > 1),
         extra={"commanded_steps": len(steps), **extra},
     )
