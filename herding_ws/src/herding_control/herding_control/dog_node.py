@@ -318,9 +318,8 @@ class DogNode(HerdingNode):
             parts = np.split(flat, len(msg.block_dogs))
             blocks = {self.dogs.index(d): p for d, p in zip(msg.block_dogs, parts, strict=True)}
         agent.receive(DualMessage(r, key, msg.round, np.asarray(msg.mu, float), msg.residual, blocks, msg.complete))
-        if not agent.done:
-            self.send(agent.advance())
-            self.finish_dual()
+        self.send(agent.advance())  # a stopped agent may answer a neighbour still on this step
+        self.finish_dual()
 
     def check_round_timeout(self) -> None:
         if self.ctrl is None:

@@ -342,6 +342,9 @@ class DualAgent:
         for msg in self._future.pop(key, []):
             self.receive(msg)
         self._future = {k: v for k, v in self._future.items() if k > key}
+        for later in self._future.values():
+            for msg in later:
+                self._ahead(msg)
         return out
 
     def _make_primal(self, u_nom: np.ndarray | None) -> Callable[[np.ndarray], np.ndarray] | None:
@@ -366,7 +369,8 @@ class DualAgent:
     def receive(self, msg: DualMessage) -> None:
         """A message from another process's dog (own dogs' and non-neighbours' are ignored)."""
         if msg.key > self.key:
-            self._future.setdefault(msg.key, []).append(msg)  # a neighbour already on the next frame
+            self._future.setdefault(msg.key, []).append(msg)  # a neighbour already on a later frame
+            self._ahead(msg)
             return
         if msg.key < self.key or msg.dog not in self.residual_of or np.shape(msg.mu) != self.msgs.shape[1:]:
             return  # late (a finished step's round), or not for this dog
@@ -380,6 +384,11 @@ class DualAgent:
         if msg.round < self.round:
             return
         self.received.setdefault(msg.round, {})[msg.dog] = (np.asarray(msg.mu, float), msg.residual)
+
+    def _ahead(self, msg: DualMessage) -> None:
+        """A neighbour on a later step sends no more rounds of this one: not waited for."""
+        if not self.done and msg.dog in self.residual_of:
+            self.finished.setdefault(msg.dog, -1)
 
     def waiting_for(self) -> list[int]:
         """Remote neighbours whose message of the current round has not arrived (and that have
@@ -523,17 +532,33 @@ class RelayAgent:
         self.fresh = False
         self.reply = False
         self.misses = 0
+        self.stand_in: dict[int, np.ndarray] = {}  # blocks of a later step, from neighbours gone ahead
         out = self._send()
         for msg in self._future.pop(key, []):
             self.receive(msg)
         self._future = {k: v for k, v in self._future.items() if k > key}
+        for later in self._future.values():
+            for msg in later:
+                self._ahead(msg)
         if not self.neighbours:
             self._finish()
         return out
 
+    def _ahead(self, msg: DualMessage) -> None:
+        """A neighbour already on a later frame sends no more of this step: its newer blocks
+        stand in for those this dog still lacks (the answer then says so)."""
+        if self.done or msg.dog not in self.complete_of or msg.blocks is None:
+            return
+        for k, blk in msg.blocks.items():
+            if k not in self.known and np.shape(blk) == (2 * self.M + 2,):
+                self.stand_in[k] = np.asarray(blk, float)
+        self.complete_of[msg.dog] = True
+        self.fresh = True
+
     @property
     def complete(self) -> bool:
-        return all(k in self.known for k in self.piece)
+        """Every block of the piece is held (or stands in: a neighbour went on to a later step)."""
+        return all(k in self.known or k in self.stand_in for k in self.piece)
 
     def _send(self) -> list[DualMessage]:
         self.said_complete = self.complete
@@ -551,6 +576,7 @@ class RelayAgent:
         """A message from another process's dog (own dogs' and non-neighbours' are ignored)."""
         if msg.key > self.key:
             self._future.setdefault(msg.key, []).append(msg)
+            self._ahead(msg)
             return
         if msg.key < self.key or msg.dog not in self.complete_of or msg.blocks is None:
             return
@@ -602,7 +628,10 @@ class RelayAgent:
         self.done = True
         blocks, stale = dict(self.known), []
         for k in self.piece:
-            if k not in blocks and self.warm is not None and k in self.warm:
+            if k not in blocks and k in self.stand_in:
+                blocks[k] = self.stand_in[k]
+                stale.append(k)
+            elif k not in blocks and self.warm is not None and k in self.warm:
                 blocks[k] = self.warm[k]
                 stale.append(k)
         cols = [k for k in self.piece if k in blocks]

@@ -81,6 +81,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.compose and faults.kill:
         print("herd: --kill needs a process per dog (leave out --compose)", file=sys.stderr)
         return 2
+    if (args.netns or args.netem) and args.engine != "ros":
+        print("herd: --netns and --netem need the ROS graph (--engine ros)", file=sys.stderr)
+        return 2
+    if args.netem and not args.netns:
+        print("herd: --netem shapes the links of --netns: give both", file=sys.stderr)
+        return 2
+    if args.netns and args.compose:
+        print("herd: --netns puts each dog on a host of its own: leave out --compose", file=sys.stderr)
+        return 2
     if faults and args.engine != "ros":
         print("herd: fault options need the ROS graph (--engine ros)", file=sys.stderr)
         return 2
@@ -92,21 +101,28 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     if args.engine == "ros":
         from herding_sim.launcher import run_graph
+        from herding_sim.netns import NetnsError
 
         if faults:
             print(f"herd: faults: {'; '.join(faults.describe())}", file=sys.stderr)
         sim = {"sheep_sim": {"mocap_rate": args.mocap_rate}} if args.mocap_rate else None
-        code, summary = run_graph(
-            scenario,
-            path,
-            out,
-            clock=args.clock,
-            animate=args.animate,
-            faults=faults,
-            overrides=overrides,
-            extra_params=sim,
-            compose=args.compose,
-        )
+        try:
+            code, summary = run_graph(
+                scenario,
+                path,
+                out,
+                clock=args.clock,
+                animate=args.animate,
+                faults=faults,
+                overrides=overrides,
+                extra_params=sim,
+                compose=args.compose,
+                netns=args.netns,
+                netem=args.netem,
+            )
+        except NetnsError as e:
+            print(f"herd: --netns: {e}", file=sys.stderr)
+            return 2
     else:
         from herding_sim.engine import simulate
         from herding_sim.outputs import write_run
@@ -221,6 +237,18 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         metavar="K",
         help="run K dogs (with their bridges) per process on one executor (default 0: a process each)",
+    )
+    r.add_argument(
+        "--netns",
+        action="store_true",
+        help="each dog (controller and bridge) on a Linux network namespace of its own, DDS over UDP "
+        "through a bridge, as between an arena's computers (root; removed at the end)",
+    )
+    r.add_argument(
+        "--netem",
+        metavar="SPEC",
+        help="with --netns: tc netem on every link, e.g. 'delay 5ms 2ms loss 2%%' (a dog-to-dog message "
+        "crosses two links; needs sch_netem in the kernel)",
     )
     r.add_argument(
         "--mocap-rate",

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from herding_control.scenario import Scenario
 from herding_sim.bag import bag_is_complete, recover_bag
+from herding_sim.netns import LabNetwork
 
 PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
 
@@ -56,8 +57,10 @@ class Graph:
         animate: bool = False,
         overrides: dict[str, object] | None = None,
         compose: int = 0,
+        netns: LabNetwork | None = None,
     ):
         self.animate = animate
+        self.netns = netns  # each dog on a host (network namespace) of its own; None: all on this one
         self.compose = compose  # dogs (with their bridges) per process; 0: a process per dog and per bridge
         self.overrides = overrides or {}  # parameters every node takes (mode, max_speed)
         self.s, self.path, self.out, self.clock = scenario, scenario_path.resolve(), out, clock
@@ -70,9 +73,12 @@ class Graph:
         self.env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.env["PYTHONUNBUFFERED"] = "1"
         self.env[PARENT_ENV] = str(os.getpid())  # nodes end themselves if this launcher dies
+        if netns is not None:
+            self.env = netns.env(self.env)
         self.procs: list[Proc] = []
         self.events: list[str] = []
         self.peak_rss_mb: dict[str, float] = {}
+        self.network: dict | None = None  # --netns: the namespaces and the bytes on each link
 
     def sample_memory(self) -> None:
         """Peak resident memory of every node process (Linux /proc), MB."""
@@ -85,8 +91,19 @@ class Graph:
             except (OSError, ValueError, IndexError):
                 pass
 
-    def start(self, name: str, package: str, executable: str, params: dict[str, object], remap: bool = True) -> Proc:
+    def start(
+        self,
+        name: str,
+        package: str,
+        executable: str,
+        params: dict[str, object],
+        remap: bool = True,
+        host: str | None = None,
+    ) -> Proc:
+        """Start one node process; ``host``: the dog whose network namespace it runs in (--netns)."""
         argv = [str(find_executable(package, executable)), "--ros-args"] + (["-r", f"__node:={name}"] if remap else [])
+        if self.netns is not None:
+            argv = self.netns.prefix(host) + argv
         for k, v in {**params, **self.extra.get(name, {})}.items():
             argv += ["-p", f"{k}:={v}"]
         log = (self.logs / f"{name}.log").open("w")
@@ -116,7 +133,7 @@ class Graph:
                 ("controller", "herding_control", "dog_node"),
                 ("bridge", "herding_control", "unicycle_bridge"),
             ):
-                self.start(f"{d.name}_{suffix}", package, exe, {**base, "name": d.name}).essential = False
+                self.start(f"{d.name}_{suffix}", package, exe, {**base, "name": d.name}, host=d.name).essential = False
         self.sim = self.start(
             "sheep_sim",
             "herding_sim",
@@ -188,13 +205,45 @@ def run_graph(
     faults=None,
     overrides: dict[str, object] | None = None,
     compose: int = 0,
+    netns: bool = False,
+    netem: str | None = None,
 ) -> tuple[int, dict]:
     """Run the whole graph to the end of the scenario. Returns (exit status, summary).
 
     ``faults`` (``faults.Faults``): injected as node parameters, and kills by this loop at their
     simulated time. ``overrides``: parameters given to every node (``mode``, ``max_speed``), which
     ``scenario`` must already have applied. A dog controller or bridge that exits is recorded and the run goes on.
+    ``netns``: each dog on a network namespace of its own, ``netem`` shaping its link (netns.py);
+    the namespaces are removed at the end, also on failure (NetnsError when they cannot be made).
     """
+    if netns and compose:
+        raise ValueError("--netns puts each dog on a host of its own: it does not combine with --compose")
+    if netem and not netns:
+        raise ValueError("--netem shapes the links of --netns: give both")
+    lab = LabNetwork([d.name for d in scenario.dogs], netem) if netns else None
+    try:
+        code, summary = _run_graph(
+            scenario, scenario_path, out, clock, timeout, extra_params, animate, faults, overrides, compose, lab
+        )
+    finally:
+        if lab is not None:
+            lab.close()
+    return code, summary
+
+
+def _run_graph(
+    scenario: Scenario,
+    scenario_path: Path,
+    out: Path,
+    clock: str,
+    timeout: float | None,
+    extra_params: dict | None,
+    animate: bool,
+    faults,
+    overrides: dict[str, object] | None,
+    compose: int,
+    lab: LabNetwork | None,
+) -> tuple[int, dict]:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sim_summary.json", "progress", "hold", "hold.done"):
         (out / stale).unlink(missing_ok=True)
@@ -202,7 +251,7 @@ def run_graph(
     if faults:
         for name, ps in faults.node_params(scenario).items():
             params.setdefault(name, {}).update(ps)
-    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose)
+    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab)
     kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
     reported: set[str] = set()
     wall0 = time.monotonic()
@@ -267,6 +316,8 @@ def run_graph(
             time.sleep(0.1)
     finally:
         g.stop_all()
+        if lab is not None:
+            g.network = {**lab.describe(), "links": lab.link_bytes()}
         for sig, handler in old.items():
             signal.signal(sig, handler)
         if tty:
@@ -352,5 +403,7 @@ def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> di
     summary["processes"] = {p.name: p.popen.returncode for p in g.procs}
     summary["peak_rss_mb"] = {k: round(v, 1) for k, v in g.peak_rss_mb.items()}
     summary["ros_domain_id"] = int(g.env["ROS_DOMAIN_ID"])
+    if g.network is not None:
+        summary["network"] = g.network
     write_summary(path, summary)
     return summary

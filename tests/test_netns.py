@@ -1,0 +1,76 @@
+"""Dogs on hosts of their own: each dog (controller and bridge) in a Linux network namespace,
+joined to the simulator's hub namespace by a veth pair and a bridge, DDS over UDP between them.
+
+Root only (CI runs as root). Every namespace is made by the test's run and removed at its end,
+also when it fails; traffic goes only to addresses inside them.
+"""
+
+import os
+
+import numpy as np
+import pytest
+import yaml
+from test_graph import assert_fault_free, isolated, read_trajectory  # noqa: F401  (isolated: a fixture)
+
+from herding_control.scenario import parse_scenario
+from herding_sim.faults import parse_faults
+from herding_sim.launcher import run_graph
+from herding_sim.netns import LabNetwork, NetnsError, namespaces
+from herding_sim.sweep import Ranges, random_scenario
+
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root (CI runs as root)"),
+]
+
+
+def ring_run(tmp_path, drop: float = 0.0):
+    """5 dogs on a ring (the relay), robust, 3 s, lockstep, each dog on its own host."""
+    from herding_sim.engine import simulate
+
+    r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
+    data = {**random_scenario(r, "dual_subgradient", 7), "dual": {"graph": "ring"}}
+    f = tmp_path / "scenario.yaml"
+    f.write_text(yaml.safe_dump(data))
+    s = parse_scenario(data, str(f))
+    faults = parse_faults(s, [], [f"/herding/dual:{drop}"] if drop else [], [], [], [])
+    before = set(namespaces())
+    code, summary = run_graph(s, f, tmp_path / "out", timeout=300, netns=True, faults=faults)
+    assert set(namespaces()) == before  # every namespace of the run is gone
+    assert code == 0, summary.get("events")
+    _, x = read_trajectory(tmp_path / "out" / "trajectory.csv", [b.name for b in s.sheep + s.dogs])
+    ref = simulate(s)
+    x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+    return summary, x, x_ref
+
+
+def test_dogs_on_hosts_of_their_own_talk_over_udp_and_equal_the_in_process_run(tmp_path, isolated):  # noqa: F811
+    summary, x, x_ref = ring_run(tmp_path)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert_fault_free(summary)
+    net = summary["network"]
+    assert set(net["dogs"]) == {f"dog_{k}" for k in range(5)}
+    for dog, link in net["links"].items():  # the rounds and setpoints crossed each dog's own link
+        assert link["tx_bytes"] > 100_000 and link["rx_bytes"] > 100_000, (dog, link)
+
+
+def test_thirty_percent_of_relay_messages_lost_between_hosts_changes_no_command(tmp_path, isolated):  # noqa: F811
+    """A lost relay message is sent again after round_timeout: the run is the lossless one."""
+    summary, x, x_ref = ring_run(tmp_path, drop=0.3)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert summary["simulator"]["missing_commands"] == 0
+    counts = summary["qp_status_counts"]
+    assert counts["solved"] == sum(counts.values()) > 0  # every step ended with every block (exact)
+
+
+def test_a_link_that_cannot_be_shaped_is_refused_clearly_and_leaves_nothing(tmp_path):
+    before = set(namespaces())
+    with pytest.raises(NetnsError, match="netem"):
+        LabNetwork(["dog_0", "dog_1"], netem="bogus 5ms")
+    assert set(namespaces()) == before
+    try:  # a kernel with sch_netem takes a real spec; this one may refuse it, clearly
+        with LabNetwork(["dog_0"], netem="delay 5ms 2ms loss 2%") as lab:
+            assert lab.describe()["netem"] == "delay 5ms 2ms loss 2%"
+    except NetnsError as e:
+        assert "netem" in str(e)
+    assert set(namespaces()) == before
