@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
+from rclpy.serialization import deserialize_message
 from std_msgs.msg import Empty
 
 from herding_control.controllers import DogCommand, QPStatus
@@ -38,6 +39,7 @@ from herding_control.ros_common import (
     all_matched,
     common_parameters,
     declare,
+    header_and_name,
     liveliness_qos,
     run_node,
     setpoint_topic,
@@ -139,6 +141,7 @@ class DogNode(HerdingNode):
         self.liveness = Liveness(self.dogs, self.k, self.liveness_timeout)
         self.pending_events: list[str] = []
         self.graph_pieces = 1  # approach 2: pieces of the communication graph at the last command
+        self.abandoned = 0  # approach 2: steps given up to join the neighbours on a later frame
         self.step: StepContext | None = None
         self.round_started = 0.0  # when this dog last sent a round (round_timeout counts from it)
         self.ready = False  # its readers have matched (see matched)
@@ -166,7 +169,13 @@ class DogNode(HerdingNode):
         self.create_timer(0.02, self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
-            self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS)
+            # Raw: a message's sender is read from its first bytes, and only a neighbour's is
+            # deserialized (one topic carries every dog's rounds, this dog's own included).
+            self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS, raw=True)
+            # What the received messages allow is computed once per batch the executor delivers
+            # (a guard condition runs after the subscriptions that were ready with it), so that
+            # news from several neighbours goes out in one message, not one each.
+            self.dual_ready = self.create_guard_condition(self.advance_dual)
             self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({self.scenario.mode}) on {s.name} "
@@ -235,8 +244,22 @@ class DogNode(HerdingNode):
         if self.next_control is not None and self.period(frame.t) < self.next_control:
             return False
         if self.ctrl is not None and self.ctrl.distributed and not self.ctrl.controller.agent(self.k).done:
-            self.due_frame = frame  # the latest due frame: taken when the rounds end
-            return False
+            agent = self.ctrl.controller.agent(self.k)
+            ahead = agent.ahead()
+            if ahead is None or self.period(frame.t) < ahead:
+                self.due_frame = frame  # the latest due frame: taken when the rounds end
+                return False
+            # The neighbours are on this later frame already: the rounds of the current one ran
+            # past its control period and cannot end well; join them (the robot holds its last
+            # setpoint), so that all dogs work on one frame again.
+            agent.abandon()
+            self.abandoned += 1
+            self.get_logger().warning(
+                f"{self.abandoned} steps given up to join the neighbours on a later frame "
+                "(approach 2's rounds take longer than the control period)",
+                throttle_duration_sec=2.0,
+            )
+        self.due_frame = None
         self.next_control = self.period(frame.t) + 1
         return True
 
@@ -293,19 +316,27 @@ class DogNode(HerdingNode):
             self.round_started = time.monotonic()
         for d in messages:
             msg = DualMultipliers(dog=self.dogs[d.dog], round=d.round, mu=d.mu.tolist(), residual=float(d.residual))
+            msg.complete, msg.resent = d.complete, d.resent
             if d.blocks is not None:  # the relay
                 msg.block_dogs = [self.dogs[k] for k in d.blocks]
                 msg.blocks = np.concatenate(list(d.blocks.values())).tolist()
-                msg.complete = d.complete
+                msg.stand_in_dogs = [self.dogs[k] for k in d.stand_ins]
             msg.header.stamp = self.step.frame.stamp
             msg.header.frame_id = WORLD_FRAME
             self.dual_pub.publish(msg)
 
-    def on_dual(self, msg: DualMultipliers) -> None:
-        if msg.dog == self.name or msg.dog not in self.dogs or self.ctrl is None:
+    def on_dual(self, raw: bytes) -> None:
+        head = header_and_name(raw)
+        if head is None or self.ctrl is None:
             return
+        sender = head[1]
+        if sender == self.name or sender not in self.dogs:
+            return
+        if not self.ctrl.controller.adjacency[self.k, self.dogs.index(sender)]:
+            return  # not a neighbour on the scenario's graph (comm_radius only removes edges)
         if self.drop_dual > 0 and self.drop_rng.random() < self.drop_dual:
             return  # fault injection: this message is lost
+        msg = deserialize_message(raw, DualMultipliers)
         agent = self.ctrl.controller.agent(self.k)
         r = self.dogs.index(msg.dog)
         key = self.period(stamp_to_sec(msg.header.stamp))
@@ -317,8 +348,23 @@ class DogNode(HerdingNode):
                 return
             parts = np.split(flat, len(msg.block_dogs))
             blocks = {self.dogs.index(d): p for d, p in zip(msg.block_dogs, parts, strict=True)}
-        agent.receive(DualMessage(r, key, msg.round, np.asarray(msg.mu, float), msg.residual, blocks, msg.complete))
-        self.send(agent.advance())  # a stopped agent may answer a neighbour still on this step
+        later = tuple(self.dogs.index(d) for d in msg.stand_in_dogs if d in self.dogs)
+        agent.receive(
+            DualMessage(
+                r, key, msg.round, np.asarray(msg.mu, float), msg.residual, blocks, msg.complete, later, msg.resent
+            )
+        )
+        self.dual_ready.trigger()
+        ahead = agent.ahead()
+        if ahead is not None and self.due_frame is not None and self.period(self.due_frame.t) >= ahead:
+            self.on_frame(self.due_frame)  # join the neighbours on the frame they are on
+
+    def advance_dual(self) -> None:
+        """The rounds the messages received so far allow (a stopped agent may answer a
+        neighbour still on its step), and the command once they end."""
+        if self.ctrl is None:
+            return
+        self.send(self.ctrl.controller.agent(self.k).advance())
         self.finish_dual()
 
     def check_round_timeout(self) -> None:
@@ -335,6 +381,7 @@ class DogNode(HerdingNode):
         step = self.step
         if (
             agent.done
+            and agent.result is not None  # not a step given up
             and step is not None
             and agent.key == self.period(step.frame.t)
             and self.published_key != agent.key

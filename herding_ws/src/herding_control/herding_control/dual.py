@@ -251,6 +251,8 @@ class DualMessage:
     # RelayAgent), and whether that is every block of the sender's piece of the graph
     blocks: dict[int, np.ndarray] | None = None
     complete: bool = False
+    stand_ins: tuple[int, ...] = ()  # relay: dogs whose block in ``blocks`` is of a later frame
+    resent: bool = False  # relay: sent again after round_timeout (the sender heard nothing new)
 
 
 @dataclass
@@ -266,7 +268,26 @@ class DualResult:
     slack: float | None = None  # largest row slack, where the agent solved the rows itself (relay)
 
 
-class DualAgent:
+class _StepAgent:
+    """What every approach-2 agent shares: one control step at a time, keyed by its frame;
+    messages of a later step are kept for it (``_future``)."""
+
+    key: int
+    done: bool
+    result: DualResult | None
+    _future: dict[int, list[DualMessage]]
+
+    def ahead(self) -> int | None:
+        """The latest step a neighbour has been heard on, when that is later than this unfinished
+        one (its rounds overran the control period): the caller may give this one up for it."""
+        return max(self._future) if self._future and not self.done else None
+
+    def abandon(self) -> None:
+        """Give up the current step (no answer) to join the neighbours on a later one."""
+        self.done, self.result = True, None
+
+
+class DualAgent(_StepAgent):
     """Algorithm 1 for the local dogs ``dogs`` of one process, one control step at a time.
 
     Round 0 sends the multipliers the dogs ended the previous step with (warm start). The agent
@@ -305,6 +326,7 @@ class DualAgent:
         # (SOLVED). For studies of the rounds (scripts/bench): the agent's own test is unchanged.
         self.on_round: Callable[[np.ndarray], bool] | None = None
         self._future: dict[int, list[DualMessage]] = {}
+        self.reply = False  # stopped, and a neighbour still on the step is to be told
 
     # -- one step -------------------------------------------------------------------------
     def start(
@@ -475,7 +497,7 @@ class DualAgent:
         )
 
 
-class RelayAgent:
+class RelayAgent(_StepAgent):
     """``dual.step: relay``: eq. (12) split across the dogs, solved exactly on any graph.
 
     The problem min sum_k |u_k - u0_k|^2 s.t. sum_k A_k u_k <= b couples the dogs only through
@@ -488,11 +510,15 @@ class RelayAgent:
     connected graph, cold or warm, where a first-order method that exchanges multipliers needs
     rounds that grow with the graph's mixing time and the dual's conditioning (scripts/bench
     prints both). Every dog of a piece solves the same QP on the same blocks, so the copies
-    agree exactly, and each dog knows when they do: it stops once it holds every block, has said
-    so, and every neighbour has said so too. A lost message costs a retransmission after
-    round_timeout, never a wrong answer; a step that runs out of rounds (K_max messages) solves
-    with the blocks it holds, the missing ones from the last step where known, and says so
-    (status MAX_ITER). A graph in pieces: each piece shares b in proportion to its live dogs.
+    agree exactly, and each dog knows when they do: it stops once it holds every block and has
+    passed them all on (a neighbour that still lacks one, because that message was lost, asks
+    again by its own next message, and a stopped dog answers it). A lost message costs a
+    retransmission after round_timeout, never a wrong answer. A neighbour already on a later
+    frame (a step that overran the control period, realtime) sends no more of this step: its
+    later blocks stand in, are passed on as such, and the answer says so (status MAX_ITER). A
+    step that runs out of rounds (K_max messages) solves with the blocks it holds, the missing
+    ones from the last step where known, and says so (status MAX_ITER). A graph in pieces: each
+    piece shares b in proportion to its live dogs.
     """
 
     def __init__(self, dogs: Sequence[int], n: int, settings: DualSettings, robust: RobustSettings | None = None):
@@ -508,6 +534,9 @@ class RelayAgent:
         self.result: DualResult | None = None
         self.on_round: Callable[[np.ndarray], bool] | None = None  # unused: the relay has no iterate
         self._future: dict[int, list[DualMessage]] = {}
+        self.reply = False  # stopped, and a neighbour still short of blocks is to be told
+        self.replied: set[int] = set()
+        self.complete_of: dict[int, bool] = {}
 
     def start(
         self, key: int, rows_n: HerdingRows, W: np.ndarray, n_D: int, u_nom: np.ndarray | None = None
@@ -533,6 +562,7 @@ class RelayAgent:
         self.reply = False
         self.misses = 0
         self.stand_in: dict[int, np.ndarray] = {}  # blocks of a later step, from neighbours gone ahead
+        self.replied: set[int] = set()  # neighbours answered after this dog stopped
         out = self._send()
         for msg in self._future.pop(key, []):
             self.receive(msg)
@@ -560,13 +590,15 @@ class RelayAgent:
         """Every block of the piece is held (or stands in: a neighbour went on to a later step)."""
         return all(k in self.known or k in self.stand_in for k in self.piece)
 
-    def _send(self) -> list[DualMessage]:
+    def _send(self, resent: bool = False) -> list[DualMessage]:
         self.said_complete = self.complete
         if not self.neighbours:
             return []
         waiting = float(len(self._waiting()))
+        blocks = {**self.stand_in, **self.known}
+        later = tuple(k for k in self.stand_in if k not in self.known)
         msgs = [
-            DualMessage(k, self.key, self.round, np.zeros(0), waiting, dict(self.known), self.said_complete)
+            DualMessage(k, self.key, self.round, np.zeros(0), waiting, blocks, self.said_complete, later, resent)
             for k in self.dogs
         ]
         self.round += 1
@@ -578,17 +610,33 @@ class RelayAgent:
             self._future.setdefault(msg.key, []).append(msg)
             self._ahead(msg)
             return
-        if msg.key < self.key or msg.dog not in self.complete_of or msg.blocks is None:
+        if msg.dog not in self.complete_of or msg.blocks is None:
+            return
+        if msg.key < self.key:
+            # a neighbour still on an earlier frame, short of blocks: what this dog holds now
+            # stands in for them there (see _ahead); it may never get them otherwise
+            if not msg.complete and (msg.resent or msg.dog not in self.replied):
+                self.replied.add(msg.dog)
+                self.reply = self.reply or self.done
+                self.fresh = self.fresh or not self.done
             return
         self.absent.pop(msg.dog, None)
         if self.done:
-            # a neighbour still short of blocks, or still waiting (perhaps for this dog's lost last
-            # word; the residual of a relay message counts the neighbours its sender waits for)
-            self.reply = self.reply or not msg.complete or msg.residual > 0
+            # a neighbour still short of blocks: this dog's last message, which held them all,
+            # crossed it (answered once) or was lost (the neighbour resends after its timeout)
+            if not msg.complete and (msg.resent or msg.dog not in self.replied):
+                self.replied.add(msg.dog)
+                self.reply = True
             return
         for k, blk in msg.blocks.items():
-            if k not in self.known and 0 <= k < self.n and np.shape(blk) == (2 * self.M + 2,):
+            if k in self.known or not 0 <= k < self.n or np.shape(blk) != (2 * self.M + 2,):
+                continue
+            if k not in msg.stand_ins:
                 self.known[k] = np.asarray(blk, float)
+                self.stand_in.pop(k, None)
+                self.fresh = True
+            elif k not in self.stand_in:
+                self.stand_in[k] = np.asarray(blk, float)
                 self.fresh = True
         self.complete_of[msg.dog] = bool(msg.complete)
 
@@ -616,8 +664,11 @@ class RelayAgent:
             for r in self.waiting_for():
                 self.absent[r] = self.absent.get(r, 0) + 1
                 self.misses += 1
-            sent = self._send()
-        if self.said_complete and not self._waiting():
+            sent = self._send(resent=True)
+            if not self._waiting():  # every neighbour it needs is gone: answer with what it holds
+                self._finish()
+                return sent
+        if self.said_complete:  # it holds every block and has passed them all on: done
             self._finish()
         elif self.round > self.settings.K_max:
             self._finish()

@@ -226,6 +226,22 @@ def parse_pose(raw: bytes) -> MocapPose | None:
     return MocapPose(sec * 1_000_000_000 + nanosec, *_POSE_BODY.unpack_from(raw, off))
 
 
+def header_and_name(raw: bytes) -> tuple[int, str] | None:
+    """The stamp (ns) and the first string after the header of a serialized message that
+    starts with a std_msgs/Header and a string (DualMultipliers: the sender's name), read
+    without deserializing the rest; None when it is not little-endian CDR or is cut short."""
+    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+        return None
+    sec, nanosec, n = _POSE_HEAD.unpack_from(raw, 4)
+    off = 4 + ((12 + n + 3) & ~3)  # the string after frame_id, aligned to 4
+    if len(raw) < off + 4:
+        return None
+    (m,) = struct.unpack_from("<I", raw, off)
+    if m == 0 or len(raw) < off + 4 + m:
+        return None
+    return sec * 1_000_000_000 + nanosec, raw[off + 4 : off + 3 + m].decode(errors="replace")
+
+
 def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:
     """A PoseStamped at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as CDR bytes (what
     Publisher.publish sends for a message, at a fraction of the cost)."""

@@ -14,7 +14,7 @@ uint32 round
 float64[] mu
 
 # Sender's local residual after this round (change of its primal iterate, m/s). Relay: the
-# number of neighbours the sender still waits for.
+# number of its neighbours that have not yet said they hold every block.
 float64 residual
 
 # dual.step relay (empty otherwise): the blocks the sender holds for this step, one per dog
@@ -23,5 +23,14 @@ float64 residual
 string[] block_dogs
 float64[] blocks
 
-# Relay: the sender holds the block of every dog of its piece of the communication graph.
+# Algorithm 1: the sender has ended this step (mu is its final value, which stands in for it
+# from now on). Relay: the sender holds the block of every dog of its piece of the graph.
 bool complete
+
+# Relay: dogs whose block above is of a later frame than header.stamp (a neighbour that went on
+# to the next control step before this one ended; the receiver's answer then says it is not exact).
+string[] stand_in_dogs
+
+# Relay: this message repeats the sender's state after its round_timeout (it heard nothing new);
+# a dog that has stopped answers it. (Algorithm 1 resends its last two rounds as they were.)
+bool resent
