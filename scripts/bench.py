@@ -7,6 +7,10 @@
 - graph: the multi-process ROS 2 graph in lockstep for 2 v 2, 5 v 5, 10 v 10 and each
   controller: frames per second of wall time, frame-to-last-setpoint latency (p50, p99),
   dual rounds per step and wall time per round, peak memory per dog process.
+- realtime: 20 Hz of wall time for 60 s per controller; scale: past 10 dogs, composed.
+- sparse: approach 2 on ring and path graphs (rounds to eq. (12), relay against the paper's
+  rule), under message loss, on range-limited graphs, and with each dog on a network
+  namespace of its own at 20 Hz realtime (root).
 Speed goals are read off these figures; no test asserts them.
 """
 
@@ -314,9 +318,11 @@ def bench_floor(samples: int = 500) -> dict:
     return row
 
 
-def graph_run(data: dict, **kw) -> tuple[int, dict, list[float]]:
+def graph_run(data: dict, inspect=None, **kw) -> tuple[int, dict, list[float]]:
     """The scenario ``data`` through the whole graph (a domain of the launcher's choosing):
-    exit status, summary, and the frame-to-last-setpoint latencies (ms) from its bag."""
+    exit status, summary, and the frame-to-last-setpoint latencies (ms) from its bag.
+    ``inspect(out_dir)`` reads the run's outputs before they are deleted (its answer goes into
+    the summary as ``inspected``)."""
     from herding_control.scenario import parse_scenario
     from herding_sim.launcher import run_graph
 
@@ -327,6 +333,8 @@ def graph_run(data: dict, **kw) -> tuple[int, dict, list[float]]:
         code, summary = run_graph(parse_scenario(data, str(path)), path, Path(tmp) / "out", **kw)
         bag = Path(tmp) / "out" / "run.mcap"
         lat = bag_latency(bag)[0] if bag.exists() else []
+        if inspect is not None:
+            summary["inspected"] = inspect(Path(tmp) / "out")
     return code, summary, lat
 
 
@@ -422,6 +430,282 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
     return out
 
 
+# --------------------------------------------------------------------------------------
+# Approach 2 on sparse graphs (issue 12)
+# --------------------------------------------------------------------------------------
+
+
+def ring_edges(kind: str, n: int) -> np.ndarray:
+    from herding_control.dual import complete_graph
+    from herding_control.scenario import named_edges
+
+    names = [f"dog_{k}" for k in range(n)]
+    edges = named_edges(kind, names)
+    if edges is None:
+        return complete_graph(n)
+    adj = np.zeros((n, n), dtype=bool)
+    for a, b in edges:
+        adj[names.index(a), names.index(b)] = adj[names.index(b), names.index(a)] = True
+    return adj
+
+
+def closed_loop_states(n: int):
+    """States of an n v n closed-loop run where eq. (12) is feasible and its answer is not
+    zero: [(rows, u*, the rows of the state before)]."""
+    from herding_control.herding import HerdingController
+    from herding_control.qp import QPForm, QPStatus, SlackQP
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+
+    s = parse_scenario(nvn_scenario(n, "centralized", 5.0))
+    run = simulate(s)
+    ctrl = HerdingController(s)
+    out = []
+    for k in range(1, len(run.u_cmd)):
+        rows = ctrl.rows(run.x_S[k], run.x_D[k])
+        rn = rows.normalized()
+        ans = SlackQP(QPForm()).solve(rn.A_C, rn.b)
+        if ans.status == QPStatus.SOLVED and np.linalg.norm(ans.u) > 0.05:
+            out.append((rows, ans.u, ctrl.rows(run.x_S[k - 1], run.x_D[k - 1])))
+    return out
+
+
+def bench_sparse_rounds(sizes=(5, 10, 20), kinds=("ring", "path"), cap: int = 5000) -> dict:
+    """Rounds until every dog's command is within 1e-3 (relative) of eq. (12)'s, closed-loop
+    states, warm (the previous step's state) and cold: the relay against the paper's rule."""
+    from herding_control.dual import DualAgent, RelayAgent, metropolis_weights, run_in_memory, solve_dual
+    from herding_control.scenario import DualSettings
+
+    out = {}
+    print("\n== approach 2 on sparse graphs: rounds to 1e-3 (relative) of eq. (12), closed-loop states ==")
+    print("   (relay: dogs relay their blocks of eq. (12) and solve it; diminishing: the paper's rule,")
+    print(f"    Algorithm 1 with Metropolis weights, capped at {cap} rounds;")
+    print("    goal: warm median <= 30, p95 <= 100, cold <= 300)")
+    head = f"{'n':>4} {'graph':>6} {'method':>12} {'states':>7} {'warm med':>9} {'warm p95':>9} {'cold med':>9}"
+    print(f"{head} {'max err':>9}")
+    for n in sizes:
+        states = closed_loop_states(n)
+        picks = states[:: max(1, len(states) // 8)][:8]
+        for kind in kinds:
+            W = metropolis_weights(ring_edges(kind, n))
+            # relay: one agent per dog, messages in memory, every state in order (warm)
+            agents = [RelayAgent([k], n, DualSettings(step="relay")) for k in range(n)]
+            warm, errs = [], []
+            for key, (rows, ref, _) in enumerate(states):
+                run_in_memory(agents, key, rows.normalized(), W, n)
+                u = np.concatenate([a.result.u for a in agents])
+                errs.append(np.linalg.norm(u - ref) / max(np.linalg.norm(ref), 1e-9))
+                warm.append(max(a.result.rounds for a in agents))
+            cold = []
+            for rows, _, _ in picks:
+                fresh = [RelayAgent([k], n, DualSettings(step="relay")) for k in range(n)]
+                run_in_memory(fresh, 0, rows.normalized(), W, n)
+                cold.append(max(a.result.rounds for a in fresh))
+            row = {
+                "states": len(states),
+                "warm_median": pct(warm, 50),
+                "warm_p95": pct(warm, 95),
+                "cold_median": pct(cold, 50),
+                "max_rel_err": float(max(errs)),
+            }
+            out[f"{kind}{n}/relay"] = row
+            print(
+                f"{n:>4} {kind:>6} {'relay':>12} {len(states):>7} {row['warm_median']:>9.0f} {row['warm_p95']:>9.0f} "
+                f"{row['cold_median']:>9.0f} {row['max_rel_err']:>9.1e}"
+            )
+            # the paper's rule, on the picked states: cold, and warm from the state before
+            w, c = [], []
+            for rows, ref, prev in picks:
+                c.append(rounds_to(rows, W, "diminishing", ref, None, cap)[1e-3])
+                d = DualAgent(range(n), n, DualSettings(K_max=cap, tol=0.0, step="diminishing"))
+                solve_dual(prev.normalized(), W, d.settings, agent=d)
+                w.append(rounds_to(rows, W, "diminishing", ref, d.warm, cap)[1e-3])
+            row = {"states": len(picks), "warm_median": pct(w, 50), "warm_p95": pct(w, 95), "cold_median": pct(c, 50)}
+            row["cap"] = cap
+            out[f"{kind}{n}/diminishing"] = row
+            print(
+                f"{n:>4} {kind:>6} {'diminishing':>12} {len(picks):>7} {fmt_rounds(row['warm_median'], cap):>9} "
+                f"{fmt_rounds(row['warm_p95'], cap):>9} {fmt_rounds(row['cold_median'], cap):>9} {'-':>9}"
+            )
+    return out
+
+
+def bench_sparse_loss(loss: float = 0.3, n: int = 5) -> dict:
+    """Commands more than 0.1 m/s off eq. (12)'s when each multiplier message is lost with
+    probability ``loss`` (in memory, one agent per dog, closed-loop states in order)."""
+    from herding_control.dual import make_agent, metropolis_weights, run_in_memory
+    from herding_control.scenario import DualSettings
+
+    out = {}
+    states = closed_loop_states(n)
+    print(f"\n== approach 2 under {loss:.0%} message loss, {n} dogs: commands > 0.1 m/s off eq. (12) (goal <= 1 %) ==")
+    print(f"{'graph':>9} {'method':>12} {'commands':>9} {'> 0.1 off':>10} {'median off':>11} {'missed/step':>12}")
+    for kind, step in (("ring", "relay"), ("complete", "accelerated"), ("ring", "diminishing")):
+        W = metropolis_weights(ring_edges(kind, n))
+        settings = DualSettings(step=step, tol=1e-5, K_max=2000)
+        agents = [make_agent([k], n, settings) for k in range(n)]
+        rng = np.random.default_rng(5)
+        off, missed = [], []
+        for key, (rows, ref, _) in enumerate(states):
+            run_in_memory(agents, key, rows.normalized(), W, n, lost=lambda m, j, rng=rng: rng.random() < loss)
+            u = np.concatenate([a.result.u for a in agents])
+            off += list(np.hypot(*(u - ref).T))
+            missed.append(sum(a.result.missed for a in agents))
+        row = {
+            "commands": len(off),
+            "share_off_0.1": float(np.mean(np.array(off) > 0.1)),
+            "median_off": pct(off, 50),
+            "missed_per_step": pct(missed, 50),
+        }
+        out[f"{kind}{n}/{step}/loss{loss:g}"] = row
+        print(
+            f"{kind:>9} {step:>12} {row['commands']:>9} {row['share_off_0.1']:>10.1%} {row['median_off']:>11.1e} "
+            f"{row['missed_per_step']:>12.0f}"
+        )
+    return out
+
+
+def bench_sparse_radius(sizes=(5, 10), radii=(0.3, 0.6, 1.0)) -> dict:
+    """Range-limited graphs (dual.comm_radius, every frame): how often the graph splits, and
+    on the steps where it is connected, the relay's commands against eq. (12)'s."""
+    from herding_control.herding import HerdingController
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+
+    out = {}
+    print("\n== range-limited graph (dual.comm_radius), relay, robust 0.8 / 0.2 m/s, in-process ==")
+    print(f"{'n=m':>5} {'radius m':>9} {'steps':>6} {'split':>6} {'max pieces':>11} {'connected: max |u - eq.12|':>27}")
+    for n in sizes:
+        for radius in radii:
+            data = nvn_scenario(n, "dual_subgradient", 5.0)
+            data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2}, dual={"comm_radius": radius})
+            s = parse_scenario(data)
+            run = simulate(s)
+            summ = run.summary()
+            central = HerdingController(s.with_(controller="centralized"))
+            relay = HerdingController(s)
+            worst = 0.0
+            for k in range(len(run.u_cmd)):
+                cmds, _ = relay.step(run.x_S[k], run.x_D[k], np.zeros((n, 2)))
+                if cmds[0].graph_pieces != 1:
+                    continue
+                ref, _ = central.step(run.x_S[k], run.x_D[k], np.zeros((n, 2)))
+                worst = max(worst, float(np.max(np.abs([c.u_sent - r.u_sent for c, r in zip(cmds, ref, strict=True)]))))
+            row = {
+                "steps": summ["steps"],
+                "split_steps": summ["graph_split_steps"],
+                "pieces_max": summ["graph_pieces_max"],
+                "connected_max_abs_diff": worst,
+            }
+            out[f"{n}v{n}/radius{radius:g}"] = row
+            print(
+                f"{n:>5} {radius:>9g} {row['steps']:>6} {row['split_steps']:>6} {row['pieces_max']:>11} "
+                f"{row['connected_max_abs_diff']:>27.1e}"
+            )
+    return out
+
+
+def setpoint_error(s, out_dir: Path) -> dict:
+    """Each recorded setpoint against eq. (12) solved on the frame it answers (robust,
+    centralized, the same core): median and p95 of the largest per-dog difference, m/s."""
+    import csv
+
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    from herding_control.herding import HerdingController
+
+    names = [b.name for b in s.sheep + s.dogs]
+    frames: dict[int, np.ndarray] = {}
+    with (out_dir / "trajectory.csv").open() as fh:
+        for r in csv.DictReader(fh):
+            key = round(float(r["t"]) / s.dt)
+            frames.setdefault(key, np.full((len(names), 2), np.nan))[names.index(r["body"])] = (
+                float(r["x"]),
+                float(r["y"]),
+            )
+    sent: dict[int, dict[str, np.ndarray]] = {}
+    with (out_dir / "run.mcap").open("rb") as fh:
+        for _s, ch, _m, msg in make_reader(fh, decoder_factories=[DecoderFactory()]).iter_decoded_messages():
+            if ch.topic.endswith("/velocity_setpoint"):
+                key = round((msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9) / s.dt)
+                sent.setdefault(key, {})[ch.topic.split("/")[1]] = np.array([msg.twist.linear.x, msg.twist.linear.y])
+    central = HerdingController(s.with_(controller="centralized"))
+    m = len(s.sheep)
+    diffs = []
+    for key in sorted(sent):
+        x = frames.get(key)
+        if x is None or np.isnan(x).any():
+            continue
+        ref, _ = central.step(x[:m], x[m:], np.zeros((len(s.dogs), 2)))
+        diffs.append(
+            max(
+                float(np.hypot(*(u - ref[s.dogs.index(next(d for d in s.dogs if d.name == name))].u_sent)))
+                for name, u in sent[key].items()
+            )
+        )
+    return {"frames_compared": len(diffs), "median_m_s": pct(diffs, 50), "p95_m_s": pct(diffs, 95)}
+
+
+def bench_sparse_netns(duration: float = 60.0, drops=(0.02, 0.1), netem: str | None = "delay 5ms 2ms loss 2%") -> dict:
+    """5 dogs on a ring (the relay), each on a network namespace of its own (DDS over UDP),
+    20 Hz realtime: completed, late commands, latency, step time, and the setpoints against
+    eq. (12) on the frames they answer. tc netem where the kernel has it; message loss by the
+    dogs' fault injection (--drop) in any case."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.faults import parse_faults
+    from herding_sim.netns import LabNetwork, NetnsError
+
+    out: dict = {}
+    print(f"\n== 5 dogs on a ring, each on its own network namespace, realtime 20 Hz, {duration:g} s, relay ==")
+    try:
+        with LabNetwork(["probe"], netem):
+            pass
+        shaping = netem
+    except NetnsError as e:
+        print(f"   tc netem: {e}; the links run unshaped")
+        shaping = None
+    out["netem"] = shaping
+    out["duration"] = duration
+    print(
+        f"{'drop':>5} {'done':>5} {'late cmds':>9} {'lat p50 ms':>11} {'lat p99 ms':>11} {'step p99 ms':>12} "
+        f"{'|u - eq.12| med':>16} {'p95':>8} {'exact':>6}"
+    )
+    for drop in drops:
+        data = nvn_scenario(5, "dual_subgradient", duration)
+        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2}, dual={"graph": "ring"})
+        s = parse_scenario(data)
+        faults = parse_faults(s, [], [f"/herding/dual:{drop}"], [], [], [])
+        code, summary, lat = graph_run(
+            data,
+            inspect=lambda d, s=s: setpoint_error(s, d),
+            clock="realtime",
+            timeout=duration + 300,
+            netns=True,
+            netem=shaping,
+            faults=faults,
+        )
+        err = summary.get("inspected", {})
+        counts = summary.get("qp_status_counts", {})
+        row = {
+            "completed": code == 0,
+            "late_commands": summary.get("simulator", {}).get("missing_commands"),
+            "latency_p50_ms": pct(lat, 50),
+            "latency_p99_ms": pct(lat, 99),
+            "step_p99_ms": (summary.get("solve_time_p99_us") or float("nan")) / 1e3,
+            "setpoint_vs_eq12": err,
+            "exact_share": counts.get("solved", 0) / max(1, sum(counts.values())),
+            "link_bytes": summary.get("network", {}).get("links"),
+        }
+        out[f"ring5/relay/netns/drop{drop:g}"] = row
+        print(
+            f"{drop:>5.0%} {row['completed']!s:>5} {row['late_commands']!s:>9} {row['latency_p50_ms']:>11.1f} "
+            f"{row['latency_p99_ms']:>11.1f} {row['step_p99_ms']:>12.1f} {err.get('median_m_s', float('nan')):>16.1e} "
+            f"{err.get('p95_m_s', float('nan')):>8.1e} {row['exact_share']:>6.0%}"
+        )
+    return out
+
+
 def bench_scale(sizes, compose: int, duration: float) -> dict:
     """Past 10 dogs: K dogs (and their bridges) per process (herd run --compose K), one_to_one,
     lockstep; frames per second against the in-process engine, and memory per process and in total."""
@@ -457,7 +741,7 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("parts", nargs="*", help="core, graph, realtime and/or scale (default: core and graph)")
+    p.add_argument("parts", nargs="*", help="core, graph, realtime, scale and/or sparse (default: core and graph)")
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
     p.add_argument("--compose", type=int, default=10, help="dogs per process in the scale figures")
@@ -465,12 +749,13 @@ def main() -> int:
     p.add_argument("--graph-sizes", default="2,5,10", help="n = m for the graph figures")
     p.add_argument("--repeats", type=int, default=200)
     p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per graph run")
+    p.add_argument("--netns-duration", type=float, default=60.0, help="seconds of each realtime run across namespaces")
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    unknown = sorted(set(a.parts) - {"core", "graph", "scale", "realtime"})
+    unknown = sorted(set(a.parts) - {"core", "graph", "scale", "realtime", "sparse"})
     if unknown:
-        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph, scale and/or realtime")
+        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph, scale, realtime and/or sparse")
     results = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -488,6 +773,13 @@ def main() -> int:
         results["realtime"] = {**results.get("realtime", {}), **rt}
     if "scale" in a.parts:
         results["scale"] = bench_scale([int(x) for x in a.scale_sizes.split(",")], a.compose, 1.0)
+    if "sparse" in a.parts:  # issue 12: approach 2 on sparse graphs, lossy links, hosts of their own
+        sparse = {"floor": bench_floor()}
+        sparse.update(bench_sparse_rounds())
+        sparse.update(bench_sparse_loss())
+        sparse.update(bench_sparse_radius())
+        sparse.update(bench_sparse_netns(a.netns_duration))
+        results["sparse"] = sparse
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwritten: {out_path}")

@@ -381,6 +381,20 @@ def dual_rounds_data() -> dict:
     return bench_dual_rounds()
 
 
+def sparse_data() -> dict:
+    """Approach 2 on sparse graphs (scripts/bench sparse): rounds, loss, range limit, namespaces."""
+    sys.path.insert(0, str(ROOT / "scripts"))
+    import bench
+
+    return {
+        "floor": bench.bench_floor(),
+        "rounds": bench.bench_sparse_rounds(),
+        "loss": bench.bench_sparse_loss(),
+        "radius": bench.bench_sparse_radius(),
+        "netns": bench.bench_sparse_netns(),
+    }
+
+
 def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, Any]:
     """Every number of docs/RESULTS.md."""
     from herding_sim.sweep import Ranges
@@ -423,6 +437,7 @@ def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, 
     data["robust"]["figure"] = robust_figure(data["robust"])
     data["faults"] = fault_data(work)
     data["dual_rounds"] = dual_rounds_data()
+    data["sparse"] = sparse_data()
     data["seconds"] = time.time() - t0
     return data
 
@@ -657,6 +672,97 @@ def render_dual_rounds(rounds: dict) -> list[str]:
     return [*lines, ""]
 
 
+SPARSE_TITLE = "## Approach 2 on sparse graphs, lossy links and hosts of their own"
+
+
+def render_sparse(d: dict) -> list[str]:
+    """The issue-12 figures: the relay against the paper's rule on ring and path graphs."""
+
+    def rounds(v: float, cap: int | None) -> str:
+        return f">{cap}" if cap and v >= cap else f"{v:.0f}"
+
+    lines = [
+        SPARSE_TITLE,
+        "",
+        "`dual.step: relay` (the default on any graph but the complete one): each dog relays the blocks of "
+        "eq. (12) it holds (its columns of A^C and its nominal, 2 M + 2 numbers) to its neighbours and, once it "
+        "holds every block of its piece of the graph, solves eq. (12) itself: exact after at most diameter + 2 "
+        "message rounds (flooding, the simplest constraints-consensus scheme: Notarstefano and Bullo, IEEE TAC "
+        "56(10), 2011). 'diminishing' is the paper's Algorithm 1 (Metropolis weights, gamma0 / t). Rounds until "
+        "every dog's command is within 1e-3 (relative) of eq. (12)'s, on the states of a closed-loop n v n run "
+        "where eq. (12) is feasible and its answer is not zero; warm: from the step before.",
+        "",
+        "| graph | method | states | warm median | warm p95 | cold median | largest relative error |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, row in d["rounds"].items():
+        graph, method = key.split("/")
+        cap = row.get("cap")
+        err = f"{row['max_rel_err']:.1e}" if "max_rel_err" in row else "-"
+        lines.append(
+            f"| {graph} | {method} | {row['states']} | {rounds(row['warm_median'], cap)} | "
+            f"{rounds(row['warm_p95'], cap)} | {rounds(row['cold_median'], cap)} | {err} |"
+        )
+    lines += [
+        "",
+        "Message loss (each message lost with probability 0.3, in memory, one agent per dog, the same closed-loop "
+        "states): share of commands more than 0.1 m/s off eq. (12)'s. A lost relay message is sent again after "
+        "round_timeout; Algorithm 1 sends its last two rounds again instead of going on with a stale stand-in.",
+        "",
+        "| graph | method | commands | > 0.1 m/s off | median off (m/s) | missed messages per step |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, row in d["loss"].items():
+        graph, method, _ = key.split("/")
+        lines.append(
+            f"| {graph} | {method} | {row['commands']} | {row['share_off_0.1']:.1%} | {row['median_off']:.1e} | "
+            f"{row['missed_per_step']:.0f} |"
+        )
+    lines += [
+        "",
+        "Range-limited graphs (`dual.comm_radius`, recomputed every frame), robust mode 0.8 / 0.2 m/s, 5 s "
+        "in-process: steps in which the graph was in pieces (each piece then shares b in proportion to its dogs), "
+        "and on the connected steps the largest difference from eq. (12)'s command.",
+        "",
+        "| run | radius (m) | steps | split steps | most pieces | connected: max abs difference (m/s) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, row in d["radius"].items():
+        run, radius = key.split("/")
+        lines.append(
+            f"| {run} | {radius.removeprefix('radius')} | {row['steps']} | {row['split_steps']} | "
+            f"{row['pieces_max']} | {row['connected_max_abs_diff']:.1e} |"
+        )
+    net = d["netns"]
+    floor = d.get("floor", {})
+    rtt50, rtt99 = floor.get("round_trip_p50_ms", float("nan")), floor.get("round_trip_p99_ms", float("nan"))
+    shaped = net.get("netem") or "none (this machine's kernel has no sch_netem: the links run unshaped)"
+    lines += [
+        "",
+        "Each dog (controller and bridge) on a Linux network namespace of its own, joined to the simulator's by "
+        "veth pairs and a bridge (`herd run --netns`): DDS over UDP, not shared memory. 5 dogs on a ring, the "
+        f"relay, robust mode, realtime 20 Hz, {net.get('duration', 60):g} s; tc netem: {shaped}. Message loss by "
+        "the dogs' fault injection (`--drop /herding/dual:P`). Late commands: frames at which a dog's latest "
+        "setpoint was older than the simulator's command_timeout (0.5 s). Setpoints against eq. (12) solved on "
+        "the frame each answers. For scale, a PoseStamped round trip between two rclpy processes: "
+        f"{rtt50:.2f} ms p50, {rtt99:.2f} ms p99.",
+        "",
+        "| drop | completed | late commands | latency p50 / p99 (ms) | step p99 (ms) | setpoint vs eq. (12), "
+        "median / p95 (m/s) | exact steps |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, row in net.items():
+        if not key.startswith("ring5"):
+            continue
+        e = row["setpoint_vs_eq12"]
+        lines.append(
+            f"| {key.split('drop')[1]} | {row['completed']} | {row['late_commands']} | {row['latency_p50_ms']:.1f} / "
+            f"{row['latency_p99_ms']:.1f} | {row['step_p99_ms']:.0f} | {e.get('median_m_s', float('nan')):.1e} / "
+            f"{e.get('p95_m_s', float('nan')):.1e} | {row['exact_share']:.0%} |"
+        )
+    return [*lines, ""]
+
+
 def render_reading(data: dict) -> list[str]:
     lib = data["library"]
     own_dt = [r for r in lib if r["dt"] == 0.05]
@@ -697,9 +803,33 @@ def render(data: dict) -> str:
     doc += render_robust(data["robust"])
     doc += render_faults(data["faults"])
     doc += render_dual_rounds(data["dual_rounds"])
+    if "sparse" in data:
+        doc += render_sparse(data["sparse"])
     doc += render_reading(data)
     doc += [f"_Generated in {data['seconds']:.0f} s._", ""]
     return "\n".join(doc)
+
+
+def update_section(out: Path, section: str) -> int:
+    """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
+    section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is."""
+    data_path, doc_path = out / "results.json", out / "RESULTS.md"
+    data = json.loads(data_path.read_text()) if data_path.exists() else {}
+    data[section] = sparse_data()
+    data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
+    text = "\n".join(render_sparse(data[section]))
+    doc = doc_path.read_text() if doc_path.exists() else "# Results\n\n"
+    if SPARSE_TITLE in doc:
+        head, rest = doc.split(SPARSE_TITLE, 1)
+        nxt = rest.find("\n## ")
+        doc = head + text + (rest[nxt + 1 :] if nxt >= 0 else "")
+    elif "## Reading these numbers" in doc:
+        doc = doc.replace("## Reading these numbers", text + "\n## Reading these numbers", 1)
+    else:
+        doc += "\n" + text
+    doc_path.write_text(doc)
+    print(f"written: the {section} section of {doc_path} and {data_path}")
+    return 0
 
 
 def main() -> int:
@@ -710,10 +840,17 @@ def main() -> int:
     p.add_argument("--robust-scale", type=float, default=1.0, help="scale the robust sweeps' run counts")
     p.add_argument("--out", default=str(ROOT / "docs"), help="folder for RESULTS.md and results.json")
     p.add_argument("--render-only", action="store_true", help="write RESULTS.md from OUT/results.json")
+    p.add_argument(
+        "--section",
+        choices=("sparse",),
+        help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md",
+    )
     a = p.parse_args()
     warnings.filterwarnings("ignore")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.section:
+        return update_section(out, a.section)
     if a.render_only:
         data = json.loads((out / "results.json").read_text())
     else:

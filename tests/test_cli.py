@@ -68,3 +68,12 @@ def test_list_aligns_its_columns():
     lines = [ln for ln in herd("list").stdout.splitlines() if ln.strip()]
     starts = {len(ln) - len(ln.split(None, 1)[1]) for ln in lines if len(ln.split(None, 1)) == 2}
     assert len(starts) == 1, starts  # every description starts in the same column
+
+
+def test_run_refuses_network_options_that_cannot_apply():
+    r = herd("run", "paper_2v2", "--netem", "delay 5ms")
+    assert r.returncode == 2 and "--netem shapes the links of --netns" in r.stderr
+    r = herd("run", "paper_2v2", "--netns", "--compose", "2")
+    assert r.returncode == 2 and "--netns puts each dog on a host of its own" in r.stderr
+    r = herd("run", "paper_2v2", "--netns", "--engine", "in_process")
+    assert r.returncode == 2 and "need the ROS graph" in r.stderr

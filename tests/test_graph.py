@@ -73,9 +73,13 @@ def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(con
     assert_fault_free(summary)
 
 
-@pytest.mark.parametrize("dual", [{"graph": "ring"}, {"comm_radius": 1.0}], ids=["ring", "comm_radius"])
+@pytest.mark.parametrize(
+    "dual",
+    [{"graph": "ring"}, {"graph": "path"}, {"graph": "star"}, {"comm_radius": 1.0}],
+    ids=["ring", "path", "star", "comm_radius"],
+)
 def test_approach_2_on_a_sparse_graph_through_the_graph_equals_the_in_process_run(dual, tmp_path, isolated):
-    """5 dogs that talk only to their ring neighbours, or only within 1 m (recomputed every
+    """5 dogs that talk only to their ring, path or star neighbours, or only within 1 m (recomputed every
     frame from the poses), relaying blocks over /herding/dual: the in-process run at every
     frame (whose commands are eq. (12)'s, tests/test_graphs.py), the graph in use reported, and
     a split of the graph reported as an event, never a fault."""
@@ -86,7 +90,7 @@ def test_approach_2_on_a_sparse_graph_through_the_graph_equals_the_in_process_ru
     summary, x, ref, x_ref = graph_and_in_process(tmp_path, data)
     assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
-    assert summary["dual_graph"] == ("ring" if "graph" in dual else "complete, comm_radius 1 m")
+    assert summary["dual_graph"] == dual.get("graph", "complete, comm_radius 1 m")
     splits = [e for e in summary["fault_events"] if e["event"].startswith("communication graph")]
     assert summary["fault_events"] == splits
     assert summary["simulator"]["missing_commands"] == 0 and summary["simulator"]["faults_seen"] == []

@@ -562,7 +562,7 @@ class RelayAgent(_StepAgent):
         self.reply = False
         self.misses = 0
         self.stand_in: dict[int, np.ndarray] = {}  # blocks of a later step, from neighbours gone ahead
-        self.replied: set[int] = set()  # neighbours answered after this dog stopped
+        self.replied = set()  # neighbours answered after this dog stopped
         out = self._send()
         for msg in self._future.pop(key, []):
             self.receive(msg)
