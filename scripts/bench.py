@@ -11,6 +11,7 @@
 - sparse: approach 2 on ring and path graphs (rounds to eq. (12), relay against the paper's
   rule), under message loss, on range-limited graphs, and with each dog on a network
   namespace of its own at 20 Hz realtime (root).
+- live: what serving the run to a Foxglove client costs it.
 Speed goals are read off these figures; no test asserts them.
 """
 
@@ -706,6 +707,75 @@ def bench_sparse_netns(duration: float = 60.0, drops=(0.02, 0.1), netem: str | N
     return out
 
 
+LIVE_CLIENT = r"""
+import asyncio, json, sys, time
+import websockets
+async def main(port):
+    while True:
+        try:
+            ws = await websockets.connect(f"ws://127.0.0.1:{port}", subprotocols=["foxglove.sdk.v1"])
+            break
+        except OSError:
+            await asyncio.sleep(0.1)
+    n = 0
+    async with ws:
+        async for m in ws:
+            if isinstance(m, str):
+                d = json.loads(m)
+                if d["op"] == "advertise":
+                    subs = [{"id": c["id"], "channelId": c["id"]} for c in d["channels"]]
+                    await ws.send(json.dumps({"op": "subscribe", "subscriptions": subs}))
+            else:
+                n += 1
+asyncio.run(main(int(sys.argv[1])))
+"""
+
+
+def bench_live(n: int = 5, duration: float = 5.0, repeats: int = 3) -> dict:
+    """What the live view costs a run: the same lockstep graph without it, and with it serving
+    a Foxglove client subscribed to every channel (the client is a process of its own), the two
+    alternated ``repeats`` times (a lockstep run's speed varies by some 10 % from run to run)."""
+    import socket
+    import subprocess
+
+    out = {}
+    print(f"\n== live view (Foxglove WebSocket): {n} v {n} one_to_one robust, lockstep, {duration:g} s ==")
+    print(f"{'live':>6} {'fps':>7} {'monitor MB':>11} {'ratio':>6}")
+    fps_of: dict[bool, list[float]] = {False: [], True: []}
+    rss_of: dict[bool, list[float]] = {False: [], True: []}
+    for live in (False, True) * repeats:
+        data = nvn_scenario(n, "one_to_one", duration)
+        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+        extra, client = None, None
+        if live:
+            with socket.socket() as sk:
+                sk.bind(("127.0.0.1", 0))
+                port = sk.getsockname()[1]
+            extra = {"monitor": {"live_port": port}}
+            client = subprocess.Popen([sys.executable, "-c", LIVE_CLIENT, str(port)], start_new_session=True)
+        try:
+            code, summary, _ = graph_run(data, timeout=600, extra_params=extra)
+        finally:
+            if client is not None:
+                client.terminate()
+                client.wait(10)
+        wall = summary.get("wall_time") or float("nan")
+        fps_of[live].append(summary.get("frames", 0) / wall if code == 0 else float("nan"))
+        rss_of[live].append(summary.get("peak_rss_mb", {}).get("monitor") or float("nan"))
+    base = pct(fps_of[False], 50)
+    for live in (False, True):
+        row = {
+            "fps_median": pct(fps_of[live], 50),
+            "fps_runs": fps_of[live],
+            "monitor_peak_rss_mb": pct(rss_of[live], 50),
+            "fps_ratio_to_without": pct(fps_of[live], 50) / base,
+        }
+        out[f"{n}v{n}/one_to_one/robust/live={live}"] = row
+        fps, mb, ratio = row["fps_median"], row["monitor_peak_rss_mb"], row["fps_ratio_to_without"]
+        print(f"{live!s:>6} {fps:>7.1f} {mb:>11.0f} {ratio:>6.2f}")
+    return out
+
+
 def bench_scale(sizes, compose: int, duration: float) -> dict:
     """Past 10 dogs: K dogs (and their bridges) per process (herd run --compose K), one_to_one,
     lockstep; frames per second against the in-process engine, and memory per process and in total."""
@@ -741,7 +811,7 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("parts", nargs="*", help="core, graph, realtime, scale and/or sparse (default: core and graph)")
+    p.add_argument("parts", nargs="*", help="core, graph, realtime, scale, sparse, live (default: core, graph)")
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
     p.add_argument("--compose", type=int, default=10, help="dogs per process in the scale figures")
@@ -753,9 +823,9 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    unknown = sorted(set(a.parts) - {"core", "graph", "scale", "realtime", "sparse"})
+    unknown = sorted(set(a.parts) - {"core", "graph", "scale", "realtime", "sparse", "live"})
     if unknown:
-        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph, scale, realtime and/or sparse")
+        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph, scale, realtime, sparse and/or live")
     results = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -780,6 +850,8 @@ def main() -> int:
         sparse.update(bench_sparse_radius())
         sparse.update(bench_sparse_netns(a.netns_duration))
         results["sparse"] = sparse
+    if "live" in a.parts:
+        results["live"] = bench_live()
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwritten: {out_path}")

@@ -81,6 +81,12 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.compose and faults.kill:
         print("herd: --kill needs a process per dog (leave out --compose)", file=sys.stderr)
         return 2
+    if args.live is not None and args.engine != "ros":
+        print("herd: --live serves the ROS graph (--engine ros)", file=sys.stderr)
+        return 2
+    if args.live is not None and not 0 < args.live < 65536:
+        print(f"herd: --live: a port is 1..65535, got {args.live}", file=sys.stderr)
+        return 2
     if (args.netns or args.netem) and args.engine != "ros":
         print("herd: --netns and --netem need the ROS graph (--engine ros)", file=sys.stderr)
         return 2
@@ -105,7 +111,23 @@ def cmd_run(args: argparse.Namespace) -> int:
 
         if faults:
             print(f"herd: faults: {'; '.join(faults.describe())}", file=sys.stderr)
-        sim = {"sheep_sim": {"mocap_rate": args.mocap_rate}} if args.mocap_rate else None
+        extra: dict[str, dict] = {}
+        if args.mocap_rate:
+            extra["sheep_sim"] = {"mocap_rate": args.mocap_rate}
+        if args.live is not None:
+            from herding_sim.live import LiveViewError, check_port
+
+            try:
+                check_port("127.0.0.1", args.live)
+            except LiveViewError as e:
+                print(f"herd: --live: {e}", file=sys.stderr)
+                return 2
+            extra["monitor"] = {"live_port": args.live}
+            print(
+                f"herd: live view: connect Foxglove to ws://localhost:{args.live} "
+                "(layout: docs/foxglove_layout.json, or `scripts/herd layout NAME`)",
+                file=sys.stderr,
+            )
         try:
             code, summary = run_graph(
                 scenario,
@@ -115,7 +137,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 animate=args.animate,
                 faults=faults,
                 overrides=overrides,
-                extra_params=sim,
+                extra_params=extra or None,
                 compose=args.compose,
                 netns=args.netns,
                 netem=args.netem,
@@ -206,6 +228,26 @@ def cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_layout(args: argparse.Namespace) -> int:
+    from herding_control.scenario import ScenarioError, load_scenario
+    from herding_sim.catalog import resolve
+    from herding_sim.live import layout_text
+
+    try:
+        s = load_scenario(resolve(args.scenario))
+    except (FileNotFoundError, ScenarioError) as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    rows = [f"{b.name}/zone_{z}" for b in s.sheep for z in range(len(s.zone_radii))]
+    text = layout_text([d.name for d in s.dogs], rows)
+    if args.out:
+        Path(args.out).write_text(text)
+        print(f"herd: written {args.out}", file=sys.stderr)
+    else:
+        sys.stdout.write(text)
+    return 0
+
+
 def cmd_list(_args: argparse.Namespace) -> int:
     from herding_sim.catalog import listing
 
@@ -237,6 +279,14 @@ def main(argv: list[str] | None = None) -> int:
         default=0,
         metavar="K",
         help="run K dogs (with their bridges) per process on one executor (default 0: a process each)",
+    )
+    r.add_argument(
+        "--live",
+        nargs="?",
+        type=int,
+        const=8765,
+        metavar="PORT",
+        help="serve the run live over the Foxglove WebSocket protocol (default port 8765; ROS graph only)",
     )
     r.add_argument(
         "--netns",
@@ -292,6 +342,10 @@ def main(argv: list[str] | None = None) -> int:
     rc = sub.add_parser("recover", help="make an unclosed run.mcap (its recorder was killed) readable")
     rc.add_argument("run", help="a run folder, or the path of its run.mcap")
     rc.set_defaults(func=cmd_recover)
+    lo = sub.add_parser("layout", help="print a Foxglove layout for a scenario's live view and run.mcap")
+    lo.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="library name or path (default: %(default)s)")
+    lo.add_argument("--out", help="write it to this file instead")
+    lo.set_defaults(func=cmd_layout)
     ls = sub.add_parser("list", help="list the scenario library")
     ls.set_defaults(func=cmd_list)
     args = parser.parse_args(argv)

@@ -2,8 +2,9 @@
 
 Subscribes to every topic of docs/INTERFACES.md, records them to DIR/run.mcap (raw CDR, as
 rosbag2 would), checks every mocap frame for breaches, writes DIR/trajectory.csv as frames
-come (flushed per frame), publishes /herding/markers, and on shutdown writes
-DIR/summary.json and the plots.
+come (flushed per frame), publishes (and records) the scene on /herding/markers, and on
+shutdown writes DIR/summary.json and the plots. With ``live_port`` it also serves what it
+records over the Foxglove WebSocket protocol (live.py).
 """
 
 from __future__ import annotations
@@ -14,10 +15,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from builtin_interfaces.msg import Duration
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Point, PoseStamped, TwistStamped
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from visualization_msgs.msg import Marker, MarkerArray
 
 from herding_control.barrier import hdef
@@ -35,6 +36,7 @@ from herding_control.ros_common import (
     cmd_vel_topic,
     common_parameters,
     declare,
+    header_and_name,
     parse_pose,
     pose_topic,
     run_node,
@@ -45,11 +47,13 @@ from herding_control.ros_common import (
 )
 from herding_msgs.msg import DogStatus, DualMultipliers, WheelSpeeds
 from herding_sim.bag import BagWriter
+from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
 from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_summary
 from herding_sim.summary import CommandRecord, summarize
 
 # Deep queues: the monitor must not lose a frame even when it is briefly slower than the dogs.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 RECORD_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
 
 
@@ -81,6 +85,26 @@ class Monitor(HerdingNode):
         self.marker_period = declare(
             self, "marker_period", 0.1, "Wall seconds between marker updates.", lo=0.0, hi=60.0
         )
+        live_port = declare(
+            self,
+            "live_port",
+            0,
+            "Serve the run over the Foxglove WebSocket protocol on this port (0: off).",
+            lo=0,
+            hi=65535,
+            integer=True,
+        )
+        live_host = declare(self, "live_host", "127.0.0.1", "Address the live view listens on.")
+        self.live_all = declare(
+            self, "live_all_topics", False, "Serve every recorded topic live, not only the scene and the status."
+        )
+        self.live: LiveView | None = None
+        if live_port:
+            try:
+                self.live = LiveView(live_port, live_host)
+                self.get_logger().info(f"live view: connect Foxglove to ws://{live_host}:{self.live.port}")
+            except LiveViewError as e:  # the run goes on without it
+                self.get_logger().error(f"live view off: {e}")
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
@@ -102,6 +126,9 @@ class Monitor(HerdingNode):
         self.first_wall: float | None = None
         self.last_wall = 0.0
         self._markers_at = 0.0
+        self.assigned: dict[str, list[str]] = {}  # dog -> the sheep it holds (its last status)
+        self.velocity: dict[str, tuple[float, float]] = {}  # dog -> its last setpoint (world frame)
+        self._live_status_at: dict[str, int] = {}  # dog -> when its status last went to the live view (ns)
         self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
         self.closed = False
 
@@ -121,7 +148,7 @@ class Monitor(HerdingNode):
             topic = pose_topic(common.mocap_prefix, b)
             sub(PoseStamped, topic, RECORD_BE, lambda m, b=b: self.on_pose(b, m), parse_pose, event_callbacks=QUIET_SUB)
         for d in self.dogs:
-            sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE)
+            sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, lambda m, d=d: self.on_setpoint(d, m))
             sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE)
             sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE)
         sub(DogStatus, STATUS_TOPIC, RECORD_RELIABLE, self.on_status)
@@ -134,8 +161,26 @@ class Monitor(HerdingNode):
         now = time.time_ns()
         if self.bag is not None:
             self.bag.write(topic, type_name, raw, now, header_stamp_ns(raw, msg_type, now))
+        if self.live is not None and topic != DUAL_TOPIC and (self.live_all or topic in LAYOUT_TOPICS):
+            self.serve_live(topic, type_name, msg_type, raw, now)
         if handler is not None:
             handler(read(raw))
+
+    def serve_live(self, topic: str, type_name: str, msg_type, raw: bytes, now: int) -> None:
+        """Forward one recorded message to the live view; a dog's status at most every
+        ``marker_period`` / 2 of wall time (a lockstep run makes them faster than anyone reads
+        a plot; run.mcap has them all)."""
+        assert self.live is not None
+        if topic == STATUS_TOPIC:
+            head = header_and_name(raw)
+            dog = head[1] if head else ""
+            if now - self._live_status_at.get(dog, 0) < self.marker_period * 0.5e9:
+                return
+            self._live_status_at[dog] = now
+        self.live.send(topic, type_name, raw, header_stamp_ns(raw, msg_type, now))
+
+    def on_setpoint(self, dog: str, msg: TwistStamped) -> None:
+        self.velocity[dog] = (msg.twist.linear.x, msg.twist.linear.y)
 
     # -- frames ---------------------------------------------------------------------------
     def on_pose(self, body: str, msg: MocapPose | None) -> None:
@@ -197,12 +242,17 @@ class Monitor(HerdingNode):
         )
         speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
         speeds[k] = msg.commanded_speed
+        self.assigned[msg.dog] = list(msg.assigned_sheep)
 
     # -- markers --------------------------------------------------------------------------
     def publish_markers(self, static_only: bool = False) -> None:
+        """The scene on /herding/markers, also recorded and served live: zones and their
+        buffers, the goal, every body (dogs with their heading), short trails, a line from each
+        dog to each sheep it holds, and each dog's commanded velocity. Stamped with the frame."""
         s = self.scenario
         arr = MarkerArray()
-        stamp = self.get_clock().now().to_msg()
+        key = self.keys[-1] if self.keys and not static_only else 0
+        stamp = Time(sec=key // 1_000_000_000, nanosec=key % 1_000_000_000)
 
         def marker(ns: str, mid: int, mtype: int, rgba, scale) -> Marker:
             mk = Marker()
@@ -215,17 +265,22 @@ class Monitor(HerdingNode):
             mk.lifetime = Duration()
             return mk
 
+        ring = np.linspace(0.0, 2.0 * np.pi, 49)
         for z, (c, R) in enumerate(zip(s.zone_centers, s.zone_radii, strict=True)):
             mk = marker("zones", z, Marker.CYLINDER, (0.2, 0.7, 0.3, 0.4), (2 * R, 2 * R, 0.01))
             mk.pose.position.x, mk.pose.position.y = c
             arr.markers.append(mk)
+            buf = marker("buffers", z, Marker.LINE_STRIP, (0.2, 0.7, 0.3, 0.8), (0.01, 0.0, 0.0))
+            rb = R + s.r  # the barrier's buffer: h < 0 inside it (eq. 3)
+            buf.points = [Point(x=c[0] + rb * np.cos(a), y=c[1] + rb * np.sin(a), z=0.0) for a in ring]
+            arr.markers.append(buf)
         g = marker("goal", 0, Marker.SPHERE, (0.55, 0.0, 0.0, 0.9), (0.12, 0.12, 0.12))
         g.pose.position.x, g.pose.position.y = s.goal
         arr.markers.append(g)
         if not static_only and self.x:
             m = len(self.sheep)
-            x = self.x[-1]
-            trail = np.array(self.x[-400:])[::-4][::-1]  # the last 400 frames, every 4th (building Points is slow)
+            x, yaw = self.x[-1], self.yaws[-1]
+            trail = np.array(self.x[-60:])[::-3][::-1]  # the last 60 frames (3 s at 20 Hz), every 3rd
             for j, name in enumerate(self.frames.names):
                 rgba = (0.85, 0.2, 0.2, 1.0) if j < m else (0.15, 0.4, 0.85, 1.0)
                 a = marker("agents", j, Marker.SPHERE, rgba, (0.1, 0.1, 0.05))
@@ -235,7 +290,32 @@ class Monitor(HerdingNode):
                 tr = marker("trails", j, Marker.LINE_STRIP, (*rgba[:3], 0.6), (0.015, 0.0, 0.0))
                 tr.points = [Point(x=float(p[0]), y=float(p[1]), z=0.0) for p in trail[:, j]]
                 arr.markers.append(tr)
+            for k, dog in enumerate(self.dogs):
+                p = Point(x=float(x[m + k, 0]), y=float(x[m + k, 1]), z=0.0)
+                if s.kinematics == "unicycle":
+                    h = marker("headings", k, Marker.ARROW, (0.1, 0.2, 0.5, 1.0), (0.0, 0.0, 0.0))
+                    h.scale.x, h.scale.y, h.scale.z = 0.02, 0.05, 0.05  # shaft, head diameter and length
+                    c, sn = float(np.cos(yaw[m + k])), float(np.sin(yaw[m + k]))
+                    h.points = [p, Point(x=p.x + 0.15 * c, y=p.y + 0.15 * sn, z=0.0)]
+                    arr.markers.append(h)
+                v = self.velocity.get(dog, (0.0, 0.0))
+                arrow = marker("velocities", k, Marker.ARROW, (0.95, 0.6, 0.1, 1.0), (0.015, 0.04, 0.04))
+                arrow.points = [p, Point(x=p.x + float(v[0]), y=p.y + float(v[1]), z=0.0)]  # 1 m per m/s
+                arr.markers.append(arrow)
+                held = marker("assignment", k, Marker.LINE_LIST, (0.5, 0.5, 0.5, 0.7), (0.008, 0.0, 0.0))
+                for sheep in self.assigned.get(dog, []):
+                    if sheep in self.sheep:
+                        i = self.sheep.index(sheep)
+                        held.points += [p, Point(x=float(x[i, 0]), y=float(x[i, 1]), z=0.0)]
+                arr.markers.append(held)
         self.marker_pub.publish(arr)
+        if self.bag is not None or self.live is not None:
+            raw = serialize_message(arr)
+            now = time.time_ns()
+            if self.bag is not None:
+                self.bag.write(MARKERS_TOPIC, MARKERS_TYPE, raw, now, key)
+            if self.live is not None:
+                self.live.send(MARKERS_TOPIC, MARKERS_TYPE, raw, key)
 
     # -- end ------------------------------------------------------------------------------
     def summary(self) -> dict:
@@ -265,6 +345,8 @@ class Monitor(HerdingNode):
         self.closed = True
         if self.bag is not None:
             self.bag.close()
+        if self.live is not None:
+            self.live.close()
         self._csv_fh.close()
         summary = self.summary()
         outputs = ["summary.json", "trajectory.csv"] + (["run.mcap"] if self.bag is not None else [])
