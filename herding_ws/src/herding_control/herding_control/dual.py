@@ -286,6 +286,22 @@ class _StepAgent:
         """Give up the current step (no answer) to join the neighbours on a later one."""
         self.done, self.result = True, None
 
+    def receive(self, msg: DualMessage) -> None:
+        raise NotImplementedError
+
+    def _ahead(self, msg: DualMessage) -> None:
+        """A neighbour heard on a later step than this one."""
+        raise NotImplementedError
+
+    def _replay(self, key: int) -> None:
+        """At the start of step ``key``: the messages kept for it, and news of later ones."""
+        for msg in self._future.pop(key, []):
+            self.receive(msg)
+        self._future = {k: v for k, v in self._future.items() if k > key}
+        for later in self._future.values():
+            for msg in later:
+                self._ahead(msg)
+
 
 class DualAgent(_StepAgent):
     """Algorithm 1 for the local dogs ``dogs`` of one process, one control step at a time.
@@ -361,12 +377,7 @@ class DualAgent(_StepAgent):
         self._primal = self._make_primal(u_nom)
         out = self._messages(self.msgs[local], np.inf)
         self._last_sent = list(out)  # the last two rounds' messages, sent again after a timeout
-        for msg in self._future.pop(key, []):
-            self.receive(msg)
-        self._future = {k: v for k, v in self._future.items() if k > key}
-        for later in self._future.values():
-            for msg in later:
-                self._ahead(msg)
+        self._replay(key)
         return out
 
     def _make_primal(self, u_nom: np.ndarray | None) -> Callable[[np.ndarray], np.ndarray] | None:
@@ -564,12 +575,7 @@ class RelayAgent(_StepAgent):
         self.stand_in: dict[int, np.ndarray] = {}  # blocks of a later step, from neighbours gone ahead
         self.replied = set()  # neighbours answered after this dog stopped
         out = self._send()
-        for msg in self._future.pop(key, []):
-            self.receive(msg)
-        self._future = {k: v for k, v in self._future.items() if k > key}
-        for later in self._future.values():
-            for msg in later:
-                self._ahead(msg)
+        self._replay(key)
         if not self.neighbours:
             self._finish()
         return out
