@@ -144,7 +144,8 @@ def fmt_rounds(r: float, cap: int) -> str:
 
 def bench_dual_rounds() -> dict:
     """Rounds of Algorithm 1 until its command is within 1e-2 / 1e-3 of eq. (12)'s, cold and warm."""
-    from herding_control.dual import DualAgent, consensus_weights, graph_adjacency, solve_dual
+    from herding_control.dual import DualAgent, solve_dual
+    from herding_control.graph import consensus_weights, graph_adjacency
     from herding_control.herding import HerdingController
     from herding_control.qp import QPForm, SlackQP
     from herding_control.scenario import DualSettings, parse_scenario
@@ -437,7 +438,7 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
 
 
 def ring_edges(kind: str, n: int) -> np.ndarray:
-    from herding_control.dual import complete_graph
+    from herding_control.graph import complete_graph
     from herding_control.scenario import named_edges
 
     names = [f"dog_{k}" for k in range(n)]
@@ -474,7 +475,8 @@ def closed_loop_states(n: int):
 def bench_sparse_rounds(sizes=(5, 10, 20), kinds=("ring", "path"), cap: int = 5000) -> dict:
     """Rounds until every dog's command is within 1e-3 (relative) of eq. (12)'s, closed-loop
     states, warm (the previous step's state) and cold: the relay against the paper's rule."""
-    from herding_control.dual import DualAgent, RelayAgent, metropolis_weights, run_in_memory, solve_dual
+    from herding_control.dual import DualAgent, RelayAgent, run_in_memory, solve_dual
+    from herding_control.graph import metropolis_weights
     from herding_control.scenario import DualSettings
 
     out = {}
@@ -534,7 +536,8 @@ def bench_sparse_rounds(sizes=(5, 10, 20), kinds=("ring", "path"), cap: int = 50
 def bench_sparse_loss(loss: float = 0.3, n: int = 5) -> dict:
     """Commands more than 0.1 m/s off eq. (12)'s when each multiplier message is lost with
     probability ``loss`` (in memory, one agent per dog, closed-loop states in order)."""
-    from herding_control.dual import make_agent, metropolis_weights, run_in_memory
+    from herding_control.dual import make_agent, run_in_memory
+    from herding_control.graph import metropolis_weights
     from herding_control.scenario import DualSettings
 
     out = {}

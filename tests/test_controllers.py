@@ -10,8 +10,9 @@ from conftest import PAPER_GAINS, make_controller, random_state, solve_rows
 from herding_control.assignment import assign_sheep_to_dogs, hungarian
 from herding_control.barrier import Zones, herding_rows
 from herding_control.controllers import Problem, QPStatus, min_norm_halfplanes, violation
-from herding_control.dual import DualAgent, complete_graph, metropolis_weights, solve_dual
+from herding_control.dual import DualAgent, solve_dual
 from herding_control.dynamics import Boids
+from herding_control.graph import complete_graph, metropolis_weights
 from herding_control.scenario import DualSettings
 
 X_G0 = np.array([0.0, 0.0])  # goal inside the zone: the constraints bite

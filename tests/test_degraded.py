@@ -8,7 +8,7 @@ from geometry_msgs.msg import PoseStamped
 
 from conftest import SCENARIOS
 from herding_control.controllers import QPStatus, violation
-from herding_control.dual import consensus_weights, graph_adjacency
+from herding_control.graph import consensus_weights, graph_adjacency
 from herding_control.herding import HerdingController, predict_sheep, velocities
 from herding_control.ros_common import FrameAssembler, sec_to_stamp, set_yaw
 from herding_control.scenario import load_scenario

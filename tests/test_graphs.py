@@ -13,16 +13,9 @@ import pytest
 from conftest import PAPER_GAINS, make_controller, random_state, solve_rows, synthetic_scenario
 from herding_control.barrier import Zones, herding_rows
 from herding_control.controllers import Problem, QPStatus
-from herding_control.dual import (
-    DualAgent,
-    RelayAgent,
-    complete_graph,
-    components,
-    graph_adjacency,
-    metropolis_weights,
-    run_in_memory,
-)
+from herding_control.dual import DualAgent, RelayAgent, run_in_memory
 from herding_control.dynamics import Boids
+from herding_control.graph import complete_graph, components, graph_adjacency, metropolis_weights
 from herding_control.robust import guard_targets, guard_velocity
 from herding_control.scenario import DualSettings, RobustSettings, ScenarioError, named_edges, parse_scenario
 

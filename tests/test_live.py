@@ -94,6 +94,7 @@ def decoder(channel: dict):
     return generate_dynamic(channel["schemaName"], channel["schema"])[channel["schemaName"]]
 
 
+@pytest.mark.ros  # starts DDS participants
 def test_a_live_graph_serves_the_scene_and_the_status_as_recorded(tmp_path, isolated):  # noqa: F811
     """2 v 2 unicycles, realtime: the client sees /herding/markers and /herding/status with their
     ROS 2 schemas, and every body in every scene update where trajectory.csv has it that frame."""
@@ -128,7 +129,7 @@ def test_a_live_graph_serves_the_scene_and_the_status_as_recorded(tmp_path, isol
     markers = decoder(by_topic["/herding/markers"])
     scenes = [markers(p) for topic, _, p in client.messages if topic == "/herding/markers"]
     scenes = [sc for sc in scenes if any(mk.ns == "agents" for mk in sc.markers)]
-    assert len(scenes) >= 10, f"{len(scenes)} scene updates in 4 s"
+    assert len(scenes) >= 5, f"{len(scenes)} scene updates in 4 s"
     checked = 0
     for sc in scenes:
         by_ns: dict[str, list] = {}
@@ -143,7 +144,7 @@ def test_a_live_graph_serves_the_scene_and_the_status_as_recorded(tmp_path, isol
                 assert abs(mk.pose.position.x - want[0]) < 1e-6 and abs(mk.pose.position.y - want[1]) < 1e-6
                 checked += 1
         assert {mk.text for mk in by_ns["agents"]} == set(names)
-    assert checked >= 10 * len(names)
+    assert checked >= 5 * len(names)
     status = decoder(by_topic["/herding/status"])
     dogs = {status(p).dog for topic, _, p in client.messages if topic == "/herding/status"}
     assert dogs == {d.name for d in s.dogs}

@@ -7,8 +7,9 @@ from conftest import PAPER_GAINS, SCENARIOS, make_controller, random_state, solv
 from herding_control.assignment import assign_sheep_to_dogs
 from herding_control.barrier import Zones, herding_rows
 from herding_control.controllers import violation
-from herding_control.dual import DualAgent, complete_graph, metropolis_weights, solve_dual
+from herding_control.dual import DualAgent, solve_dual
 from herding_control.dynamics import Boids, saturate_model, sheep_dynamics, sheep_jacobians
+from herding_control.graph import complete_graph, metropolis_weights
 from herding_control.qp import project_polygon, speed_polygon
 from herding_control.robust import guard_targets, guard_velocity
 from herding_control.scenario import DualSettings, RobustSettings, ScenarioError, load_scenario, parse_scenario

@@ -19,8 +19,9 @@ from rclpy.serialization import deserialize_message
 from std_msgs.msg import Empty
 
 from herding_control.controllers import DogCommand, QPStatus
-from herding_control.dual import DualMessage, graph_event
+from herding_control.dual import DualMessage
 from herding_control.estimation import VelocityEstimator
+from herding_control.graph import graph_event
 from herding_control.herding import HerdingController, Liveness, predict_sheep
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
