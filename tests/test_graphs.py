@@ -204,3 +204,117 @@ def test_algorithm_1_under_30_percent_loss_runs_the_lossless_rounds(rng, step, k
         assert [a.result.rounds for a in lossy] == [a.result.rounds for a in clean]
         missed += sum(a.result.missed for a in lossy)
     assert missed > 0
+
+
+def run_realtime(
+    step: str,
+    kind: str,
+    seconds: float,
+    delay: tuple[float, float],
+    loss: float,
+    seed: int,
+    round_timeout: float = 0.25,
+):
+    """The dog node's policy (``herding.Pacer`` and the agents) as a discrete-event simulation:
+    frames every 50 ms reaching each dog 2-30 ms late, every message delayed by ``delay`` s and
+    lost with probability ``loss``, the round timeouts checked every 5 ms.
+    Returns each dog's published commands [(time, frame, status, u)] and the frames' rows."""
+    import heapq
+
+    from herding_control.herding import Pacer
+
+    n, dt = 5, 0.05
+    rng = np.random.default_rng(seed)
+    W = metropolis_weights(adjacency(kind, n))
+    settings = DualSettings(step=step, round_timeout=round_timeout, tol=1e-5)
+    agents = [RelayAgent([k], n, settings) if step == "relay" else DualAgent([k], n, settings) for k in range(n)]
+    pacers = [Pacer() for _ in range(n)]
+    frames = {p: feasible_rows(np.random.default_rng(1000 + p), 5, n)[0].normalized() for p in range(int(seconds / dt))}
+    events: list = []
+    order = iter(range(10**9))
+    published: list[list] = [[] for _ in range(n)]
+    started = [-1] * n
+    last_send = [0.0] * n
+
+    def push(t, what, data):
+        heapq.heappush(events, (t, next(order), what, data))
+
+    def send(k, msgs, t):
+        if msgs:
+            last_send[k] = t
+        for m in msgs:
+            for j in range(n):
+                if j != k and rng.random() >= loss:
+                    push(t + rng.uniform(*delay), "msg", (j, m))
+
+    def on_frame(k, p, t):
+        if not pacers[k].due(p, p, agents[k]):
+            return
+        started[k] = p
+        send(k, agents[k].start(p, frames[p], W, n), t)
+        send(k, agents[k].advance(), t)
+        finish(k, t)
+
+    def finish(k, t):
+        a = agents[k]
+        if (
+            a.done
+            and a.result is not None
+            and started[k] == a.key
+            and (not published[k] or published[k][-1][1] != a.key)
+        ):
+            published[k].append((t, a.key, a.result.status, a.result.u[0].copy()))
+            nxt = pacers[k].after_step()
+            if nxt is not None:
+                on_frame(k, nxt, t)
+
+    for p in frames:
+        for k in range(n):
+            push(p * dt + rng.uniform(0.002, 0.03), "frame", (k, p))
+    clock = 0.0
+    while events:
+        t, _, what, data = heapq.heappop(events)
+        while clock < t:  # the nodes' round-timeout timers
+            for k in range(n):
+                if started[k] >= 0 and not agents[k].done and clock - last_send[k] > settings.round_timeout:
+                    send(k, agents[k].advance(timed_out=True), clock)
+                    last_send[k] = clock
+                    finish(k, clock)
+            clock += 0.005
+        if what == "frame":
+            on_frame(*data, t)
+        else:
+            j, m = data
+            agents[j].receive(m)
+            send(j, agents[j].advance(), t)
+            finish(j, t)
+            join = pacers[j].join(agents[j])
+            if join is not None:
+                on_frame(j, join, t)
+    return published, frames
+
+
+@pytest.mark.parametrize(
+    "delay,loss,share",
+    [((0.001, 0.015), 0.0, 0.95), ((0.005, 0.04), 0.1, 0.8)],
+    ids=["fast-links", "slow-lossy-links"],
+)
+def test_relay_at_20_hz_with_late_messages_answers_every_period_and_exactly(delay, loss, share):
+    """Realtime, messages late (on the slow links a step overruns the 50 ms period) and lost,
+    round_timeout 0.25 s (the default): the dogs keep to one frame (a dog that overran joins its
+    neighbours on theirs), each answers ``share`` of the periods with no gap over 0.3 s, and
+    every answer called solved is eq. (12)'s. (Without joining, the slow lossy links leave the
+    dogs on different frames waiting out timeouts: half the periods answered, 2.4 s gaps.)"""
+    published, frames = run_realtime("relay", "ring", 5.0, delay, loss, seed=3)
+    central = make_controller("centralized", 5, 5)
+    refs: dict[int, np.ndarray] = {}
+    for k, cmds in enumerate(published):
+        assert len(cmds) >= share * len(frames), f"dog_{k} answered {len(cmds)} of {len(frames)} periods"
+        times = [0.0] + [c[0] for c in cmds] + [5.0]
+        assert max(np.diff(times)) < 0.3
+        for _, p, status, u in cmds:
+            assert status in (QPStatus.SOLVED, QPStatus.MAX_ITER)
+            if status == QPStatus.SOLVED:
+                if p not in refs:
+                    refs[p] = solve_rows(central, frames[p])[0]
+                np.testing.assert_allclose(u, refs[p][k], atol=1e-6)

@@ -22,7 +22,7 @@ from herding_control.controllers import DogCommand, QPStatus
 from herding_control.dual import DualMessage
 from herding_control.estimation import VelocityEstimator
 from herding_control.graph import graph_event
-from herding_control.herding import HerdingController, Liveness, predict_sheep
+from herding_control.herding import HerdingController, Liveness, Pacer, predict_sheep
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
     DUAL_QOS,
@@ -142,15 +142,13 @@ class DogNode(HerdingNode):
         self.liveness = Liveness(self.dogs, self.k, self.liveness_timeout)
         self.pending_events: list[str] = []
         self.graph_pieces = 1  # approach 2: pieces of the communication graph at the last command
-        self.abandoned = 0  # approach 2: steps given up to join the neighbours on a later frame
         self.step: StepContext | None = None
         self.round_started = 0.0  # when this dog last sent a round (round_timeout counts from it)
         self.ready = False  # its readers have matched (see matched)
         self.created = time.monotonic()
         self.waiting_frame: Frame | None = None
-        self.next_control: int | None = None  # the next control period to act in
+        self.pacer: Pacer[Frame] = Pacer()  # which frames to act on (once per control period)
         self.answered: tuple[int, TwistStamped] | None = None  # the last frame answered, and the setpoint
-        self.due_frame: Frame | None = None
         self.published_key = -1  # control period of the last dual command published
         self.setpoint_pub = self.create_publisher(TwistStamped, setpoint_topic(self.name), COMMAND_PUB_QOS)
         self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS)
@@ -239,30 +237,18 @@ class DogNode(HerdingNode):
         return int(np.floor(t / self.scenario.dt + 1e-6))
 
     def due(self, frame: Frame) -> bool:
-        """Control runs at the scenario's rate, whatever the mocap's: a dog acts on the first
-        frame of each control period. Frames in between only refresh the latest. A frame due
-        while approach 2's rounds still run waits for them to finish (it never cuts them short)."""
-        if self.next_control is not None and self.period(frame.t) < self.next_control:
-            return False
-        if self.ctrl is not None and self.ctrl.distributed and not self.ctrl.controller.agent(self.k).done:
-            agent = self.ctrl.controller.agent(self.k)
-            ahead = agent.ahead()
-            if ahead is None or self.period(frame.t) < ahead:
-                self.due_frame = frame  # the latest due frame: taken when the rounds end
-                return False
-            # The neighbours are on this later frame already: the rounds of the current one ran
-            # past its control period and cannot end well; join them (the robot holds its last
-            # setpoint), so that all dogs work on one frame again.
-            agent.abandon()
-            self.abandoned += 1
+        """Once per control period (``herding.Pacer``): approach 2's rounds are never cut short
+        by a new frame, and a step that overran joins the neighbours on their later frame."""
+        agent = self.ctrl.controller.agent(self.k) if self.ctrl is not None and self.ctrl.distributed else None
+        given_up = self.pacer.abandoned
+        ok = self.pacer.due(self.period(frame.t), frame, agent)
+        if self.pacer.abandoned > given_up:
             self.get_logger().warning(
-                f"{self.abandoned} steps given up to join the neighbours on a later frame "
+                f"{self.pacer.abandoned} steps given up to join the neighbours on a later frame "
                 "(approach 2's rounds take longer than the control period)",
                 throttle_duration_sec=2.0,
             )
-        self.due_frame = None
-        self.next_control = self.period(frame.t) + 1
-        return True
+        return ok
 
     def on_frame(self, frame: Frame) -> None:
         if not self.matched():  # the first frames wait (lockstep: the simulator waits too)
@@ -356,9 +342,9 @@ class DogNode(HerdingNode):
             )
         )
         self.dual_ready.trigger()
-        ahead = agent.ahead()
-        if ahead is not None and self.due_frame is not None and self.period(self.due_frame.t) >= ahead:
-            self.on_frame(self.due_frame)  # join the neighbours on the frame they are on
+        join = self.pacer.join(agent)
+        if join is not None:
+            self.on_frame(join)  # join the neighbours on the frame they are on
 
     def advance_dual(self) -> None:
         """The rounds the messages received so far allow (a stopped agent may answer a
@@ -389,8 +375,8 @@ class DogNode(HerdingNode):
         ):
             self.published_key = agent.key
             self.publish(self.ctrl.controller.result_command(self.k, step.started))
-            if self.due_frame is not None:  # a frame came due during the rounds: act on it now
-                frame, self.due_frame = self.due_frame, None
+            frame = self.pacer.after_step()
+            if frame is not None:  # a frame came due during the rounds: act on it now
                 self.on_frame(frame)
 
     # -- output ---------------------------------------------------------------------------

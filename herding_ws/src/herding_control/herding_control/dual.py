@@ -468,7 +468,6 @@ class RelayAgent(_StepAgent):
         adj = (W > 0) & ~np.eye(self.n, dtype=bool)
         pieces = components(adj, np.diag(W) > 0)
         self.piece = sorted({k for p in pieces if set(p) & set(local) for k in p})
-        self.pieces = len(pieces)
         self.neighbours = [r for r in range(self.n) if r not in local and np.any(adj[local, r])]
         u0 = np.zeros((self.n, 2)) if u_nom is None else np.asarray(u_nom, float)
         self.known = {k: np.concatenate([rows_n.A[:, k].ravel(), u0[k]]) for k in local}
@@ -613,7 +612,6 @@ class RelayAgent(_StepAgent):
         self.warm = {k: v for k, v in self.known.items()}
         missing = len(self.piece) - len(self.known)
         self.result = DualResult(u, status, self.round, float(missing), self.misses, slack=ans.slack)
-        self.eq12_answer = ans
 
 
 Agent = DualAgent | RelayAgent

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import warnings
 from collections.abc import Sequence
+from typing import Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -185,3 +186,60 @@ class Liveness:
         head = f"{', '.join(gone)} silent for more than {self.timeout:g} s: counted dead" if gone else ""
         head += ("; " if head and back else "") + (f"{', '.join(back)} heard again" if back else "")
         return f"{head}; {'; '.join(what)}"
+
+
+F = TypeVar("F")
+
+
+class _StepAgentLike(Protocol):
+    done: bool
+
+    def ahead(self) -> int | None: ...
+
+    def abandon(self) -> None: ...
+
+
+class Pacer(Generic[F]):
+    """When a dog acts: once per control period, on the first frame of it, whatever the mocap's
+    rate (frames in between only refresh the latest). A frame due while approach 2's rounds
+    still run waits for them (a new frame never cuts them short) and is taken when they end;
+    but when a neighbour has been heard on a later frame, the rounds of this one ran past its
+    period and cannot end well: the step is given up and the dog joins that frame, so that all
+    dogs work on one frame again (the robot holds its last setpoint meanwhile).
+
+    ``period`` is the frame's control period; ``agent`` the dog's approach-2 agent (None for
+    the other controllers).
+    """
+
+    def __init__(self) -> None:
+        self.next: int | None = None  # the next control period to act in
+        self.pending: tuple[int, F] | None = None  # the latest due frame, while the rounds run
+        self.abandoned = 0  # steps given up to join the neighbours on a later frame
+
+    def due(self, period: int, frame: F, agent: _StepAgentLike | None) -> bool:
+        """Whether to act on ``frame`` now (if not, it may be kept for later)."""
+        if self.next is not None and period < self.next:
+            return False
+        if agent is not None and not agent.done:
+            ahead = agent.ahead()
+            if ahead is None or period < ahead:
+                self.pending = (period, frame)
+                return False
+            agent.abandon()
+            self.abandoned += 1
+        self.pending = None
+        self.next = period + 1
+        return True
+
+    def after_step(self) -> F | None:
+        """The frame that came due while the rounds ran (act on it now), if any."""
+        frame = None if self.pending is None else self.pending[1]
+        self.pending = None
+        return frame
+
+    def join(self, agent: _StepAgentLike) -> F | None:
+        """After a message: the due frame to act on now because the neighbours are on it."""
+        ahead = agent.ahead()
+        if ahead is not None and self.pending is not None and self.pending[0] >= ahead:
+            return self.pending[1]
+        return None

@@ -24,13 +24,14 @@ uint8 qp_status
 string qp_status_text
 
 # Wall time from the frame's arrival to the command, seconds; iterations (solver iterations,
-# or rounds of Algorithm 1); the stopping residual of Algorithm 1 (-1 when not defined).
+# or rounds of approach 2: Algorithm 1's rounds, the relay's messages); the stopping residual
+# of Algorithm 1 (-1 when not defined; the relay: blocks of its piece that never arrived).
 float64 solve_time
 uint32 iterations
 float64 residual
 
-# Algorithm 1: neighbour rounds that did not arrive within the round timeout (the last value
-# stood in), in this control step.
+# Approach 2: round timeouts in this control step, one per neighbour waited for (the rounds
+# were sent again; a neighbour silent for ten in a row stood in with its last value).
 uint32 missed_rounds
 
 # The world-frame velocity this dog commands, m/s, and whether it was speed-limited.
