@@ -28,7 +28,12 @@ class LiveViewError(RuntimeError):
 
 
 def check_port(host: str, port: int) -> None:
-    """Raise LiveViewError naming the port when it cannot be bound on ``host`` now."""
+    """Raise LiveViewError naming the port when it cannot be bound on ``host`` now (or when
+    foxglove-sdk is not installed)."""
+    try:
+        import foxglove  # noqa: F401
+    except ImportError as e:
+        raise LiveViewError("the live view needs foxglove-sdk (pip install foxglove-sdk)") from e
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         try:
             s.bind((host, port))
@@ -40,7 +45,10 @@ class LiveView:
     """A Foxglove WebSocket server that forwards serialized ROS 2 messages, topic by topic."""
 
     def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", name: str = "herding"):
-        import foxglove
+        try:
+            import foxglove
+        except ImportError as e:
+            raise LiveViewError("the live view needs foxglove-sdk (pip install foxglove-sdk)") from e
 
         self._foxglove = foxglove
         try:
