@@ -677,7 +677,9 @@ def bench_sparse_netns(duration: float = 60.0, drops=(0.02, 0.1), netem: str | N
     )
     for drop in drops:
         data = nvn_scenario(5, "dual_subgradient", duration)
-        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2}, dual={"graph": "ring"})
+        # round_timeout as in the arena's parameters (herding_sim/config/arena.params.yaml)
+        dual = {"graph": "ring", "round_timeout": 0.02}
+        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2}, dual=dual)
         s = parse_scenario(data)
         faults = parse_faults(s, [], [f"/herding/dual:{drop}"], [], [], [])
         code, summary, lat = graph_run(

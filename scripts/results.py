@@ -741,7 +741,8 @@ def render_sparse(d: dict) -> list[str]:
         "",
         "Each dog (controller and bridge) on a Linux network namespace of its own, joined to the simulator's by "
         "veth pairs and a bridge (`herd run --netns`): DDS over UDP, not shared memory. 5 dogs on a ring, the "
-        f"relay, robust mode, realtime 20 Hz, {net.get('duration', 60):g} s; tc netem: {shaped}. Message loss by "
+        f"relay, robust mode, realtime 20 Hz, {net.get('duration', 60):g} s, `dual.round_timeout` 0.02 s as in "
+        f"the arena's parameters; tc netem: {shaped}. Message loss by "
         "the dogs' fault injection (`--drop /herding/dual:P`). Late commands: frames at which a dog's latest "
         "setpoint was older than the simulator's command_timeout (0.5 s). Setpoints against eq. (12) solved on "
         "the frame each answers. For scale, a PoseStamped round trip between two rclpy processes: "

@@ -130,3 +130,26 @@ def test_a_dog_alone_computes_what_the_simulator_computes_for_it(controller, mod
         np.testing.assert_allclose(own.u, cmds[k].u, atol=1e-12)
         assert own.status == cmds[k].status and own.barrier_met == cmds[k].barrier_met
     assert np.all(np.hypot(*velocities(cmds, sent=True).T) <= 0.8 + 1e-9)
+
+
+def test_every_package_manifest_is_well_formed_and_the_workspace_installs_every_executable():
+    """A package.xml that is not XML (for example `--` inside a comment) makes colcon build the
+    package as plain setuptools, without its ament index: `ros2 run` and the launcher then find
+    none of its executables."""
+    import xml.etree.ElementTree as ET
+
+    from conftest import ROOT
+    from herding_sim.launcher import find_executable
+
+    for manifest in (ROOT / "herding_ws" / "src").glob("*/package.xml"):
+        root = ET.parse(manifest).getroot()  # raises on malformed XML
+        assert root.findtext("name") == manifest.parent.name
+    for package, exe in (
+        ("herding_control", "dog_node"),
+        ("herding_control", "unicycle_bridge"),
+        ("herding_control", "compose"),
+        ("herding_sim", "sheep_sim"),
+        ("herding_sim", "monitor"),
+        ("herding_sim", "sheep_node"),
+    ):
+        assert find_executable(package, exe).is_file()

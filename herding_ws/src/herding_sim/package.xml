@@ -20,7 +20,7 @@
   <!-- Bags without rosbag2: `pip install mcap mcap-ros2-support`. -->
   <exec_depend>python3-mcap-pip</exec_depend>
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
-  <!-- The live view (herd run --live, monitor live_port): `pip install foxglove-sdk`. -->
+  <!-- The live view (the monitor parameter live_port): `pip install foxglove-sdk`. -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -174,9 +174,12 @@ class Graph:
                 p.popen.wait()
 
     def stop_all(self) -> None:
-        others = [p for p in self.procs if p is not self.monitor]
-        self.stop(others, grace=5.0)
-        self.stop([self.monitor], grace=30.0)
+        """Every process started, the monitor last (so that it writes every output); also when
+        the launch itself failed part way."""
+        monitor = getattr(self, "monitor", None)
+        self.stop([p for p in self.procs if p is not monitor], grace=5.0)
+        if monitor is not None:
+            self.stop([monitor], grace=30.0)
 
 
 def _sim_time(out: Path) -> float | None:
