@@ -644,11 +644,18 @@ def render_faults(rows: list[dict]) -> list[str]:
             + " of commands are more than 0.1 m/s off"
             + (
                 ": a lost message lets the dogs' copies of the multipliers drift apart."
-                if max(r["commands_off_0_1"] for r in drops) > 0.01
-                else "."
+                if max(r["commands_off_0_1"] for r in drops) > 0.01 + lossless_off(rows, drops)
+                else ", the same as without loss (the rounds' own tolerance and warm start): a lost message is "
+                "sent again after the round timeout, never stood in for by a stale value."
             ),
         ]
     return [*lines, ""]
+
+
+def lossless_off(rows: list[dict], drops: list[dict]) -> float:
+    """The share of commands > 0.1 m/s off in the loss-free runs of the drop rows' configuration."""
+    none = [r for r in rows if r["condition"] == "none" and r["configuration"] == drops[0]["configuration"]]
+    return float(none[0]["commands_off_0_1"] or 0.0) if none else 0.0
 
 
 def render_dual_rounds(rounds: dict) -> list[str]:
