@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import time
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from functools import partial
@@ -174,7 +175,7 @@ class DualResult:
     slack: float | None = None  # largest row slack, where the agent solved the rows itself (relay)
 
 
-class _StepAgent:
+class _StepAgent(ABC):
     """What every approach-2 agent shares: one control step at a time, keyed by its frame;
     messages of a later step are kept for it (``_future``)."""
 
@@ -192,12 +193,13 @@ class _StepAgent:
         """Give up the current step (no answer) to join the neighbours on a later one."""
         self.done, self.result = True, None
 
+    @abstractmethod
     def receive(self, msg: DualMessage) -> None:
-        raise NotImplementedError
+        """A message from another process's dog."""
 
+    @abstractmethod
     def _ahead(self, msg: DualMessage) -> None:
         """A neighbour heard on a later step than this one."""
-        raise NotImplementedError
 
     def _replay(self, key: int) -> None:
         """At the start of step ``key``: the messages kept for it, and news of later ones."""
