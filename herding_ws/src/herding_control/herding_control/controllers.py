@@ -98,6 +98,7 @@ class Problem:
     u_nom: np.ndarray | None = None  # (n, 2) robust mode's guard nominal; None = min-norm
     x_S: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     x_D: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    predicted: np.ndarray | None = None  # (n,) bool: the dog's nominal is a predicted plan (robust.predict)
 
     @property
     def finite(self) -> bool:
@@ -127,6 +128,8 @@ class Controller(ABC):
 
     name: ClassVar[str]
     distributed: ClassVar[bool] = False
+    # Every dog's answer uses every dog's nominal (one joint QP): a dog must compute them all.
+    shared_nominal: ClassVar[bool] = False
 
     def __init__(self, setup: Setup):
         self.setup = setup
@@ -256,6 +259,7 @@ class Centralized(Controller):
     """
 
     name = "centralized"
+    shared_nominal = True
 
     def __init__(self, setup: Setup):
         super().__init__(setup)

@@ -280,7 +280,7 @@ class DogNode(HerdingNode):
             self.pending_events.append(event)
             self.get_logger().warning(event)
         u_est = self.estimator.update(frame.t, x_D)
-        problem = self.ctrl.problem(x_S, x_D, u_est)
+        problem = self.ctrl.problem(x_S, x_D, u_est, [self.k])
         rows = problem.rows
         labels = [f"{self.sheep[i]}/zone_{z}" for i, z in zip(rows.sheep, rows.zone, strict=True)]
         self.step = StepContext(frame, started, labels, [float(v) for v in rows.h], sorted(stale), stopped)

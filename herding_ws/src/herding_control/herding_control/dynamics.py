@@ -37,22 +37,27 @@ def _norm(v: np.ndarray) -> np.ndarray:
 
 
 def _pairs(x_S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """d[i, j] = x_Sj - x_Si and |d[i, j]|, with inf on the diagonal (no self-interaction)."""
-    d = x_S[None, :, :] - x_S[:, None, :]
+    """d[..., i, j] = x_Sj - x_Si and |d|, with inf on the diagonal (no self-interaction)."""
+    d = x_S[..., None, :, :] - x_S[..., :, None, :]
     dist = _norm(d)
-    np.fill_diagonal(dist, np.inf)
+    m = x_S.shape[-2]
+    dist[..., np.arange(m), np.arange(m)] = np.inf
     return d, dist
 
 
 def sheep_dynamics(x_S: np.ndarray, x_D: np.ndarray, x_G: np.ndarray, gains: SheepGains) -> np.ndarray:
-    """f_i(x) for every sheep, eq. (1): cohesion/repulsion, goal attraction, dog repulsion. (m, 2)."""
+    """f_i(x) for every sheep, eq. (1): cohesion/repulsion, goal attraction, dog repulsion. (m, 2).
+
+    Leading batch dimensions are allowed: ``x_S`` (..., m, 2) and ``x_D`` (..., n, 2) give
+    (..., m, 2), one herd per batch entry (the predictive guard rolls many futures at once).
+    """
     d, dist = _pairs(x_S)
-    cohesion = gains.k_S * np.einsum("ij,ijk->ik", 1.0 - gains.R_S**3 / dist**3, d)
+    cohesion = gains.k_S * np.einsum("...ij,...ijk->...ik", 1.0 - gains.R_S**3 / dist**3, d)
     goal = gains.k_G * (np.asarray(x_G) - x_S)
-    e = x_S[:, None, :] - x_D[None, :, :]  # e[i, l] = x_Si - x_Dl
+    e = x_S[..., :, None, :] - x_D[..., None, :, :]  # e[i, l] = x_Si - x_Dl
     r = _norm(e)
     # e / |e|^3 written as e_hat / |e|^2: no overflow when a dog is very far away.
-    repulsion = gains.k_D * np.einsum("il,ilk->ik", (1.0 / r) ** 2, e / r[..., None])
+    repulsion = gains.k_D * np.einsum("...il,...ilk->...ik", (1.0 / r) ** 2, e / r[..., None])
     return cohesion + goal + repulsion
 
 
@@ -130,7 +135,8 @@ class SheepModel(ABC):
 
     @abstractmethod
     def raw(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
-        """f_i for every sheep, without the speed cap. (m, 2)."""
+        """f_i for every sheep, without the speed cap. (m, 2); with leading batch dimensions
+        (..., m, 2) and (..., n, 2), one herd per entry (``predict.py`` rolls futures so)."""
 
     @abstractmethod
     def raw_jacobians(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

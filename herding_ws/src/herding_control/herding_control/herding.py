@@ -21,6 +21,7 @@ import numpy as np
 from herding_control.barrier import HerdingRows, PoleChoice, choose_poles, herding_rows
 from herding_control.controllers import Controller, DogCommand, Problem, Setup
 from herding_control.dynamics import SheepModel
+from herding_control.predict import Plans, Predictor
 from herding_control.registry import controller_class
 from herding_control.robust import guard_targets, guard_velocity
 from herding_control.scenario import Scenario
@@ -66,6 +67,9 @@ class HerdingController:
         self.n = x_D0.shape[0]
         self.controller: Controller = controller_class(s.controller)(Setup(s, self.model, x_S0, x_D0, self.robust))
         self.alive = np.ones(self.n, dtype=bool)
+        self.predictor: Predictor | None = None
+        if self.robust is not None and self.robust.predict is not None:
+            self.predictor = Predictor(self.model, self.zones, self.robust, self.robust.predict)
 
     # -- what the controller holds --------------------------------------------------------
     @property
@@ -122,25 +126,46 @@ class HerdingController:
             x_S, x_D, self.model, self.zones, s.r, self.poles.alpha, self.poles.beta, capped=self.robust is not None
         )
 
-    def nominal(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows) -> np.ndarray:
-        """Robust mode's nominal velocities (n, 2): each live dog toward the guard point of its sheep."""
-        assert self.robust is not None
+    def guard_targets(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
+        """The sheep each dog guards (n,), -1 for none (a dead dog guards nothing)."""
         live = self.alive
-        u = np.zeros((self.n, 2))
         dog_of = self.dog_of
-        if dog_of is None:  # the live dogs are matched to the most threatened sheep
-            targets = guard_targets(x_S, x_D[live], self.zones, None)
-            u[live] = guard_velocity(x_S, x_D[live], rows.f, self.zones, targets, self.robust)
-        else:  # a dead dog holds no sheep
-            targets = guard_targets(x_S, x_D, self.zones, dog_of)
-            u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust)
-        return u
+        if dog_of is not None:  # approach 1: a dead dog holds no sheep
+            return guard_targets(x_S, x_D, self.zones, dog_of)
+        targets = np.full(self.n, -1)  # the live dogs are matched to the most threatened sheep
+        targets[live] = guard_targets(x_S, x_D[live], self.zones, None)
+        return targets
 
-    def problem(self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> Problem:
-        """This frame's problem: rows, normalized rows, the nominal (robust) and the live dogs."""
+    def nominal(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows, dogs: Sequence[int] | None = None) -> Plans:
+        """Robust mode's nominal velocities: each live dog toward the guard point of its sheep, or,
+        with ``robust.predict``, the first velocity of its predicted plan (predict.py) for the dogs
+        asked (``dogs``; every dog by default; all of them where the controller shares nominals)."""
+        assert self.robust is not None
+        targets = self.guard_targets(x_S, x_D)
+        u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust)
+        if self.predictor is None:
+            return Plans(u, np.zeros(self.n, dtype=bool), np.zeros(self.n), 0.0)
+        if dogs is None or self.controller.shared_nominal:
+            dogs = range(self.n)
+        return self.predictor.choose(x_S, x_D, targets, u, list(dogs))
+
+    def problem(
+        self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray, dogs: Sequence[int] | None = None
+    ) -> Problem:
+        """This frame's problem: rows, normalized rows, the nominal (robust) and the live dogs.
+        ``dogs``: the dogs that will be asked for commands (the predictive guard plans for them)."""
         rows = self.rows(x_S, x_D)
-        u_nom = self.nominal(x_S, x_D, rows) if self.robust else None
-        return Problem(rows, rows.normalized(), np.asarray(u_est, float), self.alive.copy(), u_nom, x_S, x_D)
+        plans = self.nominal(x_S, x_D, rows, dogs) if self.robust else None
+        return Problem(
+            rows,
+            rows.normalized(),
+            np.asarray(u_est, float),
+            self.alive.copy(),
+            None if plans is None else plans.u,
+            x_S,
+            x_D,
+            None if plans is None else plans.chosen,
+        )
 
     def command(self, problem: Problem, dogs: Sequence[int] | None = None) -> list[DogCommand]:
         """The commands of ``dogs`` (default: every dog) for this frame; dead dogs get zero."""

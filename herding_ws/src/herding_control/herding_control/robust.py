@@ -53,36 +53,42 @@ def guard_targets(x_S: np.ndarray, x_D: np.ndarray, zones: Zones, dog_of: np.nda
 def guard_velocity(
     x_S: np.ndarray, x_D: np.ndarray, f: np.ndarray, zones: Zones, targets: np.ndarray, st: RobustSettings
 ) -> np.ndarray:
-    """Nominal velocities (n, 2): each dog to the guard point of its sheep, `guard_distance` from
-    the sheep on the side of the zones (nearest weighted most), moving with the sheep (f).
-
-    In the sheep's polar frame the dog closes the radius and swings round the sheep by the shorter
-    way, keeping further out while it is on the far side, so that it does not drive the sheep
-    into the zone on its way to the guard point. Clipped to the speed limit.
-    """
+    """Nominal velocities (n, 2): each dog with a target (``targets`` (n,), -1 for none) to the
+    guard point of its sheep (``guard_law``); the others stand still."""
     n = x_D.shape[0]
     u = np.zeros((n, 2))
     k_ = targets >= 0
     if not k_.any() or st.guard_distance <= 0:
         return u
     i = targets[k_]
-    xs = x_S[i]
-    to_zone = zones.x_P[None] - xs[:, None]  # (K, Z, 2)
-    dz = np.linalg.norm(to_zone, axis=-1) - zones.R_p
+    u[k_] = guard_law(x_S[i], x_D[k_], f[i], zones, st)
+    return u
+
+
+def guard_law(xs: np.ndarray, x_D: np.ndarray, f: np.ndarray, zones: Zones, st: RobustSettings) -> np.ndarray:
+    """The guard nominal of dogs at ``x_D`` (..., 2), each guarding a sheep at ``xs`` (..., 2)
+    moving with ``f`` (..., 2): to the guard point, ``guard_distance`` from the sheep on the side
+    of the zones (nearest weighted most), moving with the sheep. (..., 2), within the speed limit.
+
+    In the sheep's polar frame the dog closes the radius and swings round the sheep by the shorter
+    way, keeping further out while it is on the far side, so that it does not drive the sheep
+    into the zone on its way to the guard point.
+    """
+    to_zone = zones.x_P - xs[..., None, :]  # (..., Z, 2)
+    dist = np.hypot(to_zone[..., 0], to_zone[..., 1])
+    dz = dist - zones.R_p
     # Towards the zones, each weighted by 1 / clearance^2: the nearest zone's side with one zone
     # in reach, the side between two zones a sheep is walking between.
     w = 1.0 / np.maximum(dz, 0.05) ** 2
-    unit = to_zone / np.linalg.norm(to_zone, axis=-1, keepdims=True)
-    g_dir = np.einsum("kz,kzc->kc", w, unit)
-    phi_g = np.arctan2(g_dir[:, 1], g_dir[:, 0])
-    rel = x_D[k_] - xs
-    phi = np.arctan2(rel[:, 1], rel[:, 0])
+    g_dir = np.sum((w / dist)[..., None] * to_zone, axis=-2)
+    phi_g = np.arctan2(g_dir[..., 1], g_dir[..., 0])
+    rel = x_D - xs
+    phi = np.arctan2(rel[..., 1], rel[..., 0])
     dphi = np.angle(np.exp(1j * (phi_g - phi)))
     # Aim at a point on the circle of radius rho_target round the sheep, at most an eighth of a turn
     # further round from the dog towards the guard direction.
     rho_target = st.guard_distance * (1.0 + np.abs(dphi) / np.pi)
     ang = phi + np.clip(dphi, -np.pi / 4, np.pi / 4)
-    aim = xs + rho_target[:, None] * np.stack([np.cos(ang), np.sin(ang)], axis=1)
-    v = f[i] + st.guard_gain * (aim - x_D[k_])
-    u[k_] = saturate(v, st.max_speed)[0]
-    return u
+    aim = xs + rho_target[..., None] * np.stack([np.cos(ang), np.sin(ang)], axis=-1)
+    v = f + st.guard_gain * (aim - x_D)
+    return saturate(v, st.max_speed)[0]

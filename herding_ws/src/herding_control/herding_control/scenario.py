@@ -57,6 +57,18 @@ class DualSettings:
 
 
 @dataclass(frozen=True)
+class PredictSettings:
+    """Scenario key ``robust.predict``: the predictive guard above the barrier (predict.py)."""
+
+    horizon: float = 3.0  # s of look-ahead, at most
+    step: float = 0.1  # s, the rollout's Euler step
+    directions: int = 8  # headings of the top-speed legs sampled per dog
+    holds: tuple[float, ...] = (0.3, 0.8, 1.5)  # s each leg is held before the guard nominal takes over
+    clearance: float = 0.15  # m: a predicted sheep nearer a zone's edge than this costs (squared)
+    margin: float = 1.0e-6  # m^2: a plan replaces the guard nominal only when it costs this much less
+
+
+@dataclass(frozen=True)
 class RobustSettings:
     """Scenario key ``robust`` (used when ``mode: robust``; see robust.py). ``max_speed`` is the
     dogs' top speed, robot.max_speed, filled in by ``Scenario.robust_settings``."""
@@ -67,6 +79,7 @@ class RobustSettings:
     sides: int = 16  # sides of the speed polygon inscribed in the speed disc
     guard_distance: float = 0.2  # m; 0 = the paper's min-norm objective, else the guard nominal
     guard_gain: float = 2.0  # 1/s
+    predict: PredictSettings | None = None  # the predictive guard; None (default): off
 
 
 @dataclass(frozen=True)
@@ -356,7 +369,37 @@ def _robust(r: _Reader) -> RobustSettings:
         sides=int(sides),
         guard_distance=r.number("guard_distance", d.guard_distance, nonneg=True),
         guard_gain=r.number("guard_gain", d.guard_gain, positive=True),
+        predict=_predict(r),
     )
+    r.done()
+    return out
+
+
+def _predict(top: _Reader) -> PredictSettings | None:
+    """``robust.predict``: false/absent (off), true (the defaults), or a mapping of PredictSettings."""
+    raw = top.raw("predict", False)
+    if raw is False or raw is None:
+        return None
+    if raw is True:
+        return PredictSettings()
+    r = _Reader(top.source, "robust.predict", raw)
+    d = PredictSettings()
+    directions = r.number("directions", d.directions, positive=True)
+    if directions != int(directions) or directions < 2:
+        r.fail(f"must be a whole number >= 2, got {directions:g}", "robust.predict.directions")
+    holds = r.raw("holds", list(d.holds))
+    if not isinstance(holds, list) or not holds:
+        r.fail(f"must be a non-empty list of seconds, got {holds!r}", "robust.predict.holds")
+    out = PredictSettings(
+        horizon=r.number("horizon", d.horizon, positive=True),
+        step=r.number("step", d.step, positive=True),
+        directions=int(directions),
+        holds=tuple(_number(r, "robust.predict.holds", h, positive=True) for h in holds),
+        clearance=r.number("clearance", d.clearance, nonneg=True),
+        margin=r.number("margin", d.margin, nonneg=True),
+    )
+    if out.step > out.horizon:
+        r.fail(f"must be at most the horizon ({out.horizon:g} s), got {out.step:g}", "robust.predict.step")
     r.done()
     return out
 

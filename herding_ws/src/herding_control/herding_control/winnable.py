@@ -1,0 +1,124 @@
+"""A bound on what is winnable: starts that no dog policy within the speed limits could hold.
+
+A breached start is either lost (no policy could have kept that sheep out) or a controller's
+failure. This module decides "lost" by a relaxation that favours the dogs, so a start it calls
+lost is lost to any controller, under the assumptions below; a start it calls winnable may
+still be lost in truth (the bound is one-sided).
+
+The relaxation, per sheep i, on eq. (1) with the sheep's speed cap v_S:
+
+1. The herd walks its dog-free path x0(t): the capped eq. (1) with the dogs taken away, from
+   the start (RK4, ``step`` s).
+2. A dog's authority over sheep i begins when it is within rho(t) = sqrt(k_D / |F(t)|) of the
+   sheep, where |F| is the sheep's dog-free drive (eq. 1 uncapped): there its push k_D / d^2
+   equals the drive, and can turn the sheep's heading by up to a right angle. From then on the
+   relaxation lets that dog stop the sheep at once, wherever it is (favours the dogs).
+3. Before that, dog l is at least r_l(t) = |x0(t) - x_Dl(0)| - v_D t - delta(t) from the sheep:
+   every dog drives straight at it at top speed from the start (the fastest any policy can
+   close in; favours the dogs). t_dog is the first t with min_l r_l(t) <= rho(t).
+4. Until then the dogs' pushes, each at most k_D / r_l^2 (the nearest it could be), turn the
+   capped sheep velocity by at most theta = asin(min(1, sum_l k_D / r_l^2 / |F|)), which moves
+   the sheep off its dog-free path at most at 2 v_S sin(theta / 2): delta(t) is that integral.
+5. Sheep i is lost if, before t_dog, its dog-free path is inside a zone by more than delta(t):
+   any path within delta(t) of it is inside too.
+
+Assumptions (the bound's honest limits): the herd's own flow does not amplify a deviation (the
+goal term contracts at k_G; cohesion can expand it, which this neglects), and the other sheep
+walk their dog-free paths (a dog pushing a neighbour changes the cohesion; neglected). The dogs'
+kinematics are single integrators at their top speed; unicycles are slower, so the bound holds
+for them too. The herd model must be eq. (1) (``Boids``): the dog term k_D / d^2 is the one
+this bound reasons on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from herding_control.barrier import clearance
+from herding_control.dynamics import Boids
+from herding_control.scenario import Scenario
+
+__all__ = ["Verdict", "dog_free_path", "race_bound"]
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The bound's answer for one start."""
+
+    lost: bool  # some sheep is in a zone before any dog can reach it, whatever the dogs do
+    sheep: int  # the sheep that decides it (lost: the first one in; else the tightest), -1: none threatens
+    t_in: float  # when that sheep is surely in (inf: never within the run)
+    t_dog: float  # the earliest a dog can have authority over it (inf: never within the run)
+    deflection: float  # delta at t_in (or at the end), m: how far the dogs' far pushes can move it
+
+    def describe(self, names: list[str] | None = None) -> str:
+        who = "no sheep" if self.sheep < 0 else (names[self.sheep] if names else f"sheep {self.sheep}")
+        if self.lost:
+            return f"lost: {who} is in by t = {self.t_in:.2f} s; no dog can reach it before t = {self.t_dog:.2f} s"
+        if self.sheep < 0:
+            return "winnable: no sheep walks into a zone without dogs"
+        return f"winnable by the bound: a dog can reach {who} at t = {self.t_dog:.2f} s, before it is in"
+
+
+def dog_free_path(scenario: Scenario, step: float = 0.01) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The herd with the dogs taken away: times (T,), positions (T, m, 2) and the dog-free drive
+    |f| of eq. (1) uncapped (T, m), over the scenario's duration (RK4 on the capped model)."""
+    model = scenario.make_sheep_model()
+    none = np.zeros((0, 2))
+    steps = int(np.ceil(scenario.duration / step))
+    x = scenario.x_S0.copy()
+    xs, drive = [x], [np.hypot(*model.raw(x, none).T)]
+    for _ in range(steps):
+        k1 = model.velocity(x, none)
+        k2 = model.velocity(x + 0.5 * step * k1, none)
+        k3 = model.velocity(x + 0.5 * step * k2, none)
+        k4 = model.velocity(x + step * k3, none)
+        x = x + step / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        xs.append(x)
+        drive.append(np.hypot(*model.raw(x, none).T))
+    return np.arange(steps + 1) * step, np.array(xs), np.array(drive)
+
+
+def race_bound(scenario: Scenario, step: float = 0.01) -> Verdict:
+    """Whether the start is lost to every policy within the speed limits (module docstring)."""
+    s = scenario
+    model = s.make_sheep_model()
+    if not isinstance(model, Boids):
+        raise ValueError(
+            f"{s.source}: the winnability bound reasons on eq. (1)'s dog term; sheep_model is {s.sheep_model}"
+        )
+    if s.max_speed is None or s.sheep_max_speed is None:
+        raise ValueError(f"{s.source}: the winnability bound needs robot.max_speed and robot.sheep_max_speed")
+    k_D, v_D, v_S = model.gains.k_D, s.max_speed, s.sheep_max_speed
+    t, x0, drive = dog_free_path(s, step)  # (T,), (T, m, 2), (T, m)
+    drive = np.maximum(drive, 1e-9)
+    rho = np.sqrt(k_D / drive)  # (T, m) authority radius
+    depth = -clearance(x0.reshape(-1, 2), s.zones).min(axis=1).reshape(t.size, -1)  # (T, m), > 0 inside
+    gap = np.linalg.norm(x0[:, :, None, :] - s.x_D0[None, None], axis=-1)  # (T, m, n) to each dog's start
+    T = t.size
+    verdicts = []
+    for i in np.flatnonzero(depth.max(axis=0) > 0):  # the sheep that walk in without dogs
+        delta = np.zeros(T)
+        t_dog = t_in = np.inf
+        k = 0
+        for k in range(T):
+            r = gap[k, i] - v_D * t[k] - delta[k]
+            if np.min(r, initial=np.inf) <= rho[k, i]:
+                t_dog = t[k]
+                break
+            if depth[k, i] > delta[k]:
+                t_in = t[k]
+                break
+            push = np.sum(k_D / np.maximum(r, rho[k, i]) ** 2)
+            theta = np.arcsin(min(1.0, push / drive[k, i]))
+            if k + 1 < T:
+                delta[k + 1] = delta[k] + step * 2.0 * v_S * np.sin(theta / 2.0)
+        verdicts.append(Verdict(bool(np.isfinite(t_in)), int(i), float(t_in), float(t_dog), float(delta[k])))
+    if not verdicts:
+        return Verdict(False, -1, np.inf, np.inf, 0.0)
+    lost = [v for v in verdicts if v.lost]
+    if lost:
+        return min(lost, key=lambda v: v.t_in)
+    return max(verdicts, key=lambda v: v.t_dog)
