@@ -395,6 +395,212 @@ def sparse_data() -> dict:
     }
 
 
+# The predictive guard (robust.predict) against the robust mode, on the same seeds (issue 14).
+PREDICT_CONFIGS = [
+    ("P1", "one_to_one", 3, 3, 0.8, 0.4),
+    ("P2", "centralized", 2, 4, 0.8, 0.2),
+    ("P3", "dual_subgradient", 2, 4, 0.8, 0.2),
+    ("P4", "one_to_one", 3, 3, 0.8, 0.2),
+]
+PREDICT_ARENA = [
+    "arena_robust_centralized_2v4",
+    "arena_robust_centralized_3v5",
+    "arena_robust_dual_2v4",
+    "arena_robust_dual_2v3_goal_in_zone",
+]
+PREDICT_TITLE = "## The predictive guard, and what is winnable"
+
+
+def predict_data(work: Path, jobs: int, runs: int) -> dict:
+    """Each configuration in robust and predictive mode on the same seeds; every breached start put
+    to the winnability bound (herding_control.winnable); the arena scenarios in both modes."""
+    import csv
+    from dataclasses import replace
+
+    from herding_control.scenario import PredictSettings, load_scenario, parse_scenario
+    from herding_control.winnable import race_bound
+    from herding_sim.engine import simulate
+    from herding_sim.sweep import Ranges, random_scenario, sweep
+
+    rows = []
+    for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
+        per_mode = {}
+        for mode, predict in (("robust", False), ("predictive", True)):
+            r = Ranges(
+                n_dogs=n, n_sheep=m, max_speed=v_D, sheep_max_speed=v_S, mode="robust", robust=(("predict", predict),)
+            )
+            out = work / "predict" / f"{label}_{mode}"
+            t0 = time.perf_counter()
+            summ = sweep(r, [controller], runs, 0, out, jobs, progress=sys.stderr.isatty())[0]
+            got = [x for x in csv.DictReader((out / "runs.csv").open()) if int(x["seed"]) < runs]
+            breached = sorted(int(x["seed"]) for x in got if x["breached"] == "True")
+            wall = [float(x["wall_time"]) for x in got]
+            per_mode[mode] = (r, summ, breached, float(np.median(wall)), time.perf_counter() - t0)
+        r0 = per_mode["robust"][0]
+        verdicts = {}
+        for seed in sorted(set(per_mode["robust"][2]) | set(per_mode["predictive"][2])):
+            s = parse_scenario(random_scenario(r0, controller, seed))
+            verdicts[seed] = race_bound(s).describe([b.name for b in s.sheep])
+        lost = {seed for seed, text in verdicts.items() if text.startswith("lost")}
+        held_by_robust = sorted(set(per_mode["predictive"][2]) - set(per_mode["robust"][2]))
+        for mode, (_, summ, breached, wall_median, _) in per_mode.items():
+            rows.append(
+                {
+                    "id": label,
+                    "controller": controller,
+                    "n_dogs": n,
+                    "n_sheep": m,
+                    "dog_speed": v_D,
+                    "sheep_speed": v_S,
+                    "mode": mode,
+                    "ranges": {
+                        "n_dogs": n,
+                        "n_sheep": m,
+                        "max_speed": v_D,
+                        "sheep_max_speed": v_S,
+                        "mode": "robust",
+                        "robust": [["predict", mode == "predictive"]],
+                    },
+                    "runs": summ["runs"],
+                    "failed": summ["failed"],
+                    "breached": len(breached),
+                    "breach_rate": summ["breach_rate"],
+                    "lost": len(lost & set(breached)),
+                    "gap": len(set(breached) - lost),
+                    "run_wall_median_s": wall_median,
+                    "breached_seeds": breached,
+                    # starts the robust mode holds and the predictive mode loses, with the bound's word on each
+                    "lost_by_prediction": [{"seed": sd, "bound": verdicts[sd]} for sd in held_by_robust]
+                    if mode == "predictive"
+                    else [],
+                }
+            )
+    arena = []
+    for name in PREDICT_ARENA:
+        s = load_scenario(SCEN / f"{name}.yaml")
+        for mode, predict in (("robust", None), ("predictive", PredictSettings())):
+            run = simulate(replace(s, robust=replace(s.robust, predict=predict)))
+            summ = run.summary()
+            arena.append(
+                {
+                    "scenario": name,
+                    "mode": mode,
+                    "dt": s.dt,
+                    "breached": summ["breached"],
+                    "min_zone_clearance": summ["min_zone_clearance"],
+                }
+            )
+    return {"runs": runs, "rows": rows, "arena": arena, "step": predict_step_times()}
+
+
+def predict_step_times() -> list[dict]:
+    """A dog's whole step (rows, plan, QP) as a dog node computes it, per controller: the p50 and
+    p99 over the frames of a 15 s predictive run, against the same step without the prediction."""
+    from dataclasses import replace
+
+    from herding_control.herding import HerdingController
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+    from herding_sim.sweep import Ranges, random_scenario
+
+    out = []
+    for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
+        r = Ranges(n_dogs=n, n_sheep=m, max_speed=v_D, sheep_max_speed=v_S, mode="robust", robust=(("predict", True),))
+        s = parse_scenario(random_scenario(r, controller, 1))
+        run = simulate(s)
+        for mode, sc in (("predictive", s), ("robust", replace(s, robust=replace(s.robust, predict=None)))):
+            ctrl = HerdingController(sc, run.x_S[0], run.x_D[0])
+            times = []
+            for x_S, x_D in zip(run.x_S[:-1], run.x_D[:-1], strict=True):
+                t0 = time.perf_counter()
+                p = ctrl.problem(x_S, x_D, np.zeros((n, 2)), [0])
+                ctrl.command(p, [0])
+                times.append(time.perf_counter() - t0)
+            out.append(
+                {
+                    "id": label,
+                    "controller": controller,
+                    "mode": mode,
+                    "p50_ms": 1e3 * float(np.percentile(times, 50)),
+                    "p99_ms": 1e3 * float(np.percentile(times, 99)),
+                }
+            )
+    return out
+
+
+def render_predict(d: dict) -> list[str]:
+    lines = [
+        PREDICT_TITLE,
+        "",
+        "`robust.predict: true` (herding_control/predict.py) puts a look-ahead above the robust mode. Each dog "
+        "samples plans (a top-speed leg on one of 8 headings held 0.3, 0.8 or 1.5 s, then its guard nominal; the "
+        "guard nominal towards any other sheep, where it is or where it will be; the guard direction turned "
+        "30 or 60 degrees either way), rolls each 3 s forward on the capped eq. (1) with the other dogs on their "
+        "guard nominals, and takes the first velocity of the plan whose predicted herd comes least close to a "
+        "zone (squared deficit below 0.15 m) when it beats the guard nominal. That velocity is the nominal of the "
+        "same robust QP, so the barrier rows, their slack and the speed polygon keep the last word. "
+        f"{d['runs']} seeded starts per configuration (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in "
+        "both modes.",
+        "",
+        "**Lost** is the winnability bound's verdict (herding_control/winnable.py): a breached start is lost "
+        "when some sheep is in its zone before any dog could reach it, every dog driving straight at it at top "
+        "speed from the start and granted full authority on arrival, with the push of the dogs on their way "
+        "allowed for. It favours the dogs, so a start it calls lost is lost to any policy within the speed "
+        "limits (assumptions in the module: the herd's own flow does not amplify a deviation, the other sheep "
+        "walk their dog-free paths). **Gap** is the rest: starts a controller could have held.",
+        "",
+        "| id | controller | dogs v sheep | dog / sheep top speed (m/s) | mode | runs | breached | breach rate | "
+        "lost (bound) | gap | median wall per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    cmds, regress = [], []
+    for r in d["rows"]:
+        lines.append(
+            f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dog_speed']:g} / "
+            f"{r['sheep_speed']:g} | {r['mode']} | {r['runs']} | {r['breached']} | **{r['breach_rate']:.1%}** | "
+            f"{r['lost']} | {r['gap']} | {r['run_wall_median_s']:.2f} |"
+        )
+        ranges = {**r["ranges"], "robust": tuple(tuple(x) for x in r["ranges"]["robust"])}
+        cmds.append(
+            f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], r['runs'], 'runs/' + r['id'])}`"
+        )
+        for x in r["lost_by_prediction"]:
+            regress.append(f"- {r['id']} seed {x['seed']}: held by robust, lost by predictive; {x['bound']}")
+    step = [
+        f"| {x['id']} | {x['controller']} | {x['mode']} | {x['p50_ms']:.1f} | {x['p99_ms']:.1f} |" for x in d["step"]
+    ]
+    arena = [
+        f"| {a['scenario']} | {a['mode']} | {a['dt']:g} | {'breach' if a['breached'] else 'held'} | "
+        f"{a['min_zone_clearance']:.3f} |"
+        for a in d["arena"]
+    ]
+    return [
+        *lines,
+        "",
+        "Reproduce a row:",
+        "",
+        *cmds,
+        "",
+        "Starts the robust mode holds and the predictive mode loses:",
+        "",
+        *(regress or ["- none."]),
+        "",
+        "The paper's robot experiments (robust twins of the library's arena scenarios, unicycles, dogs 0.5 m/s):",
+        "",
+        "| scenario | mode | dt (s) | outcome | min clearance (m) |",
+        "|---|---|---|---|---|",
+        *arena,
+        "",
+        "A dog's whole step as its node computes it (rows, its plan, the QP; centralized: every dog's plan, "
+        "since the joint QP needs every nominal), in-process on this machine, over a 15 s run:",
+        "",
+        "| id | controller | mode | step p50 (ms) | step p99 (ms) |",
+        "|---|---|---|---|---|",
+        *step,
+        "",
+    ]
+
+
 def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, Any]:
     """Every number of docs/RESULTS.md."""
     from herding_sim.sweep import Ranges
@@ -492,6 +698,8 @@ def sweep_command(ranges: dict, controllers: list[str], runs: int, out: str) -> 
         else:
             text = f"{v:g}" if isinstance(v, float) else str(v)
         flags.append(f"--{key.replace('_', '-')} {text}")
+    if dict(ranges.get("robust") or ()).get("predict"):
+        flags.append("--predict")
     head = f"scripts/herd sweep --out {out} --runs {runs} --controllers {','.join(controllers)}"
     return " ".join([head, *flags])
 
@@ -813,22 +1021,27 @@ def render(data: dict) -> str:
     doc += render_dual_rounds(data["dual_rounds"])
     if "sparse" in data:
         doc += render_sparse(data["sparse"])
+    if "predict" in data:
+        doc += render_predict(data["predict"])
     doc += render_reading(data)
     doc += [f"_Generated in {data['seconds']:.0f} s._", ""]
     return "\n".join(doc)
 
 
-def update_section(out: Path, section: str) -> int:
+def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) -> int:
     """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
     section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is."""
     data_path, doc_path = out / "results.json", out / "RESULTS.md"
     data = json.loads(data_path.read_text()) if data_path.exists() else {}
-    data[section] = sparse_data()
+    if section == "sparse":
+        data[section], render_one, title = sparse_data(), render_sparse, SPARSE_TITLE
+    else:
+        data[section], render_one, title = predict_data(work, jobs, runs), render_predict, PREDICT_TITLE
     data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
-    text = "\n".join(render_sparse(data[section]))
+    text = "\n".join(render_one(data[section]))
     doc = doc_path.read_text() if doc_path.exists() else "# Results\n\n"
-    if SPARSE_TITLE in doc:
-        head, rest = doc.split(SPARSE_TITLE, 1)
+    if title in doc:
+        head, rest = doc.split(title, 1)
         nxt = rest.find("\n## ")
         doc = head + text + (rest[nxt + 1 :] if nxt >= 0 else "")
     elif "## Reading these numbers" in doc:
@@ -848,9 +1061,10 @@ def main() -> int:
     p.add_argument("--robust-scale", type=float, default=1.0, help="scale the robust sweeps' run counts")
     p.add_argument("--out", default=str(ROOT / "docs"), help="folder for RESULTS.md and results.json")
     p.add_argument("--render-only", action="store_true", help="write RESULTS.md from OUT/results.json")
+    p.add_argument("--predict-runs", type=int, default=300, help="seeded starts per configuration, predict section")
     p.add_argument(
         "--section",
-        choices=("sparse",),
+        choices=("sparse", "predict"),
         help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md",
     )
     a = p.parse_args()
@@ -858,7 +1072,7 @@ def main() -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.section:
-        return update_section(out, a.section)
+        return update_section(out, a.section, Path(a.work), a.jobs, a.predict_runs)
     if a.render_only:
         data = json.loads((out / "results.json").read_text())
     else:

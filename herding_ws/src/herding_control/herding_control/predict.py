@@ -70,6 +70,8 @@ class Predictor:
         hold = np.array([max(1, round(h / settings.step)) for h in settings.holds])  # rollout steps
         self.leg_velocity = np.repeat(heading, hold.size, axis=0)  # (P, 2), P = D * len(holds)
         self.leg_steps = np.tile(hold, settings.directions)  # (P,)
+        t = np.radians(np.array(settings.turns, float))
+        self.turns = np.concatenate([t, -t])  # both ways round the sheep
 
     @property
     def plans_per_dog(self) -> int:
@@ -82,20 +84,24 @@ class Predictor:
         dead dog too: it stands still), ``u_guard`` (n, 2) the guard nominals at this frame."""
         n, m = x_D.shape[0], x_S.shape[0]
         dogs = [k for k in dogs if targets[k] >= 0]  # a dog guarding nothing has no plan to make
-        P = self.plans_per_dog + 2 * m
+        turns = self.turns
+        P = self.plans_per_dog + 2 * m + turns.size
         B = 1 + P * len(dogs)
         V = np.zeros((B, n, 2))  # leg velocity per rollout and dog
         S = np.zeros((B, n), dtype=int)  # leg length in rollout steps (0: the guard nominal from the start)
         T = np.repeat(targets[None], B, axis=0)  # the sheep each dog guards after its leg
         L = np.zeros((B, n))  # lead: guard where the sheep will be when the dog gets there (1) or is (0)
+        R = np.zeros((B, n))  # turn of the guard direction (radians)
         legs = self.plans_per_dog
         for j, k in enumerate(dogs):
             first = 1 + j * P
             V[first : first + legs, k] = self.leg_velocity
             S[first : first + legs, k] = self.leg_steps
-            T[first + legs : first + P, k] = np.repeat(np.arange(m), 2)
-            L[first + legs : first + P, k] = np.tile([0.0, 1.0], m)
-        min_c, u_first = self._rollout(x_S, x_D, T, L, V, S)
+            switch = slice(first + legs, first + legs + 2 * m)
+            T[switch, k] = np.repeat(np.arange(m), 2)
+            L[switch, k] = np.tile([0.0, 1.0], m)
+            R[first + legs + 2 * m : first + P, k] = turns
+        min_c, u_first = self._rollout(x_S, x_D, T, L, R, V, S)
         J = np.sum(np.maximum(self.st.clearance - min_c, 0.0) ** 2, axis=1)  # (B,)
         u = np.array(u_guard, float, copy=True)
         chosen = np.zeros(n, dtype=bool)
@@ -107,7 +113,14 @@ class Predictor:
         return Plans(u, chosen, cost, float(J[0]))
 
     def _rollout(
-        self, x_S: np.ndarray, x_D: np.ndarray, T: np.ndarray, L: np.ndarray, V: np.ndarray, S: np.ndarray
+        self,
+        x_S: np.ndarray,
+        x_D: np.ndarray,
+        T: np.ndarray,
+        L: np.ndarray,
+        R: np.ndarray,
+        V: np.ndarray,
+        S: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray]:
         """Roll every plan forward: the smallest clearance of each sheep (B, m) and each rollout's
         first dog velocities (B, n, 2). Per rollout and dog: ``T`` the guard sheep (-1: none),
@@ -131,7 +144,7 @@ class Predictor:
             if leads.any():  # where the sheep will be when the dog gets there (at most 2 s on)
                 gap = np.hypot(*(Xd - xs).transpose(2, 0, 1))
                 xs = xs + (L * np.minimum(gap / v_D, 2.0))[..., None] * fs
-            u = guard_law(xs, Xd, fs, zones, self.robust)
+            u = guard_law(xs, Xd, fs, zones, self.robust, R)
             u[~guards] = 0.0
             leg = S > s
             u[leg] = V[leg]

@@ -65,14 +65,18 @@ def guard_velocity(
     return u
 
 
-def guard_law(xs: np.ndarray, x_D: np.ndarray, f: np.ndarray, zones: Zones, st: RobustSettings) -> np.ndarray:
+def guard_law(
+    xs: np.ndarray, x_D: np.ndarray, f: np.ndarray, zones: Zones, st: RobustSettings, turn: np.ndarray | float = 0.0
+) -> np.ndarray:
     """The guard nominal of dogs at ``x_D`` (..., 2), each guarding a sheep at ``xs`` (..., 2)
     moving with ``f`` (..., 2): to the guard point, ``guard_distance`` from the sheep on the side
     of the zones (nearest weighted most), moving with the sheep. (..., 2), within the speed limit.
 
     In the sheep's polar frame the dog closes the radius and swings round the sheep by the shorter
     way, keeping further out while it is on the far side, so that it does not drive the sheep
-    into the zone on its way to the guard point.
+    into the zone on its way to the guard point. ``turn`` (radians, (...) or scalar) turns the
+    guard direction round the sheep: a dog off the line to the zone pushes its sheep round the
+    zone instead of straight back (the predictive guard's plans, predict.py).
     """
     to_zone = zones.x_P - xs[..., None, :]  # (..., Z, 2)
     dist = np.hypot(to_zone[..., 0], to_zone[..., 1])
@@ -80,8 +84,9 @@ def guard_law(xs: np.ndarray, x_D: np.ndarray, f: np.ndarray, zones: Zones, st: 
     # Towards the zones, each weighted by 1 / clearance^2: the nearest zone's side with one zone
     # in reach, the side between two zones a sheep is walking between.
     w = 1.0 / np.maximum(dz, 0.05) ** 2
-    g_dir = np.sum((w / dist)[..., None] * to_zone, axis=-2)
-    phi_g = np.arctan2(g_dir[..., 1], g_dir[..., 0])
+    unit = to_zone / dist[..., None]
+    g_dir = np.einsum("...z,...zc->...c", w, unit)
+    phi_g = np.arctan2(g_dir[..., 1], g_dir[..., 0]) + turn
     rel = x_D - xs
     phi = np.arctan2(rel[..., 1], rel[..., 0])
     dphi = np.angle(np.exp(1j * (phi_g - phi)))

@@ -64,6 +64,7 @@ class PredictSettings:
     step: float = 0.1  # s, the rollout's Euler step
     directions: int = 8  # headings of the top-speed legs sampled per dog
     holds: tuple[float, ...] = (0.3, 0.8, 1.5)  # s each leg is held before the guard nominal takes over
+    turns: tuple[float, ...] = (30.0, 60.0)  # degrees the guard direction is turned, both ways
     clearance: float = 0.15  # m: a predicted sheep nearer a zone's edge than this costs (squared)
     margin: float = 1.0e-6  # m^2: a plan replaces the guard nominal only when it costs this much less
 
@@ -375,6 +376,13 @@ def _robust(r: _Reader) -> RobustSettings:
     return out
 
 
+def _list(r: _Reader, k: str, default: tuple[float, ...], empty_ok: bool = False) -> list[Any]:
+    v = r.raw(k, list(default))
+    if not isinstance(v, list) or not (v or empty_ok):
+        r.fail(f"must be a {'' if empty_ok else 'non-empty '}list of numbers, got {v!r}", r.key(k))
+    return v
+
+
 def _predict(top: _Reader) -> PredictSettings | None:
     """``robust.predict``: false/absent (off), true (the defaults), or a mapping of PredictSettings."""
     raw = top.raw("predict", False)
@@ -387,14 +395,13 @@ def _predict(top: _Reader) -> PredictSettings | None:
     directions = r.number("directions", d.directions, positive=True)
     if directions != int(directions) or directions < 2:
         r.fail(f"must be a whole number >= 2, got {directions:g}", "robust.predict.directions")
-    holds = r.raw("holds", list(d.holds))
-    if not isinstance(holds, list) or not holds:
-        r.fail(f"must be a non-empty list of seconds, got {holds!r}", "robust.predict.holds")
+    holds = _list(r, "holds", d.holds)
     out = PredictSettings(
         horizon=r.number("horizon", d.horizon, positive=True),
         step=r.number("step", d.step, positive=True),
         directions=int(directions),
         holds=tuple(_number(r, "robust.predict.holds", h, positive=True) for h in holds),
+        turns=tuple(_number(r, "robust.predict.turns", a) for a in _list(r, "turns", d.turns, empty_ok=True)),
         clearance=r.number("clearance", d.clearance, nonneg=True),
         margin=r.number("margin", d.margin, nonneg=True),
     )

@@ -192,6 +192,13 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         v = getattr(args, key)
         if v is not None:
             data[key] = v
+    if args.predict:
+        if data.get("mode") != "robust":
+            print("herd: --predict is a layer of the robust mode: give --mode robust too", file=sys.stderr)
+            return 2
+        data["robust"] = {**dict(data.get("robust") or {}), "predict": True}
+    if isinstance(data.get("robust"), dict):
+        data["robust"] = tuple(data["robust"].items())
     try:
         ranges = Ranges.from_mapping(data, args.ranges or "command line")
     except (ScenarioError, TypeError) as e:
@@ -336,6 +343,9 @@ def main(argv: list[str] | None = None) -> int:
             sw.add_argument(flag, dest=key, choices=choices, help=help_text)
         else:
             sw.add_argument(flag, dest=key, type=kind, help=help_text)
+    sw.add_argument(
+        "--predict", action="store_true", help="robust mode with the predictive guard (robust.predict: true)"
+    )
     sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
     sw.set_defaults(func=cmd_sweep)
