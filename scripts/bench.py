@@ -12,6 +12,8 @@
   rule), under message loss, on range-limited graphs, and with each dog on a network
   namespace of its own at 20 Hz realtime (root).
 - live: what serving the run to a Foxglove client costs it.
+- predict: the predictive guard (robust.predict) through the graph at 20 Hz realtime: each
+  dog's whole step at p50 / p99 beside the same step in-process.
 Speed goals are read off these figures; no test asserts them.
 """
 
@@ -432,6 +434,65 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
     return out
 
 
+def bench_predict(duration: float = 15.0) -> dict:
+    """The predictive guard (robust.predict) through the graph, realtime 20 Hz: each dog's whole step
+    (rows, its plan, the QP: DogStatus.solve_time) at p50 / p99, missed commands, beside the same
+    step in-process and the round-trip floor. 3 v 3 one_to_one (sheep 0.4 m/s), 2 v 4 centralized
+    and dual_subgradient (sheep 0.2 m/s): issue 14's configurations, seed 1 of herd sweep."""
+    from herding_control.herding import HerdingController
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+    from herding_sim.sweep import Ranges, random_scenario
+
+    out: dict = {"floor": bench_floor()}
+    rtt = out["floor"]["round_trip_p50_ms"]
+    print(f"\n== Predictive guard through the graph, realtime 20 Hz for {duration:g} s ==")
+    print(f"   (beside: the same dog step in-process, and the {rtt:.2f} ms round trip)")
+    print(
+        f"{'config':>24} {'step p50 ms':>12} {'step p99 ms':>12} {'in-proc p50':>12} {'in-proc p99':>12} "
+        f"{'/ rtt':>6} {'missed':>7} {'faults':>7}"
+    )
+    configs = (("one_to_one", 3, 3, 0.4), ("centralized", 2, 4, 0.2), ("dual_subgradient", 2, 4, 0.2))
+    for controller, n, m, v_S in configs:
+        r = Ranges(
+            n_dogs=n,
+            n_sheep=m,
+            max_speed=0.8,
+            sheep_max_speed=v_S,
+            mode="robust",
+            duration=duration,
+            robust=(("predict", True),),
+        )
+        data = random_scenario(r, controller, 1)
+        s = parse_scenario(data)
+        run = simulate(s)
+        ctrl = HerdingController(s, run.x_S[0], run.x_D[0])
+        local = []
+        for x_S, x_D in zip(run.x_S[:-1], run.x_D[:-1], strict=True):
+            t0 = time.perf_counter()
+            ctrl.command(ctrl.problem(x_S, x_D, np.zeros((n, 2)), [0]), [0])
+            local.append(1e3 * (time.perf_counter() - t0))
+        code, summary, _ = graph_run(data, clock="realtime", timeout=duration + 300)
+        row = {
+            "completed": code == 0,
+            "step_p50_ms": (summary.get("solve_time_median_us") or float("nan")) / 1e3,
+            "step_p99_ms": (summary.get("solve_time_p99_us") or float("nan")) / 1e3,
+            "in_process_step_p50_ms": pct(local, 50),
+            "in_process_step_p99_ms": pct(local, 99),
+            "missed_commands": summary.get("simulator", {}).get("missing_commands"),
+            "fault_events": len(summary.get("fault_events", [])),
+            "breached": summary.get("breached"),
+        }
+        key = f"{n}v{m}/{controller}/predict/realtime"
+        out[key] = row
+        print(
+            f"{key:>24} {row['step_p50_ms']:>12.1f} {row['step_p99_ms']:>12.1f} {row['in_process_step_p50_ms']:>12.1f} "
+            f"{row['in_process_step_p99_ms']:>12.1f} {row['step_p99_ms'] / rtt:>6.0f} {row['missed_commands']!s:>7} "
+            f"{row['fault_events']:>7}" + ("" if row["completed"] else "  (did not complete)")
+        )
+    return out
+
+
 # --------------------------------------------------------------------------------------
 # Approach 2 on sparse graphs (issue 12)
 # --------------------------------------------------------------------------------------
@@ -816,7 +877,9 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
 
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("parts", nargs="*", help="core, graph, realtime, scale, sparse, live (default: core, graph)")
+    p.add_argument(
+        "parts", nargs="*", help="core, graph, realtime, scale, sparse, live, predict (default: core, graph)"
+    )
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
     p.add_argument("--compose", type=int, default=10, help="dogs per process in the scale figures")
@@ -828,9 +891,10 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    unknown = sorted(set(a.parts) - {"core", "graph", "scale", "realtime", "sparse", "live"})
+    parts = ("core", "graph", "scale", "realtime", "sparse", "live", "predict")
+    unknown = sorted(set(a.parts) - set(parts))
     if unknown:
-        p.error(f"unknown part(s) {', '.join(unknown)}: choose core, graph, scale, realtime, sparse and/or live")
+        p.error(f"unknown part(s) {', '.join(unknown)}: choose from {', '.join(parts)}")
     results = {
         "machine": {"cpus": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform()},
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
@@ -857,6 +921,8 @@ def main() -> int:
         results["sparse"] = sparse
     if "live" in a.parts:
         results["live"] = bench_live()
+    if "predict" in a.parts:  # issue 14: the predictive guard's step in the graph
+        results["predict"] = bench_predict()
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwritten: {out_path}")

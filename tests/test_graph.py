@@ -430,3 +430,39 @@ def test_robust_mode_holds_through_the_graph_where_the_faithful_mode_breaches(co
         assert_fault_free(summary)
     assert outcome["faithful"]["breached"] is True
     assert outcome["robust"]["breached"] is False and outcome["robust"]["min_zone_clearance"] > 0
+
+
+# Seeded starts (herd sweep's ranges) that the robust mode breaches and the predictive guard holds
+# for the whole 15 s in-process (tests/test_predict.py); here each runs long enough for the robust
+# mode's breach (t = 2.2 s and 6.95 s).
+PREDICT_CASES = [("one_to_one", 3, 3, 0.4, 7, 3.0), ("centralized", 2, 4, 0.2, 17, 7.5)]
+
+
+@pytest.mark.parametrize(
+    "controller,n,m,sheep_speed,seed,duration", PREDICT_CASES, ids=[f"{c[0]}-{c[4]}" for c in PREDICT_CASES]
+)
+def test_the_predictive_guard_through_the_graph_equals_the_in_process_run(
+    controller, n, m, sheep_speed, seed, duration, tmp_path, isolated
+):
+    """Each dog plans from the frame alone (centralized dogs: every dog's plan), so a process per dog
+    computes the in-process run at every frame: the start the robust mode loses is held."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.sweep import Ranges, random_scenario
+
+    def ranges(predict: bool) -> Ranges:
+        return Ranges(
+            n_dogs=n,
+            n_sheep=m,
+            max_speed=0.8,
+            sheep_max_speed=sheep_speed,
+            mode="robust",
+            duration=duration,
+            robust=(("predict", predict),),
+        )
+
+    assert simulate(parse_scenario(random_scenario(ranges(False), controller, seed))).summary()["breached"] is True
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, random_scenario(ranges(True), controller, seed))
+    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert summary["breached"] is False and summary["max_commanded_speed"] <= 0.8 + 1e-9
+    assert_fault_free(summary)

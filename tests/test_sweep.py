@@ -86,3 +86,20 @@ def test_every_range_is_a_flag_of_herd_sweep(tmp_path, capsys):
     )
     assert s.mode == "robust"
     assert float(rows[0]["max_commanded_speed"]) <= 0.8 + 1e-9  # robust mode at 0.8 m/s ran
+
+
+def test_herd_sweep_predict_runs_the_predictive_guard_and_needs_the_robust_mode(tmp_path, capsys):
+    """`--predict` is the row's `robust.predict: true` (what docs/RESULTS.md's commands say); without
+    `--mode robust` it is refused by name."""
+    import json
+
+    from herding_sim.cli import main
+
+    argv = ["sweep", "--out", str(tmp_path), "--runs", "1", "--jobs", "1", "--controllers", "one_to_one"]
+    argv += ["--duration", "0.2", "--max-speed", "0.8", "--sheep-max-speed", "0.4", "--predict"]
+    assert main(argv) == 2
+    assert "--predict is a layer of the robust mode" in capsys.readouterr().err
+    assert main([*argv, "--mode", "robust"]) == 0
+    ranges = json.loads((tmp_path / "ranges.json").read_text())
+    assert ranges["mode"] == "robust" and ["predict", True] in ranges["robust"]
+    assert _rows(tmp_path)[0]["status"] == "ok"
