@@ -79,7 +79,7 @@ def guard_law(
     zone instead of straight back (the predictive guard's plans, predict.py).
     """
     to_zone = zones.x_P - xs[..., None, :]  # (..., Z, 2)
-    dist = np.hypot(to_zone[..., 0], to_zone[..., 1])
+    dist = np.linalg.norm(to_zone, axis=-1)
     dz = dist - zones.R_p
     # Towards the zones, each weighted by 1 / clearance^2: the nearest zone's side with one zone
     # in reach, the side between two zones a sheep is walking between.
