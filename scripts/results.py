@@ -540,7 +540,14 @@ def render_predict(d: dict) -> list[str]:
         "zone (squared deficit below 0.15 m) when it beats the guard nominal. That velocity is the nominal of the "
         "same robust QP, so the barrier rows, their slack and the speed polygon keep the last word. "
         f"{d['runs']} seeded starts per configuration (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in "
-        "both modes.",
+        "both modes."
+        + (
+            f" Measured at commit {d['measured_at']}, whose guard law took the distance to a zone with np.hypot "
+            "where the landed code (and every other section) takes np.linalg.norm: the two differ in the last bit, "
+            "which chaotic runs can amplify, so a rerun may move a row by a few starts."
+            if d.get("measured_at")
+            else ""
+        ),
         "",
         "**Lost** is the winnability bound's verdict (herding_control/winnable.py): a breached start is lost "
         "when some sheep is in its zone before any dog could reach it, every dog driving straight at it at top "
@@ -564,8 +571,19 @@ def render_predict(d: dict) -> list[str]:
         cmds.append(
             f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], r['runs'], 'runs/' + r['id'])}`"
         )
-        for x in r["lost_by_prediction"]:
-            regress.append(f"- {r['id']} seed {x['seed']}: held by robust, lost by predictive; {x['bound']}")
+        if r["lost_by_prediction"]:
+            seeds = ", ".join(
+                f"{x['seed']} ({x.get('robust_min_clearance', float('nan')):+.2f} / "
+                f"{x.get('predictive_min_clearance', float('nan')):+.2f})"
+                for x in r["lost_by_prediction"]
+            )
+            winnable = sum(not x["bound"].startswith("lost") for x in r["lost_by_prediction"])
+            robust_breached = next(x["breached"] for x in d["rows"] if x["id"] == r["id"] and x["mode"] == "robust")
+            won = len(r["lost_by_prediction"]) - (r["breached"] - robust_breached)
+            regress.append(
+                f"- {r['id']} ({r['controller']}): {len(r['lost_by_prediction'])} starts lost ({winnable} of them "
+                f"winnable by the bound), against {won} won; seed (min clearance robust / predictive, m): {seeds}"
+            )
     step = [
         f"| {x['id']} | {x['controller']} | {x['mode']} | {x['p50_ms']:.1f} | {x['p99_ms']:.1f} |" for x in d["step"]
     ]
@@ -581,7 +599,14 @@ def render_predict(d: dict) -> list[str]:
         "",
         *cmds,
         "",
-        "Starts the robust mode holds and the predictive mode loses:",
+        "Starts the robust mode holds and the predictive mode loses, with the reason. The plans of the dogs "
+        "are best responses each made alone, every other dog assumed on its guard nominal. With one sheep per "
+        "dog (3 v 3, approach 1) that assumption nearly holds and the look-ahead pays. With two dogs for four "
+        "sheep the other dog has planned too, and two plans made for the same threat collide: the herd comes "
+        "closer than under the guard nominals, and more starts are lost than won. A sequential best "
+        "response (each dog planning on the plans of the dogs before it, which a centralized dog can afford) "
+        "breached 17 of the first 30 2 v 4 centralized starts against 19 for the robust mode: measured once, "
+        "not adopted.",
         "",
         *(regress or ["- none."]),
         "",
