@@ -424,7 +424,7 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
 
     rows = []
     for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
-        per_mode = {}
+        per_mode, clear = {}, {}
         for mode, predict in (("robust", False), ("predictive", True)):
             r = Ranges(
                 n_dogs=n, n_sheep=m, max_speed=v_D, sheep_max_speed=v_S, mode="robust", robust=(("predict", predict),)
@@ -435,6 +435,7 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
             got = [x for x in csv.DictReader((out / "runs.csv").open()) if int(x["seed"]) < runs]
             breached = sorted(int(x["seed"]) for x in got if x["breached"] == "True")
             wall = [float(x["wall_time"]) for x in got]
+            clear[mode] = {int(x["seed"]): float(x["min_zone_clearance"]) for x in got}
             per_mode[mode] = (r, summ, breached, float(np.median(wall)), time.perf_counter() - t0)
         r0 = per_mode["robust"][0]
         verdicts = {}
@@ -470,7 +471,15 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
                     "run_wall_median_s": wall_median,
                     "breached_seeds": breached,
                     # starts the robust mode holds and the predictive mode loses, with the bound's word on each
-                    "lost_by_prediction": [{"seed": sd, "bound": verdicts[sd]} for sd in held_by_robust]
+                    "lost_by_prediction": [
+                        {
+                            "seed": sd,
+                            "bound": verdicts[sd],
+                            "robust_min_clearance": clear["robust"][sd],
+                            "predictive_min_clearance": clear["predictive"][sd],
+                        }
+                        for sd in held_by_robust
+                    ]
                     if mode == "predictive"
                     else [],
                 }
@@ -542,9 +551,10 @@ def render_predict(d: dict) -> list[str]:
         f"{d['runs']} seeded starts per configuration (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in "
         "both modes."
         + (
-            f" Measured at commit {d['measured_at']}, whose guard law took the distance to a zone with np.hypot "
-            "where the landed code (and every other section) takes np.linalg.norm: the two differ in the last bit, "
-            "which chaotic runs can amplify, so a rerun may move a row by a few starts."
+            f" Rows {', '.join(sorted(d['measured_at']))} were measured at commit "
+            f"{', '.join(sorted(set(d['measured_at'].values())))}, whose guard law took the distance to a zone with "
+            "np.hypot where the landed code (and every other section) takes np.linalg.norm: the two differ in the last "
+            "bit, which chaotic runs can amplify, so a rerun may move those rows by a few starts."
             if d.get("measured_at")
             else ""
         ),
