@@ -152,3 +152,22 @@ def test_every_start_the_bound_calls_lost_is_breached_in_robust_and_predictive_m
             data = random_scenario(ranges(predict, max_speed=0.3, duration=6.0), "one_to_one", seed)
             assert simulate(parse_scenario(data)).summary()["breached"] is True, (seed, predict)
     assert lost >= 3
+
+
+def test_the_rollouts_batch_the_same_eq_1_and_guard_law_the_controllers_use():
+    """A batch of herds (the predictive guard's rollouts) gives what each herd gives alone."""
+    from herding_control.robust import guard_law, guard_velocity
+
+    s = parse_scenario(random_scenario(ranges(True), "one_to_one", 3))
+    model, zones, st = s.make_sheep_model(), s.zones, s.robust_settings()
+    rng = np.random.default_rng(0)
+    x_S = s.x_S0 + rng.normal(0, 0.3, (4, 3, 2))
+    x_D = s.x_D0 + rng.normal(0, 0.3, (4, 3, 2))
+    f = model.velocity(x_S, x_D)
+    targets = np.array([2, 0, 1])
+    u = guard_law(x_S[:, targets], x_D, f[:, targets], zones, st)
+    for b in range(4):
+        np.testing.assert_allclose(f[b], model.velocity(x_S[b], x_D[b]), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(
+            u[b], guard_velocity(x_S[b], x_D[b], f[b], zones, targets, st), rtol=1e-12, atol=1e-12
+        )
