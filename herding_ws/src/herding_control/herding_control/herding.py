@@ -144,7 +144,7 @@ class HerdingController:
         targets = self.guard_targets(x_S, x_D)
         u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust)
         if self.predictor is None:
-            return Plans(u, np.zeros(self.n, dtype=bool), np.zeros(self.n), 0.0)
+            return Plans(u, np.zeros(self.n, dtype=bool))
         if dogs is None or self.controller.shared_nominal:
             dogs = range(self.n)
         return self.predictor.choose(x_S, x_D, targets, u, list(dogs))

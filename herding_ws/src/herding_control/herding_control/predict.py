@@ -23,7 +23,8 @@ on their plans), so a dog computes only its own plan, and the graph equals the i
 All plans of all asked dogs are rolled as one batch (``SheepModel.raw`` takes batch dimensions).
 
 Why this method: it is what the barrier lacks (time), at a cost that fits a control period
-(about 4 ms per dog in plain numpy, 3 v 3). Two richer variants were measured on the 26 robust
+(a dog's whole step about 9 ms in plain numpy, 3 v 3; docs/RESULTS.md). Two richer variants
+were measured on the 26 robust
 breaches of the first 100 3 v 3 starts (0.8 / 0.4 m/s) and are not used: plans that switch to
 another sheep after the leg (16 of 26 still breached, against 11), and a second round of best
 response on the others' chosen plans (15 of 26).
@@ -50,8 +51,6 @@ class Plans:
 
     u: np.ndarray  # (n, 2) nominals: the asked dogs' chosen first velocities, the guard nominal elsewhere
     chosen: np.ndarray  # (n,) bool: the dog's nominal is a plan, not the guard nominal
-    cost: np.ndarray  # (n,) the chosen plan's predicted cost (plan 0's where the guard nominal stands)
-    cost_guard: float  # plan 0's predicted cost (every dog on its guard nominal)
 
 
 class Predictor:
@@ -105,12 +104,11 @@ class Predictor:
         J = np.sum(np.maximum(self.st.clearance - min_c, 0.0) ** 2, axis=1)  # (B,)
         u = np.array(u_guard, float, copy=True)
         chosen = np.zeros(n, dtype=bool)
-        cost = np.full(n, J[0])
         for j, k in enumerate(dogs):
             b = 1 + j * P + int(np.argmin(J[1 + j * P : 1 + (j + 1) * P]))
             if J[b] < J[0] - self.st.margin:
-                u[k], chosen[k], cost[k] = u_first[b, k], True, J[b]
-        return Plans(u, chosen, cost, float(J[0]))
+                u[k], chosen[k] = u_first[b, k], True
+        return Plans(u, chosen)
 
     def _rollout(
         self,
