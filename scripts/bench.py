@@ -7,6 +7,9 @@
 - graph: the multi-process ROS 2 graph in lockstep for 2 v 2, 5 v 5, 10 v 10 and each
   controller: frames per second of wall time, frame-to-last-setpoint latency (p50, p99),
   dual rounds per step and wall time per round, peak memory per dog process.
+- transport: where a lockstep frame's CPU goes: the same run with rclpy's executor or
+  LeanExecutor, and the dogs reading a pose topic per body or one frame message; CPU ms per
+  frame per kind of process (dog, bridge, simulator, monitor).
 - realtime: 20 Hz of wall time for 60 s per controller; scale: past 10 dogs, composed.
 - sparse: approach 2 on ring and path graphs (rounds to eq. (12), relay against the paper's
   rule), under message loss, on range-limited graphs, and with each dog on a network
@@ -875,10 +878,70 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
     return out
 
 
+def bench_transport(sizes, controllers, duration: float) -> dict:
+    """Issue 11's profile, as figures: the same lockstep run with rclpy's SingleThreadedExecutor
+    or LeanExecutor in every node process, and the dogs reading a pose topic per body or one
+    NamedPoseArray per frame. Per variant: frames/s, and the CPU (ms) each kind of process
+    costs per frame (from /proc, while frames flowed), beside the in-process engine."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+
+    out: dict = {"floor": bench_floor()}
+    print("\n== where a lockstep frame's CPU goes: executor x pose transport ==")
+    print(f"   (floor: a PoseStamped round trip {out['floor']['round_trip_p50_ms']:.2f} ms p50)")
+    print(
+        f"{'n=m':>4} {'controller':>17} {'executor':>8} {'poses':>8} {'fps':>6} {'in-proc':>7} {'ratio':>6} "
+        f"{'CPU ms/frame: dog':>17} {'bridge':>6} {'sim':>6} {'monitor':>7} {'all':>6} {'faults':>6}"
+    )
+    variants = [("rclpy", "per_body"), ("rclpy", "frame"), ("lean", "per_body"), ("lean", "frame")]
+    for n in sizes:
+        for c in controllers:
+            data = nvn_scenario(n, c, duration)
+            data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+            ref = simulate(parse_scenario(data))
+            for executor, poses in variants:
+                os.environ["HERDING_EXECUTOR"] = executor
+                try:
+                    code, summary, _ = graph_run(data, timeout=600, poses=poses)
+                finally:
+                    os.environ.pop("HERDING_EXECUTOR", None)
+                cpu = summary.get("cpu_per_frame_ms") or {}
+
+                def kind(suffix: str, cpu=cpu) -> float:
+                    v = [ms for name, ms in cpu.items() if name.endswith(suffix)]
+                    return float(np.mean(v)) if v else float("nan")
+
+                frames, wall = summary.get("frames", 0), summary.get("wall_time") or float("nan")
+                sim = summary.get("simulator", {})
+                row = {
+                    "ok": code == 0,
+                    "fps": frames / wall,
+                    "in_process_fps": len(ref.t) / ref.wall_time,
+                    "wall_ratio_graph_to_in_process": wall / ref.wall_time,
+                    "cpu_ms_per_frame": cpu,
+                    "dog_cpu_ms": kind("_controller"),
+                    "bridge_cpu_ms": kind("_bridge"),
+                    "sim_cpu_ms": kind("sheep_sim"),
+                    "monitor_cpu_ms": kind("monitor"),
+                    "total_cpu_ms": float(sum(cpu.values())) if cpu else float("nan"),
+                    "faults": len(summary.get("fault_events", [])) + (sim.get("missing_commands") or 0),
+                }
+                out[f"{n}v{n}/{c}/{executor}/{poses}"] = row
+                print(
+                    f"{n:>4} {c:>17} {executor:>8} {poses:>8} {row['fps']:>6.1f} {row['in_process_fps']:>7.0f} "
+                    f"{row['wall_ratio_graph_to_in_process']:>6.1f} {row['dog_cpu_ms']:>17.2f} "
+                    f"{row['bridge_cpu_ms']:>6.2f} {row['sim_cpu_ms']:>6.2f} {row['monitor_cpu_ms']:>7.2f} "
+                    f"{row['total_cpu_ms']:>6.1f} {row['faults']:>6}" + ("" if row["ok"] else "  (did not complete)")
+                )
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
-        "parts", nargs="*", help="core, graph, realtime, scale, sparse, live, predict (default: core, graph)"
+        "parts",
+        nargs="*",
+        help="core, graph, transport, realtime, scale, sparse, live, predict (default: core, graph)",
     )
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
@@ -891,7 +954,7 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    parts = ("core", "graph", "scale", "realtime", "sparse", "live", "predict")
+    parts = ("core", "graph", "transport", "scale", "realtime", "sparse", "live", "predict")
     unknown = sorted(set(a.parts) - set(parts))
     if unknown:
         p.error(f"unknown part(s) {', '.join(unknown)}: choose from {', '.join(parts)}")
@@ -907,6 +970,10 @@ def main() -> int:
         results["solvers"] = bench_solvers([int(x) for x in a.sizes.split(",")], a.repeats)
     if "graph" in a.parts:
         results["graph"] = bench_graph([int(x) for x in a.graph_sizes.split(",")], CONTROLLERS, a.duration)
+    if "transport" in a.parts:  # issue 11: where a frame's CPU goes, executor x pose transport
+        results["transport"] = bench_transport(
+            [int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), a.duration
+        )
     if "realtime" in a.parts:  # rows of other controllers from an earlier run are kept
         rt = bench_realtime([int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), 60.0)
         results["realtime"] = {**results.get("realtime", {}), **rt}

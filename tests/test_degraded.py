@@ -1,5 +1,6 @@
 """The core of fault handling, without DDS: dead dogs, predicted stale sheep, partial frames."""
 
+import math
 import time
 
 import numpy as np
@@ -135,3 +136,38 @@ def test_poses_are_read_and_written_as_rclpy_serializes_them(rng):
             assert deserialize_message(mine, PoseStamped) == m
     assert parse_pose(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here
     assert parse_pose(serialize_message(_pose(1.0, 1.0, 2.0))[:30]) is None  # cut short
+
+
+def test_whole_frames_are_read_and_written_as_rclpy_serializes_them(rng):
+    """The raw CDR reader/writer of herding_msgs/NamedPoseArray (a frame in one message) agree
+    with rclpy's for any names, frame ids and numbers of bodies (none included)."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from herding_control.ros_common import MocapPose, parse_frame, serialize_frame
+    from herding_msgs.msg import NamedPose, NamedPoseArray
+
+    for frame_id in ("world", "", "a", "vicon/world"):
+        for count in range(6):
+            names = ["x" * int(rng.integers(1, 12)) + str(j) for j in range(count)]
+            x, yaw = rng.normal(size=(count, 2)), rng.uniform(-math.pi, math.pi, count)
+            key = int(rng.integers(0, 2**31)) * 1_000_000_000 + int(rng.integers(0, 10**9))
+            m = NamedPoseArray()
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(key, 1_000_000_000)
+            m.header.frame_id = frame_id
+            for name, (px, py), a in zip(names, x, yaw, strict=True):
+                p = NamedPose(name=name)
+                p.pose.position.x, p.pose.position.y = float(px), float(py)
+                set_yaw(p.pose.orientation, float(a))
+                m.poses.append(p)
+            mine = serialize_frame(key, frame_id, names, x, yaw)
+            assert deserialize_message(mine, NamedPoseArray) == m
+            theirs = serialize_message(m)
+            assert len(mine) == len(theirs)
+            got = parse_frame(theirs)
+            assert [n for n, _ in got] == names
+            for (_, pose), p in zip(got, m.poses, strict=True):
+                q, r = p.pose.orientation, p.pose.position
+                assert pose == MocapPose(key, r.x, r.y, r.z, q.x, q.y, q.z, q.w)
+            if count:
+                assert parse_frame(theirs[:-1]) is None  # cut short
+    assert parse_frame(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here

@@ -60,14 +60,18 @@ def graph_and_in_process(tmp_path, data: dict, **kw) -> tuple[dict, np.ndarray, 
     return summary, x, ref, np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
 
 
-@pytest.mark.parametrize("controller", ["centralized", "one_to_one", "dual_subgradient"])
-def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(controller, tmp_path, isolated):
+@pytest.mark.parametrize(
+    ("controller", "poses"),
+    [("centralized", "frame"), ("one_to_one", "frame"), ("dual_subgradient", "frame"), ("one_to_one", "per_body")],
+)
+def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(controller, poses, tmp_path, isolated):
     """The paper's scale, robust mode: a process per dog and per bridge, lockstep, the same
-    trajectory as the in-process engine at every frame, and no fault where none was injected."""
+    trajectory as the in-process engine at every frame, and no fault where none was injected;
+    the dogs reading whole frames (`herd run`'s default) or a pose topic per body (vrpn_mocap's)."""
     from herding_sim.sweep import Ranges, random_scenario
 
     r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
-    summary, x, ref, x_ref = graph_and_in_process(tmp_path, random_scenario(r, controller, 7))
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, random_scenario(r, controller, 7), poses=poses)
     assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert_fault_free(summary)

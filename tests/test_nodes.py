@@ -17,7 +17,7 @@ from herding_control.herding import HerdingController, velocities
 from herding_control.ros_common import COMMAND_QOS, POSE_QOS, sec_to_stamp, set_yaw
 from herding_control.scenario import load_scenario
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
-from herding_msgs.msg import DogStatus, WheelSpeeds
+from herding_msgs.msg import DogStatus, NamedPose, NamedPoseArray, WheelSpeeds
 
 pytestmark = pytest.mark.ros  # starts DDS participants
 
@@ -25,7 +25,9 @@ pytestmark = pytest.mark.ros  # starts DDS participants
 class MocapStandIn:
     """Publishes chosen poses for every body and collects what the dogs and bridges answer."""
 
-    def __init__(self, domain: int, s):
+    def __init__(self, domain: int, s, frame_topic: str = ""):
+        """``frame_topic``: publish each frame as one NamedPoseArray there, the bridges' bodies
+        also on their PoseStamped topics (the shape `herd run` gives the graph)."""
         self.ctx = rclpy.Context()
         rclpy.init(context=self.ctx, domain_id=domain)
         self.node = rclpy.create_node("mocap_stand_in", context=self.ctx)
@@ -34,6 +36,7 @@ class MocapStandIn:
         self.s = s
         self.bodies = [b.name for b in s.sheep + s.dogs]
         self.pubs = {b: self.node.create_publisher(PoseStamped, f"/vrpn_mocap/{b}/pose", POSE_QOS) for b in self.bodies}
+        self.frame_pub = self.node.create_publisher(NamedPoseArray, frame_topic, POSE_QOS) if frame_topic else None
         self.setpoints: dict[str, dict[int, TwistStamped]] = {d.name: {} for d in s.dogs}
         self.wheels: dict[str, dict[int, WheelSpeeds]] = {d.name: {} for d in s.dogs}
         self.cmd: dict[str, dict[int, TwistStamped]] = {d.name: {} for d in s.dogs}
@@ -69,13 +72,20 @@ class MocapStandIn:
         raise AssertionError(f"timed out after {timeout:g} s waiting for {what}{have}")
 
     def publish(self, t: float, x: np.ndarray, yaw: np.ndarray) -> int:
+        frame = NamedPoseArray()
+        sec_to_stamp(t, frame.header.stamp)
+        frame.header.frame_id = "world"
+        # a body of the arena that is not in the scenario: the dogs skip it
+        frame.poses.append(NamedPose(name="wand"))
         for j, b in enumerate(self.bodies):
             m = PoseStamped()
-            sec_to_stamp(t, m.header.stamp)
-            m.header.frame_id = "world"
+            m.header = frame.header
             m.pose.position.x, m.pose.position.y = float(x[j, 0]), float(x[j, 1])
             set_yaw(m.pose.orientation, float(yaw[j]))
+            frame.poses.insert(0, NamedPose(name=b, pose=m.pose))  # any order
             self.pubs[b].publish(m)
+        if self.frame_pub is not None:
+            self.frame_pub.publish(frame)
         return round(t * 1e9)
 
     def publish_until(self, t: float, x, yaw, predicate, timeout: float, what: str, state=None) -> int:
@@ -100,6 +110,10 @@ class MocapStandIn:
         dogs = {d.name for d in self.s.dogs}
 
         def ready() -> bool:
+            if self.frame_pub is not None:  # the dogs on the frames, the bridges on their bodies
+                return self.frame_pub.get_subscription_count() >= count and all(
+                    p.get_subscription_count() >= (bridges and b in dogs) for b, p in self.pubs.items()
+                )
             return all(p.get_subscription_count() >= count + (bridges and b in dogs) for b, p in self.pubs.items())
 
         self.spin_until(ready, timeout, "the nodes to subscribe to the poses")
@@ -145,8 +159,11 @@ def _frames(s, rng, count):
     return [(0.05 * k, x0 + rng.normal(scale=0.01, size=x0.shape) * k, yaw) for k in range(count)]
 
 
-@pytest.mark.parametrize("controller", ["one_to_one", "centralized"])
-def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, tmp_path):
+@pytest.mark.parametrize(
+    ("controller", "frame_topic"), [("one_to_one", ""), ("centralized", ""), ("centralized", "/mocap/frames")]
+)
+def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, frame_topic, tmp_path):
+    """Poses from a topic per body (vrpn_mocap), or whole frames (frame_topic) for the dogs."""
     path = tmp_path / "scenario.yaml"
     path.write_text(
         (SCENARIOS / "goal_in_zone_2v2.yaml")
@@ -165,6 +182,7 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, tmp_pat
                 "dog_node",
                 f"scenario:={path}",
                 f"name:={d.name}",
+                *([f"frame_topic:={frame_topic}"] if frame_topic else []),
                 remap=f"__node:={d.name}_controller",
             )
             ros2_run(
@@ -177,7 +195,7 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, tmp_pat
                 "lookahead:=0.08",
                 remap=f"__node:={d.name}_bridge",
             )
-        mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
+        mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s, frame_topic)
         try:
             mocap.wait_for_subscribers(len(s.dogs), bridges=True)
             mocap.spin(0.5)

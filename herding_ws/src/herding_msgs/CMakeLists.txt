@@ -4,12 +4,15 @@ project(herding_msgs)
 find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
+find_package(geometry_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/WheelSpeeds.msg"
   "msg/DualMultipliers.msg"
   "msg/DogStatus.msg"
-  DEPENDENCIES std_msgs
+  "msg/NamedPose.msg"
+  "msg/NamedPoseArray.msg"
+  DEPENDENCIES std_msgs geometry_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

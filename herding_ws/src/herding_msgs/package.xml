@@ -3,7 +3,7 @@
 <package format="3">
   <name>herding_msgs</name>
   <version>0.1.0</version>
-  <description>Interfaces of the herding stack: Khepera IV wheel speeds, the dual-subgradient multiplier exchange and the dog controller status.</description>
+  <description>Interfaces of the herding stack: Khepera IV wheel speeds, the dual-subgradient multiplier exchange, the dog controller status, and whole mocap frames (NamedPoseArray).</description>
   <maintainer email="herding@example.org">Herding stack maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -11,6 +11,7 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>std_msgs</depend>
+  <depend>geometry_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 

@@ -32,8 +32,8 @@ def build() -> list[HerdingNode]:
     for d in dogs:  # the process's -p parameters reach every node; each has its own name
         own = [Parameter("name", value=d), Parameter("colocated_dogs", value=dogs)]
         nodes.append(DogNode(f"{d}_controller", parameter_overrides=own))
-        if bridges:
-            nodes.append(UnicycleBridge(f"{d}_bridge", parameter_overrides=own))
+        if bridges:  # its own dog's pose from the per-body topic, as a bridge in its own process
+            nodes.append(UnicycleBridge(f"{d}_bridge", parameter_overrides=[*own, Parameter("frame_topic", value="")]))
     return nodes
 
 

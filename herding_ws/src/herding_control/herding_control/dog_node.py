@@ -45,7 +45,7 @@ from herding_control.ros_common import (
     run_node,
     setpoint_topic,
     stamp_to_sec,
-    subscribe_poses,
+    subscribe_mocap,
     watch_liveliness,
 )
 from herding_control.scenario import CONTROLLERS, DUAL_STEPS, DualSettings
@@ -164,7 +164,7 @@ class DogNode(HerdingNode):
                 watch_liveliness(
                     self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
                 )
-        subscribe_poses(self, common.mocap_prefix, self.frames.names, self.on_pose)
+        subscribe_mocap(self, common, self.frames.names, self.on_pose)
         self.create_timer(0.02, self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
@@ -179,7 +179,8 @@ class DogNode(HerdingNode):
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({self.scenario.mode}) on {s.name} "
             f"({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
-            f"poses from {common.mocap_prefix} ({common.frame_sync} frames), dual K_max {settings.K_max}"
+            f"poses from {common.frame_topic or common.mocap_prefix} ({common.frame_sync} frames), "
+            f"dual K_max {settings.K_max}"
         )
 
     # -- frames -------------------------------------------------------------------------

@@ -22,7 +22,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -123,6 +123,35 @@ def subscribe_poses(
             raw=True,
             event_callbacks=QUIET_SUB,
         )
+
+
+def subscribe_mocap(
+    node: Node, common: Common, bodies: list[str], on_pose: Callable[[str, MocapPose | None], None]
+) -> None:
+    """The mocap poses of ``bodies``, each as ``on_pose(body, pose)``: from a PoseStamped topic per
+    body under ``common.mocap_prefix`` (``subscribe_poses``), or, when ``common.frame_topic`` is
+    set, from one herding_msgs/NamedPoseArray per frame on it (one callback per frame, not one
+    per body; bodies of the frame not in ``bodies`` are skipped, a body absent from it is not
+    called)."""
+    if not common.frame_topic:
+        subscribe_poses(node, common.mocap_prefix, bodies, on_pose)
+        return
+    wanted = set(bodies)
+
+    def on_frame(raw: bytes) -> None:
+        poses = parse_frame(raw)
+        if poses is None:
+            node.get_logger().warning(f"dropped a malformed frame on {common.frame_topic}", throttle_duration_sec=1.0)
+            return
+        for body, pose in poses:
+            if body in wanted:
+                on_pose(body, pose)
+
+    from herding_msgs.msg import NamedPoseArray
+
+    node.create_subscription(
+        NamedPoseArray, common.frame_topic, on_frame, POSE_QOS, raw=True, event_callbacks=QUIET_SUB
+    )
 
 
 def alive_topic(robot: str) -> str:
@@ -252,6 +281,58 @@ def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> b
     return head + _POSE_BODY.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
+# herding_msgs/NamedPoseArray in the same CDR: the header as above, then the sequence length
+# (uint32, aligned to 4) and per body its name (uint32 length with the NUL, bytes, aligned to 4)
+# and its pose (seven float64, aligned to 8). Offsets align from after the encapsulation header.
+_U32 = struct.Struct("<I")
+
+
+def serialize_frame(key: int, frame_id: str, names: list[str], x: np.ndarray, yaw: np.ndarray) -> bytes:
+    """A NamedPoseArray of these bodies at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as the
+    CDR bytes Publisher.publish would send for the message."""
+    sec, nanosec = divmod(key, 1_000_000_000)
+    fid = frame_id.encode() + b"\x00"
+    out = bytearray(_POSE_HEAD.pack(sec, nanosec, len(fid)) + fid)
+    out += b"\x00" * (-len(out) % 4) + _U32.pack(len(names))
+    for name, (px, py), a in zip(names, x, yaw, strict=True):
+        b = name.encode() + b"\x00"
+        out += b"\x00" * (-len(out) % 4) + _U32.pack(len(b)) + b
+        out += b"\x00" * (-len(out) % 8)
+        out += _POSE_BODY.pack(float(px), float(py), 0.0, 0.0, 0.0, math.sin(0.5 * a), math.cos(0.5 * a))
+    return _CDR_LE + bytes(out)
+
+
+def parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
+    """Every body of a serialized NamedPoseArray as (name, pose), each pose stamped with the
+    frame's stamp, without rclpy's deserializer; None when it is not little-endian CDR or is
+    cut short."""
+    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+        return None
+    body = memoryview(raw)[4:]
+    sec, nanosec, n = _POSE_HEAD.unpack_from(body, 0)
+    key = sec * 1_000_000_000 + nanosec
+    off = 12 + n
+    off += -off % 4
+    if len(body) < off + 4:
+        return None
+    (count,) = _U32.unpack_from(body, off)
+    off += 4
+    out = []
+    for _ in range(count):
+        off += -off % 4
+        if len(body) < off + 4:
+            return None
+        (m,) = _U32.unpack_from(body, off)
+        end = off + 4 + m
+        off = end + (-end % 8)
+        if m == 0 or len(body) < off + 56:
+            return None
+        name = bytes(body[end - m : end - 1]).decode(errors="replace")
+        out.append((name, MocapPose(key, *_POSE_BODY.unpack_from(body, off))))
+        off += 56
+    return out
+
+
 def pose_is_finite(p: MocapPose) -> bool:
     """Finite, and in the arena: a position further than MAX_COORDINATE from the origin, or a
     quaternion far from unit length, is a garbage sample, not a pose."""
@@ -297,6 +378,7 @@ class Common:
     name: str
     mocap_prefix: str
     frame_sync: str
+    frame_topic: str = ""  # whole frames (NamedPoseArray) in place of the per-body topics; "": those
 
 
 def common_parameters(node: Node, need_name: bool = True) -> Common:
@@ -332,7 +414,17 @@ def common_parameters(node: Node, need_name: bool = True) -> Common:
     )
     if sync not in FRAME_SYNC:
         raise ParameterError(f"parameter 'frame_sync': must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
-    return Common(scenario, name, prefix, sync)
+    frame_topic = declare(
+        node,
+        "frame_topic",
+        "",
+        "Topic of whole mocap frames (herding_msgs/NamedPoseArray, one message per frame) to read in "
+        "place of a PoseStamped topic per body; empty: the per-body topics under mocap_prefix.",
+        read_only=True,
+    )
+    if frame_topic and not frame_topic.startswith("/"):
+        raise ParameterError(f"parameter 'frame_topic': must be an absolute topic name, got {frame_topic!r}")
+    return Common(scenario, name, prefix, sync, frame_topic)
 
 
 # Set by the launcher (scripts/herd) to its own pid: a node whose launcher is gone (SIGKILL,
@@ -369,6 +461,25 @@ def watch_parent(node: HerdingNode) -> None:
     node.create_timer(0.5, check)
 
 
+# rclpy's SingleThreadedExecutor in place of LeanExecutor (executor.py), for comparison or to
+# rule it out: HERDING_EXECUTOR=rclpy.
+EXECUTOR_ENV = "HERDING_EXECUTOR"
+EXECUTORS = ("lean", "rclpy")
+
+
+def make_executor() -> Executor:
+    """The executor of a node process: LeanExecutor, or rclpy's SingleThreadedExecutor when
+    HERDING_EXECUTOR=rclpy; any other value is refused by name."""
+    from herding_control.executor import LeanExecutor
+
+    which = os.environ.get(EXECUTOR_ENV, "lean") or "lean"
+    if which not in EXECUTORS:
+        raise ParameterError(
+            f"environment variable {EXECUTOR_ENV}: must be one of {', '.join(EXECUTORS)}; got {which!r}"
+        )
+    return LeanExecutor() if which == "lean" else SingleThreadedExecutor()
+
+
 def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
     """The whole lifecycle of a process's node (or nodes, on one executor: compose): init,
     build, spin, and a clean end on SIGINT or SIGTERM, or when the launcher that started it dies
@@ -387,7 +498,7 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
         built = factory()
         nodes = built if isinstance(built, list) else [built]
         watch_parent(nodes[0])
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         for n in nodes:
             executor.add_node(n)
         executor.spin()

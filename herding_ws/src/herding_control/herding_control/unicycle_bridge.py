@@ -27,7 +27,7 @@ from herding_control.ros_common import (
     run_node,
     setpoint_topic,
     stamp_key,
-    subscribe_poses,
+    subscribe_mocap,
     wheel_topic,
 )
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
@@ -66,7 +66,7 @@ class UnicycleBridge(HerdingNode):
         self.stopped = True
         self.cmd_pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.name), COMMAND_PUB_QOS)
         self.wheel_pub = self.create_publisher(WheelSpeeds, wheel_topic(self.name), COMMAND_PUB_QOS)
-        subscribe_poses(self, common.mocap_prefix, [self.name], lambda _b, p: self.on_pose(p))
+        subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
         self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_setpoint, COMMAND_QOS)
         self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
 

@@ -141,6 +141,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 compose=args.compose,
                 netns=args.netns,
                 netem=args.netem,
+                poses=args.poses,
             )
         except NetnsError as e:
             print(f"herd: --netns: {e}", file=sys.stderr)
@@ -313,6 +314,14 @@ def main(argv: list[str] | None = None) -> int:
         type=float,
         metavar="HZ",
         help="pose frames per second of the simulator (default: one per control period); ROS graph only",
+    )
+    r.add_argument(
+        "--poses",
+        choices=("frame", "per_body"),
+        default="frame",
+        help="how the dogs read the mocap: frame, one herding_msgs/NamedPoseArray per frame on "
+        "/herding/mocap_frames; per_body, a PoseStamped topic per body, as from vrpn_mocap "
+        "(default: %(default)s; the bridges and the bag use the per-body topics either way); ROS graph only",
     )
     r.add_argument(
         "--clock",

@@ -25,6 +25,10 @@ from herding_sim.bag import bag_is_complete, recover_bag
 from herding_sim.netns import LabNetwork
 
 PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
+# Whole mocap frames (herding_msgs/NamedPoseArray) from the simulator to the dogs: one message
+# per frame instead of one per body (the per-body topics stay, for the bridges and the bag).
+FRAME_TOPIC = "/herding/mocap_frames"
+POSES = ("frame", "per_body")  # how the dogs read the mocap
 
 
 def find_executable(package: str, executable: str) -> Path:
@@ -58,7 +62,11 @@ class Graph:
         overrides: dict[str, object] | None = None,
         compose: int = 0,
         netns: LabNetwork | None = None,
+        poses: str = "frame",
     ):
+        if poses not in POSES:
+            raise ValueError(f"poses must be one of {', '.join(POSES)}; got {poses!r}")
+        self.poses = poses
         self.animate = animate
         self.netns = netns  # each dog on a host (network namespace) of its own; None: all on this one
         self.compose = compose  # dogs (with their bridges) per process; 0: a process per dog and per bridge
@@ -78,18 +86,39 @@ class Graph:
         self.procs: list[Proc] = []
         self.events: list[str] = []
         self.peak_rss_mb: dict[str, float] = {}
+        self.cpu_first: tuple[float, dict[str, float]] | None = None  # (sim time, CPU s per process)
+        self.cpu_last: tuple[float, dict[str, float]] | None = None
         self.network: dict | None = None  # --netns: the namespaces and the bytes on each link
 
-    def sample_memory(self) -> None:
-        """Peak resident memory of every node process (Linux /proc), MB."""
+    def sample_memory(self, sim_time: float | None = None) -> None:
+        """Peak resident memory of every node process (Linux /proc), MB; and, once frames flow
+        (``sim_time`` > 0), the CPU seconds (user + system) of each at the first such sample and
+        at the latest, for the CPU each costs per frame (``cpu_per_frame_ms``)."""
+        tick = os.sysconf("SC_CLK_TCK")
+        cpu: dict[str, float] = {}
         for p in self.procs:
             try:
                 for line in Path(f"/proc/{p.popen.pid}/status").read_text().splitlines():
                     if line.startswith("VmRSS:"):
                         mb = int(line.split()[1]) / 1024.0
                         self.peak_rss_mb[p.name] = max(self.peak_rss_mb.get(p.name, 0.0), mb)
+                stat = Path(f"/proc/{p.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
+                cpu[p.name] = (int(stat[11]) + int(stat[12])) / tick
             except (OSError, ValueError, IndexError):
                 pass
+        if sim_time is not None and sim_time > 0 and cpu:
+            if self.cpu_first is None:
+                self.cpu_first = (sim_time, cpu)
+            self.cpu_last = (sim_time, cpu)
+
+    def cpu_per_frame_ms(self) -> dict[str, float] | None:
+        """Each process's CPU (ms) per control frame between the first and the latest sample of
+        ``sample_memory`` while frames flowed; None when there were not two such samples."""
+        if self.cpu_first is None or self.cpu_last is None or self.cpu_last[0] <= self.cpu_first[0]:
+            return None
+        (t0, a), (t1, b) = self.cpu_first, self.cpu_last
+        frames = (t1 - t0) / self.s.dt
+        return {k: round(1e3 * (b[k] - a[k]) / frames, 3) for k in b if k in a}
 
     def start(
         self,
@@ -121,9 +150,10 @@ class Graph:
             "monitor", "herding_sim", "monitor", {**base, "out_dir": self.out, "animate": str(self.animate).lower()}
         )
         dogs = [d.name for d in s.dogs]
+        frames = {"frame_topic": FRAME_TOPIC} if self.poses == "frame" else {}
         for i in range(0, len(dogs) if self.compose else 0, max(self.compose, 1)):
             group = dogs[i : i + self.compose]
-            params = {**base, "dogs": ",".join(group), "bridges": "true"}
+            params = {**base, **frames, "dogs": ",".join(group), "bridges": "true"}
             self.start(
                 f"dogs_{i}_{i + len(group) - 1}", "herding_control", "compose", params, remap=False
             ).essential = False
@@ -133,7 +163,8 @@ class Graph:
                 ("controller", "herding_control", "dog_node"),
                 ("bridge", "herding_control", "unicycle_bridge"),
             ):
-                self.start(f"{d.name}_{suffix}", package, exe, {**base, "name": d.name}, host=d.name).essential = False
+                params = {**base, **(frames if suffix == "controller" else {}), "name": d.name}
+                self.start(f"{d.name}_{suffix}", package, exe, params, host=d.name).essential = False
         self.sim = self.start(
             "sheep_sim",
             "herding_sim",
@@ -142,7 +173,10 @@ class Graph:
                 **base,
                 "clock": self.clock,
                 "out_dir": self.out,
-                "expected_subscribers": len(s.dogs) + 1,
+                **frames,
+                # the monitor on every pose topic, and the dogs there or on the frames
+                "expected_subscribers": 1 if frames else len(s.dogs) + 1,
+                "expected_frame_subscribers": len(s.dogs) if frames else 0,
             },
         )
 
@@ -210,6 +244,7 @@ def run_graph(
     compose: int = 0,
     netns: bool = False,
     netem: str | None = None,
+    poses: str = "frame",
 ) -> tuple[int, dict]:
     """Run the whole graph to the end of the scenario. Returns (exit status, summary).
 
@@ -218,6 +253,7 @@ def run_graph(
     ``scenario`` must already have applied. A dog controller or bridge that exits is recorded and the run goes on.
     ``netns``: each dog on a network namespace of its own, ``netem`` shaping its link (netns.py);
     the namespaces are removed at the end, also on failure (NetnsError when they cannot be made).
+    ``poses``: the dogs read whole frames from FRAME_TOPIC ("frame") or a topic per body ("per_body").
     """
     if netns and compose:
         raise ValueError("--netns puts each dog on a host of its own: it does not combine with --compose")
@@ -226,7 +262,7 @@ def run_graph(
     lab = LabNetwork([d.name for d in scenario.dogs], netem) if netns else None
     try:
         code, summary = _run_graph(
-            scenario, scenario_path, out, clock, timeout, extra_params, animate, faults, overrides, compose, lab
+            scenario, scenario_path, out, clock, timeout, extra_params, animate, faults, overrides, compose, lab, poses
         )
     finally:
         if lab is not None:
@@ -246,6 +282,7 @@ def _run_graph(
     overrides: dict[str, object] | None,
     compose: int,
     lab: LabNetwork | None,
+    poses: str = "frame",
 ) -> tuple[int, dict]:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sim_summary.json", "progress", "hold", "hold.done"):
@@ -254,7 +291,7 @@ def _run_graph(
     if faults:
         for name, ps in faults.node_params(scenario).items():
             params.setdefault(name, {}).update(ps)
-    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab)
+    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab, poses)
     kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
     reported: set[str] = set()
     wall0 = time.monotonic()
@@ -310,7 +347,7 @@ def _run_graph(
                 break
             if time.monotonic() - last_sample > 1.0:
                 last_sample = time.monotonic()
-                g.sample_memory()
+                g.sample_memory(_sim_time(out))
             if tty:
                 line = _progress_line(out, scenario.duration)
                 if line:
@@ -405,6 +442,7 @@ def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> di
     summary["events"] = g.events
     summary["processes"] = {p.name: p.popen.returncode for p in g.procs}
     summary["peak_rss_mb"] = {k: round(v, 1) for k, v in g.peak_rss_mb.items()}
+    summary["cpu_per_frame_ms"] = g.cpu_per_frame_ms()
     summary["ros_domain_id"] = int(g.env["ROS_DOMAIN_ID"])
     if g.network is not None:
         summary["network"] = g.network

@@ -20,7 +20,7 @@ from herding_control.ros_common import (
     common_parameters,
     run_node,
     setpoint_topic,
-    subscribe_poses,
+    subscribe_mocap,
 )
 
 
@@ -37,7 +37,7 @@ class SheepNode(HerdingNode):
         self.model = s.make_sheep_model()
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
         self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_PUB_QOS)
-        subscribe_poses(self, common.mocap_prefix, self.frames.names, self.on_pose)
+        subscribe_mocap(self, common, self.frames.names, self.on_pose)
 
     def on_pose(self, body: str, msg: MocapPose | None) -> None:
         frame = self.frames.add(body, msg)

@@ -43,12 +43,14 @@ from herding_control.ros_common import (
     liveliness_qos,
     pose_topic,
     run_node,
+    serialize_frame,
     serialize_pose,
     setpoint_topic,
     stamp_key,
     time_key,
     watch_liveliness,
 )
+from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
 from herding_sim.integrate import IntegrationError
 from herding_sim.world import World
@@ -103,6 +105,15 @@ class SheepSim(HerdingNode):
             hi=10000,
             integer=True,
         )
+        self.expected_frame = declare(
+            self,
+            "expected_frame_subscribers",
+            0,
+            "Subscribers frame_topic must have before frame 0 (the dogs that read whole frames).",
+            lo=0,
+            hi=10000,
+            integer=True,
+        )
         self.discovery_timeout = declare(
             self, "discovery_timeout", 30.0, "Seconds to wait for the graph.", lo=0.0, hi=3600.0
         )
@@ -137,6 +148,12 @@ class SheepSim(HerdingNode):
             for b in self.sheep + self.dogs
         }
         self.pubs_by_topic = {p.topic_name: p for p in self.pubs.values()}
+        # Whole frames too (frame_topic): what a node that reads one message per frame takes.
+        self.frame_pub = (
+            self.create_publisher(NamedPoseArray, common.frame_topic, POSE_QOS, event_callbacks=QUIET_PUB)
+            if common.frame_topic
+            else None
+        )
         unicycle = s.kinematics == "unicycle"
         self.command_topics = [cmd_vel_topic(d) if unicycle else setpoint_topic(d) for d in self.dogs]
         self.commands: dict[int, tuple[int, np.ndarray, float]] = {}
@@ -190,6 +207,8 @@ class SheepSim(HerdingNode):
         }
         # matched in DDS, not only seen in the graph: a frame sent now reaches every reader
         short = [t for t, n in need.items() if self.pubs_by_topic[t].get_subscription_count() < n]
+        if self.frame_pub is not None and self.frame_pub.get_subscription_count() < self.expected_frame:
+            short.append(self.frame_pub.topic_name)
         short += [sub.topic_name for sub in self.command_subs if sub.get_publisher_count() < 1]
         # every dog's controller seen alive (DDS): a process still starting up does not lapse later
         short += [alive_topic(d) for k, d in enumerate(self.dogs) if not self.controller_alive.get(k, False)]
@@ -385,6 +404,7 @@ class SheepSim(HerdingNode):
         yaw = np.concatenate([np.arctan2(f[:, 1], f[:, 0]), st.theta])
         msgs = []
         key = time_key(t)
+        seen = []  # the bodies of this frame
         for j, body in enumerate(self.sheep + self.dogs):
             if any(b == body and t0 - 1e-9 <= t < t0 + d - 1e-9 for b, t0, d in self.freeze):
                 continue  # fault: this body's pose is not published (a marker lost by the mocap)
@@ -392,8 +412,17 @@ class SheepSim(HerdingNode):
                 x[j] = np.nan  # fault: one garbage pose
             # serialized here: a PoseStamped's Python-to-C conversion was a third of this node's time
             msgs.append((body, serialize_pose(key, WORLD_FRAME, float(x[j, 0]), float(x[j, 1]), float(yaw[j]))))
+            seen.append(j)
+        names = self.sheep + self.dogs
+        frame = (
+            serialize_frame(key, WORLD_FRAME, [names[j] for j in seen], x[seen], yaw[seen])
+            if self.frame_pub is not None
+            else None
+        )
 
         def send() -> None:
+            if frame is not None:
+                self.frame_pub.publish(frame)
             for body, m in msgs:
                 self.pubs[body].publish(m)
             self.sent_wall = time.monotonic()

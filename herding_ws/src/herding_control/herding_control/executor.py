@@ -1,0 +1,186 @@
+"""LeanExecutor: a single-threaded rclpy executor that costs little per message.
+
+rclpy's SingleThreadedExecutor (7.1.6, Jazzy) builds a new wait set for every callback: it
+gathers every entity of every node through callback-group filters, enters each handle in an
+ExitStack, allocates an ``rcl_wait_set_t``, and wraps the callback in a Task. It then triggers
+its own guard condition twice, so every message costs a second, empty wait as well. Profiled
+in a 5 v 5 lockstep run (py-spy), that machinery was about 40 % of a dog process's CPU and more
+of the monitor's, on 2 cores shared by 12 processes.
+
+This executor keeps one wait set and the entity lists across waits (rebuilt when rclpy says
+the graph of entities changed: a node added or removed, an entity created or destroyed, which
+all trigger the executor's guard condition), calls each ready entity's callback directly, and
+drains every queued message of a ready subscription in one wake-up. It serves what the herding
+nodes have: subscriptions (raw or not), timers, guard conditions, services (the parameter
+services: ``ros2 param`` keeps working) and QoS event handlers. It refuses, by name, what it does
+not serve: clients, tasks and coroutine callbacks (use SingleThreadedExecutor for those).
+Ctrl-C and SIGTERM end its spin as they end rclpy's (KeyboardInterrupt, ExternalShutdownException).
+"""
+
+from __future__ import annotations
+
+import inspect
+from collections.abc import Callable
+from typing import Any
+
+from rclpy.exceptions import InvalidHandle
+from rclpy.executors import Executor, ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.subscription import Subscription
+from rclpy.timer import Timer
+from rclpy.utilities import timeout_sec_to_nsec
+
+DRAIN = 64  # messages taken from one subscription per wake-up at most (others get their turn)
+
+
+class UnsupportedEntityError(RuntimeError):
+    """A node on a LeanExecutor has an entity it does not serve (a client, a task, a coroutine)."""
+
+
+class _Plan:
+    """The entities of the executor's nodes, their handles and a wait set sized for them."""
+
+    def __init__(self, executor: LeanExecutor) -> None:
+        self.subs: list[Subscription] = []
+        self.timers: list[Timer] = []
+        self.guards: list[Any] = []
+        self.services: list[Any] = []
+        self.waitables: list[Any] = []
+        for node in executor.get_nodes():
+            if list(node.clients):
+                names = ", ".join(c.srv_name for c in node.clients)
+                raise UnsupportedEntityError(
+                    f"LeanExecutor does not serve service clients ({node.get_name()}: {names}); "
+                    "use rclpy's SingleThreadedExecutor"
+                )
+            self.subs += node.subscriptions
+            self.timers += node.timers
+            self.guards += node.guards
+            self.services += node.services
+            self.waitables += node.waitables
+        for entity in [*self.subs, *self.timers, *self.guards, *self.services]:
+            callback = getattr(entity, "callback", None)
+            if callback is not None and inspect.iscoroutinefunction(callback):
+                raise UnsupportedEntityError(f"LeanExecutor does not run coroutine callbacks ({callback!r})")
+        self.own_guards = [executor._guard.handle, executor._sigint_gc.handle]
+        counts = [len(self.subs), len(self.guards) + len(self.own_guards), len(self.timers), 0, len(self.services), 0]
+        for w in self.waitables:
+            n = w.get_num_entities()
+            counts = [
+                a + b
+                for a, b in zip(
+                    counts,
+                    (
+                        n.num_subscriptions,
+                        n.num_guard_conditions,
+                        n.num_timers,
+                        n.num_clients,
+                        n.num_services,
+                        n.num_events,
+                    ),
+                    strict=True,
+                )
+            ]
+        self.wait_set = _rclpy.WaitSet(*counts, executor.context.handle)
+        self.sub_of = {s.handle.pointer: s for s in self.subs}
+        self.timer_of = {t.handle.pointer: t for t in self.timers}
+        self.guard_of = {g.handle.pointer: g for g in self.guards}
+        self.service_of = {s.handle.pointer: s for s in self.services}
+        self.wake_pointer = executor._guard.handle.pointer
+
+    def fill(self) -> None:
+        ws = self.wait_set
+        ws.clear_entities()
+        for s in self.subs:
+            ws.add_subscription(s.handle)
+        for t in self.timers:
+            ws.add_timer(t.handle)
+        for g in self.guards:
+            ws.add_guard_condition(g.handle)
+        for h in self.own_guards:
+            ws.add_guard_condition(h)
+        for s in self.services:
+            ws.add_service(s.handle)
+        for w in self.waitables:
+            w.add_to_wait_set(ws)
+
+
+def _run(coroutine) -> None:
+    """Run a coroutine that does not wait on anything (a QoS event handler's execute)."""
+    try:
+        coroutine.send(None)
+    except StopIteration:
+        return
+    coroutine.close()
+    raise UnsupportedEntityError("LeanExecutor: a waitable's execute() awaited something; it runs no tasks")
+
+
+class LeanExecutor(Executor):
+    """Runs callbacks in the thread that calls ``spin``, one wait set kept across waits."""
+
+    def __init__(self, *, context=None) -> None:
+        super().__init__(context=context)
+        self._plan: _Plan | None = None
+
+    def create_task(self, callback: Callable, *args, **kwargs):
+        raise UnsupportedEntityError("LeanExecutor runs no tasks; use rclpy's SingleThreadedExecutor")
+
+    def spin_once(self, timeout_sec: float | None = None) -> None:
+        """Wait (up to ``timeout_sec``; None: for ever) and run every callback that is ready."""
+        if self._is_shutdown:
+            return
+        plan = self._plan
+        if plan is None:
+            plan = self._plan = _Plan(self)
+        try:
+            plan.fill()
+        except InvalidHandle:  # an entity destroyed since the plan was made: make it again
+            self._plan = None
+            return
+        ws = plan.wait_set
+        ws.wait(timeout_sec_to_nsec(timeout_sec))
+        if self._is_shutdown:
+            return
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        guards = ws.get_ready_entities("guard_condition")
+        if plan.wake_pointer in guards:
+            self._plan = None  # entities added or removed: gather them again before the next wait
+        ready_waitables = [w for w in plan.waitables if w.is_ready(ws)]
+        timers = ws.get_ready_entities("timer")
+        subs = ws.get_ready_entities("subscription")
+        services = ws.get_ready_entities("service")
+        for w in ready_waitables:
+            _run(w.execute(w.take_data()))
+        for p in timers:
+            t = plan.timer_of.get(p)
+            if t is not None and t.handle.is_timer_ready():
+                t.handle.call_timer()
+                t.callback()
+        for p in subs:
+            s = plan.sub_of.get(p)
+            if s is None:
+                continue
+            with_info = s._callback_type is not Subscription.CallbackType.MessageOnly
+            for _ in range(DRAIN):
+                taken = s.handle.take_message(s.msg_type, s.raw)
+                if taken is None:
+                    break
+                if with_info:
+                    s.callback(*taken)
+                else:
+                    s.callback(taken[0])
+        for p in guards:
+            g = plan.guard_of.get(p)
+            if g is not None and g.callback is not None:
+                g.callback()
+        for p in services:
+            srv = plan.service_of.get(p)
+            if srv is None:
+                continue
+            request, header = srv.handle.service_take_request(srv.srv_type.Request)
+            if header is not None:
+                srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+
+    def spin_once_until_future_complete(self, future, timeout_sec=None) -> None:
+        raise UnsupportedEntityError("LeanExecutor runs no futures; use rclpy's SingleThreadedExecutor")

@@ -1,0 +1,145 @@
+"""LeanExecutor (the node processes' executor) does what rclpy's SingleThreadedExecutor does for
+the entities the herding nodes have: every message in order, raw or not, timers, guard
+conditions, QoS events, the parameter services; and it refuses what it does not serve."""
+
+import threading
+import time
+
+import pytest
+import rclpy
+from geometry_msgs.msg import TwistStamped
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue
+from rcl_interfaces.srv import GetParameters, SetParameters
+from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph import isolated_env
+
+from herding_control.executor import LeanExecutor, UnsupportedEntityError
+from herding_control.ros_common import liveliness_qos
+
+pytestmark = pytest.mark.ros  # starts DDS participants
+
+RELIABLE = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE)
+
+
+@pytest.fixture
+def contexts():
+    """Two participants of a domain of their own: the lean side and the other side."""
+    domain = int(isolated_env()["ROS_DOMAIN_ID"])
+    made = []
+    for _ in range(2):
+        ctx = rclpy.Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        made.append(ctx)
+    yield made
+    for ctx in made:
+        ctx.try_shutdown()
+
+
+def spin_until(executor, predicate, timeout: float, what: str) -> None:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return
+        executor.spin_once(timeout_sec=0.05)
+    raise AssertionError(f"timed out after {timeout:g} s waiting for {what}")
+
+
+def test_messages_timers_guards_and_events_run_as_rclpy_runs_them(contexts):
+    lean_ctx, other_ctx = contexts
+    node = rclpy.create_node("lean", context=lean_ctx)
+    other = rclpy.create_node("other", context=other_ctx)
+    ex = LeanExecutor(context=lean_ctx)
+    ex.add_node(node)
+    got, raw, ticks, guarded, alive = [], [], [], [], []
+    node.create_subscription(TwistStamped, "/t", lambda m: got.append(m.twist.linear.x), RELIABLE)
+    node.create_subscription(TwistStamped, "/t", raw.append, RELIABLE, raw=True)
+    node.create_subscription(
+        TwistStamped,
+        "/live",
+        lambda _m: None,
+        liveliness_qos(1.0),
+        event_callbacks=SubscriptionEventCallbacks(liveliness=lambda info: alive.append(info.alive_count)),
+    )
+    gc = node.create_guard_condition(lambda: guarded.append(len(got)))
+    node.create_timer(0.02, lambda: ticks.append(time.monotonic()))
+    pub = other.create_publisher(TwistStamped, "/t", RELIABLE)
+    live_pub = other.create_publisher(TwistStamped, "/live", liveliness_qos(1.0))
+    spin_until(ex, lambda: pub.get_subscription_count() == 2 and alive == [1], 10, "matching and liveliness")
+    for i in range(150):  # more than one wake-up drains (DRAIN): none is lost, all in order
+        m = TwistStamped()
+        m.twist.linear.x = float(i)
+        pub.publish(m)
+    spin_until(ex, lambda: len(got) == 150 and len(raw) == 150, 10, "150 messages")
+    assert got == [float(i) for i in range(150)]
+    assert all(isinstance(r, bytes) for r in raw)
+    gc.trigger()
+    spin_until(ex, lambda: guarded == [150], 5, "the guard condition's callback")
+    t0 = len(ticks)
+    spin_until(ex, lambda: len(ticks) >= t0 + 5, 5, "five timer ticks")
+    other.destroy_publisher(live_pub)  # the writer goes: the reader's liveliness event says so
+    spin_until(ex, lambda: alive[-1:] == [0], 10, "the liveliness lost event")
+    # an entity made while spinning is served from the next wait on
+    late = []
+    node.create_subscription(TwistStamped, "/late", late.append, RELIABLE)
+    late_pub = other.create_publisher(TwistStamped, "/late", RELIABLE)
+    spin_until(ex, lambda: late_pub.get_subscription_count() == 1, 10, "the late subscription")
+    late_pub.publish(TwistStamped())
+    spin_until(ex, lambda: len(late) == 1, 5, "a message on the late subscription")
+    ex.shutdown()
+
+
+def test_the_parameter_services_answer(contexts):
+    """`ros2 param get/set` of a node on a LeanExecutor: its parameter services answer."""
+    lean_ctx, other_ctx = contexts
+    node = rclpy.create_node("lean_params", context=lean_ctx)
+    node.declare_parameter("gain", 1.5)
+    ex = LeanExecutor(context=lean_ctx)
+    ex.add_node(node)
+    stop = threading.Event()
+
+    def serve():
+        while not stop.is_set():
+            ex.spin_once(timeout_sec=0.05)
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    try:
+        client_node = rclpy.create_node("param_client", context=other_ctx)
+        client_ex = SingleThreadedExecutor(context=other_ctx)
+        client_ex.add_node(client_node)
+
+        def call(srv_type, name, request):
+            cli = client_node.create_client(srv_type, f"/lean_params/{name}")
+            assert cli.wait_for_service(timeout_sec=10), name
+            future = cli.call_async(request)
+            client_ex.spin_until_future_complete(future, timeout_sec=10)
+            assert future.done(), name
+            return future.result()
+
+        got = call(GetParameters, "get_parameters", GetParameters.Request(names=["gain"]))
+        assert got.values[0].double_value == 1.5
+        value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=2.5)
+        res = call(
+            SetParameters, "set_parameters", SetParameters.Request(parameters=[Parameter(name="gain", value=value)])
+        )
+        assert res.results[0].successful
+    finally:
+        stop.set()
+        thread.join()
+    assert node.get_parameter("gain").value == 2.5
+    ex.shutdown()
+
+
+def test_what_it_does_not_serve_is_refused_by_name(contexts):
+    lean_ctx, _ = contexts
+    node = rclpy.create_node("lean_refuses", context=lean_ctx)
+    node.create_client(GetParameters, "/somewhere/get_parameters")
+    ex = LeanExecutor(context=lean_ctx)
+    ex.add_node(node)
+    with pytest.raises(UnsupportedEntityError, match=r"service clients.*somewhere"):
+        ex.spin_once(timeout_sec=0.01)
+    with pytest.raises(UnsupportedEntityError, match="tasks"):
+        ex.create_task(lambda: None)
+    ex.shutdown()
