@@ -950,6 +950,12 @@ def main() -> int:
     p.add_argument("--graph-sizes", default="2,5,10", help="n = m for the graph figures")
     p.add_argument("--repeats", type=int, default=200)
     p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per graph run")
+    p.add_argument(
+        "--transport-duration",
+        type=float,
+        default=10.0,
+        help="simulated seconds per transport run (long enough for the CPU to be sampled while frames flow)",
+    )
     p.add_argument("--netns-duration", type=float, default=60.0, help="seconds of each realtime run across namespaces")
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
@@ -972,7 +978,7 @@ def main() -> int:
         results["graph"] = bench_graph([int(x) for x in a.graph_sizes.split(",")], CONTROLLERS, a.duration)
     if "transport" in a.parts:  # issue 11: where a frame's CPU goes, executor x pose transport
         results["transport"] = bench_transport(
-            [int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), a.duration
+            [int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), a.transport_duration
         )
     if "realtime" in a.parts:  # rows of other controllers from an earlier run are kept
         rt = bench_realtime([int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), 60.0)

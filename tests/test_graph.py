@@ -77,6 +77,34 @@ def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(con
     assert_fault_free(summary)
 
 
+def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, isolated):
+    """70 s of 5 v 5 (1400 frames): the sheep's dynamics amplify any difference, so the graph
+    and the in-process engine must compute the same numbers, not nearly the same (with frame
+    times of k dt in-process against the stamps' whole nanoseconds in the graph, this run parted
+    by 0.15 m at 65 s)."""
+    arc = np.linspace(-np.pi / 3, np.pi / 3, 5)
+
+    def at(r: float, a: float) -> list[float]:
+        return [round(float(r * np.cos(a)), 4), round(float(r * np.sin(a)), 4)]
+
+    data = {
+        "name": "long_5v5",
+        "controller": "one_to_one",
+        "mode": "robust",
+        "robot": {"max_speed": 0.8, "sheep_max_speed": 0.2},
+        "duration": 70.0,
+        "dt": 0.05,
+        "goal": [0.0, 0.0],
+        "zones": [{"center": [0.0, 0.0], "radius": 0.6}],
+        "sheep": [{"name": f"sheep_{i}", "position": at(1.5, a)} for i, a in enumerate(arc)],
+        "dogs": [{"name": f"dog_{i}", "position": at(1.15, a), "heading": 0.0} for i, a in enumerate(arc)],
+    }
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, data)
+    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t) == 1401
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)  # trajectory.csv holds 6 decimals
+    assert_fault_free(summary)
+
+
 @pytest.mark.parametrize(
     "dual",
     [{"graph": "ring"}, {"graph": "path"}, {"graph": "star"}, {"comm_radius": 1.0}],

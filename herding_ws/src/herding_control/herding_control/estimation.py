@@ -5,6 +5,19 @@ from __future__ import annotations
 import numpy as np
 
 
+def stamp_ns(t: float) -> int:
+    """A time in seconds as a header stamp holds it: whole nanoseconds, rounded."""
+    return round(t * 1e9)
+
+
+def stamp_time(t: float) -> float:
+    """A time as a node reads it back from its stamp. The in-process engine differentiates
+    positions over these times too, so that its velocity estimates are the graph's to the last
+    bit (over k dt itself they differ by about 1e-15, which the sheep's dynamics amplify: a
+    5 v 5 run parted from the graph's by 0.15 m after 65 s)."""
+    return stamp_ns(t) * 1e-9
+
+
 class VelocityEstimator:
     """Backward difference of successive positions: u_l ~ (x_l(t) - x_l(t')) / (t - t').
 

@@ -150,7 +150,15 @@ class LeanExecutor(Executor):
         timers = ws.get_ready_entities("timer")
         subs = ws.get_ready_entities("subscription")
         services = ws.get_ready_entities("service")
-        for w in ready_waitables:
+        try:
+            self._dispatch(plan, ready_waitables, timers, subs, guards, services)
+        except InvalidHandle:  # a callback destroyed an entity that was ready: skip the rest
+            self._plan = None
+
+    @staticmethod
+    def _dispatch(plan: _Plan, waitables, timers, subs, guards, services) -> None:
+        """The callbacks of one wake-up, in rclpy's order: events, timers, messages, guards, services."""
+        for w in waitables:
             _run(w.execute(w.take_data()))
         for p in timers:
             t = plan.timer_of.get(p)

@@ -33,6 +33,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
+from herding_control.estimation import stamp_ns
 from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, load_scenario, with_mode
 
 # docs/INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
@@ -190,13 +191,13 @@ def stamp_to_sec(stamp) -> float:
 
 def sec_to_stamp(t: float, stamp) -> None:
     """Fill a builtin_interfaces/Time from seconds (rounded to the nanosecond)."""
-    ns = round(t * 1e9)
+    ns = stamp_ns(t)
     stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
 def time_key(t: float) -> int:
     """The stamp key (ns) of a time in seconds, as ``sec_to_stamp`` rounds it."""
-    return round(t * 1e9)
+    return stamp_ns(t)
 
 
 def stamp_key(stamp) -> int:

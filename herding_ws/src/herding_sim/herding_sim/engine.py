@@ -14,7 +14,7 @@ import numpy as np
 
 from herding_control.barrier import hdef
 from herding_control.controllers import DogCommand
-from herding_control.estimation import VelocityEstimator
+from herding_control.estimation import VelocityEstimator, stamp_time
 from herding_control.herding import HerdingController, velocities
 from herding_control.scenario import Scenario
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
@@ -104,7 +104,7 @@ def simulate(scenario: Scenario, progress=None) -> Run:
     for k in range(s.steps):
         t = k * s.dt
         st = world.state
-        u_est = estimator.update(t, st.x_D)
+        u_est = estimator.update(stamp_time(t), st.x_D)  # the frame's time as its stamp gives it
         # The faithful controllers can ask for speeds near the float range (runaway feedback);
         # overflow then shows up as a non-finite command, replaced by zero and recorded.
         with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
