@@ -346,7 +346,7 @@ def graph_run(data: dict, inspect=None, **kw) -> tuple[int, dict, list[float]]:
 
 
 def bench_graph(sizes, controllers, duration: float) -> dict:
-    from herding_control.scenario import parse_scenario
+    from herding_control.scenario import MAX_COORDINATE, parse_scenario
     from herding_sim.engine import simulate
 
     out: dict = {"floor": bench_floor()}
@@ -391,6 +391,9 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 "dog_peak_rss_mb": max(dog_mb) if dog_mb else None,
                 "processes": len(summary.get("processes", {})),
                 "breached": summary.get("breached"),
+                # the in-process run left the arena (the faithful approach 1 can run away): the
+                # graph drops those poses as garbage and its dogs wait pose_wait for each frame
+                "runaway": bool(np.abs(np.asarray(ref.x_D)).max() > MAX_COORDINATE),
             }
             out[f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else "")] = row
             rounds = f"{row['dual_rounds_median']:.0f}" if row["dual_rounds_median"] else "-"
@@ -402,6 +405,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 f"{row['dog_peak_rss_mb'] or 0:>7.0f} {row['total_peak_rss_mb']:>8.0f} {row['processes']:>6} "
                 f"{row['fault_events'] + (row['missing_commands'] or 0):>6}"
                 + ("" if row["ok"] else "  (did not complete)")
+                + ("  (runaway: dogs beyond the arena, poses dropped)" if row["runaway"] else "")
             )
     return out
 
