@@ -851,15 +851,18 @@ def bench_live(n: int = 5, duration: float = 5.0, repeats: int = 3) -> dict:
 
 def bench_scale(sizes, compose: int, duration: float) -> dict:
     """Past 10 dogs: K dogs (and their bridges) per process (herd run --compose K), one_to_one,
-    lockstep; frames per second against the in-process engine, and memory per process and in total."""
+    robust mode (dogs 0.8, sheep 0.2 m/s; the faithful approach 1 runs away at this size, its dogs
+    beyond the arena within 1 s), lockstep; frames per second against the in-process engine, and
+    memory per process and in total."""
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
 
     out = {}
-    print(f"\n== ROS 2 graph past 10 dogs: {compose} dogs per process, one_to_one, lockstep ==")
+    print(f"\n== ROS 2 graph past 10 dogs: {compose} dogs per process, one_to_one, robust, lockstep ==")
     print(f"{'n=m':>5} {'done':>5} {'fps':>7} {'in-proc fps':>11} {'procs':>6} {'max MB/proc':>11} {'total MB':>9}")
     for n in sizes:
         data = nvn_scenario(n, "one_to_one", duration)
+        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
         ref = simulate(parse_scenario(data))
         code, summary, _ = graph_run(data, timeout=1800, compose=compose)
         rss = summary.get("peak_rss_mb", {})
@@ -874,7 +877,7 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
             "total_peak_rss_mb": sum(rss.values()),
             "fault_events": len(summary.get("fault_events", [])),
         }
-        out[f"{n}v{n}/one_to_one/compose{compose}"] = row
+        out[f"{n}v{n}/one_to_one/robust/compose{compose}"] = row
         print(
             f"{n:>5} {row['completed']!s:>5} {row['fps']:>7.1f} {row['in_process_fps']:>11.0f} {row['processes']:>6} "
             f"{max(rss.values(), default=0):>11.0f} {row['total_peak_rss_mb']:>9.0f}"
@@ -988,7 +991,7 @@ def main() -> int:
         rt = bench_realtime([int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), 60.0)
         results["realtime"] = {**results.get("realtime", {}), **rt}
     if "scale" in a.parts:
-        results["scale"] = bench_scale([int(x) for x in a.scale_sizes.split(",")], a.compose, 1.0)
+        results["scale"] = bench_scale([int(x) for x in a.scale_sizes.split(",")], a.compose, 3.0)
     if "sparse" in a.parts:  # issue 12: approach 2 on sparse graphs, lossy links, hosts of their own
         sparse = {"floor": bench_floor()}
         sparse.update(bench_sparse_rounds())

@@ -28,6 +28,7 @@ from herding_control.ros_common import (
     DUAL_QOS,
     DUAL_TOPIC,
     LIVENESS_LEASE,
+    QUIET_PUB,
     STATUS_QOS,
     STATUS_TOPIC,
     WORLD_FRAME,
@@ -150,10 +151,14 @@ class DogNode(HerdingNode):
         self.pacer: Pacer[Frame] = Pacer()  # which frames to act on (once per control period)
         self.answered: tuple[int, TwistStamped] | None = None  # the last frame answered, and the setpoint
         self.published_key = -1  # control period of the last dual command published
-        self.setpoint_pub = self.create_publisher(TwistStamped, setpoint_topic(self.name), COMMAND_PUB_QOS)
-        self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS)
+        self.setpoint_pub = self.create_publisher(
+            TwistStamped, setpoint_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
+        )
+        self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS, event_callbacks=QUIET_PUB)
         # Never written: DDS asserts its liveliness; the other dogs (and the simulator) watch it.
-        self.alive_pub = self.create_publisher(Empty, alive_topic(self.name), liveliness_qos(self.liveness_timeout))
+        self.alive_pub = self.create_publisher(
+            Empty, alive_topic(self.name), liveliness_qos(self.liveness_timeout), event_callbacks=QUIET_PUB
+        )
         colocated = set(
             declare(self, "colocated_dogs", [""], "Dogs in this process (compose): not watched.", read_only=True)
         )
@@ -167,7 +172,7 @@ class DogNode(HerdingNode):
         subscribe_mocap(self, common, self.frames.names, self.on_pose)
         self.create_timer(0.02, self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
-            self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS)
+            self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS, event_callbacks=QUIET_PUB)
             # Raw: a message's sender is read from its first bytes, and only a neighbour's is
             # deserialized (one topic carries every dog's rounds, this dog's own included).
             self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS, raw=True)

@@ -10,7 +10,8 @@ of the monitor's, on 2 cores shared by 12 processes.
 This executor keeps one wait set and the entity lists across waits (rebuilt when rclpy says
 the graph of entities changed: a node added or removed, an entity created or destroyed, which
 all trigger the executor's guard condition), calls each ready entity's callback directly, and
-drains every queued message of a ready subscription in one wake-up. It serves what the herding
+drains every queued message of a ready subscription in one wake-up; QoS events are looked at
+every 20 ms (EVENT_PERIOD), not at every wake-up. It serves what the herding
 nodes have: subscriptions (raw or not), timers, guard conditions, services (the parameter
 services: ``ros2 param`` keeps working) and QoS event handlers. It refuses, by name, what it does
 not serve: clients, tasks and coroutine callbacks (use SingleThreadedExecutor for those).
@@ -20,6 +21,8 @@ Ctrl-C and SIGTERM end its spin as they end rclpy's (KeyboardInterrupt, External
 from __future__ import annotations
 
 import inspect
+import math
+import time
 from collections.abc import Callable
 from typing import Any
 
@@ -31,6 +34,10 @@ from rclpy.timer import Timer
 from rclpy.utilities import timeout_sec_to_nsec
 
 DRAIN = 64  # messages taken from one subscription per wake-up at most (others get their turn)
+# QoS events (liveliness changed, incompatible QoS) are looked at once per EVENT_PERIOD at most,
+# not at every wake-up: each event handler costs Python calls per wait, and a process can have
+# hundreds (a simulator watching 50 dogs). A liveliness lapse is then seen this much later.
+EVENT_PERIOD = 0.02  # s
 
 
 class UnsupportedEntityError(RuntimeError):
@@ -88,7 +95,7 @@ class _Plan:
         self.service_of = {s.handle.pointer: s for s in self.services}
         self.wake_pointer = executor._guard.handle.pointer
 
-    def fill(self) -> None:
+    def fill(self, events: bool = True) -> None:
         ws = self.wait_set
         ws.clear_entities()
         for s in self.subs:
@@ -101,8 +108,9 @@ class _Plan:
             ws.add_guard_condition(h)
         for s in self.services:
             ws.add_service(s.handle)
-        for w in self.waitables:
-            w.add_to_wait_set(ws)
+        if events:
+            for w in self.waitables:
+                w.add_to_wait_set(ws)
 
 
 def _run(coroutine) -> None:
@@ -121,6 +129,7 @@ class LeanExecutor(Executor):
     def __init__(self, *, context=None) -> None:
         super().__init__(context=context)
         self._plan: _Plan | None = None
+        self._events_at = -math.inf  # when the QoS events were last in the wait set (monotonic s)
 
     def create_task(self, callback: Callable, *args, **kwargs):
         raise UnsupportedEntityError("LeanExecutor runs no tasks; use rclpy's SingleThreadedExecutor")
@@ -132,13 +141,19 @@ class LeanExecutor(Executor):
         plan = self._plan
         if plan is None:
             plan = self._plan = _Plan(self)
+        now = time.monotonic()
+        events = now - self._events_at >= EVENT_PERIOD
         try:
-            plan.fill()
+            plan.fill(events)
         except InvalidHandle:  # an entity destroyed since the plan was made: make it again
             self._plan = None
             return
         ws = plan.wait_set
-        ws.wait(timeout_sec_to_nsec(timeout_sec))
+        timeout = timeout_sec_to_nsec(timeout_sec)
+        if not events and plan.waitables:  # wake in time to look at the events again
+            left = max(0, int((EVENT_PERIOD - (now - self._events_at)) * 1e9))
+            timeout = left if timeout < 0 else min(timeout, left)
+        ws.wait(timeout)
         if self._is_shutdown:
             return
         if not self._context.ok():
@@ -146,7 +161,10 @@ class LeanExecutor(Executor):
         guards = ws.get_ready_entities("guard_condition")
         if plan.wake_pointer in guards:
             self._plan = None  # entities added or removed: gather them again before the next wait
-        ready_waitables = [w for w in plan.waitables if w.is_ready(ws)]
+        ready_waitables = []
+        if events:
+            self._events_at = now
+            ready_waitables = [w for w in plan.waitables if w.is_ready(ws)]
         timers = ws.get_ready_entities("timer")
         subs = ws.get_ready_entities("subscription")
         services = ws.get_ready_entities("service")

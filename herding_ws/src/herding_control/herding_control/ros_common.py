@@ -11,6 +11,7 @@ import struct
 import sys
 import time
 from collections.abc import Callable
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -22,6 +23,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy._rclpy_pybind11 import RCLError
 from rclpy.duration import Duration
 from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
+from rclpy.exceptions import InvalidHandle
 from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import (
@@ -38,7 +40,10 @@ from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, lo
 
 # docs/INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
 # Best effort asks nothing of a writer: no QoS is incompatible with it, so the pose readers and
-# writers go without rclpy's default QoS-event handlers (each costs every executor wake-up).
+# writers go without rclpy's default QoS-event handlers (each costs every executor wake-up: 16
+# per dog node, 240 in a process of 10 composed dogs and bridges). The herding nodes' own
+# publishers go without them too: a reader with an incompatible QoS still says so itself (its
+# own subscription's handler), so only the writer's duplicate of that warning is given up.
 QUIET_SUB = SubscriptionEventCallbacks(use_default_callbacks=False)
 QUIET_PUB = PublisherEventCallbacks(use_default_callbacks=False)
 POSE_QOS = QoSProfile(
@@ -159,23 +164,56 @@ def alive_topic(robot: str) -> str:
     return f"/{robot}/alive"
 
 
+class _LivelinessWatch:
+    """One liveliness subscription of a process, and the callbacks of every node that watches it."""
+
+    def __init__(self) -> None:
+        self.callbacks: list[Callable[[bool], None]] = []
+        self.alive: bool | None = None  # the last state DDS reported
+        self.subscription: Any = None
+
+    def changed(self, alive: bool) -> None:
+        self.alive = alive
+        for callback in list(self.callbacks):
+            callback(alive)
+
+    def valid(self) -> bool:
+        try:
+            return self.subscription is not None and self.subscription.handle.pointer is not None
+        except InvalidHandle:
+            return False
+
+
+_watches: dict[tuple[int, str, float], _LivelinessWatch] = {}
+
+
 def watch_liveliness(
     node: Node, msg_type: Any, topic: str, on_change: Callable[[bool], None], lease: float = LIVENESS_LEASE
-) -> Any:
+) -> None:
     """Subscribe to ``topic`` only to learn whether its writer is alive: ``on_change(alive)`` when
-    its DDS liveliness is gained or lost. Messages on the topic, if any, are taken raw and dropped."""
+    its DDS liveliness is gained or lost. Messages on the topic, if any, are taken raw and dropped.
 
-    best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-    return node.create_subscription(
-        msg_type,
-        topic,
-        lambda _raw: None,
-        liveliness_qos(lease, best_effort),  # Fast DDS times a writer out by the reader's lease: the same number
-        raw=True,
-        event_callbacks=SubscriptionEventCallbacks(
-            liveliness=lambda info: on_change(info.alive_count > 0), use_default_callbacks=False
-        ),
-    )
+    The nodes of one process (compose) share one subscription per topic and lease: ten dogs of
+    a process that each watch the 49 others of a 50-dog run hold 49 subscriptions, not 490 (each
+    costs every wake-up of the executor). A node that joins a watch learns its last state."""
+    key = (id(node.context), topic, lease)
+    watch = _watches.get(key)
+    if watch is None or not watch.valid():
+        watch = _watches[key] = _LivelinessWatch()
+        best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+        watch.subscription = node.create_subscription(
+            msg_type,
+            topic,
+            lambda _raw: None,
+            liveliness_qos(lease, best_effort),  # Fast DDS times a writer out by the reader's lease: the same number
+            raw=True,
+            event_callbacks=SubscriptionEventCallbacks(
+                liveliness=lambda info: watch.changed(info.alive_count > 0), use_default_callbacks=False
+            ),
+        )
+    elif watch.alive is not None:
+        on_change(watch.alive)
+    watch.callbacks.append(on_change)
 
 
 def all_matched(node: Node, publisher: Any, at_least: int = 1) -> bool:
@@ -303,10 +341,23 @@ def serialize_frame(key: int, frame_id: str, names: list[str], x: np.ndarray, ya
     return _CDR_LE + bytes(out)
 
 
+_last_frame: tuple[bytes, list[tuple[str, MocapPose]] | None] = (b"", None)
+
+
 def parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
     """Every body of a serialized NamedPoseArray as (name, pose), each pose stamped with the
     frame's stamp, without rclpy's deserializer; None when it is not little-endian CDR or is
-    cut short."""
+    cut short. The same bytes again (the dogs of one process each take the frame) are not
+    read again: the answer is the last one, which callers must not change."""
+    global _last_frame
+    if raw == _last_frame[0]:
+        return _last_frame[1]
+    out = _parse_frame(raw)
+    _last_frame = (raw, out)
+    return out
+
+
+def _parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
     if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
         return None
     body = memoryview(raw)[4:]
@@ -481,6 +532,30 @@ def make_executor() -> Executor:
     return LeanExecutor() if which == "lean" else SingleThreadedExecutor()
 
 
+# A folder: each node process writes there a cProfile of its spin in CPU time (process_time, so
+# that a wait or a preemption does not count), NODE.prof, read with `python -m pstats`.
+PROFILE_ENV = "HERDING_PROFILE"
+
+
+@contextmanager
+def cpu_profile(name: str):
+    """Profile the body in CPU time into $HERDING_PROFILE/NAME.prof, when that is set."""
+    folder = os.environ.get(PROFILE_ENV)
+    if not folder:
+        yield
+        return
+    import cProfile
+
+    profile = cProfile.Profile(time.process_time)
+    profile.enable()
+    try:
+        yield
+    finally:
+        profile.disable()
+        os.makedirs(folder, exist_ok=True)
+        profile.dump_stats(os.path.join(folder, f"{name}.prof"))
+
+
 def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
     """The whole lifecycle of a process's node (or nodes, on one executor: compose): init,
     build, spin, and a clean end on SIGINT or SIGTERM, or when the launcher that started it dies
@@ -502,7 +577,8 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
         executor = make_executor()
         for n in nodes:
             executor.add_node(n)
-        executor.spin()
+        with cpu_profile(nodes[0].get_name()):
+            executor.spin()
     except ParameterError as e:
         print(f"[FATAL] {e}", file=sys.stderr, flush=True)
         code = 2

@@ -18,6 +18,7 @@ from geometry_msgs.msg import TwistStamped
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
     COMMAND_QOS,
+    QUIET_PUB,
     HerdingNode,
     MocapPose,
     cmd_vel_topic,
@@ -64,8 +65,12 @@ class UnicycleBridge(HerdingNode):
         self.pending: TwistStamped | None = None
         self.last_setpoint = time.monotonic()
         self.stopped = True
-        self.cmd_pub = self.create_publisher(TwistStamped, cmd_vel_topic(self.name), COMMAND_PUB_QOS)
-        self.wheel_pub = self.create_publisher(WheelSpeeds, wheel_topic(self.name), COMMAND_PUB_QOS)
+        self.cmd_pub = self.create_publisher(
+            TwistStamped, cmd_vel_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
+        )
+        self.wheel_pub = self.create_publisher(
+            WheelSpeeds, wheel_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
+        )
         subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
         self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_setpoint, COMMAND_QOS)
         self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)

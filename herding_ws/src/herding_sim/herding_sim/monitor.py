@@ -70,6 +70,9 @@ def header_stamp_ns(raw: bytes, msg_type, default: int) -> int:
     return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec if header is not None else default
 
 
+MARKER_SHARE = 5.0  # the scene is rebuilt at most every MARKER_SHARE times its own CPU cost
+
+
 class Monitor(HerdingNode):
     def __init__(self) -> None:
         super().__init__("monitor")
@@ -83,7 +86,12 @@ class Monitor(HerdingNode):
         self.record = declare(self, "record", True, "Record every topic to run.mcap.")
         self.animate = declare(self, "animate", False, "Also write run.gif at the end.")
         self.marker_period = declare(
-            self, "marker_period", 0.1, "Wall seconds between marker updates.", lo=0.0, hi=60.0
+            self,
+            "marker_period",
+            0.1,
+            "Wall seconds between marker updates (at least five times what building one costs).",
+            lo=0.0,
+            hi=60.0,
         )
         live_port = declare(
             self,
@@ -126,6 +134,7 @@ class Monitor(HerdingNode):
         self.first_wall: float | None = None
         self.last_wall = 0.0
         self._markers_at = 0.0
+        self._markers_cost = 0.0  # CPU seconds the last scene took
         self.assigned: dict[str, list[str]] = {}  # dog -> the sheep it holds (its last status)
         self.velocity: dict[str, tuple[float, float]] = {}  # dog -> its last setpoint (world frame)
         self._live_status_at: dict[str, int] = {}  # dog -> when its status last went to the live view (ns)
@@ -213,9 +222,13 @@ class Monitor(HerdingNode):
                 [f"{frame.t:.4f}", name, f"{frame.x[j, 0]:.6f}", f"{frame.x[j, 1]:.6f}", f"{yaw[j]:.6f}"]
             )
         self._csv_fh.flush()
-        if now - self._markers_at >= self.marker_period:
+        # Every marker_period of wall time, and never more than a fifth of the monitor's time:
+        # a scene of hundreds of markers (50 v 50) takes tens of ms to build and serialize.
+        if now - self._markers_at >= max(self.marker_period, MARKER_SHARE * self._markers_cost):
             self._markers_at = now
+            t0 = time.process_time()
             self.publish_markers()
+            self._markers_cost = time.process_time() - t0
 
     def on_status(self, msg: DogStatus) -> None:
         if msg.dog not in self.dogs:

@@ -169,7 +169,8 @@ class SheepSim(HerdingNode):
                     lambda m, k=k: self.on_command(k, m),
                     liveliness_qos(),
                     event_callbacks=SubscriptionEventCallbacks(
-                        liveliness=lambda info, k=k: self.on_liveliness(self.command_alive, k, info.alive_count > 0)
+                        liveliness=lambda info, k=k: self.on_liveliness(self.command_alive, k, info.alive_count > 0),
+                        use_default_callbacks=False,  # one event handler per dog, not four (each costs every wake-up)
                     ),
                 )
             )
