@@ -143,3 +143,30 @@ def test_what_it_does_not_serve_is_refused_by_name(contexts):
     with pytest.raises(UnsupportedEntityError, match="tasks"):
         ex.create_task(lambda: None)
     ex.shutdown()
+
+
+def test_nodes_of_one_process_share_a_liveliness_watch(contexts):
+    """Two nodes of one context watch one writer: one subscription between them, and both hear
+    it come and go (compose: ten dogs watching 49 others hold 49 subscriptions, not 490)."""
+    from std_msgs.msg import Empty
+
+    from herding_control.ros_common import watch_liveliness
+
+    lean_ctx, other_ctx = contexts
+    a = rclpy.create_node("watcher_a", context=lean_ctx)
+    b = rclpy.create_node("watcher_b", context=lean_ctx)
+    heard: dict[str, list[bool]] = {"a": [], "b": [], "late": []}
+    watch_liveliness(a, Empty, "/dog_9/alive", heard["a"].append, 1.0)
+    watch_liveliness(b, Empty, "/dog_9/alive", heard["b"].append, 1.0)
+    assert len(list(a.subscriptions)) + len(list(b.subscriptions)) == 1
+    ex = LeanExecutor(context=lean_ctx)
+    ex.add_node(a)
+    ex.add_node(b)
+    other = rclpy.create_node("dog_9", context=other_ctx)
+    writer = other.create_publisher(Empty, "/dog_9/alive", liveliness_qos(1.0))
+    spin_until(ex, lambda: heard["a"] == [True] and heard["b"] == [True], 10, "both to hear the writer alive")
+    watch_liveliness(b, Empty, "/dog_9/alive", heard["late"].append, 1.0)
+    assert heard["late"] == [True]  # a node that joins later learns the last state at once
+    other.destroy_publisher(writer)
+    spin_until(ex, lambda: heard["a"][-1:] == heard["b"][-1:] == [False], 10, "both to hear it gone")
+    ex.shutdown()
