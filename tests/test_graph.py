@@ -166,6 +166,7 @@ def test_poses_at_100_hz_control_at_20_hz_realtime(tmp_path, isolated):
         assert len(set(periods)) == len(periods), (d, stamps)  # never two in one control period
     status = [m for t, m in msgs if t == "/herding/status"]
     assert status and all(m.qp_status == 0 for m in status)  # every step's rounds finished (solved)
+    assert_fault_free(summary)  # the clock starts once every dog answered frame 0: none missed
 
 
 def test_a_recorder_killed_mid_run_leaves_a_bag_the_mcap_reader_opens(tmp_path, isolated):
@@ -265,7 +266,7 @@ def test_realtime_clock_runs_at_20_hz_without_breach(tmp_path, isolated):
     # 5 s of simulated time took about 5 s of wall time
     assert 4.5 < summary["wall_time"] < 8.0
     assert summary["frames"] >= 0.9 * (s.steps + 1)
-    assert summary["fault_events"] == []  # realtime: commands may miss a frame's 50 ms, dogs stay alive
+    assert_fault_free(summary)  # the clock starts once every dog answered frame 0: no command missed
 
 
 def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):

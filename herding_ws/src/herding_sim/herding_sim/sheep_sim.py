@@ -13,7 +13,7 @@ Clocks:
   A kill of the launcher's (``fault_kill``) takes effect at its frame: the simulator holds that
   frame until the launcher confirms the process is gone (``out_dir/hold``, ``hold.done``).
 - realtime: frames at 1/dt of wall time with the latest command held; a command older than
-  ``command_timeout`` reads as zero.
+  ``command_timeout`` reads as zero. The clock starts once every live dog has answered frame 0.
 Optional pose noise and latency make it look like a Vicon.
 """
 
@@ -232,9 +232,30 @@ class SheepSim(HerdingNode):
             return
         self.publish_frame()
         if self.clock_mode == "realtime":
-            self.create_timer(self.scenario.dt / self.sub, self.realtime_tick)
+            self._first_timer = self.create_timer(0.02, self.start_realtime)
         else:
             self.create_timer(0.05, self.lockstep_check)  # commands trigger the check; this catches timeouts
+
+    def start_realtime(self) -> None:
+        """Realtime: the clock starts once every live dog has answered frame 0 (sent again until
+        then), as lockstep's first step does, so that no frame of the run goes unanswered because
+        a dog was still starting up (at 10 dogs, the first second's commands were missed)."""
+        waiting = [
+            k for k in range(len(self.dogs)) if self.live(k) and self.commands.get(k, (None,))[0] != self.frame_key
+        ]
+        waited = time.monotonic() - self.frame_wall
+        if waiting and waited < self.discovery_timeout:
+            if time.monotonic() - self.sent_wall > RESEND_FIRST:
+                self.resend()
+            return
+        if waiting:
+            self.fault_log.append(
+                f"t = 0.00 s: started the clock without an answer to frame 0 from {[self.dogs[k] for k in waiting]} "
+                f"after {waited:.1f} s"
+            )
+            self.get_logger().warning(self.fault_log[-1])
+        self._first_timer.cancel()
+        self.create_timer(self.scenario.dt / self.sub, self.realtime_tick)
 
     # -- commands ---------------------------------------------------------------------------
     def on_command(self, k: int, msg: TwistStamped) -> None:
