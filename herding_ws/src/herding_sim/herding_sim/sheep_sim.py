@@ -240,13 +240,10 @@ class SheepSim(HerdingNode):
         """Realtime: the clock starts once every live dog has answered frame 0 (sent again until
         then), as lockstep's first step does, so that no frame of the run goes unanswered because
         a dog was still starting up (at 10 dogs, the first second's commands were missed)."""
-        waiting = [
-            k for k in range(len(self.dogs)) if self.live(k) and self.commands.get(k, (None,))[0] != self.frame_key
-        ]
+        waiting = self.owing()
         waited = time.monotonic() - self.frame_wall
         if waiting and waited < self.discovery_timeout:
-            if time.monotonic() - self.sent_wall > RESEND_FIRST:
-                self.resend()
+            self.resend_first()
             return
         if waiting:
             self.fault_log.append(
@@ -306,19 +303,31 @@ class SheepSim(HerdingNode):
         """Dog k is waited for: not killed, and DDS has not said its controller or command publisher is gone."""
         return k not in self.killed and self.controller_alive.get(k, True) and self.command_alive.get(k, True)
 
+    def owing(self) -> list[int]:
+        """The dogs waited for that have not answered the current frame: live, and not given up
+        on as unresponsive."""
+        return [
+            k
+            for k in range(len(self.dogs))
+            if self.live(k) and k not in self.unresponsive and self.commands.get(k, (None,))[0] != self.frame_key
+        ]
+
+    def resend_first(self) -> None:
+        """Frame 0 again, every RESEND_FIRST s while it is unanswered: a reader matches the writer
+        on its own side a little after the writer matched it, so frame 0 (best effort) can reach
+        a dog before that and be lost."""
+        if self.k == 0 and time.monotonic() - self.sent_wall > RESEND_FIRST:
+            self.resend()
+
     def lockstep_check(self) -> None:
         if self.finished or self.k < 0 or self.held_at is not None:
             return
-        waiting = [k for k in range(len(self.dogs)) if self.live(k) and k not in self.unresponsive]
-        have = all(self.commands.get(k, (None,))[0] == self.frame_key for k in waiting)
-        if not have and self.k == 0 and time.monotonic() - self.sent_wall > RESEND_FIRST:
-            # A reader matches the writer on its own side a little after the writer matched it:
-            # frame 0 (best effort) can reach a dog before that and be lost. Send it again.
-            self.resend()
-        if not have and time.monotonic() - self.frame_wall < self.command_timeout:
+        late = self.owing()
+        if late:
+            self.resend_first()
+        if late and time.monotonic() - self.frame_wall < self.command_timeout:
             return
-        if not have:  # a live process that does not answer: hung; not waited for until it answers
-            late = [k for k in waiting if self.commands.get(k, (None,))[0] != self.frame_key]
+        if late:  # a live process that does not answer: hung; not waited for until it answers
             self.unresponsive.update(late)
             msg = f"t = {self.k * self.scenario.dt:.2f} s: no command from {[self.dogs[k] for k in late]}"
             self.fault_log.append(f"{msg} after {self.command_timeout:g} s; not waited for until they answer")
