@@ -280,64 +280,82 @@ class MocapPose:
 _CDR_LE = b"\x00\x01\x00\x00"
 _POSE_HEAD = struct.Struct("<iII")
 _POSE_BODY = struct.Struct("<7d")
+_U32 = struct.Struct("<I")
+
+
+def _read_header(raw: bytes) -> tuple[int, int] | None:
+    """The stamp (ns) of a serialized message that starts with a std_msgs/Header, and the
+    offset just past its frame_id (counted from after the encapsulation header, where CDR
+    alignment counts from); None when it is not little-endian CDR or is cut short."""
+    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+        return None
+    sec, nanosec, n = _POSE_HEAD.unpack_from(raw, 4)
+    return sec * 1_000_000_000 + nanosec, 12 + n
+
+
+def _header(key: int, frame_id: str) -> bytes:
+    """A std_msgs/Header stamped ``key`` ns, as CDR (after the encapsulation header)."""
+    sec, nanosec = divmod(key, 1_000_000_000)
+    fid = frame_id.encode() + b"\x00"
+    return _POSE_HEAD.pack(sec, nanosec, len(fid)) + fid
+
+
+def _planar_pose(x: float, y: float, yaw: float) -> bytes:
+    """A geometry_msgs/Pose at (x, y, 0) heading ``yaw``, as CDR (aligned to 8 by the caller)."""
+    return _POSE_BODY.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
 def parse_pose(raw: bytes) -> MocapPose | None:
     """A serialized PoseStamped (as a raw subscription takes it) without rclpy's deserializer;
     None when it is not little-endian CDR or is cut short."""
-    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+    head = _read_header(raw)
+    if head is None:
         return None
-    sec, nanosec, n = _POSE_HEAD.unpack_from(raw, 4)
-    off = 4 + ((12 + n + 7) & ~7)
+    key, end = head
+    off = 4 + end + (-end % 8)
     if len(raw) < off + 56:
         return None
-    return MocapPose(sec * 1_000_000_000 + nanosec, *_POSE_BODY.unpack_from(raw, off))
+    return MocapPose(key, *_POSE_BODY.unpack_from(raw, off))
 
 
 def header_and_name(raw: bytes) -> tuple[int, str] | None:
     """The stamp (ns) and the first string after the header of a serialized message that
     starts with a std_msgs/Header and a string (DualMultipliers: the sender's name), read
     without deserializing the rest; None when it is not little-endian CDR or is cut short."""
-    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+    head = _read_header(raw)
+    if head is None:
         return None
-    sec, nanosec, n = _POSE_HEAD.unpack_from(raw, 4)
-    off = 4 + ((12 + n + 3) & ~3)  # the string after frame_id, aligned to 4
+    key, end = head
+    off = 4 + end + (-end % 4)  # the string after frame_id, aligned to 4
     if len(raw) < off + 4:
         return None
-    (m,) = struct.unpack_from("<I", raw, off)
+    (m,) = _U32.unpack_from(raw, off)
     if m == 0 or len(raw) < off + 4 + m:
         return None
-    return sec * 1_000_000_000 + nanosec, raw[off + 4 : off + 3 + m].decode(errors="replace")
+    return key, raw[off + 4 : off + 3 + m].decode(errors="replace")
 
 
 def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:
     """A PoseStamped at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as CDR bytes (what
     Publisher.publish sends for a message, at a fraction of the cost)."""
-    sec, nanosec = divmod(key, 1_000_000_000)
-    name = frame_id.encode() + b"\x00"
-    head = _CDR_LE + _POSE_HEAD.pack(sec, nanosec, len(name)) + name
-    head += b"\x00" * ((-(len(head) - 4)) % 8)
-    return head + _POSE_BODY.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+    head = _header(key, frame_id)
+    return _CDR_LE + head + b"\x00" * (-len(head) % 8) + _planar_pose(x, y, yaw)
 
 
 # herding_msgs/NamedPoseArray in the same CDR: the header as above, then the sequence length
 # (uint32, aligned to 4) and per body its name (uint32 length with the NUL, bytes, aligned to 4)
 # and its pose (seven float64, aligned to 8). Offsets align from after the encapsulation header.
-_U32 = struct.Struct("<I")
 
 
 def serialize_frame(key: int, frame_id: str, names: list[str], x: np.ndarray, yaw: np.ndarray) -> bytes:
     """A NamedPoseArray of these bodies at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as the
     CDR bytes Publisher.publish would send for the message."""
-    sec, nanosec = divmod(key, 1_000_000_000)
-    fid = frame_id.encode() + b"\x00"
-    out = bytearray(_POSE_HEAD.pack(sec, nanosec, len(fid)) + fid)
+    out = bytearray(_header(key, frame_id))
     out += b"\x00" * (-len(out) % 4) + _U32.pack(len(names))
     for name, (px, py), a in zip(names, x, yaw, strict=True):
         b = name.encode() + b"\x00"
         out += b"\x00" * (-len(out) % 4) + _U32.pack(len(b)) + b
-        out += b"\x00" * (-len(out) % 8)
-        out += _POSE_BODY.pack(float(px), float(py), 0.0, 0.0, 0.0, math.sin(0.5 * a), math.cos(0.5 * a))
+        out += b"\x00" * (-len(out) % 8) + _planar_pose(float(px), float(py), float(a))
     return _CDR_LE + bytes(out)
 
 
@@ -358,12 +376,11 @@ def parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
 
 
 def _parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
-    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+    head = _read_header(raw)
+    if head is None:
         return None
+    key, off = head
     body = memoryview(raw)[4:]
-    sec, nanosec, n = _POSE_HEAD.unpack_from(body, 0)
-    key = sec * 1_000_000_000 + nanosec
-    off = 12 + n
     off += -off % 4
     if len(body) < off + 4:
         return None
