@@ -32,6 +32,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.timer import Timer
 from rclpy.utilities import timeout_sec_to_nsec
+from rclpy.waitable import NumberOfEntities
 
 DRAIN = 64  # messages taken from one subscription per wake-up at most (others get their turn)
 # QoS events (liveliness changed, incompatible QoS) are looked at once per EVENT_PERIOD at most,
@@ -70,25 +71,20 @@ class _Plan:
             if callback is not None and inspect.iscoroutinefunction(callback):
                 raise UnsupportedEntityError(f"LeanExecutor does not run coroutine callbacks ({callback!r})")
         self.own_guards = [executor._guard.handle, executor._sigint_gc.handle]
-        counts = [len(self.subs), len(self.guards) + len(self.own_guards), len(self.timers), 0, len(self.services), 0]
+        n = NumberOfEntities(
+            len(self.subs), len(self.guards) + len(self.own_guards), len(self.timers), 0, len(self.services)
+        )
         for w in self.waitables:
-            n = w.get_num_entities()
-            counts = [
-                a + b
-                for a, b in zip(
-                    counts,
-                    (
-                        n.num_subscriptions,
-                        n.num_guard_conditions,
-                        n.num_timers,
-                        n.num_clients,
-                        n.num_services,
-                        n.num_events,
-                    ),
-                    strict=True,
-                )
-            ]
-        self.wait_set = _rclpy.WaitSet(*counts, executor.context.handle)
+            n += w.get_num_entities()
+        self.wait_set = _rclpy.WaitSet(
+            n.num_subscriptions,
+            n.num_guard_conditions,
+            n.num_timers,
+            n.num_clients,
+            n.num_services,
+            n.num_events,
+            executor.context.handle,
+        )
         self.sub_of = {s.handle.pointer: s for s in self.subs}
         self.timer_of = {t.handle.pointer: t for t in self.timers}
         self.guard_of = {g.handle.pointer: g for g in self.guards}
