@@ -65,6 +65,11 @@ def nvn_scenario(n: int, controller: str, duration: float) -> dict:
     }
 
 
+def make_robust(data: dict, **extra) -> None:
+    """The benchmarks' robust configuration of a scenario: robust mode, dogs 0.8, sheep 0.2 m/s."""
+    data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2}, **extra)
+
+
 def pct(x, q) -> float:
     return float(np.percentile(x, q)) if len(x) else float("nan")
 
@@ -212,7 +217,7 @@ def bench_core(sizes, repeats: int) -> dict:
             for mode in ("faithful", "robust"):
                 data = nvn_scenario(n, c, 1.0)
                 if mode == "robust":
-                    data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+                    make_robust(data)
                 s = parse_scenario(data)
                 ctrl = HerdingController(s)
                 rng = np.random.default_rng(1)  # the same states for both modes
@@ -362,7 +367,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
         for c, mode in [(c, m) for c in controllers for m in ("faithful", "robust")]:
             data = nvn_scenario(n, c, duration)
             if mode == "robust":
-                data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+                make_robust(data)
             ref = simulate(parse_scenario(data))
             code, summary, lat = graph_run(data, timeout=600)
             statuses = summary.get("iterations_median", 0.0)
@@ -423,7 +428,7 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
     for n in sizes:
         for c in controllers:
             data = nvn_scenario(n, c, duration)
-            data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+            make_robust(data)
             code, summary, lat = graph_run(data, clock="realtime", timeout=duration + 300)
             row = {
                 "completed": code == 0,
@@ -650,7 +655,7 @@ def bench_sparse_radius(sizes=(5, 10), radii=(0.3, 0.6, 1.0)) -> dict:
     for n in sizes:
         for radius in radii:
             data = nvn_scenario(n, "dual_subgradient", 5.0)
-            data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2}, dual={"comm_radius": radius})
+            make_robust(data, dual={"comm_radius": radius})
             s = parse_scenario(data)
             run = simulate(s)
             summ = run.summary()
@@ -747,7 +752,7 @@ def bench_sparse_netns(duration: float = 60.0, drops=(0.02, 0.1), netem: str | N
         data = nvn_scenario(5, "dual_subgradient", duration)
         # round_timeout as in the arena's parameters (herding_sim/config/arena.params.yaml)
         dual = {"graph": "ring", "round_timeout": 0.02}
-        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2}, dual=dual)
+        make_robust(data, dual=dual)
         s = parse_scenario(data)
         faults = parse_faults(s, [], [f"/herding/dual:{drop}"], [], [], [])
         code, summary, lat = graph_run(
@@ -818,7 +823,7 @@ def bench_live(n: int = 5, duration: float = 5.0, repeats: int = 3) -> dict:
     rss_of: dict[bool, list[float]] = {False: [], True: []}
     for live in (False, True) * repeats:
         data = nvn_scenario(n, "one_to_one", duration)
-        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+        make_robust(data)
         extra, client = None, None
         if live:
             with socket.socket() as sk:
@@ -862,7 +867,7 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
     print(f"{'n=m':>5} {'done':>5} {'fps':>7} {'in-proc fps':>11} {'procs':>6} {'max MB/proc':>11} {'total MB':>9}")
     for n in sizes:
         data = nvn_scenario(n, "one_to_one", duration)
-        data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+        make_robust(data)
         ref = simulate(parse_scenario(data))
         code, summary, _ = graph_run(data, timeout=1800, compose=compose)
         rss = summary.get("peak_rss_mb", {})
@@ -904,7 +909,7 @@ def bench_transport(sizes, controllers, duration: float) -> dict:
     for n in sizes:
         for c in controllers:
             data = nvn_scenario(n, c, duration)
-            data.update(mode="robust", robot={"max_speed": 0.8, "sheep_max_speed": 0.2})
+            make_robust(data)
             ref = simulate(parse_scenario(data))
             for executor, poses in variants:
                 os.environ["HERDING_EXECUTOR"] = executor
