@@ -206,6 +206,48 @@ def test_algorithm_1_under_30_percent_loss_runs_the_lossless_rounds(rng, step, k
     assert missed > 0
 
 
+@pytest.mark.parametrize("step", ["accelerated", "diminishing"])
+def test_algorithm_1_on_a_clique_skips_round_0_and_the_complete_message_and_answers_the_same(rng, step):
+    """On the complete graph every dog stops on the same round holding every other's final
+    multipliers: round 0 (the warm start) and the 'complete' message would only repeat them.
+    The same agents made to send both (a comm_radius, which could recut the graph) compute the
+    same commands, step after warm-started step, with two messages more per dog and step."""
+    n, m = 5, 5
+    W = metropolis_weights(adjacency("complete"))
+    settings = DualSettings(step=step, tol=1e-6, K_max=300)
+    lean = [DualAgent([k], n, settings) for k in range(n)]
+    full = [DualAgent([k], n, replace(settings, comm_radius=1e9)) for k in range(n)]
+    sent: dict[str, list] = {"lean": [], "full": []}
+
+    def spy(f, out):
+        def sends(*args, **kw):
+            msgs = f(*args, **kw)
+            out.extend((msg.dog, msg.round, msg.complete) for msg in msgs)
+            return msgs
+
+        return sends
+
+    for which, agents in (("lean", lean), ("full", full)):  # every message the agents send
+        for a in agents:
+            a.start, a.advance = spy(a.start, sent[which]), spy(a.advance, sent[which])
+
+    for key in range(5):
+        rows, _, _ = feasible_rows(rng, m, n)
+        for out in sent.values():
+            out.clear()
+        u_lean = relay_step(lean, key, rows, W)
+        u_full = relay_step(full, key, rows, W)
+        np.testing.assert_array_equal(u_lean, u_full)
+        rounds = [a.result.rounds for a in lean]
+        assert rounds == [a.result.rounds for a in full] and len(set(rounds)) == 1
+        assert sorted(sent["lean"]) == sorted((k, r, False) for k in range(n) for r in range(1, rounds[0] + 1))
+        assert len(sent["full"]) == len(sent["lean"]) + 2 * n
+        assert {(r, c) for _, r, c in sent["full"]} - {(r, False) for _, r, _ in sent["lean"]} == {
+            (0, False),
+            (rounds[0], True),
+        }
+
+
 def run_realtime(
     step: str,
     kind: str,

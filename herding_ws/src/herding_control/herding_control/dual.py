@@ -215,7 +215,11 @@ class DualAgent(_StepAgent):
     """Algorithm 1 for the local dogs ``dogs`` of one process, one control step at a time.
 
     Round 0 sends the multipliers the dogs ended the previous step with (warm start). The agent
-    computes round t+1 once it holds round t from every remote neighbour. When the caller says
+    computes round t+1 once it holds round t from every remote neighbour. Where the dog's piece
+    of the graph is a clique that no comm_radius recuts (the complete graph, the default), round
+    0 is not sent: every dog of the piece ran the same stopping test on the same residuals, so
+    they all stopped on the same round, each holding every other's final multipliers, which are
+    what round 0 would send; and nobody needs to be told the rounds ended. When the caller says
     the round timed out, it sends its last two rounds again rather than going on with a stale
     stand-in (a lost message costs time, not agreement); a neighbour silent for ABSENT_ROUNDS
     timeouts in a row is taken for gone (its last multipliers stand in; liveness will tell) until
@@ -251,12 +255,14 @@ class DualAgent(_StepAgent):
         self.on_round: Callable[[np.ndarray], bool] | None = None
         self._future: dict[int, list[DualMessage]] = {}
         self.reply = False  # stopped, and a neighbour still on the step is to be told
+        self.clique = False  # this step's piece of the graph is a clique: no round 0, no 'complete'
 
     # -- one step -------------------------------------------------------------------------
     def start(
         self, key: int, rows_n: HerdingRows, W: np.ndarray, n_D: int, u_nom: np.ndarray | None = None
     ) -> list[DualMessage]:
-        """Begin the step of frame ``key`` on the normalized rows; returns round 0's messages.
+        """Begin the step of frame ``key`` on the normalized rows; returns round 0's messages
+        (none in a clique).
 
         ``W`` (n, n) consensus weights, ``n_D`` the number of dogs sharing b, ``u_nom`` (n, 2)
         the robust nominal (None: min-norm).
@@ -283,7 +289,12 @@ class DualAgent(_StepAgent):
         self.finished: dict[int, int] = {}  # neighbours that ended this step -> their last round
         self.reply = False
         self._primal = self._make_primal(u_nom)
-        out = self._messages(self.msgs[local], np.inf)
+        self.clique = self.settings.comm_radius is None and _is_clique(W, local + self.neighbours)
+        if self.clique:  # round 0 would repeat what every dog holds: its neighbours' last messages
+            self.received[0] = {r: (self.msgs[r], np.inf) for r in self.neighbours}
+            out = []
+        else:
+            out = self._messages(self.msgs[local], np.inf)
         self._last_sent = list(out)  # the last two rounds' messages, sent again after a timeout
         self._replay(key)
         return out
@@ -379,10 +390,10 @@ class DualAgent(_StepAgent):
             ]
             if self.round >= 1 and max(residuals) <= st.tol:
                 self._finish(QPStatus.SOLVED)
-                return sent + self._messages(self.msgs[self.dogs], self.residual_own, complete=True)
+                return sent + self._told_complete()
             if self.round >= st.K_max:
                 self._finish(QPStatus.MAX_ITER)
-                return sent + self._messages(self.msgs[self.dogs], self.residual_own, complete=True)
+                return sent + self._told_complete()
             if st.step == "diminishing":
                 self.gamma = dual_step("diminishing", st.gamma0, self.round + 1, self.rows)
             out, self.residual_own = dual_round(
@@ -406,6 +417,12 @@ class DualAgent(_StepAgent):
             if self.on_round is not None and self.on_round(self.state.u_out):
                 self._finish(QPStatus.SOLVED)
         return sent
+
+    def _told_complete(self) -> list[DualMessage]:
+        """The messages that tell the neighbours this dog has stopped: none in a clique, where
+        every neighbour stopped on the same round (one that lost a message and is still waiting
+        sends its round again, and is answered then)."""
+        return [] if self.clique else self._messages(self.msgs[self.dogs], self.residual_own, complete=True)
 
     def _finish(self, status: QPStatus) -> None:
         self.done = True
@@ -617,6 +634,12 @@ class RelayAgent(_StepAgent):
 
 
 Agent = DualAgent | RelayAgent
+
+
+def _is_clique(W: np.ndarray, piece: Sequence[int]) -> bool:
+    """Whether every two of the dogs ``piece`` are neighbours on ``W``, and none has another."""
+    members = set(piece)
+    return all(set(np.flatnonzero(W[d] > 0).tolist()) | {d} == members for d in members)
 
 
 def make_agent(dogs: Sequence[int], n: int, settings: DualSettings, robust: RobustSettings | None = None) -> Agent:
