@@ -176,10 +176,12 @@ class DogNode(HerdingNode):
             # Raw: a message's sender is read from its first bytes, and only a neighbour's is
             # deserialized (one topic carries every dog's rounds, this dog's own included).
             self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS, raw=True)
-            # What the received messages allow is computed once per batch the executor delivers
-            # (a guard condition runs after the subscriptions that were ready with it), so that
-            # news from several neighbours goes out in one message, not one each.
-            self.dual_ready = self.create_guard_condition(self.advance_dual)
+            # The relay sends what is new: what the received messages allow is computed once per
+            # batch the executor delivers (a guard condition runs after the subscriptions that
+            # were ready with it), so that news from several neighbours goes out in one message,
+            # not one each. Algorithm 1 sends only when a round is complete: it advances at once
+            # and spares the wake-up that a guard costs.
+            self.dual_ready = self.create_guard_condition(self.advance_dual) if settings.step == "relay" else None
             self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({self.scenario.mode}) on {s.name} "
@@ -347,7 +349,10 @@ class DogNode(HerdingNode):
                 r, key, msg.round, np.asarray(msg.mu, float), msg.residual, blocks, msg.complete, later, msg.resent
             )
         )
-        self.dual_ready.trigger()
+        if self.dual_ready is not None:
+            self.dual_ready.trigger()
+        else:
+            self.advance_dual()
         join = self.pacer.join(agent)
         if join is not None:
             self.on_frame(join)  # join the neighbours on the frame they are on

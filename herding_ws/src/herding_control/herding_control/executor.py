@@ -10,11 +10,13 @@ of the monitor's, on 2 cores shared by 12 processes.
 This executor keeps one wait set and the entity lists across waits (rebuilt when rclpy says
 the graph of entities changed: a node added or removed, an entity created or destroyed, which
 all trigger the executor's guard condition), calls each ready entity's callback directly, and
-drains every queued message of a ready subscription in one wake-up; QoS events are looked at
-every 20 ms (EVENT_PERIOD), not at every wake-up. It serves what the herding
-nodes have: subscriptions (raw or not), timers, guard conditions, services (the parameter
-services: ``ros2 param`` keeps working) and QoS event handlers. It refuses, by name, what it does
-not serve: clients, tasks and coroutine callbacks (use SingleThreadedExecutor for those).
+drains every queued message of a ready subscription in one wake-up. QoS events and service
+requests are looked at every 20 ms (EVENT_PERIOD), not at every wake-up: a parameter request
+is answered within 20 ms, and the six parameter services of every node are not entered in
+every wait. It serves what the herding nodes have: subscriptions (raw or not), timers, guard
+conditions, services (the parameter services: ``ros2 param`` keeps working) and QoS event
+handlers. It refuses, by name, what it does not serve: clients, tasks and coroutine callbacks
+(use SingleThreadedExecutor for those).
 Ctrl-C and SIGTERM end its spin as they end rclpy's (KeyboardInterrupt, ExternalShutdownException).
 """
 
@@ -35,9 +37,10 @@ from rclpy.utilities import timeout_sec_to_nsec
 from rclpy.waitable import NumberOfEntities
 
 DRAIN = 64  # messages taken from one subscription per wake-up at most (others get their turn)
-# QoS events (liveliness changed, incompatible QoS) are looked at once per EVENT_PERIOD at most,
-# not at every wake-up: each event handler costs Python calls per wait, and a process can have
-# hundreds (a simulator watching 50 dogs). A liveliness lapse is then seen this much later.
+# QoS events (liveliness changed, incompatible QoS) and service requests are looked at once per
+# EVENT_PERIOD at most, not at every wake-up: each event handler and service costs Python calls
+# per wait, and a process can have hundreds (a simulator watching 50 dogs; six parameter
+# services per node). A liveliness lapse or a parameter request is then seen this much later.
 EVENT_PERIOD = 0.02  # s
 
 
@@ -91,7 +94,8 @@ class _Plan:
         self.service_of = {s.handle.pointer: s for s in self.services}
         self.wake_pointer = executor._guard.handle.pointer
 
-    def fill(self, events: bool = True) -> None:
+    def fill(self, polled: bool = True) -> None:
+        """Enter the entities in the wait set; the QoS events and services only when ``polled``."""
         ws = self.wait_set
         ws.clear_entities()
         for s in self.subs:
@@ -102,9 +106,9 @@ class _Plan:
             ws.add_guard_condition(g.handle)
         for h in self.own_guards:
             ws.add_guard_condition(h)
-        for s in self.services:
-            ws.add_service(s.handle)
-        if events:
+        if polled:
+            for s in self.services:
+                ws.add_service(s.handle)
             for w in self.waitables:
                 w.add_to_wait_set(ws)
 
@@ -138,15 +142,15 @@ class LeanExecutor(Executor):
         if plan is None:
             plan = self._plan = _Plan(self)
         now = time.monotonic()
-        events = now - self._events_at >= EVENT_PERIOD
+        polled = now - self._events_at >= EVENT_PERIOD
         try:
-            plan.fill(events)
+            plan.fill(polled)
         except InvalidHandle:  # an entity destroyed since the plan was made: make it again
             self._plan = None
             return
         ws = plan.wait_set
         timeout = timeout_sec_to_nsec(timeout_sec)
-        if not events and plan.waitables:  # wake in time to look at the events again
+        if not polled and (plan.waitables or plan.services):  # wake in time to look at them again
             left = max(0, int((EVENT_PERIOD - (now - self._events_at)) * 1e9))
             timeout = left if timeout < 0 else min(timeout, left)
         ws.wait(timeout)
@@ -157,13 +161,13 @@ class LeanExecutor(Executor):
         guards = ws.get_ready_entities("guard_condition")
         if plan.wake_pointer in guards:
             self._plan = None  # entities added or removed: gather them again before the next wait
-        ready_waitables = []
-        if events:
+        ready_waitables, services = [], []
+        if polled:
             self._events_at = now
             ready_waitables = [w for w in plan.waitables if w.is_ready(ws)]
+            services = ws.get_ready_entities("service")
         timers = ws.get_ready_entities("timer")
         subs = ws.get_ready_entities("subscription")
-        services = ws.get_ready_entities("service")
         try:
             self._dispatch(plan, ready_waitables, timers, subs, guards, services)
         except InvalidHandle:  # a callback destroyed an entity that was ready: skip the rest

@@ -321,14 +321,13 @@ class Monitor(HerdingNode):
                         i = self.sheep.index(sheep)
                         held.points += [p, Point(x=float(x[i, 0]), y=float(x[i, 1]), z=0.0)]
                 arr.markers.append(held)
-        self.marker_pub.publish(arr)
-        if self.bag is not None or self.live is not None:
-            raw = serialize_message(arr)
-            now = time.time_ns()
-            if self.bag is not None:
-                self.bag.write(MARKERS_TOPIC, MARKERS_TYPE, raw, now, key)
-            if self.live is not None:
-                self.live.send(MARKERS_TOPIC, MARKERS_TYPE, raw, key)
+        raw = serialize_message(arr)  # once, for the topic, the bag and the live view
+        self.marker_pub.publish(raw)
+        now = time.time_ns()
+        if self.bag is not None:
+            self.bag.write(MARKERS_TOPIC, MARKERS_TYPE, raw, now, key)
+        if self.live is not None:
+            self.live.send(MARKERS_TOPIC, MARKERS_TYPE, raw, key)
 
     # -- end ------------------------------------------------------------------------------
     def summary(self) -> dict:
