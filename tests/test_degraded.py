@@ -171,3 +171,61 @@ def test_whole_frames_are_read_and_written_as_rclpy_serializes_them(rng):
             if count:
                 assert parse_frame(theirs[:-1]) is None  # cut short
     assert parse_frame(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here
+
+
+@pytest.mark.parametrize("sync", ["exact", "latest"])
+def test_a_whole_frame_message_is_assembled_as_its_bodies_one_by_one(rng, sync):
+    """FrameAssembler.add_frame (the dogs' path for a NamedPoseArray) yields what ``add`` of each
+    body in turn yields, frame for frame and counter for counter: whole, sound frames; a body
+    missing, non-finite or out of range; a frame sent again; an older one; a frame begun body by
+    body; bodies the assembler does not know; another order of names."""
+    from herding_control.ros_common import read_frame, serialize_frame
+
+    names = ["sheep_0", "sheep_1", "dog_0", "dog_1"]
+    whole, one_by_one = FrameAssembler(names, sync), FrameAssembler(names, sync)
+    cases = []
+    for k in range(1, 40):
+        order = list(names)
+        x, yaw = rng.normal(size=(4, 2)), rng.uniform(-math.pi, math.pi, 4)
+        what = k % 8
+        if what == 1:
+            x[2, 0] = float("nan")
+        elif what == 2:
+            x[1, 1] = 5e3
+        elif what == 3:
+            order, x, yaw = order[:3], x[:3], yaw[:3]  # dog_1 missing
+        elif what == 4:
+            order, x, yaw = [*order, "stranger"], np.vstack([x, [[0.0, 0.0]]]), np.append(yaw, 0.0)
+        elif what == 5:
+            order, x, yaw = order[::-1], x[::-1], yaw[::-1]
+        key = (k if what != 6 else k - 3) * 50_000_000  # 6: an older frame
+        cases.append((key, order, x, yaw))
+        if what == 7:
+            cases.append((key, order, x, yaw))  # the same frame again
+    per_body = []  # the bodies add_frame handed to add (the fast path hands none)
+    add = whole.add
+    whole.add = lambda n, p: per_body.append(n) or add(n, p)
+    for i, (key, order, x, yaw) in enumerate(cases):
+        if i % 11 == 10:  # begun body by body (a per-body driver), then whole
+            for a in (whole, one_by_one):
+                a.add(order[0], read_frame(serialize_frame(key, "world", order, x, yaw)).poses[0])
+        frame = read_frame(serialize_frame(key, "world", order, x, yaw))
+        got = whole.add_frame(frame)
+        want = [
+            f
+            for f in (one_by_one.add(n, p) for n, p in zip(frame.names, frame.poses, strict=True) if n in names)
+            if f is not None
+        ]
+        assert [(f.key, f.stale) for f in got] == [(f.key, f.stale) for f in want], i
+        for f, g in zip(got, want, strict=True):
+            np.testing.assert_array_equal(f.x, g.x)
+            np.testing.assert_array_equal(f.yaw, g.yaw)
+        assert (whole.dropped_nonfinite, whole.dropped_old, whole.last_frame_key) == (
+            one_by_one.dropped_nonfinite,
+            one_by_one.dropped_old,
+            one_by_one.last_frame_key,
+        )
+        assert whole.latest == one_by_one.latest and whole._key == one_by_one._key
+    assert whole.dropped_nonfinite > 0 and whole.dropped_old > 0
+    if sync == "exact":  # the simulator's: most frames took the fast path
+        assert len(per_body) < 0.6 * sum(len(c[1]) for c in cases)

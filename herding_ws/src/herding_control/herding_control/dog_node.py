@@ -37,6 +37,7 @@ from herding_control.ros_common import (
     HerdingNode,
     MocapPose,
     ParameterError,
+    WholeFrame,
     alive_topic,
     all_matched,
     common_parameters,
@@ -169,7 +170,7 @@ class DogNode(HerdingNode):
                 watch_liveliness(
                     self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
                 )
-        subscribe_mocap(self, common, self.frames.names, self.on_pose)
+        subscribe_mocap(self, common, self.frames.names, self.on_pose, self.on_whole_frame)
         self.create_timer(0.02, self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS, event_callbacks=QUIET_PUB)
@@ -205,6 +206,21 @@ class DogNode(HerdingNode):
         if self.frames.dropped_nonfinite > before:
             self.get_logger().warning(f"dropped a non-finite or out-of-range pose of {body}", throttle_duration_sec=1.0)
         if frame is not None:
+            self.on_frame(frame)
+
+    def on_whole_frame(self, whole: WholeFrame) -> None:
+        """A whole mocap frame (``frame_topic``): what ``on_pose`` does for each of its bodies."""
+        if self.answered is not None and whole.key == self.answered[0]:
+            self.setpoint_pub.publish(self.answered[1])  # the frame sent again: the answer may have been lost
+            return
+        before = self.frames.dropped_nonfinite
+        frames = self.frames.add_frame(whole)
+        if self.frames.dropped_nonfinite > before:
+            bad = [n for n, ok in zip(whole.names, whole.ok, strict=True) if not ok and n in self.frames.names]
+            self.get_logger().warning(
+                f"dropped a non-finite or out-of-range pose of {', '.join(bad)}", throttle_duration_sec=1.0
+            )
+        for frame in frames:
             self.on_frame(frame)
 
     def flush_partial_frame(self) -> None:

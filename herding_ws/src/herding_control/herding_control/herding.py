@@ -44,6 +44,31 @@ def predict_sheep(
     return x
 
 
+class _Shared:
+    """The last frame's answer of each configuration, for every HerdingController of a process.
+    The dogs of one process (``compose``) each ask for the rows and guard nominal of the same
+    frame; these are a function of the frame and the configuration alone, so they are computed
+    once. Their arrays are made read-only: a caller that changed them would fail loudly."""
+
+    def __init__(self) -> None:
+        self.last: dict[tuple, tuple[tuple, object]] = {}
+
+    def get(self, config: tuple, frame: tuple, make):
+        hit = self.last.get(config)
+        if hit is not None and hit[0] == frame:
+            return hit[1]
+        value = make()
+        for part in value if isinstance(value, tuple) else (value,):
+            for a in vars(part).values():
+                if isinstance(a, np.ndarray):
+                    a.flags.writeable = False
+        self.last[config] = (frame, value)
+        return value
+
+
+_SHARED = _Shared()
+
+
 class HerdingController:
     """The configured controller of a scenario, for all dogs.
 
@@ -70,6 +95,19 @@ class HerdingController:
         self.predictor: Predictor | None = None
         if self.robust is not None and self.robust.predict is not None:
             self.predictor = Predictor(self.model, self.zones, self.robust, self.robust.predict)
+        # what the rows and the guard nominal depend on besides the frame (``_SHARED``)
+        self._config = (
+            s.sheep_model,
+            s.gains,
+            tuple(np.ravel(s.x_G)),
+            s.sheep_max_speed,
+            tuple(np.ravel(self.zones.x_P)),
+            tuple(self.zones.R_p),
+            s.r,
+            self.poles.alpha,
+            self.poles.beta,
+            self.robust,
+        )
 
     # -- what the controller holds --------------------------------------------------------
     @property
@@ -126,6 +164,10 @@ class HerdingController:
             x_S, x_D, self.model, self.zones, s.r, self.poles.alpha, self.poles.beta, capped=self.robust is not None
         )
 
+    def _rows_pair(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[HerdingRows, HerdingRows]:
+        rows = self.rows(x_S, x_D)
+        return rows, rows.normalized()
+
     def guard_targets(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
         """The sheep each dog guards (n,), -1 for none (a dead dog guards nothing)."""
         live = self.alive
@@ -154,11 +196,18 @@ class HerdingController:
     ) -> Problem:
         """This frame's problem: rows, normalized rows, the nominal (robust) and the live dogs.
         ``dogs``: the dogs that will be asked for commands (the predictive guard plans for them)."""
-        rows = self.rows(x_S, x_D)
-        plans = self.nominal(x_S, x_D, rows, dogs) if self.robust else None
+        frame = (x_S.tobytes(), x_D.tobytes())
+        rows, rows_n = _SHARED.get(self._config, frame, lambda: self._rows_pair(x_S, x_D))
+        if self.robust is None:
+            plans = None
+        elif self.predictor is None:  # the guard nominal: the same for every dog of the frame
+            who = (self.alive.tobytes(), None if self.dog_of is None else self.dog_of.tobytes())
+            plans = _SHARED.get((*self._config, "nominal", who), frame, lambda: self.nominal(x_S, x_D, rows))
+        else:
+            plans = self.nominal(x_S, x_D, rows, dogs)
         return Problem(
             rows,
-            rows.normalized(),
+            rows_n,
             np.asarray(u_est, float),
             self.alive.copy(),
             None if plans is None else plans.u,

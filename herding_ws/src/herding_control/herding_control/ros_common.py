@@ -132,24 +132,31 @@ def subscribe_poses(
 
 
 def subscribe_mocap(
-    node: Node, common: Common, bodies: list[str], on_pose: Callable[[str, MocapPose | None], None]
+    node: Node,
+    common: Common,
+    bodies: list[str],
+    on_pose: Callable[[str, MocapPose | None], None],
+    on_whole: Callable[[WholeFrame], None] | None = None,
 ) -> None:
     """The mocap poses of ``bodies``, each as ``on_pose(body, pose)``: from a PoseStamped topic per
     body under ``common.mocap_prefix`` (``subscribe_poses``), or, when ``common.frame_topic`` is
     set, from one herding_msgs/NamedPoseArray per frame on it (one callback per frame, not one
     per body; bodies of the frame not in ``bodies`` are skipped, a body absent from it is not
-    called)."""
+    called). With ``on_whole``, a frame message goes to it whole instead (``WholeFrame``)."""
     if not common.frame_topic:
         subscribe_poses(node, common.mocap_prefix, bodies, on_pose)
         return
     wanted = set(bodies)
 
     def on_frame(raw: bytes) -> None:
-        poses = parse_frame(raw)
-        if poses is None:
+        frame = read_frame(raw)
+        if frame is None:
             node.get_logger().warning(f"dropped a malformed frame on {common.frame_topic}", throttle_duration_sec=1.0)
             return
-        for body, pose in poses:
+        if on_whole is not None:
+            on_whole(frame)
+            return
+        for body, pose in zip(frame.names, frame.poses, strict=True):
             if body in wanted:
                 on_pose(body, pose)
 
@@ -359,14 +366,30 @@ def serialize_frame(key: int, frame_id: str, names: list[str], x: np.ndarray, ya
     return _CDR_LE + bytes(out)
 
 
-_last_frame: tuple[bytes, list[tuple[str, MocapPose]] | None] = (b"", None)
+@dataclass
+class WholeFrame:
+    """One NamedPoseArray read once per process (the dogs of a process share it): its stamp,
+    its bodies' names and poses, and which poses are sound (``pose_is_finite``)."""
+
+    key: int
+    names: tuple[str, ...]
+    poses: list[MocapPose]
+    ok: np.ndarray  # (N,) bool
+    xy: np.ndarray  # (N, 2)
+    yaw: np.ndarray  # (N,)
+
+    def pairs(self) -> list[tuple[str, MocapPose]]:
+        return list(zip(self.names, self.poses, strict=True))
 
 
-def parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
-    """Every body of a serialized NamedPoseArray as (name, pose), each pose stamped with the
-    frame's stamp, without rclpy's deserializer; None when it is not little-endian CDR or is
-    cut short. The same bytes again (the dogs of one process each take the frame) are not
-    read again: the answer is the last one, which callers must not change."""
+_last_frame: tuple[bytes, WholeFrame | None] = (b"", None)
+
+
+def read_frame(raw: bytes) -> WholeFrame | None:
+    """A serialized NamedPoseArray, every pose stamped with the frame's stamp, without rclpy's
+    deserializer; None when it is not little-endian CDR or is cut short. The same bytes again
+    (the dogs of one process each take the frame) are not read again: the answer is the last
+    one, which callers must not change."""
     global _last_frame
     if raw == _last_frame[0]:
         return _last_frame[1]
@@ -375,7 +398,13 @@ def parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
     return out
 
 
-def _parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
+def parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
+    """Every body of a serialized NamedPoseArray as (name, pose) (``read_frame``)."""
+    frame = read_frame(raw)
+    return None if frame is None else frame.pairs()
+
+
+def _parse_frame(raw: bytes) -> WholeFrame | None:
     head = _read_header(raw)
     if head is None:
         return None
@@ -386,7 +415,7 @@ def _parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
         return None
     (count,) = _U32.unpack_from(body, off)
     off += 4
-    out = []
+    names, poses = [], []
     for _ in range(count):
         off += -off % 4
         if len(body) < off + 4:
@@ -396,10 +425,17 @@ def _parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
         off = end + (-end % 8)
         if m == 0 or len(body) < off + 56:
             return None
-        name = bytes(body[end - m : end - 1]).decode(errors="replace")
-        out.append((name, MocapPose(key, *_POSE_BODY.unpack_from(body, off))))
+        names.append(bytes(body[end - m : end - 1]).decode(errors="replace"))
+        poses.append(MocapPose(key, *_POSE_BODY.unpack_from(body, off)))
         off += 56
-    return out
+    return WholeFrame(
+        key,
+        tuple(names),
+        poses,
+        np.array([pose_is_finite(q) for q in poses], dtype=bool),
+        np.array([[q.x, q.y] for q in poses], dtype=float).reshape(-1, 2),
+        np.array([q.yaw for q in poses], dtype=float),
+    )
 
 
 def pose_is_finite(p: MocapPose) -> bool:
@@ -658,6 +694,8 @@ class FrameAssembler:
         self.last_frame_key = -1
         self.dropped_nonfinite = 0
         self.dropped_old = 0
+        self._index_of = {n: i for i, n in enumerate(self.names)}
+        self._index: dict[tuple[str, ...], np.ndarray] = {}  # a frame's names -> where each of ours is in it
 
     def add(self, name: str, msg: MocapPose | PoseStamped | None) -> Frame | None:
         """A body's pose (None: a message that could not be read, counted as garbage)."""
@@ -692,6 +730,38 @@ class FrameAssembler:
             return None
         newest = max(self.names, key=lambda n: self._key[n])
         return self._frame(self._key[newest], [self.latest[n] for n in self.names])
+
+    def add_frame(self, whole: WholeFrame) -> list[Frame]:
+        """A whole mocap frame (NamedPoseArray) at once: the frames that ``add`` would yield for
+        its bodies in turn. Where it holds every body, each sound and newer than the last frame,
+        in ``exact`` sync (the simulator's), that takes no Python call per body."""
+        idx = self._index.get(whole.names)
+        if idx is None:
+            where = {n: i for i, n in enumerate(whole.names)}
+            idx = self._index[whole.names] = np.array([where.get(n, -1) for n in self.names], dtype=int)
+        key = whole.key
+        if (
+            self.sync == "exact"
+            and key > self.last_frame_key
+            and key not in self._pending
+            and idx.min() >= 0
+            and bool(whole.ok[idx].all())
+            and max(self._key.values()) < key
+        ):
+            poses = [whole.poses[i] for i in idx]
+            self._key.update(dict.fromkeys(self.names, key))
+            self.latest.update(zip(self.names, poses, strict=True))
+            self._forget_through(key)
+            self.last_frame_key = key
+            return [Frame(key, key * 1e-9, whole.xy[idx], whole.yaw[idx])]
+        wanted = self._index_of
+        out = []
+        for body, pose in zip(whole.names, whole.poses, strict=True):
+            if body in wanted:
+                frame = self.add(body, pose)
+                if frame is not None:
+                    out.append(frame)
+        return out
 
     def flush_partial(self, wait: float) -> Frame | None:
         """The oldest pending frame, once it has waited ``wait`` s (wall) for bodies that have not
