@@ -54,6 +54,30 @@ def test_reading_a_scenario_does_not_load_the_solver():
     assert out.stdout.strip() == "False"
 
 
+def test_a_run_ends_in_the_same_bits_whatever_the_process_did_before_it():
+    """The same scenario in four processes whose heaps were first laid out differently ends in
+    the same bits: the QPs are solved by proxsuite's portable build (its AVX builds' answers
+    depend on their buffers' alignment; this run then differed by 7e-13 m). The graph's dog
+    processes and the in-process engine rely on it to agree frame for frame."""
+    code = (
+        "import sys, hashlib, numpy as np\n"
+        "from herding_control.scenario import load_scenario\n"
+        "from herding_sim.engine import simulate\n"
+        "k = int(sys.argv[1])\n"
+        "keep = [np.empty(int(n)) for n in np.random.default_rng(k).integers(1, 200, k)]  # a heap laid out anew\n"
+        f"s = load_scenario({str(SCENARIOS / 'arena_robust_centralized_3v5.yaml')!r}).with_(duration=8.0)\n"
+        "r = simulate(s)\n"
+        "x = np.concatenate([np.ravel(r.x_D), np.ravel(r.x_S)])\n"
+        "print(hashlib.sha256(x.tobytes()).hexdigest())\n"
+    )
+    runs = [
+        subprocess.run([sys.executable, "-c", code, str(k)], capture_output=True, text=True, check=True)
+        for k in (0, 3, 7, 17)
+    ]
+    digests = {r.stdout.strip() for r in runs}
+    assert len(digests) == 1, [r.stdout for r in runs]
+
+
 def test_qp_status_numbers_are_the_status_message_constants():
     from herding_msgs.msg import DogStatus
 

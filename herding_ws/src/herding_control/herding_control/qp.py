@@ -16,12 +16,46 @@ One proxsuite dense QP per shape, updated and warm-started from the previous ans
 
 from __future__ import annotations
 
+import sys
+import types
+import warnings
 from dataclasses import dataclass
 from enum import IntEnum
 from typing import Any
 
 import numpy as np
-import proxsuite
+
+
+def _portable_proxsuite() -> Any:
+    """proxsuite, its portable build. On import, proxsuite picks its AVX2 or AVX-512 build when
+    the CPU has those; their answers depend on where in memory the solver's buffers happen to
+    lie (Eigen peels a different number of leading scalars for each alignment), so the same
+    step could end in different last bits in two processes, or after other work in the same
+    one: on the robust centralized 3 v 5 arena twin, 7e-12 m apart after 8 s, and apart
+    further with time. The portable build gives the same bits every time, 1-4 % slower here.
+    If something imported proxsuite before this module, its choice stands, with a warning."""
+    if "proxsuite" not in sys.modules:
+        portable = types.ModuleType("proxsuite.instructionset")
+        portable.has_AVX512F = portable.has_AVX2 = lambda: False  # type: ignore[attr-defined]
+        sys.modules["proxsuite.instructionset"] = portable
+        try:
+            import proxsuite
+        finally:
+            del sys.modules["proxsuite.instructionset"]
+    import proxsuite
+
+    build = getattr(getattr(proxsuite, "_submodule", None), "__name__", "")
+    if build.endswith(("_avx2", "_avx512")):
+        warnings.warn(
+            f"proxsuite was imported before herding_control.qp and uses {build}: QP answers may differ "
+            "in the last bits from run to run (import herding_control first)",
+            RuntimeWarning,
+            stacklevel=2,
+        )
+    return proxsuite
+
+
+proxsuite = _portable_proxsuite()
 
 # A returned command is taken as satisfying a row when A u - b <= FEAS_TOL * max(1, |b|).
 FEAS_TOL = 1.0e-7
