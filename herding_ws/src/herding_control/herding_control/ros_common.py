@@ -13,6 +13,7 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -369,17 +370,27 @@ def serialize_frame(key: int, frame_id: str, names: list[str], x: np.ndarray, ya
 @dataclass
 class WholeFrame:
     """One NamedPoseArray read once per process (the dogs of a process share it): its stamp,
-    its bodies' names and poses, and which poses are sound (``pose_is_finite``)."""
+    its bodies' names and poses; which poses are sound (``pose_is_finite``), the positions and
+    the headings are worked out once, when first asked for (a bridge reads one body only)."""
 
     key: int
     names: tuple[str, ...]
     poses: list[MocapPose]
-    ok: np.ndarray  # (N,) bool
-    xy: np.ndarray  # (N, 2)
-    yaw: np.ndarray  # (N,)
 
     def pairs(self) -> list[tuple[str, MocapPose]]:
         return list(zip(self.names, self.poses, strict=True))
+
+    @cached_property
+    def ok(self) -> np.ndarray:  # (N,) bool
+        return np.array([pose_is_finite(q) for q in self.poses], dtype=bool)
+
+    @cached_property
+    def xy(self) -> np.ndarray:  # (N, 2)
+        return np.array([[q.x, q.y] for q in self.poses], dtype=float).reshape(-1, 2)
+
+    @cached_property
+    def yaw(self) -> np.ndarray:  # (N,)
+        return np.array([q.yaw for q in self.poses], dtype=float)
 
 
 _last_frame: tuple[bytes, WholeFrame | None] = (b"", None)
@@ -428,14 +439,7 @@ def _parse_frame(raw: bytes) -> WholeFrame | None:
         names.append(bytes(body[end - m : end - 1]).decode(errors="replace"))
         poses.append(MocapPose(key, *_POSE_BODY.unpack_from(body, off)))
         off += 56
-    return WholeFrame(
-        key,
-        tuple(names),
-        poses,
-        np.array([pose_is_finite(q) for q in poses], dtype=bool),
-        np.array([[q.x, q.y] for q in poses], dtype=float).reshape(-1, 2),
-        np.array([q.yaw for q in poses], dtype=float),
-    )
+    return WholeFrame(key, tuple(names), poses)
 
 
 def pose_is_finite(p: MocapPose) -> bool:
