@@ -177,3 +177,27 @@ def test_every_package_manifest_is_well_formed_and_the_workspace_installs_every_
         ("herding_sim", "sheep_node"),
     ):
         assert find_executable(package, exe).is_file()
+
+
+def test_the_dogs_of_one_process_share_a_frames_rows_and_guard_nominal():
+    """Two controllers of one scenario (two dogs of a composed process) asked for the same frame
+    get the same rows and guard nominal, computed once and read-only; a new frame, or a dog that
+    counts another dead, gets its own. The answers are those a lone controller computes."""
+    s = load_scenario(SCENARIOS / "arena_robust_one_to_one_5v5_goal_in_zone.yaml")
+    a, b = HerdingController(s), HerdingController(s)
+    u = np.zeros((len(s.dogs), 2))
+    pa, pb = a.problem(s.x_S0, s.x_D0, u, [0]), b.problem(s.x_S0.copy(), s.x_D0.copy(), u, [1])
+    assert pa.rows is pb.rows and pa.rows_n is pb.rows_n and pa.u_nom is pb.u_nom
+    with pytest.raises(ValueError, match="read-only"):
+        pa.rows.A[0, 0, 0] = 1.0
+    alive = np.ones(len(s.dogs), dtype=bool)
+    alive[2] = False
+    b.set_alive(alive, s.x_S0, s.x_D0)
+    pb2 = b.problem(s.x_S0, s.x_D0, u, [1])
+    assert pb2.rows is pa.rows and pb2.u_nom is not pa.u_nom  # same rows; dog_2's sheep guarded by others
+    moved = s.x_S0 + 0.01
+    assert a.problem(moved, s.x_D0, u).rows is not pa.rows
+    lone = HerdingController(s)
+    lone_rows = lone.rows(s.x_S0, s.x_D0)
+    np.testing.assert_array_equal(lone_rows.A, pa.rows.A)
+    np.testing.assert_array_equal(lone.nominal(s.x_S0, s.x_D0, lone_rows).u, pa.u_nom)

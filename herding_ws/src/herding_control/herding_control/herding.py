@@ -48,7 +48,10 @@ class _Shared:
     """The last frame's answer of each configuration, for every HerdingController of a process.
     The dogs of one process (``compose``) each ask for the rows and guard nominal of the same
     frame; these are a function of the frame and the configuration alone, so they are computed
-    once. Their arrays are made read-only: a caller that changed them would fail loudly."""
+    once. Their arrays are made read-only: a caller that changed them would fail loudly. The
+    KEEP configurations used last are kept (a sweep runs thousands in one process)."""
+
+    KEEP = 16
 
     def __init__(self) -> None:
         self.last: dict[tuple, tuple[tuple, object]] = {}
@@ -62,7 +65,10 @@ class _Shared:
             for a in vars(part).values():
                 if isinstance(a, np.ndarray):
                     a.flags.writeable = False
+        self.last.pop(config, None)
         self.last[config] = (frame, value)
+        if len(self.last) > self.KEEP:
+            del self.last[next(iter(self.last))]
         return value
 
 
