@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph import isolated_env
 
-from herding_control.executor import LeanExecutor, UnsupportedEntityError
+from herding_control.executor import LeanExecutor, UnsupportedEntityError, poll_only
 from herding_control.ros_common import liveliness_qos
 
 pytestmark = pytest.mark.ros  # starts DDS participants
@@ -52,15 +52,17 @@ def test_messages_timers_guards_and_events_run_as_rclpy_runs_them(contexts):
     other = rclpy.create_node("other", context=other_ctx)
     ex = LeanExecutor(context=lean_ctx)
     ex.add_node(node)
-    got, raw, ticks, guarded, alive = [], [], [], [], []
+    got, raw, ticks, guarded, alive, live_got = [], [], [], [], [], []
     node.create_subscription(TwistStamped, "/t", lambda m: got.append(m.twist.linear.x), RELIABLE)
     node.create_subscription(TwistStamped, "/t", raw.append, RELIABLE, raw=True)
-    node.create_subscription(
-        TwistStamped,
-        "/live",
-        lambda _m: None,
-        liveliness_qos(1.0),
-        event_callbacks=SubscriptionEventCallbacks(liveliness=lambda info: alive.append(info.alive_count)),
+    poll_only(  # in the wait set with the events only: its events and its messages still come
+        node.create_subscription(
+            TwistStamped,
+            "/live",
+            live_got.append,
+            liveliness_qos(1.0),
+            event_callbacks=SubscriptionEventCallbacks(liveliness=lambda info: alive.append(info.alive_count)),
+        )
     )
     gc = node.create_guard_condition(lambda: guarded.append(len(got)))
     node.create_timer(0.02, lambda: ticks.append(time.monotonic()))
@@ -71,7 +73,8 @@ def test_messages_timers_guards_and_events_run_as_rclpy_runs_them(contexts):
         m = TwistStamped()
         m.twist.linear.x = float(i)
         pub.publish(m)
-    spin_until(ex, lambda: len(got) == 150 and len(raw) == 150, 10, "150 messages")
+    live_pub.publish(TwistStamped())
+    spin_until(ex, lambda: len(got) == 150 and len(raw) == 150 and len(live_got) == 1, 10, "151 messages")
     assert got == [float(i) for i in range(150)]
     assert all(isinstance(r, bytes) for r in raw)
     gc.trigger()

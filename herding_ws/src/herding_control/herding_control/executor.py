@@ -25,6 +25,7 @@ from __future__ import annotations
 import inspect
 import math
 import time
+import weakref
 from collections.abc import Callable
 from typing import Any
 
@@ -44,6 +45,18 @@ DRAIN = 64  # messages taken from one subscription per wake-up at most (others g
 EVENT_PERIOD = 0.02  # s
 
 
+_POLLED: weakref.WeakSet = weakref.WeakSet()  # subscriptions looked at with the QoS events only
+
+
+def poll_only(subscription: Subscription) -> Subscription:
+    """Enter ``subscription`` in a LeanExecutor's wait set only when the QoS events are looked at
+    (every EVENT_PERIOD), not in every wait: for a subscription that is there for its events (a
+    liveliness watch, whose topic is never written). A dog watching nine others then waits on
+    its two data topics, not on eleven. No effect under another executor."""
+    _POLLED.add(subscription)
+    return subscription
+
+
 class UnsupportedEntityError(RuntimeError):
     """A node on a LeanExecutor has an entity it does not serve (a client, a task, a coroutine)."""
 
@@ -53,6 +66,7 @@ class _Plan:
 
     def __init__(self, executor: LeanExecutor) -> None:
         self.subs: list[Subscription] = []
+        self.polled_subs: list[Subscription] = []  # poll_only
         self.timers: list[Timer] = []
         self.guards: list[Any] = []
         self.services: list[Any] = []
@@ -64,7 +78,8 @@ class _Plan:
                     f"LeanExecutor does not serve service clients ({node.get_name()}: {names}); "
                     "use rclpy's SingleThreadedExecutor"
                 )
-            self.subs += node.subscriptions
+            for sub in node.subscriptions:
+                (self.polled_subs if sub in _POLLED else self.subs).append(sub)
             self.timers += node.timers
             self.guards += node.guards
             self.services += node.services
@@ -75,7 +90,11 @@ class _Plan:
                 raise UnsupportedEntityError(f"LeanExecutor does not run coroutine callbacks ({callback!r})")
         self.own_guards = [executor._guard.handle, executor._sigint_gc.handle]
         n = NumberOfEntities(
-            len(self.subs), len(self.guards) + len(self.own_guards), len(self.timers), 0, len(self.services)
+            len(self.subs) + len(self.polled_subs),
+            len(self.guards) + len(self.own_guards),
+            len(self.timers),
+            0,
+            len(self.services),
         )
         for w in self.waitables:
             n += w.get_num_entities()
@@ -88,7 +107,7 @@ class _Plan:
             n.num_events,
             executor.context.handle,
         )
-        self.sub_of = {s.handle.pointer: s for s in self.subs}
+        self.sub_of = {s.handle.pointer: s for s in self.subs + self.polled_subs}
         self.timer_of = {t.handle.pointer: t for t in self.timers}
         self.guard_of = {g.handle.pointer: g for g in self.guards}
         self.service_of = {s.handle.pointer: s for s in self.services}
@@ -107,6 +126,8 @@ class _Plan:
         for h in self.own_guards:
             ws.add_guard_condition(h)
         if polled:
+            for s in self.polled_subs:
+                ws.add_subscription(s.handle)
             for s in self.services:
                 ws.add_service(s.handle)
             for w in self.waitables:
@@ -150,7 +171,7 @@ class LeanExecutor(Executor):
             return
         ws = plan.wait_set
         timeout = timeout_sec_to_nsec(timeout_sec)
-        if not polled and (plan.waitables or plan.services):  # wake in time to look at them again
+        if not polled and (plan.waitables or plan.services or plan.polled_subs):  # wake in time to look again
             left = max(0, int((EVENT_PERIOD - (now - self._events_at)) * 1e9))
             timeout = left if timeout < 0 else min(timeout, left)
         ws.wait(timeout)

@@ -37,6 +37,7 @@ from rclpy.qos import (
 )
 
 from herding_control.estimation import stamp_ns
+from herding_control.executor import LeanExecutor, poll_only
 from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, load_scenario, with_mode
 
 # docs/INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
@@ -209,15 +210,17 @@ def watch_liveliness(
     if watch is None or not watch.valid():
         watch = _watches[key] = _LivelinessWatch()
         best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
-        watch.subscription = node.create_subscription(
-            msg_type,
-            topic,
-            lambda _raw: None,
-            liveliness_qos(lease, best_effort),  # Fast DDS times a writer out by the reader's lease: the same number
-            raw=True,
-            event_callbacks=SubscriptionEventCallbacks(
-                liveliness=lambda info: watch.changed(info.alive_count > 0), use_default_callbacks=False
-            ),
+        watch.subscription = poll_only(  # there for its liveliness events, not for messages
+            node.create_subscription(
+                msg_type,
+                topic,
+                lambda _raw: None,
+                liveliness_qos(lease, best_effort),  # Fast DDS times a writer out by the reader's lease: the same
+                raw=True,
+                event_callbacks=SubscriptionEventCallbacks(
+                    liveliness=lambda info: watch.changed(info.alive_count > 0), use_default_callbacks=False
+                ),
+            )
         )
     elif watch.alive is not None:
         on_change(watch.alive)
@@ -579,8 +582,6 @@ EXECUTORS = ("lean", "rclpy")
 def make_executor() -> Executor:
     """The executor of a node process: LeanExecutor, or rclpy's SingleThreadedExecutor when
     HERDING_EXECUTOR=rclpy; any other value is refused by name."""
-    from herding_control.executor import LeanExecutor
-
     which = os.environ.get(EXECUTOR_ENV, "lean") or "lean"
     if which not in EXECUTORS:
         raise ParameterError(
