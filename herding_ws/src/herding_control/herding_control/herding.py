@@ -13,8 +13,8 @@ rows, assignment and weights.
 from __future__ import annotations
 
 import warnings
-from collections.abc import Sequence
-from typing import Generic, Protocol, TypeVar
+from collections.abc import Callable, Sequence
+from typing import Any, Generic, Protocol, TypeVar
 
 import numpy as np
 
@@ -44,6 +44,9 @@ def predict_sheep(
     return x
 
 
+V = TypeVar("V")
+
+
 class _Shared:
     """The last frame's answer of each configuration, for every HerdingController of a process.
     The dogs of one process (``compose``) each ask for the rows and guard nominal of the same
@@ -54,9 +57,9 @@ class _Shared:
     KEEP = 16
 
     def __init__(self) -> None:
-        self.last: dict[tuple, tuple[tuple, object]] = {}
+        self.last: dict[tuple, tuple[tuple, Any]] = {}
 
-    def get(self, config: tuple, frame: tuple, make):
+    def get(self, config: tuple, frame: tuple, make: Callable[[], V]) -> V:
         hit = self.last.get(config)
         if hit is not None and hit[0] == frame:
             return hit[1]
