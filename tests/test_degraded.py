@@ -229,3 +229,40 @@ def test_a_whole_frame_message_is_assembled_as_its_bodies_one_by_one(rng, sync):
     assert whole.dropped_nonfinite > 0 and whole.dropped_old > 0
     if sync == "exact":  # the simulator's: most frames took the fast path
         assert len(per_body) < 0.6 * sum(len(c[1]) for c in cases)
+
+
+def test_multiplier_messages_are_read_as_rclpy_deserializes_them(rng):
+    """The raw CDR reader of herding_msgs/DualMultipliers (a dog reads one from every neighbour
+    every round) gives rclpy's fields for any names, lengths (none included) and flags."""
+    from rclpy.serialization import serialize_message
+
+    from herding_control.ros_common import parse_dual
+    from herding_msgs.msg import DualMultipliers
+
+    def name() -> str:
+        return "dog_" + "x" * int(rng.integers(0, 9)) + str(int(rng.integers(0, 100)))
+
+    for _ in range(300):
+        m = DualMultipliers(dog=name(), round=int(rng.integers(0, 2**32)), residual=float(rng.normal()))
+        m.header.stamp.sec, m.header.stamp.nanosec = int(rng.integers(0, 2**31)), int(rng.integers(0, 10**9))
+        m.header.frame_id = ["world", "", "ab", "mocap"][int(rng.integers(0, 4))]
+        m.mu = rng.normal(size=int(rng.integers(0, 8))).tolist()
+        m.block_dogs = [name() for _ in range(int(rng.integers(0, 4)))]
+        m.blocks = rng.normal(size=int(rng.integers(0, 9))).tolist()
+        m.complete, m.resent = bool(rng.integers(0, 2)), bool(rng.integers(0, 2))
+        m.stand_in_dogs = [name() for _ in range(int(rng.integers(0, 3)))]
+        raw = serialize_message(m)
+        got = parse_dual(raw)
+        assert got is not None
+        assert got.key == m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec
+        assert (got.dog, got.round, got.residual, got.complete, got.resent) == (
+            m.dog,
+            m.round,
+            m.residual,
+            m.complete,
+            m.resent,
+        )
+        assert got.mu.tolist() == list(m.mu) and got.blocks.tolist() == list(m.blocks)
+        assert got.block_dogs == list(m.block_dogs) and got.stand_in_dogs == list(m.stand_in_dogs)
+        assert parse_dual(raw[: int(rng.integers(4, len(raw) - 1))]) is None  # cut short
+    assert parse_dual(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here

@@ -15,7 +15,6 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
-from rclpy.serialization import deserialize_message
 from std_msgs.msg import Empty
 
 from herding_control.controllers import DogCommand, QPStatus
@@ -44,9 +43,9 @@ from herding_control.ros_common import (
     declare,
     header_and_name,
     liveliness_qos,
+    parse_dual,
     run_node,
     setpoint_topic,
-    stamp_to_sec,
     subscribe_mocap,
     watch_liveliness,
 )
@@ -347,24 +346,24 @@ class DogNode(HerdingNode):
             return  # not a neighbour on the scenario's graph (comm_radius only removes edges)
         if self.drop_dual > 0 and self.drop_rng.random() < self.drop_dual:
             return  # fault injection: this message is lost
-        msg = deserialize_message(raw, DualMultipliers)
+        msg = parse_dual(raw)
+        if msg is None:
+            self.get_logger().warning(f"malformed multiplier message from {sender}: dropped", throttle_duration_sec=1.0)
+            return
         agent = self.ctrl.controller.agent(self.k)
         r = self.dogs.index(msg.dog)
-        key = self.period(stamp_to_sec(msg.header.stamp))
+        sec, nanosec = divmod(msg.key, 1_000_000_000)
+        key = self.period(sec + nanosec * 1e-9)  # stamp_to_sec of its header
         blocks = None
         if msg.block_dogs:
-            flat = np.asarray(msg.blocks, float)
+            flat = msg.blocks
             if flat.size % len(msg.block_dogs) or any(d not in self.dogs for d in msg.block_dogs):
                 self.get_logger().warning(f"malformed relay message from {msg.dog}: dropped", throttle_duration_sec=1.0)
                 return
             parts = np.split(flat, len(msg.block_dogs))
             blocks = {self.dogs.index(d): p for d, p in zip(msg.block_dogs, parts, strict=True)}
         later = tuple(self.dogs.index(d) for d in msg.stand_in_dogs if d in self.dogs)
-        agent.receive(
-            DualMessage(
-                r, key, msg.round, np.asarray(msg.mu, float), msg.residual, blocks, msg.complete, later, msg.resent
-            )
-        )
+        agent.receive(DualMessage(r, key, msg.round, msg.mu, msg.residual, blocks, msg.complete, later, msg.resent))
         if self.dual_ready is not None:
             self.dual_ready.trigger()
         else:

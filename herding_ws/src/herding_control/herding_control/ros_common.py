@@ -346,6 +346,81 @@ def header_and_name(raw: bytes) -> tuple[int, str] | None:
     return key, raw[off + 4 : off + 3 + m].decode(errors="replace")
 
 
+@dataclass
+class DualFields:
+    """A herding_msgs/DualMultipliers as a dog reads it (``parse_dual``)."""
+
+    key: int  # header.stamp in ns
+    dog: str
+    round: int
+    mu: np.ndarray
+    residual: float
+    block_dogs: list[str]
+    blocks: np.ndarray
+    complete: bool
+    stand_in_dogs: list[str]
+    resent: bool
+
+
+_F64 = struct.Struct("<d")
+
+
+def parse_dual(raw: bytes) -> DualFields | None:
+    """A serialized DualMultipliers without rclpy's deserializer (a dog reads one from every
+    neighbour every round); None when it is not little-endian CDR or is cut short. The layout,
+    after the header: the sender's name, round (uint32), mu (uint32 count, then float64s aligned
+    to 8; an empty sequence has no padding), residual (float64), block_dogs (count, then strings),
+    blocks (as mu), complete (bool), stand_in_dogs, resent (bool)."""
+    head = _read_header(raw)
+    if head is None:
+        return None
+    key, off = head
+    body = memoryview(raw)[4:]
+    try:
+
+        def strings(off: int, count: int) -> tuple[list[str], int]:
+            out = []
+            for _ in range(count):
+                off += -off % 4
+                (m,) = _U32.unpack_from(body, off)
+                if m == 0 or off + 4 + m > len(body):
+                    raise ValueError("string cut short")
+                out.append(bytes(body[off + 4 : off + 3 + m]).decode(errors="replace"))
+                off += 4 + m
+            return out, off
+
+        def doubles(off: int) -> tuple[np.ndarray, int]:
+            off += -off % 4
+            (count,) = _U32.unpack_from(body, off)
+            off += 4
+            if count == 0:
+                return np.zeros(0), off
+            off += -off % 8
+            if off + 8 * count > len(body):
+                raise ValueError("sequence cut short")
+            return np.frombuffer(body, "<f8", count, off).astype(float), off + 8 * count
+
+        (dog,), off = strings(off, 1)
+        off += -off % 4
+        (rnd,) = _U32.unpack_from(body, off)
+        mu, off = doubles(off + 4)
+        off += -off % 8
+        (residual,) = _F64.unpack_from(body, off)
+        off += 8
+        (n_blocks,) = _U32.unpack_from(body, off)  # aligned: after a float64
+        block_dogs, off = strings(off + 4, n_blocks)
+        blocks, off = doubles(off)
+        complete = body[off] != 0
+        off += 1
+        off += -off % 4
+        (n_stand,) = _U32.unpack_from(body, off)
+        stand_in, off = strings(off + 4, n_stand)
+        resent = body[off] != 0
+    except (struct.error, ValueError, IndexError):
+        return None
+    return DualFields(key, dog, rnd, mu, residual, block_dogs, blocks, complete, stand_in, resent)
+
+
 def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:
     """A PoseStamped at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as CDR bytes (what
     Publisher.publish sends for a message, at a fraction of the cost)."""
