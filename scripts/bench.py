@@ -244,8 +244,9 @@ def bench_core(sizes, repeats: int) -> dict:
 
 
 # --------------------------------------------------------------------------------------
-def bag_latency(path: Path) -> tuple[list[float], int]:
-    """Per frame: from the first pose the monitor received to the last dog setpoint (ms)."""
+def bag_frames(path: Path) -> tuple[list[tuple[int, int, int]], int]:
+    """Per frame, in stamp order: its stamp, when the monitor received its first pose and its
+    last dog setpoint (ns of wall time); and the number of dogs whose setpoints were recorded."""
     from mcap.reader import make_reader
 
     pose_first: dict[int, int] = {}
@@ -260,8 +261,19 @@ def bag_latency(path: Path) -> tuple[list[float], int]:
             elif channel.topic.endswith("/velocity_setpoint"):
                 n_dogs.add(channel.topic)
                 setpoint_last[key] = max(setpoint_last.get(key, 0), message.log_time)
-    lat = [(setpoint_last[k] - pose_first[k]) / 1e6 for k in pose_first if k in setpoint_last]
-    return lat, len(n_dogs)
+    frames = [(k, pose_first[k], setpoint_last[k]) for k in sorted(pose_first) if k in setpoint_last]
+    return frames, len(n_dogs)
+
+
+def steady_rate(frames: list[tuple[int, int, int]]) -> tuple[float, float]:
+    """Frames per second once frame 0 is answered (the start: every dog's first step, and its
+    wait until DDS has reported every other dog alive, up to one liveliness announcement
+    period), and frame 0's own frame-to-last-setpoint time (ms)."""
+    if len(frames) < 2:
+        return float("nan"), float("nan")
+    first_answered, last_answered = frames[0][2], frames[-1][2]
+    rate = (len(frames) - 1) / ((last_answered - first_answered) * 1e-9) if last_answered > first_answered else np.nan
+    return float(rate), (frames[0][2] - frames[0][1]) / 1e6
 
 
 PONG = r"""
@@ -344,7 +356,9 @@ def graph_run(data: dict, inspect=None, **kw) -> tuple[int, dict, list[float]]:
         os.environ.pop("ROS_DOMAIN_ID", None)
         code, summary = run_graph(parse_scenario(data, str(path)), path, Path(tmp) / "out", **kw)
         bag = Path(tmp) / "out" / "run.mcap"
-        lat = bag_latency(bag)[0] if bag.exists() else []
+        frames = bag_frames(bag)[0] if bag.exists() else []
+        lat = [(last - first) / 1e6 for _, first, last in frames]
+        summary["steady_fps"], summary["first_frame_ms"] = steady_rate(frames)
         if inspect is not None:
             summary["inspected"] = inspect(Path(tmp) / "out")
     return code, summary, lat
@@ -359,10 +373,11 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
     print(f"   (beside: the in-process engine on the same scenario, and the latency over the {rtt:.2f} ms round trip)")
     print(
-        f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'in-proc fps':>11} {'wall ratio':>10} "
-        f"{'lat p50 ms':>11} {'/ rtt':>6} {'lat p99 ms':>11} {'rounds':>7} {'ms/round':>9} {'dog MB':>7} "
-        f"{'total MB':>8} {'procs':>6} {'faults':>6}"
+        f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'steady':>7} {'frame 0 ms':>10} {'in-proc fps':>11} "
+        f"{'wall ratio':>10} {'lat p50 ms':>11} {'/ rtt':>6} {'lat p99 ms':>11} {'rounds':>7} {'ms/round':>9} "
+        f"{'dog MB':>7} {'total MB':>8} {'procs':>6} {'faults':>6}"
     )
+    print("   (fps: all frames over the run's wall time; steady: once frame 0 is answered, the latency p99 too)")
     for n in sizes:
         for c, mode in [(c, m) for c in controllers for m in ("faithful", "robust")]:
             data = nvn_scenario(n, c, duration)
@@ -380,13 +395,21 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 "mode": mode,
                 "frames": frames,
                 "fps": frames / wall if wall else float("nan"),
+                # frames/s once frame 0 is answered: frame 0 waits for every dog's first step and
+                # for DDS to report every other dog alive (up to one liveliness announcement, 1.3 s)
+                "steady_fps": summary.get("steady_fps"),
+                "first_frame_ms": summary.get("first_frame_ms"),
                 "in_process_fps": len(ref.t) / ref.wall_time,
                 "wall_ratio_graph_to_in_process": wall / ref.wall_time,
+                "steady_wall_ratio": (len(ref.t) / ref.wall_time) / summary["steady_fps"]
+                if summary.get("steady_fps")
+                else None,
                 "total_peak_rss_mb": sum(summary.get("peak_rss_mb", {}).values()),
                 "fault_events": len(summary.get("fault_events", [])),
                 "missing_commands": sim.get("missing_commands"),
                 "latency_p50_ms": pct(lat, 50),
                 "latency_p99_ms": pct(lat, 99),
+                "steady_latency_p99_ms": pct(lat[1:], 99),
                 "dual_rounds_median": statuses if c == "dual_subgradient" else None,
                 "dual_ms_per_round": (
                     summary.get("solve_time_median_us", 0) / 1e3 / statuses
@@ -404,9 +427,10 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             rounds = f"{row['dual_rounds_median']:.0f}" if row["dual_rounds_median"] else "-"
             per = f"{row['dual_ms_per_round']:.2f}" if row["dual_ms_per_round"] else "-"
             print(
-                f"{n:>5} {c:>17} {mode:>8} {row['fps']:>7.1f} {row['in_process_fps']:>11.0f} "
+                f"{n:>5} {c:>17} {mode:>8} {row['fps']:>7.1f} {row['steady_fps'] or np.nan:>7.1f} "
+                f"{row['first_frame_ms'] or np.nan:>10.0f} {row['in_process_fps']:>11.0f} "
                 f"{row['wall_ratio_graph_to_in_process']:>10.1f} {row['latency_p50_ms']:>11.2f} "
-                f"{row['latency_p50_ms'] / rtt:>6.1f} {row['latency_p99_ms']:>11.2f} {rounds:>7} {per:>9} "
+                f"{row['latency_p50_ms'] / rtt:>6.1f} {row['steady_latency_p99_ms']:>11.2f} {rounds:>7} {per:>9} "
                 f"{row['dog_peak_rss_mb'] or 0:>7.0f} {row['total_peak_rss_mb']:>8.0f} {row['processes']:>6} "
                 f"{row['fault_events'] + (row['missing_commands'] or 0):>6}"
                 + ("" if row["ok"] else "  (did not complete)")
@@ -864,7 +888,10 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
 
     out = {}
     print(f"\n== ROS 2 graph past 10 dogs: {compose} dogs per process, one_to_one, robust, lockstep ==")
-    print(f"{'n=m':>5} {'done':>5} {'fps':>7} {'in-proc fps':>11} {'procs':>6} {'max MB/proc':>11} {'total MB':>9}")
+    print(
+        f"{'n=m':>5} {'done':>5} {'fps':>7} {'steady':>7} {'in-proc fps':>11} {'procs':>6} {'max MB/proc':>11} "
+        f"{'total MB':>9}"
+    )
     for n in sizes:
         data = nvn_scenario(n, "one_to_one", duration)
         make_robust(data)
@@ -876,6 +903,7 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
             "completed": code == 0,
             "frames": summary.get("frames", 0),
             "fps": summary.get("frames", 0) / wall if wall else float("nan"),
+            "steady_fps": summary.get("steady_fps"),
             "in_process_fps": len(ref.t) / ref.wall_time,
             "processes": len(summary.get("processes", {})),
             "peak_rss_mb": rss,
@@ -884,7 +912,8 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
         }
         out[f"{n}v{n}/one_to_one/robust/compose{compose}"] = row
         print(
-            f"{n:>5} {row['completed']!s:>5} {row['fps']:>7.1f} {row['in_process_fps']:>11.0f} {row['processes']:>6} "
+            f"{n:>5} {row['completed']!s:>5} {row['fps']:>7.1f} {row['steady_fps'] or np.nan:>7.1f} "
+            f"{row['in_process_fps']:>11.0f} {row['processes']:>6} "
             f"{max(rss.values(), default=0):>11.0f} {row['total_peak_rss_mb']:>9.0f}"
         )
     return out
