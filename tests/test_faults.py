@@ -56,6 +56,16 @@ def herd_run(tmp_path, scenario, *faults, timeout=240):
     return p.returncode, text.decode(), summary, out
 
 
+def _dds_log(out) -> list[str]:
+    """What DDS told each dog of the others' liveliness (their logs' "DDS:" lines)."""
+    return [
+        f"{f.stem}: {line.strip()}"
+        for f in sorted((out / "logs").glob("dog_*_controller.log"))
+        for line in f.read_text().splitlines()
+        if "DDS:" in line
+    ]
+
+
 def _bag(out):
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory
@@ -89,7 +99,9 @@ def test_a_killed_dog_is_noticed_and_the_others_go_on(controller, tmp_path):
     if controller == "one_to_one":
         assert all("goes to" in e["event"] for e in seen)  # its sheep has a new dog
     status = [m for t, m in _bag(out) if t == "/herding/status" and m.dog != "dog_1" and m.header.stamp.sec >= 3]
-    assert status and all(list(m.alive_dogs) == ["dog_0", "dog_2"] for m in status)
+    wrong = [(m.dog, m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec, list(m.alive_dogs)) for m in status]
+    wrong = [w for w in wrong if w[2] != ["dog_0", "dog_2"]]
+    assert status and not wrong, (wrong, _dds_log(out))  # the DDS liveliness events each dog logged, if not
     assert summary["frames"] == frames_of(f)  # every frame of the run, the dead dog's robot standing still
 
 
