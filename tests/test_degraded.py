@@ -143,7 +143,7 @@ def test_whole_frames_are_read_and_written_as_rclpy_serializes_them(rng):
     with rclpy's for any names, frame ids and numbers of bodies (none included)."""
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from herding_control.ros_common import MocapPose, parse_frame, serialize_frame
+    from herding_control.ros_common import MocapPose, read_frame, serialize_frame
     from herding_msgs.msg import NamedPose, NamedPoseArray
 
     for frame_id in ("world", "", "a", "vicon/world"):
@@ -163,14 +163,14 @@ def test_whole_frames_are_read_and_written_as_rclpy_serializes_them(rng):
             assert deserialize_message(mine, NamedPoseArray) == m
             theirs = serialize_message(m)
             assert len(mine) == len(theirs)
-            got = parse_frame(theirs)
-            assert [n for n, _ in got] == names
-            for (_, pose), p in zip(got, m.poses, strict=True):
+            got = read_frame(theirs)
+            assert list(got.names) == names
+            for pose, p in zip(got.poses, m.poses, strict=True):
                 q, r = p.pose.orientation, p.pose.position
                 assert pose == MocapPose(key, r.x, r.y, r.z, q.x, q.y, q.z, q.w)
             if count:
-                assert parse_frame(theirs[:-1]) is None  # cut short
-    assert parse_frame(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here
+                assert read_frame(theirs[:-1]) is None  # cut short
+    assert read_frame(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here
 
 
 @pytest.mark.parametrize("sync", ["exact", "latest"])

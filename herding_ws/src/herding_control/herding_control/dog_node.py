@@ -191,14 +191,16 @@ class DogNode(HerdingNode):
         )
 
     # -- frames -------------------------------------------------------------------------
+    def answer_again(self, key: int) -> bool:
+        """The frame ``key`` sent again after this dog answered it: the answer may have been
+        lost, so it is sent again (and the frame is not taken twice)."""
+        if self.answered is None or key != self.answered[0]:
+            return False
+        self.setpoint_pub.publish(self.answered[1])
+        return True
+
     def on_pose(self, body: str, msg: MocapPose | None) -> None:
-        if (
-            msg is not None
-            and self.answered is not None
-            and msg.key == self.answered[0]
-            and body == self.frames.names[0]
-        ):
-            self.setpoint_pub.publish(self.answered[1])  # the frame sent again: the answer may have been lost
+        if msg is not None and body == self.frames.names[0] and self.answer_again(msg.key):
             return
         before = self.frames.dropped_nonfinite
         frame = self.frames.add(body, msg)
@@ -209,8 +211,7 @@ class DogNode(HerdingNode):
 
     def on_whole_frame(self, whole: WholeFrame) -> None:
         """A whole mocap frame (``frame_topic``): what ``on_pose`` does for each of its bodies."""
-        if self.answered is not None and whole.key == self.answered[0]:
-            self.setpoint_pub.publish(self.answered[1])  # the frame sent again: the answer may have been lost
+        if self.answer_again(whole.key):
             return
         before = self.frames.dropped_nonfinite
         frames = self.frames.add_frame(whole)

@@ -455,9 +455,6 @@ class WholeFrame:
     names: tuple[str, ...]
     poses: list[MocapPose]
 
-    def pairs(self) -> list[tuple[str, MocapPose]]:
-        return list(zip(self.names, self.poses, strict=True))
-
     @cached_property
     def ok(self) -> np.ndarray:  # (N,) bool
         return np.array([pose_is_finite(q) for q in self.poses], dtype=bool)
@@ -485,12 +482,6 @@ def read_frame(raw: bytes) -> WholeFrame | None:
     out = _parse_frame(raw)
     _last_frame = (raw, out)
     return out
-
-
-def parse_frame(raw: bytes) -> list[tuple[str, MocapPose]] | None:
-    """Every body of a serialized NamedPoseArray as (name, pose) (``read_frame``)."""
-    frame = read_frame(raw)
-    return None if frame is None else frame.pairs()
 
 
 def _parse_frame(raw: bytes) -> WholeFrame | None:
@@ -774,7 +765,7 @@ class FrameAssembler:
         self.last_frame_key = -1
         self.dropped_nonfinite = 0
         self.dropped_old = 0
-        self._index_of = {n: i for i, n in enumerate(self.names)}
+        self._named = set(self.names)
         self._index: dict[tuple[str, ...], np.ndarray] = {}  # a frame's names -> where each of ours is in it
 
     def add(self, name: str, msg: MocapPose | PoseStamped | None) -> Frame | None:
@@ -834,10 +825,9 @@ class FrameAssembler:
             self._forget_through(key)
             self.last_frame_key = key
             return [Frame(key, key * 1e-9, whole.xy[idx], whole.yaw[idx])]
-        wanted = self._index_of
         out = []
         for body, pose in zip(whole.names, whole.poses, strict=True):
-            if body in wanted:
+            if body in self._named:
                 frame = self.add(body, pose)
                 if frame is not None:
                     out.append(frame)
