@@ -14,6 +14,7 @@ from conftest import SCENARIOS
 from herding_control.scenario import load_scenario
 from herding_sim.engine import simulate
 from herding_sim.launcher import run_graph
+from herding_sim.outputs import write_run_trajectory
 
 pytestmark = pytest.mark.ros  # starts DDS participants
 
@@ -24,15 +25,20 @@ def isolated(monkeypatch):
         monkeypatch.setenv(k, v)
 
 
-def read_trajectory(path: Path, names: list[str]) -> tuple[np.ndarray, np.ndarray]:
+def read_trajectory(path: Path, names: list[str], yaw: bool = False):
+    """trajectory.csv as times (K,) and positions (K, N, 2), NaN where a body has no row; with
+    ``yaw``, the yaws (K, N) too."""
     rows = list(csv.DictReader(path.open()))
     t = sorted({float(r["t"]) for r in rows})
     index = {n: j for j, n in enumerate(names)}
     x = np.full((len(t), len(names), 2), np.nan)
+    a = np.full((len(t), len(names)), np.nan)
     tk = {v: i for i, v in enumerate(t)}
     for r in rows:
-        x[tk[float(r["t"])], index[r["body"]]] = float(r["x"]), float(r["y"])
-    return np.array(t), x
+        k, j = tk[float(r["t"])], index[r["body"]]
+        x[k, j] = float(r["x"]), float(r["y"])
+        a[k, j] = float(r["yaw"])
+    return (np.array(t), x, a) if yaw else (np.array(t), x)
 
 
 def assert_fault_free(summary: dict) -> None:
@@ -57,7 +63,22 @@ def graph_and_in_process(tmp_path, data: dict, **kw) -> tuple[dict, np.ndarray, 
     assert code == 0, summary.get("events")
     _, x = read_trajectory(tmp_path / "out" / "trajectory.csv", [b.name for b in s.sheep + s.dogs])
     ref = simulate(s)
+    if kw.get("clock", "lockstep") == "lockstep":
+        assert_csv_equals_in_process(tmp_path / "out" / "trajectory.csv", ref, tmp_path / "in_process.csv")
     return summary, x, ref, np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+
+
+def assert_csv_equals_in_process(graph_csv: Path, ref, in_process_csv: Path) -> None:
+    """The graph's trajectory.csv and the in-process run's say the same, row for row, yaw
+    included (one definition of a body's yaw, world.body_yaws, in both engines)."""
+    names = [b.name for b in ref.scenario.sheep + ref.scenario.dogs]
+    write_run_trajectory(ref, in_process_csv)
+    t, x, yaw = read_trajectory(graph_csv, names, yaw=True)
+    t_in, x_in, yaw_in = read_trajectory(in_process_csv, names, yaw=True)
+    np.testing.assert_array_equal(t, t_in)
+    np.testing.assert_allclose(x, x_in, atol=1e-6)  # 6 decimals
+    turn = np.abs(np.angle(np.exp(1j * (yaw - yaw_in))))  # the same heading, whichever way it is wrapped
+    assert np.nanmax(turn, initial=0.0) < 2e-6, np.unravel_index(np.nanargmax(turn), turn.shape)
 
 
 @pytest.mark.parametrize(
@@ -426,6 +447,7 @@ def test_unicycle_robots_through_bridges_match_the_in_process_run(tmp_path, isol
     ref = simulate(s)
     x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert_csv_equals_in_process(tmp_path / "out" / "trajectory.csv", ref, tmp_path / "in_process.csv")
     assert_fault_free(summary)
 
 

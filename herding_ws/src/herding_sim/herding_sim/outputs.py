@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from herding_sim.world import body_yaws
+
 DOG_COLOR = "tab:blue"
 SHEEP_COLOR = "tab:red"
 ZONE_COLOR = "tab:green"
@@ -244,15 +246,22 @@ def animate_run(outdir: Path, scenario, t, x_S, x_D, max_frames: int = 150, fps:
     return p
 
 
+def write_run_trajectory(run, path: Path) -> None:
+    """An in-process run's trajectory.csv: the rows the monitor writes for a graph run."""
+    s = run.scenario
+    names = [b.name for b in s.sheep] + [b.name for b in s.dogs]
+    positions = [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D, strict=True)]
+    model = s.make_sheep_model()
+    yaws = [body_yaws(model, xs, xd, th) for xs, xd, th in zip(run.x_S, run.x_D, run.theta, strict=True)]
+    write_trajectory(path, run.t, names, positions, yaws)
+
+
 def write_run(run, outdir: str | Path, animate: bool = False) -> dict:
     """Write every output of an in-process run into ``outdir``; returns the summary."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     s = run.scenario
-    names = [b.name for b in s.sheep] + [b.name for b in s.dogs]
-    positions = [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D, strict=True)]
-    yaws = [np.concatenate([np.zeros(len(s.sheep)), th]) for th in run.theta]
-    write_trajectory(outdir / "trajectory.csv", run.t, names, positions, yaws)
+    write_run_trajectory(run, outdir / "trajectory.csv")
     summary = run.summary()
     plots = plot_run(
         outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked, "  (BREACHED)" if summary["breached"] else ""

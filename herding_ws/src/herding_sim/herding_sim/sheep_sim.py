@@ -53,7 +53,7 @@ from herding_control.ros_common import (
 from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
 from herding_sim.integrate import IntegrationError
-from herding_sim.world import World
+from herding_sim.world import World, body_yaws
 
 CLOCKS = ("lockstep", "realtime")
 HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
@@ -430,9 +430,7 @@ class SheepSim(HerdingNode):
         x = np.vstack([st.x_S, st.x_D])
         if self.noise > 0:
             x = x + self.rng.normal(scale=self.noise, size=x.shape)
-        # Sheep face where they walk (eq. 1); dogs have their own heading.
-        f = self.world.model.velocity(st.x_S, st.x_D)
-        yaw = np.concatenate([np.arctan2(f[:, 1], f[:, 0]), st.theta])
+        yaw = body_yaws(self.world.model, st.x_S, st.x_D, st.theta)
         msgs = []
         key = time_key(t)
         seen = []  # the bodies of this frame

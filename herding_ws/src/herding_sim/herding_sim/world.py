@@ -15,6 +15,16 @@ RTOL = 1e-7
 ATOL = 1e-9
 
 
+def body_yaws(model: SheepModel, x_S: np.ndarray, x_D: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """Every body's yaw as the simulator reports it, sheep first (m + n,): a sheep faces where it
+    walks (its capped eq. (1) velocity), a dog has its own heading; radians in (-pi, pi], as a
+    quaternion gives them back. One definition for the pose topics and for trajectory.csv,
+    in-process and through the graph."""
+    f = model.velocity(x_S, x_D)
+    th = np.asarray(theta, float).reshape(-1)
+    return np.concatenate([np.arctan2(f[:, 1], f[:, 0]), np.arctan2(np.sin(th), np.cos(th))])
+
+
 @dataclass
 class WorldState:
     x_S: np.ndarray  # (m, 2)
