@@ -89,7 +89,8 @@ def guard_law(
     phi_g = np.arctan2(g_dir[..., 1], g_dir[..., 0]) + turn
     rel = x_D - xs
     phi = np.arctan2(rel[..., 1], rel[..., 0])
-    dphi = np.angle(np.exp(1j * (phi_g - phi)))
+    turn_by = phi_g - phi
+    dphi = np.arctan2(np.sin(turn_by), np.cos(turn_by))  # wrapped to (-pi, pi]
     # Aim at a point on the circle of radius rho_target round the sheep, at most an eighth of a turn
     # further round from the dog towards the guard direction.
     rho_target = st.guard_distance * (1.0 + np.abs(dphi) / np.pi)

@@ -57,7 +57,7 @@ def saturate(u: np.ndarray, max_speed: float | None) -> tuple[np.ndarray, np.nda
     """Scale each row of u (n, 2) down to |u| <= max_speed, keeping its direction."""
     if max_speed is None:
         return u, np.zeros(u.shape[0], dtype=bool)
-    speed = np.linalg.norm(u, axis=-1)
+    speed = np.sqrt((u * u).sum(axis=-1))  # |u|, as np.linalg.norm computes it, without its checks
     over = speed > max_speed
     scale = np.where(over, max_speed / np.where(speed > 0, speed, 1.0), 1.0)
     return u * scale[..., None], over
