@@ -125,6 +125,14 @@ def test_run_writes_the_contract_outputs(tmp_path):
     bodies = len(run.scenario.sheep) + len(run.scenario.dogs)
     assert len(lines) == 1 + bodies * len(run.t)
     assert summary["steps"] == 40 and summary["sim_time"] == pytest.approx(2.0)
+    # a sheep faces where it walks: its yaw is the heading of its next step, up to the turn within a
+    # frame (large at a few frames here, where the faithful dogs dash at the sheep)
+    m = len(run.scenario.sheep)
+    yaw = np.array([float(r.split(",")[4]) for r in lines[1:]]).reshape(len(run.t), bodies)[:-1, :m]
+    step = np.diff(np.array(run.x_S), axis=0)
+    off = np.abs(np.angle(np.exp(1j * (yaw - np.arctan2(step[..., 1], step[..., 0])))))
+    assert np.median(off) < 0.05 and np.percentile(off, 90) < 0.2, off
+    assert np.all(np.abs(yaw) <= np.pi)
 
 
 @pytest.mark.slow
