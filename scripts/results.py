@@ -402,6 +402,10 @@ PREDICT_CONFIGS = [
     ("P3", "dual_subgradient", 2, 4, 0.8, 0.2),
     ("P4", "one_to_one", 3, 3, 0.8, 0.2),
 ]
+# Configurations measured on more starts than --predict-runs: P4's claim is "none of 1000 breached".
+PREDICT_RUNS = {"P4": 1000}
+# Bins of a start's summed dog-free depth into the zones (m), winnable.dog_free_depths.
+DEPTH_BINS: list[tuple[float, float | None]] = [(0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, None)]
 PREDICT_ARENA = [
     "arena_robust_centralized_2v4",
     "arena_robust_centralized_3v5",
@@ -411,6 +415,10 @@ PREDICT_ARENA = [
 PREDICT_TITLE = "## The predictive guard, and what is winnable"
 
 
+def in_bin(v: float, lo: float, hi: float | None) -> bool:
+    return lo <= v and (hi is None or v < hi)
+
+
 def predict_data(work: Path, jobs: int, runs: int) -> dict:
     """Each configuration in robust and predictive mode on the same seeds; every breached start put
     to the winnability bound (herding_control.winnable); the arena scenarios in both modes."""
@@ -418,12 +426,13 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
     from dataclasses import replace
 
     from herding_control.scenario import PredictSettings, load_scenario, parse_scenario
-    from herding_control.winnable import race_bound
+    from herding_control.winnable import dog_free_depths, race_bound
     from herding_sim.engine import simulate
     from herding_sim.sweep import Ranges, random_scenario, sweep
 
     rows = []
     for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
+        runs_here = max(runs, PREDICT_RUNS.get(label, 0))
         per_mode, clear = {}, {}
         for mode, predict in (("robust", False), ("predictive", True)):
             r = Ranges(
@@ -431,8 +440,8 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
             )
             out = work / "predict" / f"{label}_{mode}"
             t0 = time.perf_counter()
-            summ = sweep(r, [controller], runs, 0, out, jobs, progress=sys.stderr.isatty())[0]
-            got = [x for x in csv.DictReader((out / "runs.csv").open()) if int(x["seed"]) < runs]
+            summ = sweep(r, [controller], runs_here, 0, out, jobs, progress=sys.stderr.isatty())[0]
+            got = [x for x in csv.DictReader((out / "runs.csv").open()) if int(x["seed"]) < runs_here]
             breached = sorted(int(x["seed"]) for x in got if x["breached"] == "True")
             wall = [float(x["wall_time"]) for x in got]
             clear[mode] = {int(x["seed"]): float(x["min_zone_clearance"]) for x in got}
@@ -443,6 +452,11 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
             s = parse_scenario(random_scenario(r0, controller, seed))
             verdicts[seed] = race_bound(s).describe([b.name for b in s.sheep])
         lost = {seed for seed, text in verdicts.items() if text.startswith("lost")}
+        # the work each start sets its dogs: how far its sheep walk into a zone without dogs, summed
+        depth = {
+            seed: float(dog_free_depths(parse_scenario(random_scenario(r0, controller, seed)), 0.02).sum())
+            for seed in range(runs_here)
+        }
         held_by_robust = sorted(set(per_mode["predictive"][2]) - set(per_mode["robust"][2]))
         for mode, (_, summ, breached, wall_median, _) in per_mode.items():
             rows.append(
@@ -470,6 +484,17 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
                     "gap": len(set(breached) - lost),
                     "run_wall_median_s": wall_median,
                     "breached_seeds": breached,
+                    "depth_bins": [
+                        {
+                            "from": lo,
+                            "to": hi,
+                            "starts": sum(in_bin(v, lo, hi) for v in depth.values()),
+                            "breached": sum(in_bin(depth[sd], lo, hi) for sd in breached),
+                        }
+                        for lo, hi in DEPTH_BINS
+                    ],
+                    "held_max_depth": max((v for sd, v in depth.items() if sd not in breached), default=None),
+                    "breached_min_depth": min((depth[sd] for sd in breached), default=None),
                     # starts the robust mode holds and the predictive mode loses, with the bound's word on each
                     "lost_by_prediction": [
                         {
@@ -484,9 +509,10 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
                     else [],
                 }
             )
-    arena = []
+    arena, arena_bound = [], {}
     for name in PREDICT_ARENA:
         s = load_scenario(SCEN / f"{name}.yaml")
+        arena_bound[name] = race_bound(s).describe([b.name for b in s.sheep])
         for mode, predict in (("robust", None), ("predictive", PredictSettings())):
             run = simulate(replace(s, robust=replace(s.robust, predict=predict)))
             summ = run.summary()
@@ -499,7 +525,15 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
                     "min_zone_clearance": summ["min_zone_clearance"],
                 }
             )
-    return {"runs": runs, "rows": rows, "arena": arena, "step": predict_step_times()}
+    runs_for = {k: v for k, v in PREDICT_RUNS.items() if v > runs}
+    return {
+        "runs": runs,
+        "runs_for": runs_for,
+        "rows": rows,
+        "arena": arena,
+        "arena_bound": arena_bound,
+        "step": predict_step_times(),
+    }
 
 
 def predict_step_times() -> list[dict]:
@@ -537,6 +571,10 @@ def predict_step_times() -> list[dict]:
     return out
 
 
+def fmt_m(v: float | None) -> str:
+    return "-" if v is None else f"{v:.2f} m"
+
+
 def render_predict(d: dict) -> list[str]:
     lines = [
         PREDICT_TITLE,
@@ -548,8 +586,9 @@ def render_predict(d: dict) -> list[str]:
         "guard nominals, and takes the first velocity of the plan whose predicted herd comes least close to a "
         "zone (squared deficit below 0.15 m) when it beats the guard nominal. That velocity is the nominal of the "
         "same robust QP, so the barrier rows, their slack and the speed polygon keep the last word. "
-        f"{d['runs']} seeded starts per configuration (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in "
-        "both modes."
+        f"{d['runs']} seeded starts per configuration"
+        + "".join(f" ({k}: {v})" for k, v in sorted(d.get("runs_for", {}).items()))
+        + " (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in both modes."
         + (
             f" Rows {', '.join(sorted(d['measured_at']))} were measured at commit "
             f"{', '.join(sorted(set(d['measured_at'].values())))}, whose guard law took the distance to a zone with "
@@ -602,8 +641,29 @@ def render_predict(d: dict) -> list[str]:
         f"{a['min_zone_clearance']:.3f} |"
         for a in d["arena"]
     ]
+    bins = d["rows"][0].get("depth_bins") if d["rows"] else None
+    depth_table = []
+    if bins:
+        depth_table = [
+            "",
+            "What a start asks of its dogs: **depth** is how far its sheep's dog-free paths go into a zone within the "
+            "run, summed over the sheep (`winnable.dog_free_depths`; the dogs' starting places do not enter it). "
+            "Breached starts of all starts, by depth:",
+            "",
+            "| id | mode | "
+            + " | ".join(f"{b['from']:g}-{b['to']:g} m" if b["to"] is not None else f">= {b['from']:g} m" for b in bins)
+            + " | deepest held | shallowest breached |",
+            "|---|---|" + "---|" * len(bins) + "---|---|",
+            *(
+                f"| {r['id']} | {r['mode']} | "
+                + " | ".join(f"{b['breached']} / {b['starts']}" if b["starts"] else "-" for b in r["depth_bins"])
+                + f" | {fmt_m(r['held_max_depth'])} | {fmt_m(r['breached_min_depth'])} |"
+                for r in d["rows"]
+            ),
+        ]
     return [
         *lines,
+        *depth_table,
         "",
         "Reproduce a row:",
         "",
@@ -620,12 +680,50 @@ def render_predict(d: dict) -> list[str]:
         "",
         *(regress or ["- none."]),
         "",
+        "Stronger planners for 2 v 4 (centralized, 0.8 / 0.2 m/s), each measured once on the first 40 starts "
+        "(prototypes on the same core, not in the repository, not adopted); the robust mode breached 24 of them. "
+        "In these runs the barrier rows cannot all hold (the hard problem is infeasible within the speed "
+        "polygons) at about half of the steps, and there the QP's answer is the slack's, whatever the nominal: "
+        "so each planner was also tried sending its own velocity at those steps.",
+        "",
+        "- a joint planner over every split of the threatened sheep into ordered routes for the two dogs (a dog "
+        "guards the first sheep of its route whose straight walk to the goal still crosses a zone; about 25 ms "
+        "a step in-process): 24 breached with 6 s of look-ahead, 25 with 8 s and its own velocity sent where "
+        "the rows cannot all hold;",
+        "- residual MPPI over both dogs' velocities about their guard nominals (96 samples, 6 s, warm-started "
+        "from the last plan, about 14 ms a step in-process): 27;",
+        "- the guard nominal itself sent where the rows cannot all hold: 25, but with the median breach half as "
+        "deep (0.20 m into the zone against 0.42 m); this mode's sampled plans sent there: 30 (0.34 m);",
+        "- an offline MPPI far beyond a control period (384 samples, 5 iterations, 9 s, about 150 ms a step) on "
+        "8 of the starts the robust mode breaches: all 8 still breached, but shallow (deepest point -0.00 to "
+        "-0.15 m, against -0.35 to -0.51 m for the robust mode) when it sends its own velocity where the rows "
+        "cannot all hold; 7 of 8 breached, -0.27 to -0.53 m, when the QP has the last word there too.",
+        "",
+        "So on these starts the count of breaches does not move with the planner, while their depth does; the "
+        "depth table above sorts the 2 v 4 outcomes by what each start asks of its dogs, in both modes. A dog "
+        "turns a sheep only from within about 0.2 m (k_D / d^2 against a goal pull of k_G |x_G - x|, about "
+        "2-3 m/s here, before the 0.2 m/s cap), so a dog holds or turns one sheep at a time; in 35 of the 40 "
+        "starts all four sheep walk into the zone without dogs. The winnability bound above does not capture "
+        "this (it lets each dog stop a sheep at once and for good), so it calls none of these starts lost; "
+        "a bound that charges each dog for the time it must spend on each sheep is what would tell whether "
+        "the 40 % goal is within reach of any policy.",
+        "",
         "The paper's robot experiments (robust twins of the library's arena scenarios, unicycles, dogs 0.5 m/s):",
         "",
         "| scenario | mode | dt (s) | outcome | min clearance (m) |",
         "|---|---|---|---|---|",
         *arena,
         "",
+        *(
+            [
+                "The winnability bound on these starts:",
+                "",
+                *(f"- {name}: {text}" for name, text in d["arena_bound"].items()),
+                "",
+            ]
+            if d.get("arena_bound")
+            else []
+        ),
         "A dog's whole step as its node computes it (rows, its plan, the QP; centralized: every dog's plan, "
         "since the joint QP needs every nominal), in-process on this machine, over a 15 s run:",
         "",
@@ -825,8 +923,29 @@ def render_robust(d: dict) -> list[str]:
         f"the second before in {a['at_top_speed']}."
         for a in d["anatomy"]
     ]
+    bins = d["rows"][0].get("depth_bins") if d["rows"] else None
+    depth_table = []
+    if bins:
+        depth_table = [
+            "",
+            "What a start asks of its dogs: **depth** is how far its sheep's dog-free paths go into a zone within the "
+            "run, summed over the sheep (`winnable.dog_free_depths`; the dogs' starting places do not enter it). "
+            "Breached starts of all starts, by depth:",
+            "",
+            "| id | mode | "
+            + " | ".join(f"{b['from']:g}-{b['to']:g} m" if b["to"] is not None else f">= {b['from']:g} m" for b in bins)
+            + " | deepest held | shallowest breached |",
+            "|---|---|" + "---|" * len(bins) + "---|---|",
+            *(
+                f"| {r['id']} | {r['mode']} | "
+                + " | ".join(f"{b['breached']} / {b['starts']}" if b["starts"] else "-" for b in r["depth_bins"])
+                + f" | {fmt_m(r['held_max_depth'])} | {fmt_m(r['breached_min_depth'])} |"
+                for r in d["rows"]
+            ),
+        ]
     return [
         *lines,
+        *depth_table,
         "",
         "Reproduce a row:",
         "",

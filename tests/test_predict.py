@@ -8,7 +8,7 @@ import pytest
 
 from herding_control.herding import HerdingController, velocities
 from herding_control.scenario import PredictSettings, ScenarioError, parse_scenario
-from herding_control.winnable import race_bound
+from herding_control.winnable import dog_free_depths, race_bound
 from herding_sim.engine import simulate
 from herding_sim.sweep import Ranges, random_scenario
 
@@ -138,6 +138,14 @@ def test_the_bound_calls_a_start_whose_sheep_never_walk_in_winnable():
     s = bound_case([(1.5, 1.5)], [(3.0, 3.0)], goal=[3.0, 0.0])
     v = race_bound(s)
     assert not v.lost and v.sheep == -1
+
+
+def test_a_sheep_walking_through_the_zone_centre_goes_its_radius_deep_and_one_walking_past_not_at_all():
+    # goal (-1.5, 0) beyond the zone of radius 0.6 at the origin: on the axis, the sheep crosses the centre
+    through = dog_free_depths(bound_case([(1.5, 0.0)], [(0.0, 2.5)]))
+    assert through == pytest.approx([0.6], abs=1e-9)
+    past = dog_free_depths(bound_case([(1.5, 1.5)], [(3.0, 3.0)], goal=[3.0, 0.0]))
+    assert past.tolist() == [0.0]
 
 
 def test_every_start_the_bound_calls_lost_is_breached_in_robust_and_predictive_mode():

@@ -40,7 +40,7 @@ from herding_control.barrier import clearance
 from herding_control.dynamics import Boids
 from herding_control.scenario import Scenario
 
-__all__ = ["Verdict", "dog_free_path", "race_bound"]
+__all__ = ["Verdict", "dog_free_depths", "dog_free_path", "race_bound"]
 
 
 @dataclass(frozen=True)
@@ -79,6 +79,14 @@ def dog_free_path(scenario: Scenario, step: float = 0.01) -> tuple[np.ndarray, n
         xs.append(x)
         drive.append(np.hypot(*model.raw(x, none).T))
     return np.arange(steps + 1) * step, np.array(xs), np.array(drive)
+
+
+def dog_free_depths(scenario: Scenario, step: float = 0.01) -> np.ndarray:
+    """How far each sheep's dog-free path goes into a zone within the run (m,), metres past the
+    zone's edge (0: it stays out): the work a start sets its dogs, sheep by sheep."""
+    t, x0, _ = dog_free_path(scenario, step)
+    depth = -clearance(x0.reshape(-1, 2), scenario.zones).min(axis=1).reshape(t.size, -1)
+    return np.maximum(depth.max(axis=0), 0.0)
 
 
 def race_bound(scenario: Scenario, step: float = 0.01) -> Verdict:
