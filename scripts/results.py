@@ -405,7 +405,15 @@ PREDICT_CONFIGS = [
 # Configurations measured on more starts than --predict-runs: P4's claim is "none of 1000 breached".
 PREDICT_RUNS = {"P4": 1000}
 # Bins of a start's summed dog-free depth into the zones (m), winnable.dog_free_depths.
-DEPTH_BINS: list[tuple[float, float | None]] = [(0.0, 0.5), (0.5, 1.0), (1.0, 1.5), (1.5, 2.0), (2.0, None)]
+DEPTH_BINS: list[tuple[float, float | None]] = [
+    (0.0, 0.5),
+    (0.5, 1.0),
+    (1.0, 1.25),
+    (1.25, 1.5),
+    (1.5, 1.75),
+    (1.75, 2.0),
+    (2.0, None),
+]
 PREDICT_ARENA = [
     "arena_robust_centralized_2v4",
     "arena_robust_centralized_3v5",
