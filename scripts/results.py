@@ -1205,7 +1205,7 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
     if title in doc:
         head, rest = doc.split(title, 1)
         nxt = rest.find("\n## ")
-        doc = head + text + (rest[nxt + 1 :] if nxt >= 0 else "")
+        doc = head + text.rstrip("\n") + ("\n\n" + rest[nxt + 1 :] if nxt >= 0 else "\n")
     elif "## Reading these numbers" in doc:
         doc = doc.replace("## Reading these numbers", text + "\n## Reading these numbers", 1)
     else:
