@@ -931,29 +931,8 @@ def render_robust(d: dict) -> list[str]:
         f"the second before in {a['at_top_speed']}."
         for a in d["anatomy"]
     ]
-    bins = d["rows"][0].get("depth_bins") if d["rows"] else None
-    depth_table = []
-    if bins:
-        depth_table = [
-            "",
-            "What a start asks of its dogs: **depth** is how far its sheep's dog-free paths go into a zone within the "
-            "run, summed over the sheep (`winnable.dog_free_depths`; the dogs' starting places do not enter it). "
-            "Breached starts of all starts, by depth:",
-            "",
-            "| id | mode | "
-            + " | ".join(f"{b['from']:g}-{b['to']:g} m" if b["to"] is not None else f">= {b['from']:g} m" for b in bins)
-            + " | deepest held | shallowest breached |",
-            "|---|---|" + "---|" * len(bins) + "---|---|",
-            *(
-                f"| {r['id']} | {r['mode']} | "
-                + " | ".join(f"{b['breached']} / {b['starts']}" if b["starts"] else "-" for b in r["depth_bins"])
-                + f" | {fmt_m(r['held_max_depth'])} | {fmt_m(r['breached_min_depth'])} |"
-                for r in d["rows"]
-            ),
-        ]
     return [
         *lines,
-        *depth_table,
         "",
         "Reproduce a row:",
         "",
