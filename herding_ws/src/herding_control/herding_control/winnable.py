@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from herding_control.barrier import clearance
+from herding_control.barrier import Zones, clearance
 from herding_control.dynamics import Boids
 from herding_control.scenario import Scenario
 
@@ -81,12 +81,17 @@ def dog_free_path(scenario: Scenario, step: float = 0.01) -> tuple[np.ndarray, n
     return np.arange(steps + 1) * step, np.array(xs), np.array(drive)
 
 
+def _depth(x: np.ndarray, zones: Zones) -> np.ndarray:
+    """How deep each sheep is inside its nearest zone along a path (T, m), from positions (T, m, 2);
+    negative outside."""
+    return -clearance(x.reshape(-1, 2), zones).min(axis=1).reshape(x.shape[0], -1)
+
+
 def dog_free_depths(scenario: Scenario, step: float = 0.01) -> np.ndarray:
     """How far each sheep's dog-free path goes into a zone within the run (m,), metres past the
     zone's edge (0: it stays out): the work a start sets its dogs, sheep by sheep."""
-    t, x0, _ = dog_free_path(scenario, step)
-    depth = -clearance(x0.reshape(-1, 2), scenario.zones).min(axis=1).reshape(t.size, -1)
-    return np.maximum(depth.max(axis=0), 0.0)
+    _, x0, _ = dog_free_path(scenario, step)
+    return np.maximum(_depth(x0, scenario.zones).max(axis=0), 0.0)
 
 
 def race_bound(scenario: Scenario, step: float = 0.01) -> Verdict:
@@ -103,7 +108,7 @@ def race_bound(scenario: Scenario, step: float = 0.01) -> Verdict:
     t, x0, drive = dog_free_path(s, step)  # (T,), (T, m, 2), (T, m)
     drive = np.maximum(drive, 1e-9)
     rho = np.sqrt(k_D / drive)  # (T, m) authority radius
-    depth = -clearance(x0.reshape(-1, 2), s.zones).min(axis=1).reshape(t.size, -1)  # (T, m), > 0 inside
+    depth = _depth(x0, s.zones)  # (T, m), > 0 inside
     gap = np.linalg.norm(x0[:, :, None, :] - s.x_D0[None, None], axis=-1)  # (T, m, n) to each dog's start
     T = t.size
     verdicts = []
