@@ -236,6 +236,64 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_the_mcap_reader_opens(tmp_path, 
     assert len(rows) > 1 + 20 * (len(s.sheep) + len(s.dogs))  # flushed per frame: nothing lost there
 
 
+def test_a_recorder_that_falls_seconds_behind_still_records_every_frame(tmp_path, isolated):
+    """SIGSTOP the monitor for 2 s of a lockstep run (the simulator does not wait for it): the
+    frames it missed meanwhile (a best-effort reader loses what its transport's queue cannot
+    hold) still reach it on the whole-frame topic, so trajectory.csv and the summary hold every
+    frame the simulator published, and the summary says none was missed."""
+    import os
+    import signal
+    import threading
+    import time
+
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    f = tmp_path / "stalled.yaml"
+    f.write_text(path.read_text().replace("duration: 15.0", "duration: 40.0"))
+    s = load_scenario(f)
+    out = tmp_path / "out"
+    stalled = []
+
+    def stall_monitor() -> None:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            try:
+                if float((out / "progress").read_text().split()[0]) > 2.0:
+                    break
+            except (OSError, ValueError, IndexError):
+                pass
+            time.sleep(0.05)
+        pids = _pids_with(["monitor", str(f)])
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        t0 = _sim_time(out)
+        time.sleep(2.0)
+        stalled.append(_sim_time(out) - t0)  # simulated seconds run past the stopped monitor
+        for pid in pids:
+            os.kill(pid, signal.SIGCONT)
+
+    staller = threading.Thread(target=stall_monitor)
+    staller.start()
+    try:
+        code, summary = run_graph(s, f, out, timeout=120)
+    finally:
+        staller.join()
+    assert code == 0, summary.get("events")
+    assert stalled and stalled[0] > 1.0, stalled  # the run went on while the monitor was stopped
+    assert summary["simulator"]["mocap_frames"] == s.steps + 1
+    assert summary["frames"] == s.steps + 1 and summary["frames_not_recorded"] == 0
+    assert summary["qp_status_counts"]["solved"] == len(s.dogs) * (s.steps + 1)  # every dog's status of every frame
+    assert summary["events"] == [], summary["events"]
+    t, x = read_trajectory(out / "trajectory.csv", [b.name for b in s.sheep + s.dogs])
+    np.testing.assert_allclose(t, np.arange(s.steps + 1) * s.dt, atol=1e-9)
+    assert not np.isnan(x).any()
+    frames = [m for topic, m in _bag(out) if topic == "/herding/mocap_frames"]
+    assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in frames}) == s.steps + 1
+
+
+def _sim_time(out: Path) -> float:
+    return float((out / "progress").read_text().split()[0])
+
+
 def _bag(out: Path) -> list:
     from mcap.reader import make_reader
     from mcap_ros2.decoder import DecoderFactory

@@ -55,6 +55,12 @@ POSE_QOS = QoSProfile(
     durability=qos_profile_sensor_data.durability,
 )
 COMMAND_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE)
+# Whole mocap frames (frame_topic): the simulator's writer is reliable with a deep history. The
+# dogs' best-effort readers match it and take the latest frame, as from any mocap; the recorder
+# (the monitor, a reliable reader) gets every frame, even seconds after it fell behind, where a
+# best-effort reader that falls behind loses what its transport's queue cannot hold.
+FRAME_HISTORY = 1000  # frames: 10 s at 100 Hz
+FRAME_PUB_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
 
 # Liveliness (DDS, not messages): every dog controller has a writer on /<dog>/alive that is never
 # written; DDS asserts its liveliness from its own threads, so a busy Python executor cannot make
@@ -88,7 +94,9 @@ DUAL_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE)
+# Statuses go to the recorder only: a deep history, like the frames', so that a monitor that fell
+# seconds behind still gets every one (the run summary's solve times and speeds come from them).
+STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,

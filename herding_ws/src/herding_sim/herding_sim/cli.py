@@ -164,6 +164,13 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"in {_num(summary, 'wall_time', '.1f')} s; outputs in {out}",
         file=sys.stderr,
     )
+    if summary.get("frames_not_recorded"):
+        print(
+            f"herd: warning: the monitor missed {summary['frames_not_recorded']} of "
+            f"{summary['simulator']['mocap_frames']} mocap frames (trajectory.csv, the breach check and the "
+            "plots lack them; the simulator's own clearance check saw every one)",
+            file=sys.stderr,
+        )
     if code != 0:
         events = summary.get("events") or summary.get("notes") or []
         print(f"herd: run ended {summary.get('ended')}: {'; '.join(events)}", file=sys.stderr)

@@ -17,6 +17,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -146,11 +147,14 @@ class Graph:
     def launch(self) -> None:
         s = self.s
         base = {"scenario": self.path, **self.overrides}
+        frames = {"frame_topic": FRAME_TOPIC} if self.poses == "frame" else {}
         self.monitor = self.start(
-            "monitor", "herding_sim", "monitor", {**base, "out_dir": self.out, "animate": str(self.animate).lower()}
+            "monitor",
+            "herding_sim",
+            "monitor",
+            {**base, **frames, "out_dir": self.out, "animate": str(self.animate).lower()},
         )
         dogs = [d.name for d in s.dogs]
-        frames = {"frame_topic": FRAME_TOPIC} if self.poses == "frame" else {}
         for i in range(0, len(dogs) if self.compose else 0, max(self.compose, 1)):
             group = dogs[i : i + self.compose]
             params = {**base, **frames, "dogs": ",".join(group), "bridges": "true"}
@@ -174,9 +178,9 @@ class Graph:
                 "clock": self.clock,
                 "out_dir": self.out,
                 **frames,
-                # the monitor on every pose topic, and the dogs there or on the frames
+                # the monitor on every pose topic, and the dogs there or (with the monitor) on the frames
                 "expected_subscribers": 1 if frames else len(s.dogs) + 1,
-                "expected_frame_subscribers": len(s.dogs) if frames else 0,
+                "expected_frame_subscribers": len(s.dogs) + 1 if frames else 0,
             },
         )
 
@@ -285,7 +289,7 @@ def _run_graph(
     poses: str = "frame",
 ) -> tuple[int, dict]:
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("summary.json", "sim_summary.json", "progress", "hold", "hold.done"):
+    for stale in ("summary.json", "sim_summary.json", "progress", "hold", "hold.done", "recorded"):
         (out / stale).unlink(missing_ok=True)
     params = {k: dict(v) for k, v in (extra_params or {}).items()}
     if faults:
@@ -354,6 +358,8 @@ def _run_graph(
                     sys.stderr.write(line)
                     sys.stderr.flush()
             time.sleep(0.1)
+        if how == "completed":
+            _wait_for_recorder(out, g, poses == "frame", lambda: interrupted)
     finally:
         g.stop_all()
         if lab is not None:
@@ -378,6 +384,41 @@ def _run_graph(
 
         write_summary(out / "summary.json", summary)
     return (0 if how == "completed" else 1), summary
+
+
+RECORDER_WAIT = 10.0  # s the launcher waits at the end for the monitor to catch up
+
+
+def _wait_for_recorder(
+    out: Path, g: Graph, whole_frames: bool, interrupted: Callable[[], bool], timeout: float = RECORDER_WAIT
+) -> None:
+    """Before the dogs are stopped: wait until the monitor has recorded each dog's status of the
+    frame its last command answered (and, with ``whole_frames``, read reliably, the last frame),
+    so that a monitor that fell behind loses nothing when the writers' processes end."""
+    try:
+        sim = json.loads((out / "sim_summary.json").read_text())
+    except (OSError, json.JSONDecodeError):
+        return
+    want = sim.get("last_answers") or {}
+    last = sim.get("sim_time")
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            rec = json.loads((out / "recorded").read_text())
+        except (OSError, json.JSONDecodeError):
+            rec = {"frame": None, "status": {}}
+        behind = [d for d, t in want.items() if rec["status"].get(d, -1.0) < t - 1e-6]
+        frame_behind = whole_frames and last is not None and (rec["frame"] is None or rec["frame"] < last - 1e-6)
+        if (not behind and not frame_behind) or interrupted():
+            return
+        if time.monotonic() > deadline or g.monitor.popen.poll() is not None:
+            what = [f"the status of {', '.join(behind)}"] if behind else []
+            what += [f"the frame of t = {last:.2f} s"] if frame_behind else []
+            g.events.append(
+                f"the monitor had not recorded {' and '.join(what)} {timeout:g} s after the simulator ended"
+            )
+            return
+        time.sleep(0.02)
 
 
 def _do_held_kills(out: Path, g: Graph, kills: list[tuple[str, float]]) -> float | None:
@@ -436,6 +477,9 @@ def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> di
         summary["min_zone_clearance"] = min(c, summary.get("min_zone_clearance") or c)
         summary["breached"] = bool(summary["min_zone_clearance"] < 0)
     summary["simulator"] = sim
+    # frames the simulator published that the monitor's trajectory, breach check and plots lack
+    published, seen = sim.get("mocap_frames"), summary.get("frames")
+    summary["frames_not_recorded"] = max(0, published - seen) if published is not None and seen is not None else None
     summary["ended"] = how if how != "completed" or summary.get("ended") == "completed" else summary.get("ended")
     summary["launcher_wall_time"] = wall
     summary["wall_time"] = summary.get("wall_time", wall)

@@ -10,6 +10,7 @@ records over the Foxglove WebSocket protocol (live.py).
 from __future__ import annotations
 
 import csv
+import json
 import struct
 import time
 from pathlib import Path
@@ -24,6 +25,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from herding_control.barrier import hdef
 from herding_control.ros_common import (
     DUAL_TOPIC,
+    FRAME_HISTORY,
     LATCHED_QOS,
     MARKERS_TOPIC,
     QUIET_SUB,
@@ -39,22 +41,28 @@ from herding_control.ros_common import (
     header_and_name,
     parse_pose,
     pose_topic,
+    read_frame,
     run_node,
     setpoint_topic,
     stamp_key,
     stamp_to_sec,
     wheel_topic,
 )
-from herding_msgs.msg import DogStatus, DualMultipliers, WheelSpeeds
+from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
 from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
 from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_summary
 from herding_sim.summary import CommandRecord, summarize
 
-# Deep queues: the monitor must not lose a frame even when it is briefly slower than the dogs.
+# Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
+# reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
+# the whole frames' and the statuses' (FRAME_HISTORY) are deep, the commands' keep the last one
+# (a robot must never be handed a stale command), so a stalled monitor's bag can lack commands.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
-RECORD_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE)
+RECORD_RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE
+)
 
 
 def header_stamp_ns(raw: bytes, msg_type, default: int) -> int:
@@ -138,6 +146,8 @@ class Monitor(HerdingNode):
         self.assigned: dict[str, list[str]] = {}  # dog -> the sheep it holds (its last status)
         self.velocity: dict[str, tuple[float, float]] = {}  # dog -> its last setpoint (world frame)
         self._live_status_at: dict[str, int] = {}  # dog -> when its status last went to the live view (ns)
+        self.status_t: dict[str, float] = {}  # dog -> the frame (s) of its newest status
+        self._recorded = ""
         self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
         self.closed = False
 
@@ -153,9 +163,16 @@ class Monitor(HerdingNode):
                 **kw,
             )
 
+        # With frame_topic (the simulator's whole frames), frames are read from there, reliably:
+        # a monitor that falls behind still gets every one. The per-body topics are recorded
+        # either way; without frame_topic (a mocap driver's topics) they are the frames.
+        whole = bool(common.frame_topic)
         for b in self.sheep + self.dogs:
             topic = pose_topic(common.mocap_prefix, b)
-            sub(PoseStamped, topic, RECORD_BE, lambda m, b=b: self.on_pose(b, m), parse_pose, event_callbacks=QUIET_SUB)
+            on_pose = None if whole else (lambda m, b=b: self.on_pose(b, m))
+            sub(PoseStamped, topic, RECORD_BE, on_pose, parse_pose, event_callbacks=QUIET_SUB)
+        if whole:
+            sub(NamedPoseArray, common.frame_topic, RECORD_RELIABLE, self.on_whole_frame, read_frame)
         for d in self.dogs:
             sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, lambda m, d=d: self.on_setpoint(d, m))
             sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE)
@@ -197,11 +214,29 @@ class Monitor(HerdingNode):
         if frame is not None:
             self.on_frame(frame)
 
+    def on_whole_frame(self, whole) -> None:
+        if whole is None:
+            self.get_logger().warning("dropped a malformed whole frame", throttle_duration_sec=1.0)
+            return
+        for frame in self.frames.add_frame(whole):
+            self.on_frame(frame)
+
     def flush_partial_frame(self) -> None:
         frame = self.frames.flush_partial(0.3)
         if frame is not None:
             self.stale_frames += 1
             self.on_frame(frame)
+        self.write_recorded()
+
+    def write_recorded(self) -> None:
+        """DIR/recorded: the newest frame and each dog's newest status this monitor has taken in
+        (JSON, replaced whole), for the launcher to wait on at the end of a run."""
+        text = json.dumps({"frame": self.t[-1] if self.t else None, "status": self.status_t})
+        if text != self._recorded:
+            self._recorded = text
+            tmp = self.out / "recorded.tmp"
+            tmp.write_text(text)
+            tmp.replace(self.out / "recorded")
 
     def on_frame(self, frame) -> None:
         now = time.monotonic()
@@ -253,6 +288,7 @@ class Monitor(HerdingNode):
                 graph_pieces=msg.graph_pieces,
             )
         )
+        self.status_t[msg.dog] = max(self.status_t.get(msg.dog, -1.0), round(key * 1e-9, 6))
         speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
         speeds[k] = msg.commanded_speed
         self.assigned[msg.dog] = list(msg.assigned_sheep)

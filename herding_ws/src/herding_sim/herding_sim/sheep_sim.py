@@ -26,11 +26,13 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
+from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Empty
 
 from herding_control.ros_common import (
     DUAL_TOPIC,
+    FRAME_PUB_QOS,
     POSE_QOS,
     QUIET_PUB,
     WORLD_FRAME,
@@ -57,6 +59,7 @@ from herding_sim.world import World, body_yaws
 
 CLOCKS = ("lockstep", "realtime")
 HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
+FRAME_ACK_WAIT = 10.0  # s the simulator waits at the end for its frames' reliable readers
 RESEND_FIRST = 0.5  # s between re-sends of frame 0 until every live dog has answered it
 
 
@@ -150,7 +153,7 @@ class SheepSim(HerdingNode):
         self.pubs_by_topic = {p.topic_name: p for p in self.pubs.values()}
         # Whole frames too (frame_topic): what a node that reads one message per frame takes.
         self.frame_pub = (
-            self.create_publisher(NamedPoseArray, common.frame_topic, POSE_QOS, event_callbacks=QUIET_PUB)
+            self.create_publisher(NamedPoseArray, common.frame_topic, FRAME_PUB_QOS, event_callbacks=QUIET_PUB)
             if common.frame_topic
             else None
         )
@@ -182,6 +185,7 @@ class SheepSim(HerdingNode):
         self.k = -1  # last published frame
         self.sent_wall = 0.0
         self.resend = lambda: None
+        self.mocap_frames = 0  # pose frames published (a re-sent frame 0 counts once)
         self.frame_key = -1
         self.frame_wall = 0.0
         self.missing_commands = 0
@@ -449,12 +453,18 @@ class SheepSim(HerdingNode):
             else None
         )
 
+        counted = False
+
         def send() -> None:
+            nonlocal counted
             if frame is not None:
                 self.frame_pub.publish(frame)
             for body, m in msgs:
                 self.pubs[body].publish(m)
             self.sent_wall = time.monotonic()
+            if seen and not counted:
+                counted = True
+                self.mocap_frames += 1
 
         self.resend = send
         if self.latency > 0:
@@ -487,6 +497,12 @@ class SheepSim(HerdingNode):
         self.create_timer(0.5, self._exit)
 
     def _exit(self) -> None:
+        # The recorder reads the whole frames reliably: leave once it has every one (or give up).
+        if self.frame_pub is not None and not self.frame_pub.wait_for_all_acked(Duration(seconds=FRAME_ACK_WAIT)):
+            self.get_logger().warning(
+                f"a reader of {self.frame_pub.topic_name} had not acknowledged every frame {FRAME_ACK_WAIT:g} s "
+                "after the last one"
+            )
         raise SystemExit(0)
 
     def write_summary(self) -> None:
@@ -496,10 +512,14 @@ class SheepSim(HerdingNode):
         data = {
             "ended": self.ended,
             "frames": self.k + 1,
+            "mocap_frames": self.mocap_frames,
             "sim_time": self.k * self.scenario.dt,
             "min_zone_clearance_continuous": float(self.world.min_clearance),
             "integrator_substeps": int(self.world.substeps),
             "missing_commands": int(self.missing_commands),
+            # the frame each dog's last command answered (s): the launcher waits, at the end, until
+            # the monitor has recorded those dogs' statuses of it
+            "last_answers": {self.dogs[k]: round(key * 1e-9, 6) for k, (key, _, _) in self.commands.items()},
             "faults_seen": self.fault_log,
             "clock": self.clock_mode,
         }
