@@ -77,3 +77,24 @@ def test_run_refuses_network_options_that_cannot_apply():
     assert r.returncode == 2 and "--netns puts each dog on a host of its own" in r.stderr
     r = herd("run", "paper_2v2", "--netns", "--engine", "in_process")
     assert r.returncode == 2 and "need the ROS graph" in r.stderr
+
+
+def test_the_run_summary_counts_the_frames_the_monitor_never_took_in(tmp_path):
+    """The monitor's 794 frames against the simulator's 801: summary.json says 7 are missing
+    (what the trajectory, the breach check over frames and the plots lack), and null where
+    either count is unknown."""
+    from types import SimpleNamespace
+
+    from herding_control.scenario import load_scenario
+    from herding_sim.launcher import _merge
+
+    s = load_scenario(SCENARIOS / "paper_2v2.yaml")
+    g = SimpleNamespace(
+        events=[], procs=[], peak_rss_mb={}, cpu_per_frame_ms=lambda: None, env={"ROS_DOMAIN_ID": "7"}, network=None
+    )
+    (tmp_path / "summary.json").write_text(json.dumps({"frames": 794, "breached": False}))
+    (tmp_path / "sim_summary.json").write_text(json.dumps({"frames": 801, "mocap_frames": 801}))
+    assert _merge(tmp_path, s, "completed", g, 1.0)["frames_not_recorded"] == 7
+    assert json.loads((tmp_path / "summary.json").read_text())["frames_not_recorded"] == 7
+    (tmp_path / "sim_summary.json").write_text(json.dumps({"frames": 801}))  # a simulator that could not say
+    assert _merge(tmp_path, s, "completed", g, 1.0)["frames_not_recorded"] is None
