@@ -138,6 +138,60 @@ def test_poses_are_read_and_written_as_rclpy_serializes_them(rng):
     assert parse_pose(serialize_message(_pose(1.0, 1.0, 2.0))[:30]) is None  # cut short
 
 
+def test_commands_are_read_and_written_as_rclpy_serializes_them(rng):
+    """The raw CDR reader of TwistStamped and the writers of TwistStamped and WheelSpeeds (a
+    setpoint is read by its bridge, the simulator and the monitor every frame) agree with
+    rclpy's serializer for any stamp, frame id and numbers, and refuse what they cannot read."""
+    from geometry_msgs.msg import TwistStamped
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from herding_control.ros_common import PlanarTwist, parse_twist, serialize_twist, serialize_wheels
+    from herding_msgs.msg import WheelSpeeds
+
+    for frame_id in ("world", "", "a", "dog_12", "vicon/world"):
+        for _ in range(40):
+            key = int(rng.integers(0, 2**31)) * 1_000_000_000 + int(rng.integers(0, 10**9))
+            vx, vy, wz, a, b, c = rng.normal(size=6).tolist()
+            m = TwistStamped()
+            m.header.stamp.sec, m.header.stamp.nanosec = divmod(key, 1_000_000_000)
+            m.header.frame_id = frame_id
+            m.twist.linear.x, m.twist.linear.y, m.twist.linear.z = vx, vy, a
+            m.twist.angular.x, m.twist.angular.y, m.twist.angular.z = b, c, wz
+            raw = serialize_message(m)
+            assert parse_twist(raw) == PlanarTwist(key, vx, vy, wz)
+            assert parse_twist(raw[: int(rng.integers(4, len(raw) - 1))]) is None  # cut short
+            m.twist.linear.z = m.twist.angular.x = m.twist.angular.y = 0.0  # what the writer sends
+            assert deserialize_message(serialize_twist(key, frame_id, vx, vy, wz), TwistStamped) == m
+            units = rng.integers(-(2**31), 2**31, size=2).tolist()
+            w = WheelSpeeds(left=a, right=b, left_units=units[0], right_units=units[1], saturated=bool(c > 0))
+            w.header = m.header
+            mine = serialize_wheels(key, frame_id, a, b, units[0], units[1], bool(c > 0))
+            assert deserialize_message(mine, WheelSpeeds) == w
+            assert len(mine) == len(serialize_message(w))
+    assert parse_twist(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here
+
+
+def test_a_whole_frame_judges_and_reads_every_body_as_one_pose_is_judged_and_read(rng):
+    """WholeFrame works out which poses are sound, the positions and the headings for all
+    bodies at once; each equals, to the bit, what pose_is_finite and MocapPose.yaw say of that
+    body alone: garbage (NaN, inf, far away, a quaternion off unit length) and empty frames too."""
+    from herding_control.ros_common import MocapPose, WholeFrame, pose_is_finite
+
+    for _ in range(2000):
+        n = int(rng.integers(0, 12))
+        v = rng.normal(size=(n, 7)) * rng.choice([0.01, 1.0, 10.0, 1e3], size=(n, 1))
+        unit = rng.random(n) < 0.7
+        q = v[unit, 3:]
+        v[unit, 3:] = q / np.linalg.norm(q, axis=1, keepdims=True) * (1 + 0.03 * rng.normal(size=(len(q), 1)))
+        for i in np.flatnonzero(rng.random(n) < 0.1):
+            v[i, rng.integers(0, 7)] = rng.choice([np.nan, np.inf, -np.inf])
+        poses = [MocapPose(7, *map(float, row)) for row in v]
+        whole = WholeFrame(7, tuple(f"b{i}" for i in range(n)), poses)
+        assert whole.ok.tolist() == [pose_is_finite(p) for p in poses]
+        assert np.array_equal(whole.yaw, np.array([p.yaw for p in poses], dtype=float), equal_nan=True)
+        assert np.array_equal(whole.xy, v[:, :2].reshape(-1, 2), equal_nan=True)
+
+
 def test_whole_frames_are_read_and_written_as_rclpy_serializes_them(rng):
     """The raw CDR reader/writer of herding_msgs/NamedPoseArray (a frame in one message) agree
     with rclpy's for any names, frame ids and numbers of bodies (none included)."""

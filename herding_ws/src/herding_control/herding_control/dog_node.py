@@ -45,6 +45,7 @@ from herding_control.ros_common import (
     liveliness_qos,
     parse_dual,
     run_node,
+    serialize_twist,
     setpoint_topic,
     subscribe_mocap,
     watch_liveliness,
@@ -149,7 +150,7 @@ class DogNode(HerdingNode):
         self.created = time.monotonic()
         self.waiting_frame: Frame | None = None
         self.pacer: Pacer[Frame] = Pacer()  # which frames to act on (once per control period)
-        self.answered: tuple[int, TwistStamped] | None = None  # the last frame answered, and the setpoint
+        self.answered: tuple[int, bytes] | None = None  # the last frame answered, and its setpoint (CDR)
         self.published_key = -1  # control period of the last dual command published
         self.setpoint_pub = self.create_publisher(
             TwistStamped, setpoint_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
@@ -413,12 +414,9 @@ class DogNode(HerdingNode):
         assert step is not None
         if cmd.nonfinite:
             self.get_logger().error("non-finite command replaced by zero", throttle_duration_sec=1.0)
-        msg = TwistStamped()
-        msg.header.stamp = step.frame.stamp
-        msg.header.frame_id = WORLD_FRAME
-        msg.twist.linear.x, msg.twist.linear.y = float(cmd.u_sent[0]), float(cmd.u_sent[1])
-        self.setpoint_pub.publish(msg)
-        self.answered = (step.frame.key, msg)
+        raw = serialize_twist(step.frame.key, WORLD_FRAME, float(cmd.u_sent[0]), float(cmd.u_sent[1]), 0.0)
+        self.setpoint_pub.publish(raw)
+        self.answered = (step.frame.key, raw)
         alive = self.ctrl.alive if self.ctrl is not None else np.ones(len(self.dogs), dtype=bool)
         if cmd.graph_pieces != self.graph_pieces and self.ctrl is not None:
             if cmd.graph_pieces > 1 or self.graph_pieces > 1:

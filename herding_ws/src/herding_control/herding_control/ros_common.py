@@ -14,7 +14,7 @@ from collections.abc import Callable
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 import rclpy
@@ -290,7 +290,10 @@ class MocapPose:
 
     @property
     def yaw(self) -> float:
-        return math.atan2(2.0 * (self.qw * self.qz + self.qx * self.qy), 1.0 - 2.0 * (self.qy**2 + self.qz**2))
+        # as yaw_of (q.y * q.y, not q.y**2: C's pow differs from the product in the last bit at times)
+        return math.atan2(
+            2.0 * (self.qw * self.qz + self.qx * self.qy), 1.0 - 2.0 * (self.qy * self.qy + self.qz * self.qz)
+        )
 
 
 # geometry_msgs/PoseStamped in little-endian CDR (XCDR1): encapsulation header, stamp (int32
@@ -429,6 +432,54 @@ def parse_dual(raw: bytes) -> DualFields | None:
     return DualFields(key, dog, rnd, mu, residual, block_dogs, blocks, complete, stand_in, resent)
 
 
+# geometry_msgs/TwistStamped and herding_msgs/WheelSpeeds, the commands: the header as above,
+# padding to 8, then linear and angular (six float64) / left, right (float64), left_units,
+# right_units (int32), saturated (bool). A setpoint is read by its bridge, the simulator and the
+# monitor every frame: rclpy's deserializer took 30 us a message here, building five objects.
+_TWIST = struct.Struct("<6d")
+_WHEELS = struct.Struct("<2d2i?")
+
+
+class PlanarTwist(NamedTuple):
+    """A TwistStamped as the nodes read it: its stamp (ns), linear x and y, angular z."""
+
+    key: int
+    vx: float
+    vy: float
+    wz: float
+
+
+def parse_twist(raw: bytes) -> PlanarTwist | None:
+    """A serialized TwistStamped without rclpy's deserializer; None when it is not
+    little-endian CDR or is cut short."""
+    head = _read_header(raw)
+    if head is None:
+        return None
+    key, end = head
+    off = 4 + end + (-end % 8)
+    if len(raw) < off + 48:
+        return None
+    vx, vy, _, _, _, wz = _TWIST.unpack_from(raw, off)
+    return PlanarTwist(key, vx, vy, wz)
+
+
+def _padded_header(key: int, frame_id: str) -> bytes:
+    head = _header(key, frame_id)
+    return _CDR_LE + head + b"\x00" * (-len(head) % 8)
+
+
+def serialize_twist(key: int, frame_id: str, vx: float, vy: float, wz: float) -> bytes:
+    """A TwistStamped (linear x, y; angular z; the rest 0) stamped ``key`` ns, as CDR bytes."""
+    return _padded_header(key, frame_id) + _TWIST.pack(vx, vy, 0.0, 0.0, 0.0, wz)
+
+
+def serialize_wheels(
+    key: int, frame_id: str, left: float, right: float, left_units: int, right_units: int, saturated: bool
+) -> bytes:
+    """A herding_msgs/WheelSpeeds stamped ``key`` ns, as CDR bytes."""
+    return _padded_header(key, frame_id) + _WHEELS.pack(left, right, left_units, right_units, saturated)
+
+
 def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:
     """A PoseStamped at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as CDR bytes (what
     Publisher.publish sends for a message, at a fraction of the cost)."""
@@ -457,23 +508,33 @@ def serialize_frame(key: int, frame_id: str, names: list[str], x: np.ndarray, ya
 class WholeFrame:
     """One NamedPoseArray read once per process (the dogs of a process share it): its stamp,
     its bodies' names and poses; which poses are sound (``pose_is_finite``), the positions and
-    the headings are worked out once, when first asked for (a bridge reads one body only)."""
+    the headings are worked out once for all bodies, when first asked for (a bridge reads one
+    body only), each as ``pose_is_finite`` and ``MocapPose.yaw`` work it out for one."""
 
     key: int
     names: tuple[str, ...]
     poses: list[MocapPose]
 
     @cached_property
+    def values(self) -> np.ndarray:  # (N, 7): x, y, z, qx, qy, qz, qw
+        return np.array([(q.x, q.y, q.z, q.qx, q.qy, q.qz, q.qw) for q in self.poses], dtype=float).reshape(-1, 7)
+
+    @cached_property
     def ok(self) -> np.ndarray:  # (N,) bool
-        return np.array([pose_is_finite(q) for q in self.poses], dtype=bool)
+        v = self.values
+        with np.errstate(invalid="ignore"):
+            q = v[:, 3:]
+            unit = np.abs(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3] - 1.0) < 0.1
+            return np.isfinite(v).all(axis=1) & (np.abs(v[:, :3]).max(axis=1, initial=0.0) <= MAX_COORDINATE) & unit
 
     @cached_property
     def xy(self) -> np.ndarray:  # (N, 2)
-        return np.array([[q.x, q.y] for q in self.poses], dtype=float).reshape(-1, 2)
+        return self.values[:, :2].copy()
 
     @cached_property
     def yaw(self) -> np.ndarray:  # (N,)
-        return np.array([q.yaw for q in self.poses], dtype=float)
+        _, _, _, qx, qy, qz, qw = self.values.T
+        return np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 _last_frame: tuple[bytes, WholeFrame | None] = (b"", None)

@@ -21,13 +21,16 @@ from herding_control.ros_common import (
     QUIET_PUB,
     HerdingNode,
     MocapPose,
+    PlanarTwist,
     cmd_vel_topic,
     common_parameters,
     declare,
+    parse_twist,
     pose_is_finite,
     run_node,
+    serialize_twist,
+    serialize_wheels,
     setpoint_topic,
-    stamp_key,
     subscribe_mocap,
     wheel_topic,
 )
@@ -62,7 +65,7 @@ class UnicycleBridge(HerdingNode):
         self.frame_sync = common.frame_sync
         self.yaw_at: OrderedDict[int, float] = OrderedDict()  # heading by pose stamp
         self.pose_key = -1
-        self.pending: TwistStamped | None = None
+        self.pending: PlanarTwist | None = None
         self.last_setpoint = time.monotonic()
         self.stopped = True
         self.cmd_pub = self.create_publisher(
@@ -72,7 +75,7 @@ class UnicycleBridge(HerdingNode):
             WheelSpeeds, wheel_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
         )
         subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
-        self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_setpoint, COMMAND_QOS)
+        self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, COMMAND_QOS, raw=True)
         self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
 
     def on_pose(self, msg: MocapPose | None) -> None:
@@ -84,16 +87,23 @@ class UnicycleBridge(HerdingNode):
         self.yaw_at[key] = self.yaw
         while len(self.yaw_at) > 64:
             self.yaw_at.popitem(last=False)
-        if self.pending is not None and stamp_key(self.pending.header.stamp) <= key:
+        if self.pending is not None and self.pending.key <= key:
             pending, self.pending = self.pending, None
             self.on_setpoint(pending)
 
-    def on_setpoint(self, msg: TwistStamped) -> None:
-        ux, uy = msg.twist.linear.x, msg.twist.linear.y
+    def on_raw_setpoint(self, raw: bytes) -> None:
+        msg = parse_twist(raw)
+        if msg is None:
+            self.get_logger().warning("dropped a malformed setpoint", throttle_duration_sec=1.0)
+            return
+        self.on_setpoint(msg)
+
+    def on_setpoint(self, msg: PlanarTwist) -> None:
+        ux, uy = msg.vx, msg.vy
         if not (math.isfinite(ux) and math.isfinite(uy)):
             self.get_logger().warning("dropped a non-finite setpoint", throttle_duration_sec=1.0)
             return
-        key = stamp_key(msg.header.stamp)
+        key = msg.key
         # The heading of the frame the setpoint answers. With one stamp per mocap frame, a setpoint
         # that overtook its frame's pose waits for it (the simulator's lockstep relies on this).
         yaw = self.yaw_at.get(key)
@@ -110,35 +120,25 @@ class UnicycleBridge(HerdingNode):
         self.last_setpoint = time.monotonic()
         self.stopped = False
         v, w = si_to_unicycle(np.array([ux, uy]), np.array(yaw), self.d)
-        self.send(msg.header.stamp, float(v), float(w))
+        self.send(key, float(v), float(w))
 
-    def send(self, stamp, v: float, w: float) -> None:
+    def send(self, key: int, v: float, w: float) -> None:
+        """cmd_vel and the wheel speeds, stamped ``key`` ns (the setpoint's), in the robot's frame."""
         left, right, v, w, saturated = unicycle_to_wheels(v, w, self.robot)
-        cmd = TwistStamped()
-        cmd.header.stamp = stamp
-        cmd.header.frame_id = self.name
-        cmd.twist.linear.x, cmd.twist.angular.z = float(v), float(w)
-        self.cmd_pub.publish(cmd)
-        wheels = WheelSpeeds(
-            left=float(left),
-            right=float(right),
-            left_units=int(wheel_units(left, self.robot)),
-            right_units=int(wheel_units(right, self.robot)),
-            saturated=bool(saturated),
-        )
-        wheels.header = cmd.header
-        self.wheel_pub.publish(wheels)
+        self.cmd_pub.publish(serialize_twist(key, self.name, float(v), 0.0, float(w)))
+        units = int(wheel_units(left, self.robot)), int(wheel_units(right, self.robot))
+        self.wheel_pub.publish(serialize_wheels(key, self.name, float(left), float(right), *units, bool(saturated)))
 
     def check_timeout(self) -> None:
         if not self.stopped and time.monotonic() - self.last_setpoint > self.timeout:
             self.get_logger().warning(f"no setpoint for {self.timeout:g} s: commanding zero")
             self.stopped = True
-            self.send(self.get_clock().now().to_msg(), 0.0, 0.0)
+            self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)
 
     def close(self) -> None:
         """On shutdown, leave the robot stopped."""
         try:
-            self.send(self.get_clock().now().to_msg(), 0.0, 0.0)
+            self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)
         except Exception:  # the context may already be gone
             pass
 

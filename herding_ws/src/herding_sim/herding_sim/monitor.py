@@ -35,11 +35,13 @@ from herding_control.ros_common import (
     HerdingNode,
     MocapPose,
     ParameterError,
+    PlanarTwist,
     cmd_vel_topic,
     common_parameters,
     declare,
     header_and_name,
     parse_pose,
+    parse_twist,
     pose_topic,
     read_frame,
     run_node,
@@ -174,7 +176,7 @@ class Monitor(HerdingNode):
         if whole:
             sub(NamedPoseArray, common.frame_topic, RECORD_RELIABLE, self.on_whole_frame, read_frame)
         for d in self.dogs:
-            sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, lambda m, d=d: self.on_setpoint(d, m))
+            sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, lambda m, d=d: self.on_setpoint(d, m), parse_twist)
             sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE)
             sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE)
         sub(DogStatus, STATUS_TOPIC, RECORD_RELIABLE, self.on_status)
@@ -205,8 +207,9 @@ class Monitor(HerdingNode):
             self._live_status_at[dog] = now
         self.live.send(topic, type_name, raw, header_stamp_ns(raw, msg_type, now))
 
-    def on_setpoint(self, dog: str, msg: TwistStamped) -> None:
-        self.velocity[dog] = (msg.twist.linear.x, msg.twist.linear.y)
+    def on_setpoint(self, dog: str, msg: PlanarTwist | None) -> None:
+        if msg is not None:
+            self.velocity[dog] = (msg.vx, msg.vy)
 
     # -- frames ---------------------------------------------------------------------------
     def on_pose(self, body: str, msg: MocapPose | None) -> None:

@@ -38,17 +38,18 @@ from herding_control.ros_common import (
     WORLD_FRAME,
     HerdingNode,
     ParameterError,
+    PlanarTwist,
     alive_topic,
     cmd_vel_topic,
     common_parameters,
     declare,
     liveliness_qos,
+    parse_twist,
     pose_topic,
     run_node,
     serialize_frame,
     serialize_pose,
     setpoint_topic,
-    stamp_key,
     time_key,
     watch_liveliness,
 )
@@ -169,12 +170,13 @@ class SheepSim(HerdingNode):
                 self.create_subscription(
                     TwistStamped,
                     topic,
-                    lambda m, k=k: self.on_command(k, m),
+                    lambda raw, k=k: self.on_command(k, parse_twist(raw)),
                     liveliness_qos(),
                     event_callbacks=SubscriptionEventCallbacks(
                         liveliness=lambda info, k=k: self.on_liveliness(self.command_alive, k, info.alive_count > 0),
                         use_default_callbacks=False,  # one event handler per dog, not four (each costs every wake-up)
                     ),
+                    raw=True,
                 )
             )
             watch_liveliness(
@@ -259,15 +261,15 @@ class SheepSim(HerdingNode):
         self.create_timer(self.scenario.dt / self.sub, self.realtime_tick)
 
     # -- commands ---------------------------------------------------------------------------
-    def on_command(self, k: int, msg: TwistStamped) -> None:
-        if self.scenario.kinematics == "unicycle":
-            c = np.array([msg.twist.linear.x, msg.twist.angular.z])
-        else:
-            c = np.array([msg.twist.linear.x, msg.twist.linear.y])
+    def on_command(self, k: int, msg: PlanarTwist | None) -> None:
+        if msg is None:
+            self.get_logger().warning(f"dropped a malformed command of {self.dogs[k]}", throttle_duration_sec=1.0)
+            return
+        c = np.array([msg.vx, msg.wz] if self.scenario.kinematics == "unicycle" else [msg.vx, msg.vy])
         if not np.all(np.isfinite(c)):
             self.get_logger().warning(f"dropped a non-finite command of {self.dogs[k]}", throttle_duration_sec=1.0)
             return
-        key = stamp_key(msg.header.stamp)
+        key = msg.key
         if self.clock_mode == "lockstep":
             # Only an answer to the current frame counts: a bridge's timeout stop (stamped with its
             # own clock) or a late answer must not replace it.
