@@ -286,11 +286,12 @@ def test_a_whole_frame_message_is_assembled_as_its_bodies_one_by_one(rng, sync):
 
 
 def test_multiplier_messages_are_read_as_rclpy_deserializes_them(rng):
-    """The raw CDR reader of herding_msgs/DualMultipliers (a dog reads one from every neighbour
-    every round) gives rclpy's fields for any names, lengths (none included) and flags."""
-    from rclpy.serialization import serialize_message
+    """The raw CDR reader and writer of herding_msgs/DualMultipliers (a dog reads one from every
+    neighbour every round, and sends one) agree with rclpy's for any names, lengths (none
+    included) and flags."""
+    from rclpy.serialization import deserialize_message, serialize_message
 
-    from herding_control.ros_common import parse_dual
+    from herding_control.ros_common import parse_dual, serialize_dual
     from herding_msgs.msg import DualMultipliers
 
     def name() -> str:
@@ -319,4 +320,18 @@ def test_multiplier_messages_are_read_as_rclpy_deserializes_them(rng):
         assert got.mu.tolist() == list(m.mu) and got.blocks.tolist() == list(m.blocks)
         assert got.block_dogs == list(m.block_dogs) and got.stand_in_dogs == list(m.stand_in_dogs)
         assert parse_dual(raw[: int(rng.integers(4, len(raw) - 1))]) is None  # cut short
+        mine = serialize_dual(
+            got.key,
+            m.header.frame_id,
+            m.dog,
+            m.round,
+            list(m.mu),
+            m.residual,
+            list(m.block_dogs),
+            list(m.blocks),
+            m.complete,
+            list(m.stand_in_dogs),
+            m.resent,
+        )
+        assert deserialize_message(mine, DualMultipliers) == m  # and the writer's bytes are rclpy's message
     assert parse_dual(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here

@@ -45,6 +45,7 @@ from herding_control.ros_common import (
     liveliness_qos,
     parse_dual,
     run_node,
+    serialize_dual,
     serialize_twist,
     setpoint_topic,
     subscribe_mocap,
@@ -326,16 +327,24 @@ class DogNode(HerdingNode):
     def send(self, messages: list[DualMessage]) -> None:
         if messages:
             self.round_started = time.monotonic()
+        key = self.step.frame.key
         for d in messages:
-            msg = DualMultipliers(dog=self.dogs[d.dog], round=d.round, mu=d.mu.tolist(), residual=float(d.residual))
-            msg.complete, msg.resent = d.complete, d.resent
-            if d.blocks is not None:  # the relay
-                msg.block_dogs = [self.dogs[k] for k in d.blocks]
-                msg.blocks = np.concatenate(list(d.blocks.values())).tolist()
-                msg.stand_in_dogs = [self.dogs[k] for k in d.stand_ins]
-            msg.header.stamp = self.step.frame.stamp
-            msg.header.frame_id = WORLD_FRAME
-            self.dual_pub.publish(msg)
+            relay = d.blocks is not None
+            self.dual_pub.publish(
+                serialize_dual(
+                    key,
+                    WORLD_FRAME,
+                    self.dogs[d.dog],
+                    d.round,
+                    d.mu.tolist(),
+                    float(d.residual),
+                    [self.dogs[k] for k in d.blocks] if relay else (),
+                    np.concatenate(list(d.blocks.values())).tolist() if relay else (),
+                    d.complete,
+                    [self.dogs[k] for k in d.stand_ins] if relay else (),
+                    d.resent,
+                )
+            )
 
     def on_dual(self, raw: bytes) -> None:
         head = header_and_name(raw)

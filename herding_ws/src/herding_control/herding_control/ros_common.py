@@ -10,7 +10,7 @@ import os
 import struct
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
@@ -478,6 +478,48 @@ def serialize_wheels(
 ) -> bytes:
     """A herding_msgs/WheelSpeeds stamped ``key`` ns, as CDR bytes."""
     return _padded_header(key, frame_id) + _WHEELS.pack(left, right, left_units, right_units, saturated)
+
+
+def serialize_dual(
+    key: int,
+    frame_id: str,
+    dog: str,
+    round_: int,
+    mu: Sequence[float],
+    residual: float,
+    block_dogs: Sequence[str] = (),
+    blocks: Sequence[float] = (),
+    complete: bool = False,
+    stand_in_dogs: Sequence[str] = (),
+    resent: bool = False,
+) -> bytes:
+    """A herding_msgs/DualMultipliers stamped ``key`` ns, as CDR bytes (the layout ``parse_dual``
+    reads): a dog sends one every round of every step."""
+    out = bytearray(_header(key, frame_id))
+
+    def string(v: str) -> None:
+        b = v.encode()
+        out.extend(bytes(-len(out) % 4) + _U32.pack(len(b) + 1) + b + b"\x00")
+
+    def doubles(v: Sequence[float]) -> None:
+        out.extend(bytes(-len(out) % 4) + _U32.pack(len(v)))
+        if len(v):
+            out.extend(bytes(-len(out) % 8) + struct.pack(f"<{len(v)}d", *v))
+
+    string(dog)
+    out.extend(bytes(-len(out) % 4) + _U32.pack(round_))
+    doubles(mu)
+    out.extend(bytes(-len(out) % 8) + _F64.pack(residual))
+    out.extend(_U32.pack(len(block_dogs)))  # aligned: after a float64
+    for d in block_dogs:
+        string(d)
+    doubles(blocks)
+    out.append(bool(complete))
+    out.extend(bytes(-len(out) % 4) + _U32.pack(len(stand_in_dogs)))
+    for d in stand_in_dogs:
+        string(d)
+    out.append(bool(resent))
+    return _CDR_LE + bytes(out)
 
 
 def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:
