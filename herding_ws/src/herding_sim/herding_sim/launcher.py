@@ -393,21 +393,25 @@ def _wait_for_recorder(
     out: Path, g: Graph, whole_frames: bool, interrupted: Callable[[], bool], timeout: float = RECORDER_WAIT
 ) -> None:
     """Before the dogs are stopped: wait until the monitor has recorded each dog's status of the
-    frame its last command answered (and, with ``whole_frames``, read reliably, the last frame),
-    so that a monitor that fell behind loses nothing when the writers' processes end."""
+    frame its last command answered, in lockstep as many statuses as the dog answered frames
+    (a status late in coming back after a stall can arrive after newer ones), and, with
+    ``whole_frames``, read reliably, the last frame; so that a monitor that fell behind loses
+    nothing when the writers' processes end."""
     try:
         sim = json.loads((out / "sim_summary.json").read_text())
     except (OSError, json.JSONDecodeError):
         return
     want = sim.get("last_answers") or {}
+    count = sim.get("answers") or {}
     last = sim.get("sim_time")
     deadline = time.monotonic() + timeout
     while True:
         try:
             rec = json.loads((out / "recorded").read_text())
         except (OSError, json.JSONDecodeError):
-            rec = {"frame": None, "status": {}}
+            rec = {"frame": None, "status": {}, "statuses": {}}
         behind = [d for d, t in want.items() if rec["status"].get(d, -1.0) < t - 1e-6]
+        behind += [d for d, n in count.items() if d not in behind and rec.get("statuses", {}).get(d, 0) < n]
         frame_behind = whole_frames and last is not None and (rec["frame"] is None or rec["frame"] < last - 1e-6)
         if (not behind and not frame_behind) or interrupted():
             return

@@ -60,6 +60,7 @@ from herding_sim.summary import CommandRecord, summarize
 # reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
 # the whole frames' and the statuses' (FRAME_HISTORY) are deep, the commands' keep the last one
 # (a robot must never be handed a stale command), so a stalled monitor's bag can lack commands.
+# A reader's depth (FRAME_HISTORY here) is shared by all the topic's writers: every dog's statuses.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 RECORD_RELIABLE = QoSProfile(
@@ -145,10 +146,12 @@ class Monitor(HerdingNode):
         self.last_wall = 0.0
         self._markers_at = 0.0
         self._markers_cost = 0.0  # CPU seconds the last scene took
+        self.scenes = 0  # scenes built from frames
         self.assigned: dict[str, list[str]] = {}  # dog -> the sheep it holds (its last status)
         self.velocity: dict[str, tuple[float, float]] = {}  # dog -> its last setpoint (world frame)
         self._live_status_at: dict[str, int] = {}  # dog -> when its status last went to the live view (ns)
         self.status_t: dict[str, float] = {}  # dog -> the frame (s) of its newest status
+        self.status_n: dict[str, int] = {}  # dog -> statuses taken in
         self._recorded = ""
         self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
         self.closed = False
@@ -234,7 +237,7 @@ class Monitor(HerdingNode):
     def write_recorded(self) -> None:
         """DIR/recorded: the newest frame and each dog's newest status this monitor has taken in
         (JSON, replaced whole), for the launcher to wait on at the end of a run."""
-        text = json.dumps({"frame": self.t[-1] if self.t else None, "status": self.status_t})
+        text = json.dumps({"frame": self.t[-1] if self.t else None, "status": self.status_t, "statuses": self.status_n})
         if text != self._recorded:
             self._recorded = text
             tmp = self.out / "recorded.tmp"
@@ -264,9 +267,10 @@ class Monitor(HerdingNode):
         # a scene of hundreds of markers (50 v 50) takes tens of ms to build and serialize.
         if now - self._markers_at >= max(self.marker_period, MARKER_SHARE * self._markers_cost):
             self._markers_at = now
-            t0 = time.process_time()
+            self.scenes += 1
+            t0 = time.thread_time()  # this thread's CPU: not DDS's or the live view's threads meanwhile
             self.publish_markers()
-            self._markers_cost = time.process_time() - t0
+            self._markers_cost = time.thread_time() - t0
 
     def on_status(self, msg: DogStatus) -> None:
         if msg.dog not in self.dogs:
@@ -292,6 +296,7 @@ class Monitor(HerdingNode):
             )
         )
         self.status_t[msg.dog] = max(self.status_t.get(msg.dog, -1.0), round(key * 1e-9, 6))
+        self.status_n[msg.dog] = self.status_n.get(msg.dog, 0) + 1
         speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
         speeds[k] = msg.commanded_speed
         self.assigned[msg.dog] = list(msg.assigned_sheep)
@@ -397,6 +402,7 @@ class Monitor(HerdingNode):
         if self.bag is not None:
             self.bag.close()
         if self.live is not None:
+            self.get_logger().info(f"live view: {self.live.sent} messages sent, {self.scenes} scenes built")
             self.live.close()
         self._csv_fh.close()
         summary = self.summary()

@@ -188,6 +188,7 @@ class SheepSim(HerdingNode):
         self.sent_wall = 0.0
         self.resend = lambda: None
         self.mocap_frames = 0  # pose frames published (a re-sent frame 0 counts once)
+        self.answers: dict[int, int] = {}  # lockstep: frames each dog has answered
         self.frame_key = -1
         self.frame_wall = 0.0
         self.missing_commands = 0
@@ -278,6 +279,8 @@ class SheepSim(HerdingNode):
             if k in self.unresponsive:
                 self.unresponsive.discard(k)
                 self.get_logger().info(f"{self.dogs[k]} answers again")
+            if self.commands.get(k, (None,))[0] != key:
+                self.answers[k] = self.answers.get(k, 0) + 1
             self.commands[k] = (key, c, time.monotonic())
             self.lockstep_check()
         else:
@@ -522,6 +525,7 @@ class SheepSim(HerdingNode):
             # the frame each dog's last command answered (s): the launcher waits, at the end, until
             # the monitor has recorded those dogs' statuses of it
             "last_answers": {self.dogs[k]: round(key * 1e-9, 6) for k, (key, _, _) in self.commands.items()},
+            "answers": {self.dogs[k]: n for k, n in self.answers.items()},  # lockstep only
             "faults_seen": self.fault_log,
             "clock": self.clock_mode,
         }
