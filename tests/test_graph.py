@@ -249,23 +249,25 @@ def test_a_recorder_that_falls_seconds_behind_still_records_every_frame(tmp_path
 
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     f = tmp_path / "stalled.yaml"
-    f.write_text(path.read_text().replace("duration: 15.0", "duration: 40.0"))
+    f.write_text(path.read_text().replace("duration: 15.0", "duration: 60.0"))
     s = load_scenario(f)
     out = tmp_path / "out"
-    stalled = []
+    stalled: list[float] = []
+    pids_stopped: list[int] = []
 
     def stall_monitor() -> None:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
             try:
-                if float((out / "progress").read_text().split()[0]) > 2.0:
+                if float((out / "progress").read_text().split()[0]) >= 0.5:  # early: the run is ~4 s
                     break
             except (OSError, ValueError, IndexError):
                 pass
-            time.sleep(0.05)
+            time.sleep(0.02)
         pids = _pids_with(["monitor", str(f)])
         for pid in pids:
             os.kill(pid, signal.SIGSTOP)
+        pids_stopped.extend(pids)
         t0 = _sim_time(out)
         time.sleep(1.0)
         stalled.append(_sim_time(out) - t0)  # simulated seconds run past the stopped monitor
@@ -279,7 +281,7 @@ def test_a_recorder_that_falls_seconds_behind_still_records_every_frame(tmp_path
     finally:
         staller.join()
     assert code == 0, summary.get("events")
-    assert stalled and stalled[0] > 0.5, stalled  # the run went on while the monitor was stopped
+    assert pids_stopped and stalled and stalled[0] > 0.5, (pids_stopped, stalled)  # the run went on meanwhile
     assert summary["simulator"]["mocap_frames"] == s.steps + 1
     assert summary["frames"] == s.steps + 1 and summary["frames_not_recorded"] == 0
     # every dog's status of every frame, or the run says whose it lacks (the reader keeps 1000 of
