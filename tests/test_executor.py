@@ -93,31 +93,6 @@ def test_messages_timers_guards_and_events_run_as_rclpy_runs_them(contexts):
     ex.shutdown()
 
 
-def test_a_message_already_there_is_taken_before_a_timeout_due_in_the_same_wake_up(contexts):
-    """A process that was descheduled wakes with a timer due and a message that came meanwhile:
-    the message's callback runs first, so a timeout that stands in for a late message (a pose
-    not come within pose_wait, a command, a multiplier round) does not fire on one that came."""
-    lean_ctx, other_ctx = contexts
-    node = rclpy.create_node("lean", context=lean_ctx)
-    other = rclpy.create_node("other", context=other_ctx)
-    ex = LeanExecutor(context=lean_ctx)
-    ex.add_node(node)
-    order: list[str] = []
-    node.create_subscription(TwistStamped, "/t", lambda m: order.append("message"), RELIABLE)
-    pub = other.create_publisher(TwistStamped, "/t", RELIABLE)
-    spin_until(ex, lambda: pub.get_subscription_count() == 1, 10, "matching")
-    for _ in range(5):
-        order.clear()
-        timer = node.create_timer(0.05, lambda: order.append("timeout"))
-        ex.spin_once(timeout_sec=0.0)  # the new timer enters the wait set
-        pub.publish(TwistStamped())
-        time.sleep(0.2)  # "descheduled": the message has come and the timeout is due
-        ex.spin_once(timeout_sec=1.0)
-        timer.cancel()
-        assert order[:2] == ["message", "timeout"], order
-    ex.shutdown()
-
-
 def test_the_parameter_services_answer(contexts):
     """`ros2 param get/set` of a node on a LeanExecutor: its parameter services answer."""
     lean_ctx, other_ctx = contexts

@@ -196,13 +196,14 @@ class LeanExecutor(Executor):
 
     @staticmethod
     def _dispatch(plan: _Plan, waitables, timers, subs, guards, services) -> None:
-        """The callbacks of one wake-up: events, messages, timers, guards, services. Messages
-        come before timers (rclpy runs timers first): the herding nodes' timers are timeouts
-        that stand in for a late message (a pose not come within pose_wait, a command or a
-        multiplier round not come), and a process that was descheduled wakes with the timeout
-        due and the message already there; taken first, the message is not called late."""
+        """The callbacks of one wake-up, in rclpy's order: events, timers, messages, guards, services."""
         for w in waitables:
             _run(w.execute(w.take_data()))
+        for p in timers:
+            t = plan.timer_of.get(p)
+            if t is not None and t.handle.is_timer_ready():
+                t.handle.call_timer()
+                t.callback()
         for p in subs:
             s = plan.sub_of.get(p)
             if s is None:
@@ -216,11 +217,6 @@ class LeanExecutor(Executor):
                     s.callback(*taken)
                 else:
                     s.callback(taken[0])
-        for p in timers:
-            t = plan.timer_of.get(p)
-            if t is not None and t.handle.is_timer_ready():
-                t.handle.call_timer()
-                t.callback()
         for p in guards:
             g = plan.guard_of.get(p)
             if g is not None and g.callback is not None:
