@@ -327,17 +327,23 @@ def _planar_pose(x: float, y: float, yaw: float) -> bytes:
     return _POSE_BODY.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
 
 
-def parse_pose(raw: bytes) -> MocapPose | None:
-    """A serialized PoseStamped (as a raw subscription takes it) without rclpy's deserializer;
-    None when it is not little-endian CDR or is cut short."""
+def _body_after_header(raw: bytes, size: int) -> tuple[int, int] | None:
+    """The stamp (ns) of a serialized message made of a std_msgs/Header and then ``size`` bytes of
+    float64s (aligned to 8), and the offset in ``raw`` where they start; None when it is not
+    little-endian CDR or is cut short (PoseStamped, TwistStamped)."""
     head = _read_header(raw)
     if head is None:
         return None
     key, end = head
     off = 4 + end + (-end % 8)
-    if len(raw) < off + 56:
-        return None
-    return MocapPose(key, *_POSE_BODY.unpack_from(raw, off))
+    return (key, off) if len(raw) >= off + size else None
+
+
+def parse_pose(raw: bytes) -> MocapPose | None:
+    """A serialized PoseStamped (as a raw subscription takes it) without rclpy's deserializer;
+    None when it is not little-endian CDR or is cut short."""
+    body = _body_after_header(raw, _POSE_BODY.size)
+    return None if body is None else MocapPose(body[0], *_POSE_BODY.unpack_from(raw, body[1]))
 
 
 def header_and_name(raw: bytes) -> tuple[int, str] | None:
@@ -452,18 +458,15 @@ class PlanarTwist(NamedTuple):
 def parse_twist(raw: bytes) -> PlanarTwist | None:
     """A serialized TwistStamped without rclpy's deserializer; None when it is not
     little-endian CDR or is cut short."""
-    head = _read_header(raw)
-    if head is None:
+    body = _body_after_header(raw, _TWIST.size)
+    if body is None:
         return None
-    key, end = head
-    off = 4 + end + (-end % 8)
-    if len(raw) < off + 48:
-        return None
-    vx, vy, _, _, _, wz = _TWIST.unpack_from(raw, off)
-    return PlanarTwist(key, vx, vy, wz)
+    vx, vy, _, _, _, wz = _TWIST.unpack_from(raw, body[1])
+    return PlanarTwist(body[0], vx, vy, wz)
 
 
 def _padded_header(key: int, frame_id: str) -> bytes:
+    """The encapsulation header and a std_msgs/Header, padded to 8 for the float64s after it."""
     head = _header(key, frame_id)
     return _CDR_LE + head + b"\x00" * (-len(head) % 8)
 
@@ -525,8 +528,7 @@ def serialize_dual(
 def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:
     """A PoseStamped at (x, y, 0) heading ``yaw``, stamped ``key`` ns, as CDR bytes (what
     Publisher.publish sends for a message, at a fraction of the cost)."""
-    head = _header(key, frame_id)
-    return _CDR_LE + head + b"\x00" * (-len(head) % 8) + _planar_pose(x, y, yaw)
+    return _padded_header(key, frame_id) + _planar_pose(x, y, yaw)
 
 
 # herding_msgs/NamedPoseArray in the same CDR: the header as above, then the sequence length
