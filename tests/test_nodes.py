@@ -369,8 +369,14 @@ def test_sheep_node_publishes_its_boids_velocity(tmp_path):
             mocap.wait_for_subscribers(1)
             mocap.spin(0.3)
             keys = []
+
+            def state() -> str:
+                readers = {b: p.get_subscription_count() for b, p in mocap.pubs.items()}
+                writers = mocap.node.count_publishers("/sheep_1/velocity_setpoint")
+                return f"setpoints {sorted(got)}; pose readers {readers}; setpoint writers {writers}"
+
             for t, x, yaw in frames:
-                keys.append(mocap.publish_until(t, x, yaw, lambda k: k in got, 20, "the sheep's setpoint"))
+                keys.append(mocap.publish_until(t, x, yaw, lambda k: k in got, 20, "the sheep's setpoint", state))
         finally:
             mocap.close()
     m = len(s.sheep)

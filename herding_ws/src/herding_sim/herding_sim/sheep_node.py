@@ -38,6 +38,10 @@ class SheepNode(HerdingNode):
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
         self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_PUB_QOS)
         subscribe_mocap(self, common, self.frames.names, self.on_pose)
+        self.get_logger().info(
+            f"{common.name}: eq. (1) on {s.name} ({len(self.sheep)} sheep, {len(self.dogs)} dogs), "
+            f"poses from {common.frame_topic or common.mocap_prefix} ({common.frame_sync} frames)"
+        )
 
     def on_pose(self, body: str, msg: MocapPose | None) -> None:
         frame = self.frames.add(body, msg)
