@@ -47,6 +47,10 @@ def assert_fault_free(summary: dict) -> None:
     assert summary["fault_events"] == [], summary["fault_events"]
     assert summary["simulator"]["missing_commands"] == 0, summary["simulator"]
     assert summary["simulator"]["faults_seen"] == [], summary["simulator"]["faults_seen"]
+    sim, lat = summary["simulator"], summary["simulator"]["answer_latency_ms"]
+    if sim["clock"] == "lockstep":  # every dog's answer to frames 1 .. K-1 (the run ends on sending K)
+        assert lat["n"] == (sim["frames"] - 2) * summary["n_dogs"], lat
+    assert 0 < lat["p50"] <= lat["p99"] <= lat["max"], lat
 
 
 def graph_and_in_process(tmp_path, data: dict, **kw) -> tuple[dict, np.ndarray, object, np.ndarray]:

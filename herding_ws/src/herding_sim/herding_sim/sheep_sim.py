@@ -62,6 +62,16 @@ CLOCKS = ("lockstep", "realtime")
 HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
 FRAME_ACK_WAIT = 10.0  # s the simulator waits at the end for its frames' reliable readers
 RESEND_FIRST = 0.5  # s between re-sends of frame 0 until every live dog has answered it
+SENT_KEPT = 256  # frames whose send time is kept, for the answers' latency
+
+
+def latency_figures(seconds: list[float]) -> dict[str, float | int | None]:
+    """p50, p99 and max (ms) of latencies given in seconds, and how many (None where there are none)."""
+    if not seconds:
+        return {"p50": None, "p99": None, "max": None, "n": 0}
+    ms = np.asarray(seconds) * 1e3
+    p50, p99 = np.percentile(ms, [50, 99])
+    return {"p50": round(float(p50), 3), "p99": round(float(p99), 3), "max": round(float(ms.max()), 3), "n": len(ms)}
 
 
 class SheepSim(HerdingNode):
@@ -186,6 +196,12 @@ class SheepSim(HerdingNode):
         self.held_at: float | None = None
         self.k = -1  # last published frame
         self.sent_wall = 0.0
+        # Wall time (monotonic s) each frame was first sent, and the seconds from there to each
+        # dog's first command answering it, as the simulator (the robots' side) receives them:
+        # the latency of the whole loop, dog and bridge included, whoever records the run.
+        self.sent_at: dict[int, float] = {}
+        self.answer_latency: list[float] = []
+        self._answered_key: dict[int, int] = {}
         self.resend = lambda: None
         self.mocap_frames = 0  # pose frames published (a re-sent frame 0 counts once)
         self.answers: dict[int, int] = {}  # lockstep: frames each dog has answered
@@ -271,6 +287,10 @@ class SheepSim(HerdingNode):
             self.get_logger().warning(f"dropped a non-finite command of {self.dogs[k]}", throttle_duration_sec=1.0)
             return
         key = msg.key
+        sent = self.sent_at.get(key)
+        if sent is not None and self._answered_key.get(k) != key:
+            self._answered_key[k] = key
+            self.answer_latency.append(time.monotonic() - sent)
         if self.clock_mode == "lockstep":
             # Only an answer to the current frame counts: a bridge's timeout stop (stamped with its
             # own clock) or a late answer must not replace it.
@@ -467,6 +487,10 @@ class SheepSim(HerdingNode):
             for body, m in msgs:
                 self.pubs[body].publish(m)
             self.sent_wall = time.monotonic()
+            if t > 0:  # frame 0 waits for the whole graph: not a latency
+                self.sent_at.setdefault(key, self.sent_wall)
+            if len(self.sent_at) > SENT_KEPT:
+                del self.sent_at[next(iter(self.sent_at))]
             if seen and not counted:
                 counted = True
                 self.mocap_frames += 1
@@ -526,6 +550,7 @@ class SheepSim(HerdingNode):
             # the monitor has recorded those dogs' statuses of it
             "last_answers": {self.dogs[k]: round(key * 1e-9, 6) for k, (key, _, _) in self.commands.items()},
             "answers": {self.dogs[k]: n for k, n in self.answers.items()},  # lockstep only
+            "answer_latency_ms": latency_figures(self.answer_latency),
             "faults_seen": self.fault_log,
             "clock": self.clock_mode,
         }
