@@ -342,6 +342,82 @@ def bench_floor(samples: int = 500) -> dict:
     return row
 
 
+# One peer of an all-to-all round, the floor of approach 2's rounds: publish round r (a
+# 160-byte message, raw, on one reliable topic shared by all, like /herding/dual), wait until
+# round r of every other peer is in, repeat; print the mean ms a round after 20 warm-up rounds.
+# argv: peer index (-1: a recorder that only reads, like the monitor), peers, rounds, executor.
+ROUND_PEER = r"""
+import struct, sys, time
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+me, n, rounds, executor = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+rclpy.init()
+node = Node(f"peer_{me}" if me >= 0 else "recorder")
+if executor == "lean":
+    from herding_control.executor import LeanExecutor
+    ex = LeanExecutor()
+else:
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+ex.add_node(node)
+pub = node.create_publisher(String, "/bench/round", qos)
+have = {}
+def on(raw):
+    peer, r = struct.unpack_from("<ii", raw, 8)
+    if peer != me:
+        have.setdefault(r, set()).add(peer)
+node.create_subscription(String, "/bench/round", on, qos, raw=True)
+deadline = time.monotonic() + 30
+while pub.get_subscription_count() < n + 1 or node.count_publishers("/bench/round") < n + (me < 0):
+    ex.spin_once(timeout_sec=0.05)
+    if time.monotonic() > deadline:
+        sys.exit("the peers did not come up")
+if me < 0:
+    while len(have.get(rounds - 1, ())) < n and time.monotonic() < deadline + 120:
+        ex.spin_once(timeout_sec=0.1)
+    sys.exit(0)
+time.sleep(1.0)
+def body(r):
+    s = struct.pack("<ii", me, r) + b"x" * 143
+    return b"\x00\x01\x00\x00" + struct.pack("<I", len(s) + 1) + s + b"\x00"
+for r in range(rounds):
+    if r == 20:
+        t0 = time.perf_counter()
+    pub.publish(body(r))
+    while len(have.get(r, ())) < n - 1:
+        ex.spin_once(timeout_sec=1.0)
+    have.pop(r, None)
+print(f"{(time.perf_counter() - t0) / (rounds - 20) * 1e3:.4f}")
+"""
+
+
+def bench_round_floor(n: int, executor: str = "lean", rounds: int = 600) -> float:
+    """ms a round of ``n`` bare peer processes and a recorder, all to all (ROUND_PEER): the floor
+    of approach 2's rounds on a complete graph, with no herding in them."""
+    import subprocess
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(90 + os.getpid() % 10), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    argv = [sys.executable, "-c", ROUND_PEER]
+    procs = [
+        subprocess.Popen([*argv, str(i), str(n), str(rounds), executor], env=env, stdout=subprocess.PIPE, text=True)
+        for i in range(-1, n)
+    ]
+    try:
+        outs = [p.communicate(timeout=180)[0] for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    if any(p.returncode for p in procs):
+        raise RuntimeError(f"a round peer failed (exit codes {[p.returncode for p in procs]})")
+    return float(np.mean([float(o) for o in outs[1:]]))
+
+
 def graph_run(data: dict, inspect=None, **kw) -> tuple[int, dict, list[float]]:
     """The scenario ``data`` through the whole graph (a domain of the launcher's choosing):
     exit status, summary, and the frame-to-last-setpoint latencies (ms) from its bag.
@@ -370,11 +446,23 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
 
     out: dict = {"floor": bench_floor()}
     rtt = out["floor"]["round_trip_p50_ms"]
+    # approach 2's floor: a round of n bare processes and a recorder, all to all (ROUND_PEER)
+    rounds_floor = {n: bench_round_floor(n) for n in sizes} if "dual_subgradient" in controllers else {}
+    if rounds_floor:
+        out["floor"]["dual_round_ms"] = {str(n): ms for n, ms in rounds_floor.items()}
+        out["floor"]["dual_round_ms_rclpy_executor"] = {str(n): bench_round_floor(n, "rclpy", 300) for n in sizes}
+        print("\n== floor: an all-to-all round of n bare rclpy processes and a recorder, ms ==")
+        for n in sizes:
+            print(
+                f"  n = {n}: {rounds_floor[n]:.3f} with LeanExecutor, "
+                f"{out['floor']['dual_round_ms_rclpy_executor'][str(n)]:.3f} with rclpy's SingleThreadedExecutor"
+            )
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
     print(f"   (beside: the in-process engine on the same scenario, and the latency over the {rtt:.2f} ms round trip)")
     print(
         f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'steady':>7} {'frame 0 ms':>10} {'in-proc fps':>11} "
         f"{'wall ratio':>10} {'lat p50 ms':>11} {'/ rtt':>6} {'lat p99 ms':>11} {'rounds':>7} {'ms/round':>9} "
+        f"{'/ floor':>7} "
         f"{'dog MB':>7} {'total MB':>8} {'procs':>6} {'faults':>6}"
     )
     print("   (fps: all frames over the run's wall time; steady: once frame 0 is answered, the latency p99 too)")
@@ -416,6 +504,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                     if c == "dual_subgradient" and statuses
                     else None
                 ),
+                "dual_round_floor_ms": rounds_floor.get(n) if c == "dual_subgradient" else None,
                 "dog_peak_rss_mb": max(dog_mb) if dog_mb else None,
                 "processes": len(summary.get("processes", {})),
                 "breached": summary.get("breached"),
@@ -426,11 +515,17 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             out[f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else "")] = row
             rounds = f"{row['dual_rounds_median']:.0f}" if row["dual_rounds_median"] else "-"
             per = f"{row['dual_ms_per_round']:.2f}" if row["dual_ms_per_round"] else "-"
+            floor = (
+                f"{row['dual_ms_per_round'] / row['dual_round_floor_ms']:.1f}"
+                if row["dual_ms_per_round"] and row["dual_round_floor_ms"]
+                else "-"
+            )
             print(
                 f"{n:>5} {c:>17} {mode:>8} {row['fps']:>7.1f} {row['steady_fps'] or np.nan:>7.1f} "
                 f"{row['first_frame_ms'] or np.nan:>10.0f} {row['in_process_fps']:>11.0f} "
                 f"{row['wall_ratio_graph_to_in_process']:>10.1f} {row['latency_p50_ms']:>11.2f} "
                 f"{row['latency_p50_ms'] / rtt:>6.1f} {row['steady_latency_p99_ms']:>11.2f} {rounds:>7} {per:>9} "
+                f"{floor:>7} "
                 f"{row['dog_peak_rss_mb'] or 0:>7.0f} {row['total_peak_rss_mb']:>8.0f} {row['processes']:>6} "
                 f"{row['fault_events'] + (row['missing_commands'] or 0):>6}"
                 + ("" if row["ok"] else "  (did not complete)")
@@ -447,8 +542,10 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
     print(f"\n== ROS 2 graph, realtime 20 Hz for {duration:g} s, robust mode ==")
     print(
         f"{'n=m':>5} {'controller':>17} {'missed':>7} {'faults':>7} {'lat p50 ms':>11} {'lat p99 ms':>11} "
-        f"{'step p99 ms':>12}"
+        f"{'step p99 ms':>12} {'loop p50 ms':>12} {'loop p99 ms':>12}"
     )
+    print("   (lat: frame to last setpoint, as the recorder received them; loop: frame sent to each dog's")
+    print("    answer received, at the simulator: simulator.answer_latency_ms)")
     for n in sizes:
         for c in controllers:
             data = nvn_scenario(n, c, duration)
@@ -461,11 +558,14 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
                 "latency_p50_ms": pct(lat, 50),
                 "latency_p99_ms": pct(lat, 99),
                 "step_p99_ms": (summary.get("solve_time_p99_us") or float("nan")) / 1e3,
+                "loop_latency_ms": summary.get("simulator", {}).get("answer_latency_ms"),
             }
+            loop = row["loop_latency_ms"] or {}
             out[f"{n}v{n}/{c}/robust/realtime"] = row
             print(
                 f"{n:>5} {c:>17} {row['missed_commands']!s:>7} {row['fault_events']:>7} {row['latency_p50_ms']:>11.2f} "
-                f"{row['latency_p99_ms']:>11.2f} {row['step_p99_ms']:>12.1f}"
+                f"{row['latency_p99_ms']:>11.2f} {row['step_p99_ms']:>12.1f} {loop.get('p50') or np.nan:>12.2f} "
+                f"{loop.get('p99') or np.nan:>12.2f}"
             )
     return out
 
