@@ -395,6 +395,98 @@ print(f"{(time.perf_counter() - t0) / (rounds - 20) * 1e3:.4f}")
 """
 
 
+# One process of a lockstep frame's floor: a hub (0, the simulator) publishes frame r on
+# /bench/frame; each of n answerers (1..n, the dogs) answers it on /bench/answer; the hub sends
+# frame r + 1 once all n answers are in; a recorder (-1, the monitor) reads both topics. The
+# hub prints the mean ms a frame after 20 warm-up frames. argv: role, n, frames, executor.
+FANOUT_PEER = r"""
+import struct, sys, time
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import String
+me, n, frames, executor = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+rclpy.init()
+node = Node(f"fan_{me}" if me >= 0 else "recorder")
+if executor == "lean":
+    from herding_control.executor import LeanExecutor
+    ex = LeanExecutor()
+else:
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor()
+ex.add_node(node)
+def body(r):
+    s = struct.pack("<ii", me, r) + b"x" * 143
+    return b"\x00\x01\x00\x00" + struct.pack("<I", len(s) + 1) + s + b"\x00"
+answers, last = {}, []
+def on_answer(raw):
+    peer, r = struct.unpack_from("<ii", raw, 8)
+    answers.setdefault(r, set()).add(peer)
+if me == 0:
+    pub = node.create_publisher(String, "/bench/frame", qos)
+    node.create_subscription(String, "/bench/answer", on_answer, qos, raw=True)
+    ready = lambda: pub.get_subscription_count() >= n + 1 and node.count_publishers("/bench/answer") >= n
+elif me > 0:
+    pub = node.create_publisher(String, "/bench/answer", qos)
+    def on_frame(raw):
+        r = struct.unpack_from("<ii", raw, 8)[1]
+        pub.publish(body(r))
+        last.append(r)
+        answers.setdefault(r, set()).update(range(1, n + 1))  # this process is done at the last frame
+    node.create_subscription(String, "/bench/frame", on_frame, qos, raw=True)
+    ready = lambda: True
+else:
+    node.create_subscription(String, "/bench/answer", on_answer, qos, raw=True)
+    on_frame = lambda raw: last.append(struct.unpack_from("<ii", raw, 8)[1])
+    node.create_subscription(String, "/bench/frame", on_frame, qos, raw=True)
+    ready = lambda: True
+deadline = time.monotonic() + 30
+while not ready():
+    ex.spin_once(timeout_sec=0.05)
+    if time.monotonic() > deadline:
+        sys.exit("the processes did not come up")
+if me != 0:
+    done = lambda: last and last[-1] == frames - 1 and len(answers.get(frames - 1, ())) == n
+    while not done() and time.monotonic() < deadline + 120:
+        ex.spin_once(timeout_sec=0.1)
+    sys.exit(0)
+time.sleep(1.0)
+for r in range(frames):
+    if r == 20:
+        t0 = time.perf_counter()
+    pub.publish(body(r))
+    while len(answers.get(r, ())) < n:
+        ex.spin_once(timeout_sec=1.0)
+print(f"{(time.perf_counter() - t0) / (frames - 20) * 1e3:.4f}")
+"""
+
+
+def bench_fanout_floor(n: int, executor: str = "lean", frames: int = 1000) -> float:
+    """ms a lockstep frame of bare processes (FANOUT_PEER): a hub sends a frame, n answer it, a
+    recorder reads both; the floor of a lockstep frame through n dog processes, no herding in it."""
+    import subprocess
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(90 + os.getpid() % 10), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    argv = [sys.executable, "-c", FANOUT_PEER]
+    procs = [
+        subprocess.Popen([*argv, str(i), str(n), str(frames), executor], env=env, stdout=subprocess.PIPE, text=True)
+        for i in range(-1, n + 1)
+    ]
+    try:
+        hub = procs[1].communicate(timeout=180)[0]
+        for p in procs:
+            p.wait(30)
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+    if procs[1].returncode:
+        raise RuntimeError(f"the hub of the frame floor failed (exit codes {[p.returncode for p in procs]})")
+    return float(hub)
+
+
 def bench_round_floor(n: int, executor: str = "lean", rounds: int = 600) -> float:
     """ms a round of ``n`` bare peer processes and a recorder, all to all (ROUND_PEER): the floor
     of approach 2's rounds on a complete graph, with no herding in them."""
@@ -446,6 +538,16 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
 
     out: dict = {"floor": bench_floor()}
     rtt = out["floor"]["round_trip_p50_ms"]
+    # a lockstep frame's floor: a hub, n answerers and a recorder, bare (FANOUT_PEER)
+    frame_floor = {n: bench_fanout_floor(n) for n in sizes}
+    out["floor"]["lockstep_frame_ms"] = {str(n): ms for n, ms in frame_floor.items()}
+    out["floor"]["lockstep_frame_ms_rclpy_executor"] = {str(n): bench_fanout_floor(n, "rclpy", 500) for n in sizes}
+    print("\n== floor: a lockstep frame of bare rclpy processes (a hub sends, n answer, a recorder reads), ms ==")
+    for n in sizes:
+        print(
+            f"  n = {n}: {frame_floor[n]:.3f} ({1e3 / frame_floor[n]:.0f} frames/s) with LeanExecutor, "
+            f"{out['floor']['lockstep_frame_ms_rclpy_executor'][str(n)]:.3f} with rclpy's SingleThreadedExecutor"
+        )
     # approach 2's floor: a round of n bare processes and a recorder, all to all (ROUND_PEER)
     rounds_floor = {n: bench_round_floor(n) for n in sizes} if "dual_subgradient" in controllers else {}
     if rounds_floor:
@@ -460,12 +562,14 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
     print(f"   (beside: the in-process engine on the same scenario, and the latency over the {rtt:.2f} ms round trip)")
     print(
-        f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'steady':>7} {'frame 0 ms':>10} {'in-proc fps':>11} "
+        f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'steady':>7} {'/floor':>6} {'frame 0 ms':>10} "
+        f"{'in-proc fps':>11} "
         f"{'wall ratio':>10} {'lat p50 ms':>11} {'/ rtt':>6} {'lat p99 ms':>11} {'rounds':>7} {'ms/round':>9} "
         f"{'/ floor':>7} "
         f"{'dog MB':>7} {'total MB':>8} {'procs':>6} {'faults':>6}"
     )
-    print("   (fps: all frames over the run's wall time; steady: once frame 0 is answered, the latency p99 too)")
+    print("   (fps: all frames over the run's wall time; steady: once frame 0 is answered, the latency p99 too;")
+    print("    /floor: steady over the bare lockstep frame's rate; / floor: ms a round over the bare round's)")
     for n in sizes:
         for c, mode in [(c, m) for c in controllers for m in ("faithful", "robust")]:
             data = nvn_scenario(n, c, duration)
@@ -486,6 +590,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 # frames/s once frame 0 is answered: frame 0 waits for every dog's first step and
                 # for DDS to report every other dog alive (up to one liveliness announcement, 1.3 s)
                 "steady_fps": summary.get("steady_fps"),
+                "floor_fps": 1e3 / frame_floor[n],
                 "first_frame_ms": summary.get("first_frame_ms"),
                 "in_process_fps": len(ref.t) / ref.wall_time,
                 "wall_ratio_graph_to_in_process": wall / ref.wall_time,
@@ -522,6 +627,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             )
             print(
                 f"{n:>5} {c:>17} {mode:>8} {row['fps']:>7.1f} {row['steady_fps'] or np.nan:>7.1f} "
+                f"{(row['steady_fps'] or np.nan) / row['floor_fps']:>6.2f} "
                 f"{row['first_frame_ms'] or np.nan:>10.0f} {row['in_process_fps']:>11.0f} "
                 f"{row['wall_ratio_graph_to_in_process']:>10.1f} {row['latency_p50_ms']:>11.2f} "
                 f"{row['latency_p50_ms'] / rtt:>6.1f} {row['steady_latency_p99_ms']:>11.2f} {rounds:>7} {per:>9} "
