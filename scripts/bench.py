@@ -562,14 +562,14 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
     print(f"   (beside: the in-process engine on the same scenario, and the latency over the {rtt:.2f} ms round trip)")
     print(
-        f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'steady':>7} {'/floor':>6} {'frame 0 ms':>10} "
+        f"{'n=m':>5} {'controller':>17} {'mode':>8} {'fps':>7} {'steady':>7} {'x floor':>7} {'frame 0 ms':>10} "
         f"{'in-proc fps':>11} "
         f"{'wall ratio':>10} {'lat p50 ms':>11} {'/ rtt':>6} {'lat p99 ms':>11} {'rounds':>7} {'ms/round':>9} "
         f"{'/ floor':>7} "
         f"{'dog MB':>7} {'total MB':>8} {'procs':>6} {'faults':>6}"
     )
     print("   (fps: all frames over the run's wall time; steady: once frame 0 is answered, the latency p99 too;")
-    print("    /floor: steady over the bare lockstep frame's rate; / floor: ms a round over the bare round's)")
+    print("    x floor: a steady frame's time over the bare lockstep frame's; / floor: a round's over a bare round's)")
     for n in sizes:
         for c, mode in [(c, m) for c in controllers for m in ("faithful", "robust")]:
             data = nvn_scenario(n, c, duration)
@@ -627,7 +627,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             )
             print(
                 f"{n:>5} {c:>17} {mode:>8} {row['fps']:>7.1f} {row['steady_fps'] or np.nan:>7.1f} "
-                f"{(row['steady_fps'] or np.nan) / row['floor_fps']:>6.2f} "
+                f"{row['floor_fps'] / (row['steady_fps'] or np.nan):>7.1f} "
                 f"{row['first_frame_ms'] or np.nan:>10.0f} {row['in_process_fps']:>11.0f} "
                 f"{row['wall_ratio_graph_to_in_process']:>10.1f} {row['latency_p50_ms']:>11.2f} "
                 f"{row['latency_p50_ms'] / rtt:>6.1f} {row['steady_latency_p99_ms']:>11.2f} {rounds:>7} {per:>9} "
