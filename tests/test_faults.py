@@ -279,3 +279,52 @@ def test_an_infeasible_qp_is_reported_and_the_run_goes_on_with_finite_commands(t
     for topic, m in _bag(out):
         if topic.endswith("velocity_setpoint"):
             assert np.isfinite([m.twist.linear.x, m.twist.linear.y]).all()
+
+
+STUCK_NODE = r"""
+import time
+from herding_control.ros_common import HerdingNode, run_node
+
+class Stuck(HerdingNode):
+    def __init__(self):
+        super().__init__("stuck")
+        self.create_timer(0.05, lambda: print("spinning", flush=True))
+
+    def close(self):  # a shutdown that never ends
+        while True:
+            time.sleep(0.1)
+
+run_node(Stuck)
+"""
+
+
+def test_a_node_stuck_in_its_shutdown_is_killed_and_its_log_says_where(tmp_path):
+    """The launcher's stop: SIGINT, the grace, then the stuck process's threads' stacks into
+    its log (SIGUSR1, faulthandler in run_node) and SIGKILL; the event names the log."""
+    from herding_sim.launcher import Proc, stop_processes
+
+    log = tmp_path / "stuck.log"
+    with log.open("w") as out:
+        p = subprocess.Popen(
+            [sys.executable, "-c", STUCK_NODE],
+            env=isolated_env(),
+            stdout=out,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
+    try:
+        deadline = time.monotonic() + 30
+        while "spinning" not in log.read_text():
+            assert p.poll() is None and time.monotonic() < deadline, log.read_text()
+            time.sleep(0.1)
+        t0 = time.monotonic()
+        events = stop_processes([Proc("stuck", p)], grace=1.0)
+        assert time.monotonic() - t0 < 5
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    assert events == ["stuck did not stop in 1 s: killed (where it was stuck: logs/stuck.log)"]
+    assert p.returncode == -signal.SIGKILL
+    text = log.read_text()
+    assert "Current thread" in text and "in close" in text, text[-2000:]

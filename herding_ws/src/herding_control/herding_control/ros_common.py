@@ -5,8 +5,10 @@ This module imports rclpy; the core modules never do.
 
 from __future__ import annotations
 
+import faulthandler
 import math
 import os
+import signal
 import struct
 import sys
 import time
@@ -793,13 +795,19 @@ def cpu_profile(name: str):
         profile.dump_stats(os.path.join(folder, f"{name}.prof"))
 
 
+STACK_SIGNAL = signal.SIGUSR1  # a node process writes its threads' stacks to stderr on it
+
+
 def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
     """The whole lifecycle of a process's node (or nodes, on one executor: compose): init,
     build, spin, and a clean end on SIGINT or SIGTERM, or when the launcher that started it dies
     (``PARENT_ENV``).
 
     A ParameterError at construction ends the process with status 2 and a message naming it.
+    SIGUSR1 writes every thread's Python stack to stderr (the launcher sends it to a process
+    that has not stopped within its grace, before killing it).
     """
+    faulthandler.register(STACK_SIGNAL, all_threads=True)
     try:
         rclpy.init(args=sys.argv)
     except Exception as e:  # e.g. a params file rcl cannot parse

@@ -26,6 +26,8 @@ from herding_sim.bag import bag_is_complete, recover_bag
 from herding_sim.netns import LabNetwork
 
 PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
+STACK_SIGNAL = signal.SIGUSR1  # = ros_common.STACK_SIGNAL: a node writes its threads' stacks to its log
+STACK_WAIT = 0.5  # s a stuck process is given to write them before it is killed
 # Whole mocap frames (herding_msgs/NamedPoseArray) from the simulator to the dogs: one message
 # per frame instead of one per body (the per-body topics stay, for the bridges and the bag).
 FRAME_TOPIC = "/herding/mocap_frames"
@@ -49,6 +51,33 @@ class Proc:
     name: str
     popen: subprocess.Popen
     essential: bool = True
+
+
+def stop_processes(procs: list[Proc], grace: float) -> list[str]:
+    """SIGINT to each process's group, then ``grace`` seconds for all of them to end; one that
+    has not is sent STACK_SIGNAL (its threads' stacks go to its log) and killed. Returns the
+    events: which were killed, and where to read why."""
+    events = []
+    for p in procs:
+        if p.popen.poll() is None:
+            try:
+                os.killpg(p.popen.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+    deadline = time.monotonic() + grace
+    for p in procs:
+        try:
+            p.popen.wait(max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            events.append(f"{p.name} did not stop in {grace:g} s: killed (where it was stuck: logs/{p.name}.log)")
+            try:  # its threads' stacks into its log (run_node), then the kill
+                os.kill(p.popen.pid, STACK_SIGNAL)
+                time.sleep(STACK_WAIT)
+                os.killpg(p.popen.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+            p.popen.wait()
+    return events
 
 
 class Graph:
@@ -193,23 +222,7 @@ class Graph:
         return [p for p in self.procs if not p.essential and p.popen.poll() is not None]
 
     def stop(self, procs: list[Proc], grace: float) -> None:
-        for p in procs:
-            if p.popen.poll() is None:
-                try:
-                    os.killpg(p.popen.pid, signal.SIGINT)
-                except ProcessLookupError:
-                    pass
-        deadline = time.monotonic() + grace
-        for p in procs:
-            try:
-                p.popen.wait(max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                self.events.append(f"{p.name} did not stop in {grace:g} s: killed")
-                try:
-                    os.killpg(p.popen.pid, signal.SIGKILL)
-                except ProcessLookupError:
-                    pass
-                p.popen.wait()
+        self.events += stop_processes(procs, grace)
 
     def stop_all(self) -> None:
         """Every process started, the monitor last (so that it writes every output); also when
