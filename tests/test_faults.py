@@ -282,7 +282,7 @@ def test_an_infeasible_qp_is_reported_and_the_run_goes_on_with_finite_commands(t
 
 
 STUCK_NODE = r"""
-import time
+import sys, time
 from herding_control.ros_common import HerdingNode, run_node
 
 class Stuck(HerdingNode):
@@ -291,22 +291,26 @@ class Stuck(HerdingNode):
         self.create_timer(0.05, lambda: print("spinning", flush=True))
 
     def close(self):  # a shutdown that never ends
-        while True:
+        while sys.argv[1] == "close":
             time.sleep(0.1)
+
+    def destroy_node(self):  # a DDS teardown that never ends, holding the GIL (Fast DDS 2.14's deadlock)
+        while sys.argv[1] == "teardown":
+            pass
 
 run_node(Stuck)
 """
 
 
-def test_a_node_stuck_in_its_shutdown_is_killed_and_its_log_says_where(tmp_path):
-    """The launcher's stop: SIGINT, the grace, then the stuck process's threads' stacks into
-    its log (SIGUSR1, faulthandler in run_node) and SIGKILL; the event names the log."""
+def _stop_a_stuck_node(tmp_path, where: str) -> tuple[list[str], int, str, float]:
+    """A node stuck in ``where`` (its close, or its DDS teardown), stopped by the launcher's
+    stop_processes: the events, its exit status, its log, and how long the stop took (s)."""
     from herding_sim.launcher import Proc, stop_processes
 
     log = tmp_path / "stuck.log"
     with log.open("w") as out:
         p = subprocess.Popen(
-            [sys.executable, "-c", STUCK_NODE],
+            [sys.executable, "-c", STUCK_NODE, where],
             env=isolated_env(),
             stdout=out,
             stderr=subprocess.STDOUT,
@@ -318,13 +322,33 @@ def test_a_node_stuck_in_its_shutdown_is_killed_and_its_log_says_where(tmp_path)
             assert p.poll() is None and time.monotonic() < deadline, log.read_text()
             time.sleep(0.1)
         t0 = time.monotonic()
-        events = stop_processes([Proc("stuck", p)], grace=1.0)
-        assert time.monotonic() - t0 < 5
+        events = stop_processes([Proc("stuck", p)], grace=1.0 if where == "close" else 10.0)
+        took = time.monotonic() - t0
     finally:
         if p.poll() is None:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
+    return events, p.returncode, log.read_text(), took
+
+
+def test_a_node_stuck_in_its_shutdown_is_killed_and_its_log_says_where(tmp_path):
+    """The launcher's stop: SIGINT, the grace, then the stuck process's threads' stacks into
+    its log (SIGUSR1, faulthandler in run_node) and SIGKILL; the event names the log."""
+    events, code, text, took = _stop_a_stuck_node(tmp_path, "close")
+    assert took < 5
     assert events == ["stuck did not stop in 1 s: killed (where it was stuck: logs/stuck.log)"]
-    assert p.returncode == -signal.SIGKILL
-    text = log.read_text()
+    assert code == -signal.SIGKILL
     assert "Current thread" in text and "in close" in text, text[-2000:]
+
+
+def test_a_node_whose_dds_teardown_hangs_leaves_on_its_own_with_its_stacks(tmp_path):
+    """Fast DDS 2.14 can deadlock as a participant is destroyed while others leave; the GIL is
+    held then. run_node's C watchdog ends the process TEARDOWN_TIMEOUT after close() with
+    status 1 and every thread's stack in its log, and the launcher's event says so."""
+    from herding_control.ros_common import TEARDOWN_TIMEOUT
+
+    events, code, text, took = _stop_a_stuck_node(tmp_path, "teardown")
+    assert TEARDOWN_TIMEOUT <= took < TEARDOWN_TIMEOUT + 5
+    assert events == ["stuck exited with status 1 as it stopped (logs/stuck.log)"]
+    assert code == 1
+    assert "Timeout" in text and "in destroy_node" in text, text[-2000:]

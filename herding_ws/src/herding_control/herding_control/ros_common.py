@@ -796,6 +796,7 @@ def cpu_profile(name: str):
 
 
 STACK_SIGNAL = signal.SIGUSR1  # a node process writes its threads' stacks to stderr on it
+TEARDOWN_TIMEOUT = 3.0  # s the DDS teardown may take at the end before the process leaves without it
 
 
 def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
@@ -836,8 +837,17 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
     finally:
         for n in nodes:
             n.close()
+        # Fast DDS 2.14 can deadlock while its threads process other participants leaving (a
+        # receive thread that holds the participant's mutex waits for the event thread, whose
+        # liveliness assertion waits for that mutex; seen about 1 run in 10 at 10 v 10), and
+        # the destroy calls then block for ever, holding the GIL. Past TEARDOWN_TIMEOUT a C
+        # watchdog (faulthandler: no GIL needed) writes every thread's stack and exits with 1;
+        # close() has already written everything the node owes.
+        faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT, exit=True)
+        for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
+        faulthandler.cancel_dump_traceback_later()
     sys.exit(code)
 
 

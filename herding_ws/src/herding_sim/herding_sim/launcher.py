@@ -58,16 +58,18 @@ def stop_processes(procs: list[Proc], grace: float) -> list[str]:
     has not is sent STACK_SIGNAL (its threads' stacks go to its log) and killed. Returns the
     events: which were killed, and where to read why."""
     events = []
-    for p in procs:
-        if p.popen.poll() is None:
-            try:
-                os.killpg(p.popen.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
+    running = [p for p in procs if p.popen.poll() is None]
+    for p in running:
+        try:
+            os.killpg(p.popen.pid, signal.SIGINT)
+        except ProcessLookupError:
+            pass
     deadline = time.monotonic() + grace
     for p in procs:
         try:
             p.popen.wait(max(0.0, deadline - time.monotonic()))
+            if p in running and p.popen.returncode != 0:  # e.g. 1: its DDS teardown hung (run_node)
+                events.append(f"{p.name} exited with status {p.popen.returncode} as it stopped (logs/{p.name}.log)")
         except subprocess.TimeoutExpired:
             events.append(f"{p.name} did not stop in {grace:g} s: killed (where it was stuck: logs/{p.name}.log)")
             try:  # its threads' stacks into its log (run_node), then the kill
