@@ -245,7 +245,8 @@ def test_a_recorder_that_falls_seconds_behind_still_records_every_frame(tmp_path
     frames it missed meanwhile (a best-effort reader loses what its transport's queue cannot
     hold) still reach it on the whole-frame topic, so trajectory.csv and the summary hold every
     frame the simulator published, and the summary says none was missed; every dog's status of
-    every frame reaches it too, or the run's events say whose it lacks."""
+    every frame reaches it too (a reader keeping the last 1000 of all dogs' lost about 50 of
+    1600 in 2 runs of 5)."""
     import os
     import signal
     import threading
@@ -288,11 +289,9 @@ def test_a_recorder_that_falls_seconds_behind_still_records_every_frame(tmp_path
     assert pids_stopped and stalled and stalled[0] > 0.5, (pids_stopped, stalled)  # the run went on meanwhile
     assert summary["simulator"]["mocap_frames"] == s.steps + 1
     assert summary["frames"] == s.steps + 1 and summary["frames_not_recorded"] == 0
-    # every dog's status of every frame, or the run says whose it lacks (the reader keeps 1000 of
-    # all dogs': a burst after the stall can overflow it): nothing lost without a word
-    missing = [e for e in summary["events"] if "had not recorded the status of" in e]
-    assert summary["qp_status_counts"]["solved"] == len(s.dogs) * (s.steps + 1) or missing, summary["events"]
-    assert len(summary["events"]) == len(missing), summary["events"]
+    # every dog's status of every frame (the reader keeps all; each dog's writer the last 1000)
+    assert summary["qp_status_counts"]["solved"] == len(s.dogs) * (s.steps + 1), summary["events"]
+    assert summary["events"] == [], summary["events"]
     t, x = read_trajectory(out / "trajectory.csv", [b.name for b in s.sheep + s.dogs])
     np.testing.assert_allclose(t, np.arange(s.steps + 1) * s.dt, atol=1e-9)
     assert not np.isnan(x).any()

@@ -44,19 +44,31 @@ def check_port(host: str, port: int) -> None:
 class LiveView:
     """A Foxglove WebSocket server that forwards serialized ROS 2 messages, topic by topic."""
 
-    def __init__(self, port: int = DEFAULT_PORT, host: str = "127.0.0.1", name: str = "herding"):
+    def __init__(
+        self,
+        port: int = DEFAULT_PORT,
+        host: str = "127.0.0.1",
+        name: str = "herding",
+        channels: Sequence[tuple[str, str]] = (),
+    ):
+        """``channels``: (topic, type name) of what will be served, made before the server starts.
+        A channel made while a client is connected is advertised to it before the server can take
+        its subscription (foxglove-sdk: "attempted to subscribe to unknown channel"), and that
+        client then never gets its messages; channels made first are advertised on connect."""
         try:
             import foxglove
         except ImportError as e:
             raise LiveViewError("the live view needs foxglove-sdk (pip install foxglove-sdk)") from e
 
         self._foxglove = foxglove
+        self._channels: dict[str, Any] = {}
+        for topic, type_name in channels:
+            self.channel(topic, type_name)
         try:
             self.server = foxglove.start_server(name=name, host=host, port=port)
         except RuntimeError as e:  # the SDK's FoxgloveError: "Failed to bind port: ..."
             raise LiveViewError(f"port {port} on {host} is busy or cannot be bound ({e})") from e
         self.host, self.port = host, self.server.port
-        self._channels: dict[str, Any] = {}
         self.sent = 0
 
     def channel(self, topic: str, type_name: str):

@@ -66,6 +66,10 @@ MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 RECORD_RELIABLE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE
 )
+# The statuses of all dogs come on one topic: a reader's KEEP_LAST depth is shared by its writers
+# (a burst of two fast dogs' after a 1 s stall overflowed 1000), so this reader keeps all and
+# each dog's writer (keep last 1000) bounds what a monitor that fell behind can still get.
+RECORD_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def header_stamp_ns(raw: bytes, msg_type, default: int) -> int:
@@ -118,12 +122,7 @@ class Monitor(HerdingNode):
             self, "live_all_topics", False, "Serve every recorded topic live, not only the scene and the status."
         )
         self.live: LiveView | None = None
-        if live_port:
-            try:
-                self.live = LiveView(live_port, live_host)
-                self.get_logger().info(f"live view: connect Foxglove to ws://{live_host}:{self.live.port}")
-            except LiveViewError as e:  # the run goes on without it
-                self.get_logger().error(f"live view off: {e}")
+        live_channels = [(MARKERS_TOPIC, MARKERS_TYPE)]  # what the live view will serve: (topic, type)
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
@@ -158,6 +157,8 @@ class Monitor(HerdingNode):
 
         def sub(msg_type, topic: str, qos, handler=None, parse=None, **kw) -> None:
             type_name = f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
+            if topic != DUAL_TOPIC and (self.live_all or topic in LAYOUT_TOPICS):
+                live_channels.append((topic, type_name))
             read = parse or (lambda raw: deserialize_message(raw, msg_type))
             self.create_subscription(
                 msg_type,
@@ -182,9 +183,15 @@ class Monitor(HerdingNode):
             sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, lambda m, d=d: self.on_setpoint(d, m), parse_twist)
             sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE)
             sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE)
-        sub(DogStatus, STATUS_TOPIC, RECORD_RELIABLE, self.on_status)
+        sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status)
         if s.controller == "dual_subgradient":
             sub(DualMultipliers, DUAL_TOPIC, RECORD_RELIABLE)
+        if live_port:  # once its channels are known: they exist before any client can connect
+            try:
+                self.live = LiveView(live_port, live_host, channels=live_channels)
+                self.get_logger().info(f"live view: connect Foxglove to ws://{live_host}:{self.live.port}")
+            except LiveViewError as e:  # the run goes on without it
+                self.get_logger().error(f"live view off: {e}")
         self.publish_markers(static_only=True)
         self.create_timer(0.05, self.flush_partial_frame)
 
