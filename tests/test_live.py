@@ -184,3 +184,36 @@ def test_the_shipped_layout_is_the_generated_one():
     r = subprocess.run([sys.executable, "-m", "herding_sim.cli", "layout"], capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout) == json.loads((ROOT / "docs" / "foxglove_layout.json").read_text())
+
+
+def test_the_live_view_advertises_its_channels_to_a_client_that_connects_before_any_message():
+    """The channels given to LiveView exist before its server starts: a client that connects at
+    once is told of them and its subscription is taken, so it gets every message sent after it
+    subscribed (foxglove-sdk refused a subscription to a channel made while the client was
+    connected, "unknown channel", about 1 run in 12 of the graph test, and the client then had
+    no scene at all)."""
+    from herding_sim.monitor import MARKERS_TYPE
+
+    port = free_port()
+    live = LiveView(
+        port, channels=[("/herding/markers", MARKERS_TYPE), ("/herding/status", "herding_msgs/msg/DogStatus")]
+    )
+    client = Client(port)
+    client.start()
+    try:
+        deadline = time.monotonic() + 20
+        while {c["topic"] for c in client.channels.values()} != set(LAYOUT_TOPICS):
+            assert time.monotonic() < deadline, client.channels
+            time.sleep(0.02)
+        time.sleep(0.3)  # the subscription on its way
+        for k in range(20):
+            live.send("/herding/markers", MARKERS_TYPE, b"\x00\x01\x00\x00" + bytes(4), k)
+        while len(client.messages) < 20:
+            assert time.monotonic() < deadline, len(client.messages)
+            time.sleep(0.02)
+    finally:
+        client.halt.set()
+        client.join(10)
+        live.close()
+    assert client.error is None, client.error
+    assert [t for _, t, _ in client.messages] == list(range(20))
