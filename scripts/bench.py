@@ -342,21 +342,18 @@ def bench_floor(samples: int = 500) -> dict:
     return row
 
 
-# One peer of an all-to-all round, the floor of approach 2's rounds: publish round r (a
-# 160-byte message, raw, on one reliable topic shared by all, like /herding/dual), wait until
-# round r of every other peer is in, repeat; print the mean ms a round after 20 warm-up rounds.
-# argv: peer index (-1: a recorder that only reads, like the monitor), peers, rounds, executor.
-ROUND_PEER = r"""
+# What the floor's processes share: argv (role: -1 a recorder, else its index; n; how many
+# frames or rounds; the executor), a node on that executor, and body(r), a 160-byte raw String
+# message carrying the process's index and r.
+PEER_PRELUDE = r"""
 import struct, sys, time
 import rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
-me, n, rounds, executor = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
-qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+me, n, count, executor = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
 rclpy.init()
-node = Node(f"peer_{me}" if me >= 0 else "recorder")
+node = Node(f"bench_{me}" if me >= 0 else "recorder")
 if executor == "lean":
     from herding_control.executor import LeanExecutor
     ex = LeanExecutor()
@@ -364,6 +361,32 @@ else:
     from rclpy.executors import SingleThreadedExecutor
     ex = SingleThreadedExecutor()
 ex.add_node(node)
+def body(r):
+    s = struct.pack("<ii", me, r) + b"x" * 143
+    return b"\x00\x01\x00\x00" + struct.pack("<I", len(s) + 1) + s + b"\x00"
+def timed(publish, complete):
+    # after a second: publish r, spin until complete(r), count times; print ms per r after 20
+    time.sleep(1.0)
+    for r in range(count):
+        if r == 20:
+            t0 = time.perf_counter()
+        publish(r)
+        while not complete(r):
+            ex.spin_once(timeout_sec=1.0)
+    print(f"{(time.perf_counter() - t0) / (count - 20) * 1e3:.4f}")
+"""
+
+
+# One peer of an all-to-all round, the floor of approach 2's rounds: publish round r (a
+# 160-byte message, raw, on one reliable topic shared by all, like /herding/dual), wait until
+# round r of every other peer is in, repeat; print the mean ms a round after 20 warm-up rounds.
+# argv: peer index (-1: a recorder that only reads, like the monitor), peers, rounds, executor.
+ROUND_PEER = (
+    PEER_PRELUDE
+    + r"""
+rounds = count
+qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
 pub = node.create_publisher(String, "/bench/round", qos)
 have = {}
 def on(raw):
@@ -380,53 +403,28 @@ if me < 0:
     while len(have.get(rounds - 1, ())) < n and time.monotonic() < deadline + 120:
         ex.spin_once(timeout_sec=0.1)
     sys.exit(0)
-time.sleep(1.0)
-def body(r):
-    s = struct.pack("<ii", me, r) + b"x" * 143
-    return b"\x00\x01\x00\x00" + struct.pack("<I", len(s) + 1) + s + b"\x00"
-for r in range(rounds):
-    if r == 20:
-        t0 = time.perf_counter()
-    pub.publish(body(r))
-    while len(have.get(r, ())) < n - 1:
-        ex.spin_once(timeout_sec=1.0)
-    have.pop(r, None)
-print(f"{(time.perf_counter() - t0) / (rounds - 20) * 1e3:.4f}")
+timed(lambda r: pub.publish(body(r)), lambda r: len(have.get(r, ())) >= n - 1)
 """
+)
 
 
 # One process of a lockstep frame's floor: a hub (0, the simulator) publishes frame r on
 # /bench/frame; each of n answerers (1..n, the dogs) answers it on /bench/answer; the hub sends
 # frame r + 1 once all n answers are in; a recorder (-1, the monitor) reads both topics. The
 # hub prints the mean ms a frame after 20 warm-up frames. argv: role, n, frames, executor.
-FANOUT_PEER = r"""
-import struct, sys, time
-import rclpy
-from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from std_msgs.msg import String
-me, n, frames, executor = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), sys.argv[4]
+FANOUT_PEER = (
+    PEER_PRELUDE
+    + r"""
+frames = count
 qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE)
-rclpy.init()
-node = Node(f"fan_{me}" if me >= 0 else "recorder")
-if executor == "lean":
-    from herding_control.executor import LeanExecutor
-    ex = LeanExecutor()
-else:
-    from rclpy.executors import SingleThreadedExecutor
-    ex = SingleThreadedExecutor()
-ex.add_node(node)
-def body(r):
-    s = struct.pack("<ii", me, r) + b"x" * 143
-    return b"\x00\x01\x00\x00" + struct.pack("<I", len(s) + 1) + s + b"\x00"
 answers, last = {}, []
 def on_answer(raw):
     peer, r = struct.unpack_from("<ii", raw, 8)
     answers.setdefault(r, set()).add(peer)
 if me == 0:
     pub = node.create_publisher(String, "/bench/frame", qos)
-    node.create_subscription(String, "/bench/answer", on_answer, qos, raw=True)
-    ready = lambda: pub.get_subscription_count() >= n + 1 and node.count_publishers("/bench/answer") >= n
+    sub = node.create_subscription(String, "/bench/answer", on_answer, qos, raw=True)
+    ready = lambda: pub.get_subscription_count() >= n + 1 and sub.get_publisher_count() >= n  # matched
 elif me > 0:
     pub = node.create_publisher(String, "/bench/answer", qos)
     def on_frame(raw):
@@ -451,15 +449,9 @@ if me != 0:
     while not done() and time.monotonic() < deadline + 120:
         ex.spin_once(timeout_sec=0.1)
     sys.exit(0)
-time.sleep(1.0)
-for r in range(frames):
-    if r == 20:
-        t0 = time.perf_counter()
-    pub.publish(body(r))
-    while len(answers.get(r, ())) < n:
-        ex.spin_once(timeout_sec=1.0)
-print(f"{(time.perf_counter() - t0) / (frames - 20) * 1e3:.4f}")
+timed(lambda r: pub.publish(body(r)), lambda r: len(answers.get(r, ())) >= n)
 """
+)
 
 
 def bench_fanout_floor(n: int, executor: str = "lean", frames: int = 1000) -> float:
@@ -532,6 +524,21 @@ def graph_run(data: dict, inspect=None, **kw) -> tuple[int, dict, list[float]]:
     return code, summary, lat
 
 
+def floor_table(into: dict, key: str, what: str, measure, sizes, rclpy_count: int, per_second: bool = False) -> dict:
+    """A floor (``measure(n)``, ms) at each size with LeanExecutor and with rclpy's executor
+    (``rclpy_count`` frames or rounds), printed and kept in ``into[key]`` and
+    ``into[key + "_rclpy_executor"]``; returns the LeanExecutor figures by size."""
+    lean = {n: measure(n) for n in sizes}
+    slow = {n: measure(n, "rclpy", rclpy_count) for n in sizes}
+    into[key] = {str(n): ms for n, ms in lean.items()}
+    into[key + "_rclpy_executor"] = {str(n): ms for n, ms in slow.items()}
+    print(f"\n== floor: {what}, ms ==")
+    for n in sizes:
+        rate = f" ({1e3 / lean[n]:.0f} a second)" if per_second else ""
+        print(f"  n = {n}: {lean[n]:.3f}{rate} with LeanExecutor, {slow[n]:.3f} with rclpy's SingleThreadedExecutor")
+    return lean
+
+
 def bench_graph(sizes, controllers, duration: float) -> dict:
     from herding_control.scenario import MAX_COORDINATE, parse_scenario
     from herding_sim.engine import simulate
@@ -539,26 +546,28 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
     out: dict = {"floor": bench_floor()}
     rtt = out["floor"]["round_trip_p50_ms"]
     # a lockstep frame's floor: a hub, n answerers and a recorder, bare (FANOUT_PEER)
-    frame_floor = {n: bench_fanout_floor(n) for n in sizes}
-    out["floor"]["lockstep_frame_ms"] = {str(n): ms for n, ms in frame_floor.items()}
-    out["floor"]["lockstep_frame_ms_rclpy_executor"] = {str(n): bench_fanout_floor(n, "rclpy", 500) for n in sizes}
-    print("\n== floor: a lockstep frame of bare rclpy processes (a hub sends, n answer, a recorder reads), ms ==")
-    for n in sizes:
-        print(
-            f"  n = {n}: {frame_floor[n]:.3f} ({1e3 / frame_floor[n]:.0f} frames/s) with LeanExecutor, "
-            f"{out['floor']['lockstep_frame_ms_rclpy_executor'][str(n)]:.3f} with rclpy's SingleThreadedExecutor"
-        )
+    frame_floor = floor_table(
+        out["floor"],
+        "lockstep_frame_ms",
+        "a lockstep frame of bare rclpy processes (a hub sends, n answer, a recorder reads)",
+        bench_fanout_floor,
+        sizes,
+        500,
+        per_second=True,
+    )
     # approach 2's floor: a round of n bare processes and a recorder, all to all (ROUND_PEER)
-    rounds_floor = {n: bench_round_floor(n) for n in sizes} if "dual_subgradient" in controllers else {}
-    if rounds_floor:
-        out["floor"]["dual_round_ms"] = {str(n): ms for n, ms in rounds_floor.items()}
-        out["floor"]["dual_round_ms_rclpy_executor"] = {str(n): bench_round_floor(n, "rclpy", 300) for n in sizes}
-        print("\n== floor: an all-to-all round of n bare rclpy processes and a recorder, ms ==")
-        for n in sizes:
-            print(
-                f"  n = {n}: {rounds_floor[n]:.3f} with LeanExecutor, "
-                f"{out['floor']['dual_round_ms_rclpy_executor'][str(n)]:.3f} with rclpy's SingleThreadedExecutor"
-            )
+    rounds_floor = (
+        floor_table(
+            out["floor"],
+            "dual_round_ms",
+            "an all-to-all round of n bare rclpy processes and a recorder",
+            bench_round_floor,
+            sizes,
+            300,
+        )
+        if "dual_subgradient" in controllers
+        else {}
+    )
     print("\n== ROS 2 graph, lockstep: frames per second, frame-to-last-setpoint latency, memory ==")
     print(f"   (beside: the in-process engine on the same scenario, and the latency over the {rtt:.2f} ms round trip)")
     print(
