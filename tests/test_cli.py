@@ -98,3 +98,31 @@ def test_the_run_summary_counts_the_frames_the_monitor_never_took_in(tmp_path):
     assert json.loads((tmp_path / "summary.json").read_text())["frames_not_recorded"] == 7
     (tmp_path / "sim_summary.json").write_text(json.dumps({"frames": 801}))  # a simulator that could not say
     assert _merge(tmp_path, s, "completed", g, 1.0)["frames_not_recorded"] is None
+
+
+def test_a_file_the_launcher_polls_is_never_read_half_written(tmp_path):
+    """progress, hold, recorded and the summaries are replaced whole (outputs.write_atomic): a
+    reader polling while the writer rewrites sees a whole file every time. With Path.write_text
+    (truncate, then write) a stall test's reader once read an empty progress file and failed."""
+    import threading
+
+    from herding_sim.outputs import write_atomic
+
+    path = tmp_path / "progress"
+    write_atomic(path, "0.0000 60.0000\n")
+    done = threading.Event()
+
+    def writer() -> None:
+        for k in range(3000):
+            write_atomic(path, f"{k * 0.05:.4f} 60.0000\n")
+        done.set()
+
+    t = threading.Thread(target=writer)
+    t.start()
+    reads = 0
+    while not done.is_set():
+        assert len(path.read_text().split()) == 2
+        reads += 1
+    t.join()
+    assert reads > 0 and path.read_text() == f"{2999 * 0.05:.4f} 60.0000\n"
+    assert not (tmp_path / "progress.tmp").exists()

@@ -53,7 +53,7 @@ from herding_control.ros_common import (
 from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
 from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
-from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_summary
+from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_atomic, write_summary
 from herding_sim.summary import CommandRecord, summarize
 
 # Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
@@ -247,9 +247,7 @@ class Monitor(HerdingNode):
         text = json.dumps({"frame": self.t[-1] if self.t else None, "status": self.status_t, "statuses": self.status_n})
         if text != self._recorded:
             self._recorded = text
-            tmp = self.out / "recorded.tmp"
-            tmp.write_text(text)
-            tmp.replace(self.out / "recorded")
+            write_atomic(self.out / "recorded", text)
 
     def on_frame(self, frame) -> None:
         now = time.monotonic()

@@ -33,11 +33,18 @@ def _json_safe(value):
     return value
 
 
+def write_atomic(path: Path, text: str) -> None:
+    """Replace ``path`` with ``text`` whole: a reader (the launcher polls progress, hold and
+    recorded while the nodes rewrite them) sees the old file or the new one, never an empty or
+    half-written one (Path.write_text truncates first)."""
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
 def write_summary(path: Path, summary: dict) -> None:
     """Write summary.json atomically (a reader never sees half a file)."""
-    tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(_json_safe(summary), indent=2, sort_keys=False) + "\n")
-    os.replace(tmp, path)
+    write_atomic(path, json.dumps(_json_safe(summary), indent=2, sort_keys=False) + "\n")
 
 
 def write_trajectory(path: Path, t, names, positions, yaws) -> None:

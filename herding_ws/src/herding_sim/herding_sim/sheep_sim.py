@@ -56,6 +56,7 @@ from herding_control.ros_common import (
 from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
 from herding_sim.integrate import IntegrationError
+from herding_sim.outputs import write_atomic
 from herding_sim.world import World, body_yaws
 
 CLOCKS = ("lockstep", "realtime")
@@ -410,7 +411,7 @@ class SheepSim(HerdingNode):
             self.held_at = t
             self.hold_since = time.monotonic()
             self.hold_confirmed: float | None = None
-            Path(self.out_dir, "hold").write_text(f"{t:.6f} {','.join(n for n, _ in due)}\n")
+            write_atomic(Path(self.out_dir, "hold"), f"{t:.6f} {','.join(n for n, _ in due)}\n")
             self._hold_timer = self.create_timer(0.02, self.check_hold)
         return True
 
@@ -515,7 +516,7 @@ class SheepSim(HerdingNode):
         now = time.monotonic()
         if force or now - self._progress_at > 0.2:
             self._progress_at = now
-            Path(self.out_dir, "progress").write_text(f"{t:.4f} {self.scenario.duration:.4f}\n")
+            write_atomic(Path(self.out_dir, "progress"), f"{t:.4f} {self.scenario.duration:.4f}\n")
 
     def finish(self, how: str) -> None:
         self.finished = True
@@ -554,12 +555,12 @@ class SheepSim(HerdingNode):
             "faults_seen": self.fault_log,
             "clock": self.clock_mode,
         }
-        p = Path(self.out_dir, "sim_summary.json")
-        p.write_text(
+        write_atomic(
+            Path(self.out_dir, "sim_summary.json"),
             json.dumps(
                 {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in data.items()}, indent=2
             )
-            + "\n"
+            + "\n",
         )
 
     def close(self) -> None:
