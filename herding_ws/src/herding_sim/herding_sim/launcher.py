@@ -24,6 +24,7 @@ from pathlib import Path
 from herding_control.scenario import Scenario
 from herding_sim.bag import bag_is_complete, recover_bag
 from herding_sim.netns import LabNetwork
+from herding_sim.outputs import write_atomic
 
 PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
 STACK_SIGNAL = signal.SIGUSR1  # = ros_common.STACK_SIGNAL: a node writes its threads' stacks to its log
@@ -462,7 +463,7 @@ def _do_held_kills(out: Path, g: Graph, kills: list[tuple[str, float]]) -> float
         except subprocess.TimeoutExpired:
             pass
         g.events.append(f"fault injected: SIGKILL to {name} at t = {t:.2f} s (the frame of t = {t:.2f} s held for it)")
-    done.write_text(f"{stamp}\n")
+    write_atomic(done, f"{stamp}\n")
     return t
 
 
