@@ -60,7 +60,8 @@ from herding_sim.summary import CommandRecord, summarize
 # reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
 # the whole frames' and the statuses' (FRAME_HISTORY) are deep, the commands' keep the last one
 # (a robot must never be handed a stale command), so a stalled monitor's bag can lack commands.
-# A reader's depth (FRAME_HISTORY here) is shared by all the topic's writers: every dog's statuses.
+# A reader's depth (FRAME_HISTORY here) is shared by all the topic's writers: every dog's rounds
+# on /herding/dual (whose writers keep only the last 100 each); the statuses' reader keeps all.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 RECORD_RELIABLE = QoSProfile(
