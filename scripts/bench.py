@@ -265,6 +265,27 @@ def bag_frames(path: Path) -> tuple[list[tuple[int, int, int]], int]:
     return frames, len(n_dogs)
 
 
+def round_cost(path: Path) -> dict | None:
+    """Approach 2's rounds from a run's bag: every DogStatus's step time against its rounds, fitted
+    with a line, step = fixed + rounds x round. The slope is what a round costs, the intercept what a
+    step costs besides its rounds (the problem, Algorithm 1's start, the command); the step time
+    over the rounds (``dual_ms_per_round``) mixes the two where steps take few rounds."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    rounds, ms = [], []
+    with path.open("rb") as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _s, _ch, _m, st in reader.iter_decoded_messages(topics=["/herding/status"]):
+            if st.iterations > 0:
+                rounds.append(st.iterations)
+                ms.append(st.solve_time * 1e3)
+    if len(set(rounds)) < 2:
+        return None  # every step took the same number of rounds: no slope to fit
+    slope, fixed = np.polyfit(rounds, ms, 1)
+    return {"round_ms": float(slope), "fixed_ms": float(fixed), "steps": len(rounds), "rounds_max": max(rounds)}
+
+
 def steady_rate(frames: list[tuple[int, int, int]]) -> tuple[float, float]:
     """Frames per second once frame 0 is answered (the start: every dog's first step, and its
     wait until DDS has reported every other dog alive, up to one liveliness announcement
@@ -515,6 +536,8 @@ def graph_run(data: dict, inspect=None, **kw) -> tuple[int, dict, list[float]]:
         path.write_text(yaml.safe_dump(data))
         os.environ.pop("ROS_DOMAIN_ID", None)
         code, summary = run_graph(parse_scenario(data, str(path)), path, Path(tmp) / "out", **kw)
+        if summary.get("ended") == "interrupted":  # the launcher took the Ctrl-C to stop its graph: stop here too
+            raise KeyboardInterrupt
         bag = Path(tmp) / "out" / "run.mcap"
         frames = bag_frames(bag)[0] if bag.exists() else []
         lat = [(last - first) / 1e6 for _, first, last in frames]
@@ -578,14 +601,18 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
         f"{'dog MB':>7} {'total MB':>8} {'procs':>6} {'faults':>6}"
     )
     print("   (fps: all frames over the run's wall time; steady: once frame 0 is answered, the latency p99 too;")
-    print("    x floor: a steady frame's time over the bare lockstep frame's; / floor: a round's over a bare round's)")
+    print("    x floor: a steady frame's time over the bare lockstep frame's; ms/round: the slope of a dog's step")
+    print("    time against its rounds (round_cost); / floor: that over a bare round's)")
     for n in sizes:
         for c, mode in [(c, m) for c in controllers for m in ("faithful", "robust")]:
             data = nvn_scenario(n, c, duration)
             if mode == "robust":
                 make_robust(data)
             ref = simulate(parse_scenario(data))
-            code, summary, lat = graph_run(data, timeout=600)
+            dual = c == "dual_subgradient"
+            code, summary, lat = graph_run(
+                data, timeout=600, inspect=(lambda out: round_cost(out / "run.mcap")) if dual else None
+            )
             statuses = summary.get("iterations_median", 0.0)
             frames = summary.get("frames", 0)
             wall = summary.get("wall_time") or float("nan")
@@ -619,8 +646,14 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                     else None
                 ),
                 "dual_round_floor_ms": rounds_floor.get(n) if c == "dual_subgradient" else None,
+                # a round's cost by a line through (rounds, step time) of every status: round_cost
+                "dual_round_fit": summary.get("inspected") if dual else None,
                 "dog_peak_rss_mb": max(dog_mb) if dog_mb else None,
                 "processes": len(summary.get("processes", {})),
+                # CPU (ms) of each process a frame, from /proc while frames flowed (the launcher's
+                # cpu_per_frame_ms), and in all: against cores x frame time, how CPU-bound the run is
+                "cpu_ms_per_frame": summary.get("cpu_per_frame_ms"),
+                "total_cpu_ms_per_frame": sum((summary.get("cpu_per_frame_ms") or {}).values()) or None,
                 "breached": summary.get("breached"),
                 # the in-process run left the arena (the faithful approach 1 can run away): the
                 # graph drops those poses as garbage and its dogs wait pose_wait for each frame
@@ -628,12 +661,9 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             }
             out[f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else "")] = row
             rounds = f"{row['dual_rounds_median']:.0f}" if row["dual_rounds_median"] else "-"
-            per = f"{row['dual_ms_per_round']:.2f}" if row["dual_ms_per_round"] else "-"
-            floor = (
-                f"{row['dual_ms_per_round'] / row['dual_round_floor_ms']:.1f}"
-                if row["dual_ms_per_round"] and row["dual_round_floor_ms"]
-                else "-"
-            )
+            fit = row["dual_round_fit"] or {}
+            per = f"{fit['round_ms']:.2f}" if fit else "-"
+            floor = f"{fit['round_ms'] / row['dual_round_floor_ms']:.1f}" if fit and row["dual_round_floor_ms"] else "-"
             print(
                 f"{n:>5} {c:>17} {mode:>8} {row['fps']:>7.1f} {row['steady_fps'] or np.nan:>7.1f} "
                 f"{row['floor_fps'] / (row['steady_fps'] or np.nan):>7.1f} "
@@ -674,6 +704,8 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
                 "latency_p99_ms": pct(lat, 99),
                 "step_p99_ms": (summary.get("solve_time_p99_us") or float("nan")) / 1e3,
                 "loop_latency_ms": summary.get("simulator", {}).get("answer_latency_ms"),
+                "cpu_ms_per_frame": summary.get("cpu_per_frame_ms"),
+                "total_cpu_ms_per_frame": sum((summary.get("cpu_per_frame_ms") or {}).values()) or None,
             }
             loop = row["loop_latency_ms"] or {}
             out[f"{n}v{n}/{c}/robust/realtime"] = row
@@ -1124,6 +1156,8 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
             "peak_rss_mb": rss,
             "total_peak_rss_mb": sum(rss.values()),
             "fault_events": len(summary.get("fault_events", [])),
+            "cpu_ms_per_frame": summary.get("cpu_per_frame_ms"),
+            "total_cpu_ms_per_frame": sum((summary.get("cpu_per_frame_ms") or {}).values()) or None,
         }
         out[f"{n}v{n}/one_to_one/robust/compose{compose}"] = row
         print(
@@ -1205,7 +1239,12 @@ def main() -> int:
     p.add_argument("--sizes", default="2,5,10,20,50", help="n = m for the core figures")
     p.add_argument("--graph-sizes", default="2,5,10", help="n = m for the graph figures")
     p.add_argument("--repeats", type=int, default=200)
-    p.add_argument("--duration", type=float, default=3.0, help="simulated seconds per graph run")
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=10.0,
+        help="simulated seconds per graph run (long enough for each process's CPU to be sampled while frames flow)",
+    )
     p.add_argument(
         "--transport-duration",
         type=float,
@@ -1227,6 +1266,7 @@ def main() -> int:
     out_path = Path(a.out)
     if out_path.exists():
         results = {**json.loads(out_path.read_text()), **results}
+    results["dates"] = results.get("dates", {}) | dict.fromkeys(a.parts, results["date"])  # when each part ran
     if "core" in a.parts:
         results["core"] = bench_core([int(x) for x in a.sizes.split(",")], a.repeats)
         results["solvers"] = bench_solvers([int(x) for x in a.sizes.split(",")], a.repeats)

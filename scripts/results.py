@@ -785,6 +785,10 @@ def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, 
     data["faults"] = fault_data(work)
     data["dual_rounds"] = dual_rounds_data()
     data["sparse"] = sparse_data()
+    bench_path = ROOT / "bench" / "results.json"
+    measured = json.loads(bench_path.read_text()) if bench_path.exists() else {}
+    if all(k in measured for k in ("graph", "realtime", "scale")):  # what scripts/bench measured: rendered here
+        data["graph"] = graph_data(bench_path)
     data["seconds"] = time.time() - t0
     return data
 
@@ -1120,6 +1124,224 @@ def render_sparse(d: dict) -> list[str]:
     return [*lines, ""]
 
 
+GRAPH_TITLE = "## The ROS graph at the paper's scale: speed against issue 11's goals"
+# Issue 11's lockstep goals: (n = m, controller, mode, frames/s at least).
+GRAPH_FPS_GOALS = [
+    (5, "one_to_one", "faithful", 150.0),
+    (5, "one_to_one", "robust", 100.0),
+    (5, "dual_subgradient", "faithful", 60.0),
+    (5, "dual_subgradient", "robust", 60.0),
+    (10, "one_to_one", "faithful", 60.0),
+    (10, "one_to_one", "robust", 60.0),
+    (10, "dual_subgradient", "faithful", 25.0),
+    (10, "dual_subgradient", "robust", 25.0),
+]
+GRAPH_ROUND_GOAL_MS = 2.0  # approach 2 at 5 dogs, a round
+GRAPH_WALL_RATIO_GOAL = 4.0  # graph over in-process wall time, 5 dogs
+REALTIME_SETPOINT_P99_GOAL_MS = 10.0
+REALTIME_DUAL_STEP_P99_GOAL_MS = 40.0
+SCALE_FPS_GOAL = 10.0  # 50 v 50 composed, one_to_one lockstep
+CPU_BOUND_SHARE = 0.8  # a run whose processes use this share of cores x frame time is taken as CPU-bound
+
+
+def graph_data(bench_path: Path) -> dict:
+    """The figures `scripts/bench graph realtime scale` measured (bench/results.json): this section
+    renders them against issue 11's goals; it measures nothing itself."""
+    b = json.loads(bench_path.read_text())
+    missing = [k for k in ("graph", "realtime", "scale") if k not in b]
+    if missing:
+        raise SystemExit(f"{bench_path}: no {', '.join(missing)} figures: run scripts/bench {' '.join(missing)} first")
+
+    def slim(row: dict) -> dict:  # a process's CPU is kept summed by kind, as the section shows it
+        cpu = row.get("cpu_ms_per_frame")
+        return {k: v for k, v in row.items() if k != "cpu_ms_per_frame"} | (
+            {"cpu_by_kind": cpu_by_kind(cpu)} if cpu else {}
+        )
+
+    shown = {f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else "") for n, c, mode, _ in GRAPH_FPS_GOALS}
+    shown |= {f"5v5/{c}" + m for c in ("centralized", "one_to_one", "dual_subgradient") for m in ("", "/robust")}
+    graph = {"floor": b["graph"]["floor"]} | {k: slim(v) for k, v in b["graph"].items() if k in shown}
+    return {
+        "machine": b.get("machine", {}),
+        "dates": b.get("dates", {}),
+        "graph": graph,
+        "realtime": {k: slim(v) for k, v in b["realtime"].items()},
+        "scale": {k: slim(v) for k, v in b["scale"].items()},
+        "source": str(bench_path.relative_to(ROOT)),
+    }
+
+
+def cpu_by_kind(cpu: dict[str, float] | None) -> dict[str, float]:
+    """A run's CPU a frame (ms, from /proc) summed by kind of process: dogs, bridges, simulator, monitor."""
+    out = {"dogs": 0.0, "bridges": 0.0, "simulator": 0.0, "monitor": 0.0}
+    for name, ms in (cpu or {}).items():
+        if name.endswith("_controller") or name.startswith("dogs_"):
+            out["dogs"] += ms
+        elif name.endswith("_bridge"):
+            out["bridges"] += ms
+        elif name == "sheep_sim":
+            out["simulator"] += ms
+        elif name == "monitor":
+            out["monitor"] += ms
+    return out
+
+
+def render_graph(d: dict) -> list[str]:
+    """Issue 11's figures, each beside its goal, the floor measured in the same bench run and, where
+    a goal is missed, what the run's CPU says it would take."""
+    g, rt, sc = d["graph"], d["realtime"], d["scale"]
+    floor = g["floor"]
+    cores = d["machine"]["cpus"]
+    ok = lambda met: "yes" if met else "**no**"  # noqa: E731
+    when = lambda part: d.get("dates", {}).get(part, "(date not recorded)")  # noqa: E731
+    lines = [
+        GRAPH_TITLE,
+        "",
+        f"From `{d['source']}` (`scripts/bench graph realtime scale`, on {cores} cores: the graph figures measured "
+        f"{when('graph')}, the realtime ones {when('realtime')}, the composed ones {when('scale')}). Every figure is "
+        "beside a floor "
+        "measured in the same bench run, with the same executor and QoS: bare rclpy processes doing only a "
+        "frame's messaging (a hub sends a frame, n processes answer, a recorder reads both), or only an "
+        "all-to-all round of n processes on one reliable topic. The nodes' CPU is read from /proc while frames "
+        "flow (`summary.json: cpu_per_frame_ms`). A run whose processes spend about cores x frame time of CPU "
+        "a frame is CPU-bound: its frame rate moves only with the CPU a frame, so where a goal is missed the "
+        "last column says how little CPU a frame the goal needs at the same share of the cores.",
+        "",
+        "Lockstep, steady (once frame 0 is answered), 10 s of simulated time:",
+        "",
+        "| n = m | controller | mode | frames/s | goal | met | frame (ms) | bare frame (ms) | x floor | "
+        "CPU a frame, all processes (ms) | of cores x frame time | the goal needs |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n, c, mode, goal in GRAPH_FPS_GOALS:
+        row = g.get(f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else ""))
+        if not row or not row.get("steady_fps"):
+            lines.append(f"| {n} | {c} | {mode} | not measured | {goal:g} | - | | | | | | |")
+            continue
+        fps = row["steady_fps"]
+        frame = 1e3 / fps
+        bare = floor["lockstep_frame_ms"][str(n)]
+        cpu = row.get("total_cpu_ms_per_frame")
+        met = fps >= goal and row["ok"] and not row["fault_events"] and not row["missing_commands"]
+        share = cpu / (cores * frame) if cpu else 0.0
+        busy = f"{share:.0%}" if cpu else "-"
+        if met or not cpu:
+            need = "-"
+        elif share < CPU_BOUND_SHARE:  # the frame waits on something else than the CPU
+            need = f"not CPU-bound ({share:.0%} of the cores)"
+        else:
+            need = f"{cpu * fps / goal:.1f} ms of CPU a frame ({fps / goal - 1:+.0%})"
+        note = " (runaway: dogs beyond the arena, poses dropped)" if row.get("runaway") else ""
+        lines.append(
+            f"| {n} | {c} | {mode} | {fps:.1f}{note} | {goal:g} | {ok(met)} | {frame:.2f} | {bare:.2f} | "
+            f"{frame / bare:.1f} | {cpu if cpu else float('nan'):.1f} | {busy} | {need} |"
+        )
+    lines += [
+        "",
+        f"Approach 2's rounds at 5 dogs (goal: {GRAPH_ROUND_GOAL_MS:g} ms a round), against an all-to-all round of "
+        "5 bare processes and a recorder:",
+        "",
+        "A round's cost is the slope of a line through every dog's step time against its rounds (DogStatus "
+        "`solve_time` and `iterations` from the bag, `scripts/bench` `round_cost`); its intercept is what a step "
+        "costs besides its rounds (the rows, Algorithm 1's start, the command).",
+        "",
+        "| mode | steps | rounds a step, median / most | ms a round | met | ms a step besides its rounds | "
+        "bare round (ms) | x floor |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for mode in ("faithful", "robust"):
+        row = g.get("5v5/dual_subgradient" + ("/robust" if mode == "robust" else ""))
+        fit = (row or {}).get("dual_round_fit")
+        if not fit:
+            continue
+        per, bare = fit["round_ms"], floor["dual_round_ms"]["5"]
+        lines.append(
+            f"| {mode} | {fit['steps']} | {row['dual_rounds_median']:.0f} / {fit['rounds_max']} | {per:.2f} | "
+            f"{ok(per <= GRAPH_ROUND_GOAL_MS)} | {fit['fixed_ms']:.2f} | {bare:.2f} | {per / bare:.1f} |"
+        )
+    lines += [
+        "",
+        f"Graph over in-process wall time at 5 dogs (goal: at most {GRAPH_WALL_RATIO_GOAL:g}x; steady frames/s of "
+        "the in-process engine over the graph's, the same scenario):",
+        "",
+        "| controller | mode | in-process frames/s | graph frames/s | ratio | met |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in ("centralized", "one_to_one", "dual_subgradient"):
+        for mode in ("faithful", "robust"):
+            row = g.get(f"5v5/{c}" + ("/robust" if mode == "robust" else ""))
+            if not row or not row.get("steady_wall_ratio"):
+                continue
+            r = row["steady_wall_ratio"]
+            lines.append(
+                f"| {c} | {mode} | {row['in_process_fps']:.0f} | {row['steady_fps']:.1f} | {r:.1f} | "
+                f"{ok(r <= GRAPH_WALL_RATIO_GOAL)} |"
+            )
+    rtt50 = floor["round_trip_p50_ms"]
+    lines += [
+        "",
+        f"Realtime 20 Hz for 60 s, robust mode (goals: no missed command; setpoint latency p99 at most "
+        f"{REALTIME_SETPOINT_P99_GOAL_MS:g} ms; approach 2's step p99 at most {REALTIME_DUAL_STEP_P99_GOAL_MS:g} ms). "
+        "Setpoint latency: from the frame to its last setpoint, as the recorder received them; loop: from the "
+        "frame's sending to each dog's answer, at the simulator (`simulator.answer_latency_ms`). Every process "
+        "wakes on the same frame, so a frame's CPU spread over the cores is about the least the last answer "
+        f"waits. Floor: a PoseStamped round trip, {rtt50:.2f} ms p50.",
+        "",
+        "| n = m | controller | missed | fault events | setpoint p50 / p99 (ms) | met | loop p50 / p99 (ms) | "
+        "step p99 (ms) | met | CPU a frame, all processes (ms) | over the cores (ms) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    order = ("centralized", "one_to_one", "dual_subgradient")
+    by_size = sorted(rt.items(), key=lambda kv: (int(kv[0].split("v")[0]), order.index(kv[0].split("/")[1])))
+    for key, row in by_size:
+        nm, c = key.split("/")[:2]
+        loop = row.get("loop_latency_ms") or {}
+        cpu = row.get("total_cpu_ms_per_frame")
+        dual = c == "dual_subgradient"
+        met_lat = row["missed_commands"] == 0 and row["latency_p99_ms"] <= REALTIME_SETPOINT_P99_GOAL_MS
+        step = "-" if not dual else ok(row["step_p99_ms"] <= REALTIME_DUAL_STEP_P99_GOAL_MS)
+        lines.append(
+            f"| {nm.split('v')[0]} | {c} | {row['missed_commands']} | {row['fault_events']} | "
+            f"{row['latency_p50_ms']:.1f} / {row['latency_p99_ms']:.1f} | {ok(met_lat)} | "
+            f"{loop.get('p50', float('nan')):.1f} / {loop.get('p99', float('nan')):.1f} | {row['step_p99_ms']:.1f} | "
+            f"{step} | {cpu if cpu else float('nan'):.1f} | {cpu / cores if cpu else float('nan'):.1f} |"
+        )
+    lines += [
+        "",
+        f"Past 10 dogs: `herd run --compose 10` (ten dogs and their bridges a process), one_to_one, robust, "
+        f"lockstep (goal at 50 v 50: completes, at least {SCALE_FPS_GOAL:g} frames/s):",
+        "",
+        "| n = m | completed | frames/s (steady) | met | processes | total memory (MB) | largest process (MB) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for key, row in sc.items():
+        nm = key.split("/")[0]
+        fps = row.get("steady_fps") or float("nan")
+        rss = row.get("peak_rss_mb") or {}
+        met = "-" if nm != "50v50" else ok(row["completed"] and fps >= SCALE_FPS_GOAL)
+        lines.append(
+            f"| {nm.split('v')[0]} | {row['completed']} | {fps:.1f} | {met} | {row['processes']} | "
+            f"{row['total_peak_rss_mb']:.0f} | {max(rss.values(), default=0):.0f} |"
+        )
+    lines += [
+        "",
+        "Where a lockstep frame's CPU goes (ms a frame, summed over the processes of each kind):",
+        "",
+        "| n = m | controller | mode | dogs | bridges | simulator | monitor | all | cores x frame time |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for n, c, mode, _ in GRAPH_FPS_GOALS:
+        row = g.get(f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else ""))
+        if not row or not row.get("cpu_by_kind") or not row.get("steady_fps"):
+            continue
+        k = row["cpu_by_kind"]
+        lines.append(
+            f"| {n} | {c} | {mode} | {k['dogs']:.1f} | {k['bridges']:.1f} | {k['simulator']:.1f} | "
+            f"{k['monitor']:.1f} | {sum(k.values()):.1f} | {cores * 1e3 / row['steady_fps']:.1f} |"
+        )
+    return [*lines, ""]
+
+
 def render_reading(data: dict) -> list[str]:
     lib = data["library"]
     own_dt = [r for r in lib if r["dt"] == 0.05]
@@ -1164,6 +1386,8 @@ def render(data: dict) -> str:
         doc += render_sparse(data["sparse"])
     if "predict" in data:
         doc += render_predict(data["predict"])
+    if "graph" in data:
+        doc += render_graph(data["graph"])
     doc += render_reading(data)
     doc += [f"_Generated in {data['seconds']:.0f} s._", ""]
     return "\n".join(doc)
@@ -1176,6 +1400,8 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
     data = json.loads(data_path.read_text()) if data_path.exists() else {}
     if section == "sparse":
         data[section], render_one, title = sparse_data(), render_sparse, SPARSE_TITLE
+    elif section == "graph":
+        data[section], render_one, title = graph_data(ROOT / "bench" / "results.json"), render_graph, GRAPH_TITLE
     else:
         data[section], render_one, title = predict_data(work, jobs, runs), render_predict, PREDICT_TITLE
     data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
@@ -1205,8 +1431,9 @@ def main() -> int:
     p.add_argument("--predict-runs", type=int, default=300, help="seeded starts per configuration, predict section")
     p.add_argument(
         "--section",
-        choices=("sparse", "predict"),
-        help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md",
+        choices=("sparse", "predict", "graph"),
+        help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md "
+        "(graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals)",
     )
     a = p.parse_args()
     warnings.filterwarnings("ignore")
