@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar, Protocol
+from typing import ClassVar, NamedTuple, Protocol
 
 import numpy as np
 
@@ -45,17 +45,35 @@ def _pairs(x_S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return d, dist
 
 
-def sheep_dynamics(x_S: np.ndarray, x_D: np.ndarray, x_G: np.ndarray, gains: SheepGains) -> np.ndarray:
+class _Geometry(NamedTuple):
+    """What eq. (1) and its Jacobians share at a state: the sheep-sheep offsets ``d`` (..., m, m, 2)
+    (``d[i, j] = x_Sj - x_Si``) and distances ``dist`` (inf on the diagonal), the sheep-dog offsets
+    ``e`` (..., m, n, 2) (``e[i, l] = x_Si - x_Dl``) and distances ``r``."""
+
+    d: np.ndarray
+    dist: np.ndarray
+    e: np.ndarray
+    r: np.ndarray
+
+
+def _geometry(x_S: np.ndarray, x_D: np.ndarray) -> _Geometry:
+    d, dist = _pairs(x_S)
+    e = x_S[..., :, None, :] - x_D[..., None, :, :]
+    return _Geometry(d, dist, e, _norm(e))
+
+
+def sheep_dynamics(
+    x_S: np.ndarray, x_D: np.ndarray, x_G: np.ndarray, gains: SheepGains, geo: _Geometry | None = None
+) -> np.ndarray:
     """f_i(x) for every sheep, eq. (1): cohesion/repulsion, goal attraction, dog repulsion. (m, 2).
 
     Leading batch dimensions are allowed: ``x_S`` (..., m, 2) and ``x_D`` (..., n, 2) give
     (..., m, 2), one herd per batch entry (the predictive guard rolls many futures at once).
+    ``geo``: the state's ``_geometry``, when the caller has it already.
     """
-    d, dist = _pairs(x_S)
+    d, dist, e, r = _geometry(x_S, x_D) if geo is None else geo
     cohesion = gains.k_S * np.einsum("...ij,...ijk->...ik", 1.0 - gains.R_S**3 / dist**3, d)
     goal = gains.k_G * (np.asarray(x_G) - x_S)
-    e = x_S[..., :, None, :] - x_D[..., None, :, :]  # e[i, l] = x_Si - x_Dl
-    r = _norm(e)
     # e / |e|^3 written as e_hat / |e|^2: no overflow when a dog is very far away.
     repulsion = gains.k_D * np.einsum("...il,...ilk->...ik", (1.0 / r) ** 2, e / r[..., None])
     return cohesion + goal + repulsion
@@ -69,27 +87,27 @@ def _cohesion_jacobian(d: np.ndarray, dist: np.ndarray, R_S: float) -> np.ndarra
     return scale[..., None, None] * _I2 + (3.0 * R_S**3 / dist**3)[..., None, None] * outer
 
 
-def _repulsion_jacobian(e: np.ndarray) -> np.ndarray:
-    """Q(e) = d/de [e / |e|^3] = I / |e|^3 - 3 e e^T / |e|^5, per pair."""
-    r = _norm(e)
+def _repulsion_jacobian(e: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Q(e) = d/de [e / |e|^3] = I / |e|^3 - 3 e e^T / |e|^5, per pair (``r`` = |e|)."""
     unit = e / r[..., None]
     outer = np.einsum("...a,...b->...ab", unit, unit)
     return ((1.0 / r) ** 3)[..., None, None] * (_I2 - 3.0 * outer)
 
 
-def sheep_jacobians(x_S: np.ndarray, x_D: np.ndarray, gains: SheepGains) -> tuple[np.ndarray, np.ndarray]:
+def sheep_jacobians(
+    x_S: np.ndarray, x_D: np.ndarray, gains: SheepGains, geo: _Geometry | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """Analytic Jacobians of eq. (1).
 
     Returns ``J_S`` (m, m, 2, 2) with ``J_S[j, i] = J^S_ji = d f_i / d x_Sj`` (j = i included) and
     ``J_D`` (n, m, 2, 2) with ``J_D[l, i] = J^D_li = d f_i / d x_Dl``. Each 2x2 block is
-    ``[a, b] = d f_i[a] / d x[b]``.
+    ``[a, b] = d f_i[a] / d x[b]``. ``geo``: the state's ``_geometry``, when the caller has it.
     """
     m = x_S.shape[0]
-    d, dist = _pairs(x_S)  # d[i, j] = x_Sj - x_Si
+    d, dist, e, r = _geometry(x_S, x_D) if geo is None else geo  # d[i, j] = x_Sj - x_Si, e[i, l]
     G = _cohesion_jacobian(d, dist, gains.R_S)  # G[i, j]; zero on the diagonal since d = 0 there
     G[np.arange(m), np.arange(m)] = 0.0
-    e = x_S[:, None, :] - x_D[None, :, :]  # e[i, l]
-    Q = _repulsion_jacobian(e)  # Q[i, l]
+    Q = _repulsion_jacobian(e, r)  # Q[i, l]
 
     J_S = gains.k_S * np.swapaxes(G, 0, 1).copy()  # J_S[j, i] = k_S G(d_ij), j != i
     diag = -gains.k_S * G.sum(axis=1) - gains.k_G * _I2 + gains.k_D * Q.sum(axis=1)
@@ -143,6 +161,10 @@ class SheepModel(ABC):
         """``J_S`` (m, m, 2, 2), ``J_S[j, i] = d f_i / d x_Sj``, and ``J_D`` (n, m, 2, 2),
         ``J_D[l, i] = d f_i / d x_Dl``, of ``raw``."""
 
+    def raw_linearize(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``raw`` and ``raw_jacobians`` at one state; a model whose two share work overrides it."""
+        return self.raw(x_S, x_D), *self.raw_jacobians(x_S, x_D)
+
     def velocity(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
         """What the sheep do: ``raw`` capped at ``max_speed``. (m, 2)."""
         return saturate(self.raw(x_S, x_D), self.max_speed)[0]
@@ -151,8 +173,7 @@ class SheepModel(ABC):
         self, x_S: np.ndarray, x_D: np.ndarray, capped: bool = False
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """f, J_S, J_D at this state; with ``capped`` (and a ``max_speed``) those of the capped model."""
-        f = self.raw(x_S, x_D)
-        J_S, J_D = self.raw_jacobians(x_S, x_D)
+        f, J_S, J_D = self.raw_linearize(x_S, x_D)
         if capped and self.max_speed is not None:
             return saturate_model(f, J_S, J_D, self.max_speed)
         return f, J_S, J_D
@@ -173,6 +194,10 @@ class Boids(SheepModel):
 
     def raw_jacobians(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         return sheep_jacobians(x_S, x_D, self.gains)
+
+    def raw_linearize(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        geo = _geometry(x_S, x_D)  # the pair offsets and distances, once for f and its Jacobians
+        return sheep_dynamics(x_S, x_D, self.x_G, self.gains, geo), *sheep_jacobians(x_S, x_D, self.gains, geo)
 
 
 class SheepModelFactory(Protocol):

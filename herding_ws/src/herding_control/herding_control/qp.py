@@ -144,6 +144,7 @@ class SlackQP:
         self.form = form
         self._qp: Any = None  # proxsuite.proxqp.dense.QP
         self._shape: tuple[int, int] | None = None
+        self._buffers: tuple | None = None  # ((R, nv), H, g, C, upper bounds): see _matrices
 
     def reset(self) -> None:
         """Forget the warm start (the next solve builds the QP afresh)."""
@@ -152,14 +153,29 @@ class SlackQP:
     def _matrices(
         self, A: np.ndarray, b: np.ndarray, u_nom: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        f = self.form
+        """H, g, C and the upper bounds of this step's problem. What depends only on the shape
+        (H, the polygon and slack blocks of C, their bounds) is built once per shape and kept;
+        a step writes its rows, b and nominal into those buffers (proxsuite copies what it is given)."""
         R, nv = A.shape
+        if self._buffers is None or self._buffers[0] != (R, nv):
+            self._buffers = ((R, nv), *self._template(R, nv))
+        _, H, g, C, up = self._buffers
+        C[:R, :nv] = A
+        up[:R] = b
+        if u_nom is not None:
+            g[:nv] = -2.0 * np.asarray(u_nom, float).ravel()
+        else:
+            g[:nv] = 0.0
+        return H, g, C, up
+
+    def _template(self, R: int, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """H, g, C and the upper bounds for R rows on nv velocities, the rows and b left zero."""
+        f = self.form
         ns = R if f.has_slack else 0
         polys = [] if f.polygon is None else [f.polygon] * (nv // 2)
         S = sum(N.shape[0] for N, _ in polys)
         C = np.zeros((R + S + ns, nv + ns))
-        C[:R, :nv] = A
-        up = [b]
+        up = [np.zeros(R)]
         row = R
         for k, (N, c) in enumerate(polys):
             C[row : row + N.shape[0], 2 * k : 2 * k + 2] = N
@@ -174,8 +190,6 @@ class SlackQP:
         if ns:
             H[nv:, nv:] = 2.0 * f.slack_quadratic * np.eye(R)
         g = np.zeros(nv + ns)
-        if u_nom is not None:
-            g[:nv] = -2.0 * np.asarray(u_nom, float).ravel()
         if ns:
             g[nv:] = f.slack_linear
         return H, g, C, np.concatenate(up)

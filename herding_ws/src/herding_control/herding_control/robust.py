@@ -34,11 +34,11 @@ def guard_targets(x_S: np.ndarray, x_D: np.ndarray, zones: Zones, dog_of: np.nda
     n, m = x_D.shape[0], x_S.shape[0]
     clear = clearance(x_S, zones).min(axis=1)  # (m,)
     out = np.full(n, -1)
-    if dog_of is not None:
-        for k in range(n):
-            mine = np.flatnonzero(dog_of == k)
-            if mine.size:
-                out[k] = mine[np.argmin(clear[mine])]
+    if dog_of is not None:  # each dog's sheep nearest to a zone (the lowest index on a tie)
+        order = np.lexsort((np.arange(m), clear, dog_of))  # by dog, then clearance, then index
+        first = np.ones(m, dtype=bool)
+        first[1:] = dog_of[order[1:]] != dog_of[order[:-1]]
+        out[dog_of[order[first]]] = order[first]
         return out
     pick = np.argsort(clear, kind="stable")[: min(n, m)]
     dist = np.linalg.norm(x_D[:, None] - x_S[None, pick], axis=-1)  # (n, len(pick))
