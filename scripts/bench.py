@@ -385,16 +385,26 @@ ex.add_node(node)
 def body(r):
     s = struct.pack("<ii", me, r) + b"x" * 143
     return b"\x00\x01\x00\x00" + struct.pack("<I", len(s) + 1) + s + b"\x00"
-def timed(publish, complete):
+def linger(seconds=1.0):
+    # stay a while before leaving: a reader that lost one of this process's last messages gets
+    # it again only from a writer that is still there (one peer that left at once hung another)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+def timed(publish, complete, patience=30.0):
     # after a second: publish r, spin until complete(r), count times; print ms per r after 20
     time.sleep(1.0)
     for r in range(count):
         if r == 20:
             t0 = time.perf_counter()
         publish(r)
+        waited = time.monotonic()
         while not complete(r):
             ex.spin_once(timeout_sec=1.0)
-    print(f"{(time.perf_counter() - t0) / (count - 20) * 1e3:.4f}")
+            if time.monotonic() - waited > patience:
+                sys.exit(f"process {me}: round {r} not complete after {patience:g} s")
+    print(f"{(time.perf_counter() - t0) / (count - 20) * 1e3:.4f}", flush=True)
+    linger()
 """
 
 
@@ -423,7 +433,7 @@ while pub.get_subscription_count() < n + 1 or node.count_publishers("/bench/roun
 if me < 0:
     while len(have.get(rounds - 1, ())) < n and time.monotonic() < deadline + 120:
         ex.spin_once(timeout_sec=0.1)
-    sys.exit(0)
+    sys.exit(0 if len(have.get(rounds - 1, ())) >= n else "the recorder did not hear the last round")
 timed(lambda r: pub.publish(body(r)), lambda r: len(have.get(r, ())) >= n - 1)
 """
 )
@@ -469,7 +479,8 @@ if me != 0:
     done = lambda: last and last[-1] == frames - 1 and len(answers.get(frames - 1, ())) == n
     while not done() and time.monotonic() < deadline + 120:
         ex.spin_once(timeout_sec=0.1)
-    sys.exit(0)
+    linger()
+    sys.exit(0 if done() else "the last frame never came")
 timed(lambda r: pub.publish(body(r)), lambda r: len(answers.get(r, ())) >= n)
 """
 )
