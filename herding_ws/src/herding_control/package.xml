@@ -13,7 +13,6 @@
   <exec_depend>herding_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <exec_depend>python3-scipy</exec_depend>
   <!-- proxsuite: `pip install proxsuite` (rosdep key python3-proxsuite-pip where defined). -->
   <exec_depend>python3-proxsuite-pip</exec_depend>
 

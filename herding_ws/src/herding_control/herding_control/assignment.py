@@ -1,23 +1,25 @@
 """Dog-to-sheep assignment for approach 1: a minimum-cost matching (Hungarian method).
 
 Every dog runs this on the same mocap frame and gets the same answer: the algorithm is
-deterministic, so no negotiation is needed.
+deterministic (ties go to the lower index), so no negotiation is needed.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 
 def hungarian(cost: np.ndarray) -> np.ndarray:
     """Minimum-cost assignment of rows to columns for an (n, m) cost with n <= m.
 
-    Returns ``col`` (n,) with ``col[r]`` the column given to row r: scipy's
-    ``linear_sum_assignment`` (shortest augmenting paths, Crouse 2016), deterministic for a given
-    cost, so every dog that solves the same frame gets the same matching. 1-2 us at 5 x 5 and
-    10 x 10 where the numpy form this replaced took 190 and 670 us (the guard nominal matches
-    dogs to sheep every frame).
+    Returns ``col`` (n,) with ``col[r]`` the column given to row r. Shortest augmenting path
+    with potentials (Jonker-Volgenant form), O(n^2 m), on Python floats: at the sizes of a herd
+    a scalar loop beats array operations (5 x 5: 16 us, 10 x 10: 70 us, 50 x 50: 1.5 ms, where
+    numpy's per-call cost made the vectorized scans of the same algorithm 190 us, 670 us and
+    5.5 ms; the guard nominal matches dogs to sheep every frame). scipy's linear_sum_assignment
+    takes 1-2 us but its import costs every node process 46 MB. Ties go to the lower index.
     """
     cost = np.asarray(cost, dtype=float)
     n, m = cost.shape
@@ -25,9 +27,46 @@ def hungarian(cost: np.ndarray) -> np.ndarray:
         raise ValueError(f"hungarian: {n} rows cannot each get one of {m} columns")
     if not np.all(np.isfinite(cost)):
         raise ValueError("hungarian: cost has non-finite entries")
-    rows, col = linear_sum_assignment(cost)
-    assert np.array_equal(rows, np.arange(n))  # every row matched, in order (n <= m)
-    return col.astype(int)
+    c = cost.tolist()
+    u = [0.0] * (n + 1)  # row potentials (1-based; 0 is the virtual row)
+    v = [0.0] * (m + 1)  # column potentials
+    row_of = [0] * (m + 1)  # row_of[j] = 1-based row matched to column j; 0 = free
+    way = [0] * (m + 1)
+    for i in range(1, n + 1):
+        row_of[0] = i
+        j0 = 0
+        minv = [math.inf] * (m + 1)
+        used = [False] * (m + 1)
+        while True:
+            used[j0] = True
+            i0 = row_of[j0]
+            row, u_i = c[i0 - 1], u[i0]
+            delta, j1 = math.inf, 0
+            for j in range(1, m + 1):
+                if not used[j]:
+                    reduced = row[j - 1] - u_i - v[j]
+                    if reduced < minv[j]:
+                        minv[j], way[j] = reduced, j0
+                    if minv[j] < delta:
+                        delta, j1 = minv[j], j
+            for j in range(m + 1):
+                if used[j]:
+                    u[row_of[j]] += delta
+                    v[j] -= delta
+                else:
+                    minv[j] -= delta
+            j0 = j1
+            if row_of[j0] == 0:
+                break
+        while j0:  # augment along the path
+            j1 = way[j0]
+            row_of[j0] = row_of[j1]
+            j0 = j1
+    col = np.empty(n, dtype=int)
+    for j in range(1, m + 1):
+        if row_of[j]:
+            col[row_of[j] - 1] = j - 1
+    return col
 
 
 def assign_sheep_to_dogs(x_D: np.ndarray, x_S: np.ndarray) -> np.ndarray:
