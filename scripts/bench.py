@@ -385,6 +385,14 @@ ex.add_node(node)
 def body(r):
     s = struct.pack("<ii", me, r) + b"x" * 143
     return b"\x00\x01\x00\x00" + struct.pack("<I", len(s) + 1) + s + b"\x00"
+def leave(status=0):
+    # out without DDS's teardown: participants that all leave at once can deadlock in Fast DDS
+    # 2.14's (see run_node); a bare peer has nothing more to write than what it printed
+    import os
+    if not isinstance(status, int):
+        print(status, file=sys.stderr)
+    sys.stdout.flush(); sys.stderr.flush()
+    os._exit(status if isinstance(status, int) else 1)
 def linger(seconds=1.0):
     # stay a while before leaving: a reader that lost one of this process's last messages gets
     # it again only from a writer that is still there (one peer that left at once hung another)
@@ -402,9 +410,10 @@ def timed(publish, complete, patience=30.0):
         while not complete(r):
             ex.spin_once(timeout_sec=1.0)
             if time.monotonic() - waited > patience:
-                sys.exit(f"process {me}: round {r} not complete after {patience:g} s")
+                leave(f"process {me}: round {r} not complete after {patience:g} s")
     print(f"{(time.perf_counter() - t0) / (count - 20) * 1e3:.4f}", flush=True)
     linger()
+    leave(0)
 """
 
 
@@ -429,11 +438,12 @@ deadline = time.monotonic() + 30
 while pub.get_subscription_count() < n + 1 or node.count_publishers("/bench/round") < n + (me < 0):
     ex.spin_once(timeout_sec=0.05)
     if time.monotonic() > deadline:
-        sys.exit("the peers did not come up")
+        leave("the peers did not come up")
 if me < 0:
     while len(have.get(rounds - 1, ())) < n and time.monotonic() < deadline + 120:
         ex.spin_once(timeout_sec=0.1)
-    sys.exit(0 if len(have.get(rounds - 1, ())) >= n else "the recorder did not hear the last round")
+    linger()
+    leave(0 if len(have.get(rounds - 1, ())) >= n else "the recorder did not hear the last round")
 timed(lambda r: pub.publish(body(r)), lambda r: len(have.get(r, ())) >= n - 1)
 """
 )
@@ -474,13 +484,13 @@ deadline = time.monotonic() + 30
 while not ready():
     ex.spin_once(timeout_sec=0.05)
     if time.monotonic() > deadline:
-        sys.exit("the processes did not come up")
+        leave("the processes did not come up")
 if me != 0:
     done = lambda: last and last[-1] == frames - 1 and len(answers.get(frames - 1, ())) == n
     while not done() and time.monotonic() < deadline + 120:
         ex.spin_once(timeout_sec=0.1)
     linger()
-    sys.exit(0 if done() else "the last frame never came")
+    leave(0 if done() else "the last frame never came")
 timed(lambda r: pub.publish(body(r)), lambda r: len(answers.get(r, ())) >= n)
 """
 )
