@@ -172,7 +172,9 @@ class DogNode(HerdingNode):
                     self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
                 )
         subscribe_mocap(self, common, self.frames.names, self.on_pose, self.on_whole_frame)
-        self.create_timer(0.02, self.flush_partial_frame)
+        # A partial frame is completed within pose_wait / 2 of its due time. Every wake of an idle
+        # process costs about 0.45 ms here: at 20 ms this timer made an idle dog 2.3 % of a core.
+        self.create_timer(min(0.05, self.pose_wait / 2), self.flush_partial_frame)
         if self.scenario.controller == "dual_subgradient":
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS, event_callbacks=QUIET_PUB)
             # Raw: a message's sender is read from its first bytes, and only a neighbour's is
