@@ -265,6 +265,13 @@ def bag_frames(path: Path) -> tuple[list[tuple[int, int, int]], int]:
     return frames, len(n_dogs)
 
 
+def cpu_fields(summary: dict) -> dict:
+    """A run's CPU (ms) a frame of each process, from /proc while frames flowed (the launcher's
+    cpu_per_frame_ms), and in all: against cores x frame time, how CPU-bound the run is."""
+    cpu = summary.get("cpu_per_frame_ms")
+    return {"cpu_ms_per_frame": cpu, "total_cpu_ms_per_frame": sum((cpu or {}).values()) or None}
+
+
 def round_cost(path: Path) -> dict | None:
     """Approach 2's rounds from a run's bag: every DogStatus's step time against its rounds, fitted
     with a line, step = fixed + rounds x round. The slope is what a round costs, the intercept what a
@@ -671,10 +678,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 "dual_round_fit": summary.get("inspected") if dual else None,
                 "dog_peak_rss_mb": max(dog_mb) if dog_mb else None,
                 "processes": len(summary.get("processes", {})),
-                # CPU (ms) of each process a frame, from /proc while frames flowed (the launcher's
-                # cpu_per_frame_ms), and in all: against cores x frame time, how CPU-bound the run is
-                "cpu_ms_per_frame": summary.get("cpu_per_frame_ms"),
-                "total_cpu_ms_per_frame": sum((summary.get("cpu_per_frame_ms") or {}).values()) or None,
+                **cpu_fields(summary),
                 "breached": summary.get("breached"),
                 # the in-process run left the arena (the faithful approach 1 can run away): the
                 # graph drops those poses as garbage and its dogs wait pose_wait for each frame
@@ -725,8 +729,7 @@ def bench_realtime(sizes, controllers, duration: float) -> dict:
                 "latency_p99_ms": pct(lat, 99),
                 "step_p99_ms": (summary.get("solve_time_p99_us") or float("nan")) / 1e3,
                 "loop_latency_ms": summary.get("simulator", {}).get("answer_latency_ms"),
-                "cpu_ms_per_frame": summary.get("cpu_per_frame_ms"),
-                "total_cpu_ms_per_frame": sum((summary.get("cpu_per_frame_ms") or {}).values()) or None,
+                **cpu_fields(summary),
             }
             loop = row["loop_latency_ms"] or {}
             out[f"{n}v{n}/{c}/robust/realtime"] = row
@@ -1177,8 +1180,7 @@ def bench_scale(sizes, compose: int, duration: float) -> dict:
             "peak_rss_mb": rss,
             "total_peak_rss_mb": sum(rss.values()),
             "fault_events": len(summary.get("fault_events", [])),
-            "cpu_ms_per_frame": summary.get("cpu_per_frame_ms"),
-            "total_cpu_ms_per_frame": sum((summary.get("cpu_per_frame_ms") or {}).values()) or None,
+            **cpu_fields(summary),
         }
         out[f"{n}v{n}/one_to_one/robust/compose{compose}"] = row
         print(

@@ -787,7 +787,7 @@ def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, 
     data["sparse"] = sparse_data()
     bench_path = ROOT / "bench" / "results.json"
     measured = json.loads(bench_path.read_text()) if bench_path.exists() else {}
-    if all(k in measured for k in ("graph", "realtime", "scale")):  # what scripts/bench measured: rendered here
+    if all(k in measured for k in GRAPH_PARTS):  # what scripts/bench measured: rendered here
         data["graph"] = graph_data(bench_path)
     data["seconds"] = time.time() - t0
     return data
@@ -1142,13 +1142,20 @@ REALTIME_SETPOINT_P99_GOAL_MS = 10.0
 REALTIME_DUAL_STEP_P99_GOAL_MS = 40.0
 SCALE_FPS_GOAL = 10.0  # 50 v 50 composed, one_to_one lockstep
 CPU_BOUND_SHARE = 0.8  # a run whose processes use this share of cores x frame time is taken as CPU-bound
+GRAPH_CONTROLLERS = ("centralized", "one_to_one", "dual_subgradient")
+GRAPH_PARTS = ("graph", "realtime", "scale")  # the scripts/bench parts the section renders
+
+
+def graph_key(n: int, controller: str, mode: str) -> str:
+    """A lockstep row's key in bench/results.json's graph figures (bench_graph)."""
+    return f"{n}v{n}/{controller}" + ("/robust" if mode == "robust" else "")
 
 
 def graph_data(bench_path: Path) -> dict:
     """The figures `scripts/bench graph realtime scale` measured (bench/results.json): this section
     renders them against issue 11's goals; it measures nothing itself."""
     b = json.loads(bench_path.read_text())
-    missing = [k for k in ("graph", "realtime", "scale") if k not in b]
+    missing = [k for k in GRAPH_PARTS if k not in b]
     if missing:
         raise SystemExit(f"{bench_path}: no {', '.join(missing)} figures: run scripts/bench {' '.join(missing)} first")
 
@@ -1158,8 +1165,8 @@ def graph_data(bench_path: Path) -> dict:
             {"cpu_by_kind": cpu_by_kind(cpu)} if cpu else {}
         )
 
-    shown = {f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else "") for n, c, mode, _ in GRAPH_FPS_GOALS}
-    shown |= {f"5v5/{c}" + m for c in ("centralized", "one_to_one", "dual_subgradient") for m in ("", "/robust")}
+    shown = {graph_key(n, c, mode) for n, c, mode, _ in GRAPH_FPS_GOALS}
+    shown |= {graph_key(5, c, mode) for c in GRAPH_CONTROLLERS for mode in ("faithful", "robust")}
     graph = {"floor": b["graph"]["floor"]} | {k: slim(v) for k, v in b["graph"].items() if k in shown}
     return {
         "machine": b.get("machine", {}),
@@ -1214,7 +1221,7 @@ def render_graph(d: dict) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, c, mode, goal in GRAPH_FPS_GOALS:
-        row = g.get(f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else ""))
+        row = g.get(graph_key(n, c, mode))
         if not row or not row.get("steady_fps"):
             lines.append(f"| {n} | {c} | {mode} | not measured | {goal:g} | - | | | | | | |")
             continue
@@ -1250,7 +1257,7 @@ def render_graph(d: dict) -> list[str]:
         "|---|---|---|---|---|---|---|---|",
     ]
     for mode in ("faithful", "robust"):
-        row = g.get("5v5/dual_subgradient" + ("/robust" if mode == "robust" else ""))
+        row = g.get(graph_key(5, "dual_subgradient", mode))
         fit = (row or {}).get("dual_round_fit")
         if not fit:
             continue
@@ -1267,9 +1274,9 @@ def render_graph(d: dict) -> list[str]:
         "| controller | mode | in-process frames/s | graph frames/s | ratio | met |",
         "|---|---|---|---|---|---|",
     ]
-    for c in ("centralized", "one_to_one", "dual_subgradient"):
+    for c in GRAPH_CONTROLLERS:
         for mode in ("faithful", "robust"):
-            row = g.get(f"5v5/{c}" + ("/robust" if mode == "robust" else ""))
+            row = g.get(graph_key(5, c, mode))
             if not row or not row.get("steady_wall_ratio"):
                 continue
             r = row["steady_wall_ratio"]
@@ -1291,8 +1298,9 @@ def render_graph(d: dict) -> list[str]:
         "step p99 (ms) | met | CPU a frame, all processes (ms) | over the cores (ms) |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    order = ("centralized", "one_to_one", "dual_subgradient")
-    by_size = sorted(rt.items(), key=lambda kv: (int(kv[0].split("v")[0]), order.index(kv[0].split("/")[1])))
+    by_size = sorted(
+        rt.items(), key=lambda kv: (int(kv[0].split("v")[0]), GRAPH_CONTROLLERS.index(kv[0].split("/")[1]))
+    )
     for key, row in by_size:
         nm, c = key.split("/")[:2]
         loop = row.get("loop_latency_ms") or {}
@@ -1331,7 +1339,7 @@ def render_graph(d: dict) -> list[str]:
         "|---|---|---|---|---|---|---|---|---|",
     ]
     for n, c, mode, _ in GRAPH_FPS_GOALS:
-        row = g.get(f"{n}v{n}/{c}" + ("/robust" if mode == "robust" else ""))
+        row = g.get(graph_key(n, c, mode))
         if not row or not row.get("cpu_by_kind") or not row.get("steady_fps"):
             continue
         k = row["cpu_by_kind"]
