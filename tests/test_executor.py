@@ -173,3 +173,26 @@ def test_nodes_of_one_process_share_a_liveliness_watch(contexts):
     other.destroy_publisher(writer)
     spin_until(ex, lambda: heard["a"][-1:] == heard["b"][-1:] == [False], 10, "both to hear it gone")
     ex.shutdown()
+
+
+def test_a_callback_that_destroys_an_entity_leaves_the_spin_going(contexts):
+    """A timer that destroys itself (and a subscription) from its callback: the next wait is made
+    without them, and the other timer keeps running (a stale wait set raised RCLError before)."""
+    lean_ctx, _ = contexts
+    node = rclpy.create_node("lean", context=lean_ctx)
+    ex = LeanExecutor(context=lean_ctx)
+    ex.add_node(node)
+    once, ticks = [], []
+    sub = node.create_subscription(TwistStamped, "/t", lambda _m: None, RELIABLE)
+
+    def last_time():
+        once.append(1)
+        node.destroy_subscription(sub)
+        node.destroy_timer(timer)
+
+    timer = node.create_timer(0.01, last_time)
+    node.create_timer(0.01, lambda: ticks.append(1))
+    spin_until(ex, lambda: len(ticks) >= 10, 5.0, "ten ticks of the timer that stays")
+    assert once == [1]
+    assert sub not in list(node.subscriptions) and timer not in list(node.timers)
+    node.destroy_node()

@@ -379,6 +379,11 @@ def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
     assert topics["/herding/dual"] == "herding_msgs/msg/DualMultipliers"
     assert counts["/vrpn_mocap/dog_1/pose"] == s.steps + 1
     assert counts["/herding/status"] == 2 * (s.steps + 1) or counts["/herding/status"] == 2 * s.steps
+    for d in ("dog_0", "dog_1"):
+        # every setpoint from frame 0 on: the monitor reads poses once the dogs' writers matched it
+        assert counts[f"/{d}/velocity_setpoint"] >= s.steps, counts
+        # every bridge answered (a single integrator's bridge is not waited for frame by frame)
+        assert counts[f"/{d}/wheel_speeds"] == counts[f"/{d}/cmd_vel"] > 0, counts
     # the bag decodes with the recorded schemas
     from mcap_ros2.decoder import DecoderFactory
 

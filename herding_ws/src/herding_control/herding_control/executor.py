@@ -166,8 +166,8 @@ class LeanExecutor(Executor):
         polled = now - self._events_at >= EVENT_PERIOD
         try:
             plan.fill(polled)
-        except InvalidHandle:  # an entity destroyed since the plan was made: make it again
-            self._plan = None
+        except (InvalidHandle, _rclpy.RCLError):  # an entity destroyed since the plan was made (by a
+            self._plan = None  # callback of the last wake-up): make the plan again
             return
         ws = plan.wait_set
         timeout = timeout_sec_to_nsec(timeout_sec)

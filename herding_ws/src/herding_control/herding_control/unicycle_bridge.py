@@ -2,7 +2,8 @@
 
 Subscribes /<robot>/velocity_setpoint and the robot's mocap pose (for its heading); publishes
 /<robot>/cmd_vel (body frame, stamped with the setpoint's stamp) and /<robot>/wheel_speeds.
-With no setpoint for ``timeout`` seconds it commands zero.
+With no setpoint for ``timeout`` seconds it commands zero. Its command writers appear once its
+pose and setpoint readers have matched a writer each (``open_when_read``).
 """
 
 from __future__ import annotations
@@ -68,15 +69,30 @@ class UnicycleBridge(HerdingNode):
         self.pending: PlanarTwist | None = None
         self.last_setpoint = time.monotonic()
         self.stopped = True
+        self.cmd_pub: Any = None
+        self.wheel_pub: Any = None
+        subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
+        self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, COMMAND_QOS, raw=True)
+        self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
+        # The commands are written once the pose and the setpoint are read: whoever waits for this
+        # bridge's writers (the simulator for a unicycle's cmd_vel, a recorder for both) then
+        # waits for a bridge that can answer frame 0. A reader can match its writer seconds late
+        # on a loaded machine (DDS discovery), and a bridge that had not was silent for a run.
+        self._readers = list(self.subscriptions)
+        self._gate = self.create_timer(0.05, self.open_when_read)
+        self.open_when_read()
+
+    def open_when_read(self) -> None:
+        """Make the command writers once every reader of this bridge has matched a writer."""
+        if self.cmd_pub is not None or any(r.get_publisher_count() < 1 for r in self._readers):
+            return
+        self._gate.cancel()
         self.cmd_pub = self.create_publisher(
             TwistStamped, cmd_vel_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
         )
         self.wheel_pub = self.create_publisher(
             WheelSpeeds, wheel_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
         )
-        subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
-        self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, COMMAND_QOS, raw=True)
-        self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
 
     def on_pose(self, msg: MocapPose | None) -> None:
         if msg is None or not pose_is_finite(msg):
@@ -124,6 +140,9 @@ class UnicycleBridge(HerdingNode):
 
     def send(self, key: int, v: float, w: float) -> None:
         """cmd_vel and the wheel speeds, stamped ``key`` ns (the setpoint's), in the robot's frame."""
+        if self.cmd_pub is None:  # a setpoint and a pose came before discovery said so: open now
+            self._readers = []
+            self.open_when_read()
         left, right, v, w, saturated = unicycle_to_wheels(v, w, self.robot)
         self.cmd_pub.publish(serialize_twist(key, self.name, float(v), 0.0, float(w)))
         units = int(wheel_units(left, self.robot)), int(wheel_units(right, self.robot))
@@ -137,6 +156,8 @@ class UnicycleBridge(HerdingNode):
 
     def close(self) -> None:
         """On shutdown, leave the robot stopped."""
+        if self.cmd_pub is None:  # it never wrote a command
+            return
         try:
             self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)
         except Exception:  # the context may already be gone

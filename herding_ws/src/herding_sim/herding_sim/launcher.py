@@ -184,7 +184,9 @@ class Graph:
             "monitor",
             "herding_sim",
             "monitor",
-            {**base, **frames, "out_dir": self.out, "animate": str(self.animate).lower()},
+            # its pose readers (which the simulator waits for) once the nodes' writers have matched
+            # its other readers: less than the simulator's discovery_timeout (30 s)
+            {**base, **frames, "out_dir": self.out, "animate": str(self.animate).lower(), "wait_for_writers": 20.0},
         )
         dogs = [d.name for d in s.dogs]
         for i in range(0, len(dogs) if self.compose else 0, max(self.compose, 1)):
@@ -213,6 +215,7 @@ class Graph:
                 # the monitor on every pose topic, and the dogs there or (with the monitor) on the frames
                 "expected_subscribers": 1 if frames else len(s.dogs) + 1,
                 "expected_frame_subscribers": len(s.dogs) + 1 if frames else 0,
+                "expected_bridge_subscribers": 1,  # every dog has its bridge, single integrators too
             },
         )
 

@@ -122,6 +122,16 @@ class Monitor(HerdingNode):
         self.live_all = declare(
             self, "live_all_topics", False, "Serve every recorded topic live, not only the scene and the status."
         )
+        self.wait_for_writers = declare(
+            self,
+            "wait_for_writers",
+            0.0,
+            "Seconds to wait, before reading any pose, for every command, status and multiplier "
+            "writer to match (a simulator starts on the monitor's pose readers, so nothing the "
+            "nodes send is missed); 0: read poses at once (a mocap driver that does not wait).",
+            lo=0.0,
+            hi=3600.0,
+        )
         self.live: LiveView | None = None
         live_channels = [(MARKERS_TOPIC, MARKERS_TYPE)]  # what the live view will serve: (topic, type)
         self.sheep = [b.name for b in s.sheep]
@@ -156,19 +166,23 @@ class Monitor(HerdingNode):
         self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
         self.closed = False
 
-        def sub(msg_type, topic: str, qos, handler=None, parse=None, **kw) -> None:
+        # The pose readers are made last (``_read_poses``): with ``wait_for_writers``, once every
+        # other reader has matched its writers, since the simulator sends frame 0 only once its
+        # pose writers have matched the monitor.
+        self._pose_subs: list[tuple] = []
+        self._gated: list[tuple[object, int]] = []  # (reader, the writers it must match)
+        self._made_at = time.monotonic()
+
+        def sub(msg_type, topic: str, qos, handler=None, parse=None, writers: int = 0, **kw) -> None:
             type_name = f"{msg_type.__module__.split('.')[0]}/msg/{msg_type.__name__}"
             if topic != DUAL_TOPIC and (self.live_all or topic in LAYOUT_TOPICS):
                 live_channels.append((topic, type_name))
             read = parse or (lambda raw: deserialize_message(raw, msg_type))
-            self.create_subscription(
-                msg_type,
-                topic,
-                lambda raw: self.on_raw(topic, type_name, msg_type, raw, handler, read),
-                qos,
-                raw=True,
-                **kw,
-            )
+            args = (msg_type, topic, lambda raw: self.on_raw(topic, type_name, msg_type, raw, handler, read), qos)
+            if not writers:
+                self._pose_subs.append((args, kw))
+                return
+            self._gated.append((self.create_subscription(*args, raw=True, **kw), writers))
 
         # With frame_topic (the simulator's whole frames), frames are read from there, reliably:
         # a monitor that falls behind still gets every one. The per-body topics are recorded
@@ -180,13 +194,15 @@ class Monitor(HerdingNode):
             sub(PoseStamped, topic, RECORD_BE, on_pose, parse_pose, event_callbacks=QUIET_SUB)
         if whole:
             sub(NamedPoseArray, common.frame_topic, RECORD_RELIABLE, self.on_whole_frame, read_frame)
+        n = len(self.dogs)
         for d in self.dogs:
-            sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, lambda m, d=d: self.on_setpoint(d, m), parse_twist)
-            sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE)
-            sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE)
-        sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status)
+            on_setpoint = lambda m, d=d: self.on_setpoint(d, m)  # noqa: E731
+            sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, on_setpoint, parse_twist, writers=1)
+            sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE, writers=1)
+            sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE, writers=1)
+        sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status, writers=n)
         if s.controller == "dual_subgradient":
-            sub(DualMultipliers, DUAL_TOPIC, RECORD_RELIABLE)
+            sub(DualMultipliers, DUAL_TOPIC, RECORD_RELIABLE, writers=n)
         if live_port:  # once its channels are known: they exist before any client can connect
             try:
                 self.live = LiveView(live_port, live_host, channels=live_channels)
@@ -195,6 +211,28 @@ class Monitor(HerdingNode):
                 self.get_logger().error(f"live view off: {e}")
         self.publish_markers(static_only=True)
         self.create_timer(0.05, self.flush_partial_frame)
+        self._gate = self.create_timer(0.05, self._read_poses) if self.wait_for_writers > 0 else None
+        if self._gate is None:
+            self._read_poses()
+
+    def _read_poses(self) -> None:
+        """Make the pose readers: at once, or once every other reader has matched its writers
+        (``wait_for_writers``: at most that long, then with a warning naming what is missing)."""
+        short = [r.topic_name for r, n in self._gated if r.get_publisher_count() < n]
+        waited = time.monotonic() - self._made_at
+        if short and waited < self.wait_for_writers:
+            return
+        if self._gate is not None:
+            self._gate.cancel()
+            self._gate = None
+            if short:
+                self.get_logger().warning(
+                    f"reading poses without every writer after {waited:.1f} s: {', '.join(short[:5])}"
+                    " (what they sent before they matched is not recorded)"
+                )
+        for args, kw in self._pose_subs:
+            self.create_subscription(*args, raw=True, **kw)
+        self._pose_subs = []
 
     def on_raw(self, topic, type_name, msg_type, raw: bytes, handler, read) -> None:
         now = time.time_ns()

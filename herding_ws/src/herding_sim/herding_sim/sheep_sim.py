@@ -129,6 +129,16 @@ class SheepSim(HerdingNode):
             hi=10000,
             integer=True,
         )
+        self.expected_bridge = declare(
+            self,
+            "expected_bridge_subscribers",
+            1 if s.kinematics == "unicycle" else 0,
+            "Subscribers each dog's pose topic must have before frame 0 besides expected_subscribers "
+            "(its bridge; unicycles need one to move).",
+            lo=0,
+            hi=10000,
+            integer=True,
+        )
         self.discovery_timeout = declare(
             self, "discovery_timeout", 30.0, "Seconds to wait for the graph.", lo=0.0, hi=3600.0
         )
@@ -227,7 +237,7 @@ class SheepSim(HerdingNode):
             return
         s = self.scenario
         need = {
-            topic: self.expected + (1 if s.kinematics == "unicycle" and b in self.dogs else 0)
+            topic: self.expected + (self.expected_bridge if b in self.dogs else 0)
             for b, topic in ((b, self.pubs[b].topic_name) for b in self.pubs)
         }
         # matched in DDS, not only seen in the graph: a frame sent now reaches every reader
