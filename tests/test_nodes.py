@@ -218,8 +218,22 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, frame_t
                         },
                     )
                 )
+            # the mocap goes quiet: each bridge's watchdog stops its robot, once, timeout (0.5 s) on
+            quiet = time.monotonic()
+            stops = lambda: {n: [k for k in c if k not in keys] for n, c in mocap.cmd.items()}  # noqa: E731
+            mocap.spin_until(lambda: all(stops().values()), 10, "the bridges' stop commands", stops)
+            waited = time.monotonic() - quiet
+            mocap.spin(0.6)  # and no second stop
         finally:
             mocap.close()
+    assert waited >= 0.4, f"a bridge stopped its robot {waited:.2f} s after the last setpoint (timeout 0.5 s)"
+    for n, extra in stops().items():
+        assert len(extra) == 1, (n, extra)
+        c = mocap.cmd[n][extra[0]]
+        assert (c.twist.linear.x, c.twist.angular.z) == (0.0, 0.0)
+        w = mocap.wheels[n][extra[0]]
+        assert (w.left, w.right) == (0.0, 0.0)
+    assert "no setpoint for 0.5 s: commanding zero" in procs.log("dog_0_br")
 
     m = len(s.sheep)
     ctrl = HerdingController(s, frames[0][1][:m], frames[0][1][m:])

@@ -9,7 +9,6 @@ pose and setpoint readers have matched a writer each (``open_when_read``).
 from __future__ import annotations
 
 import math
-import time
 from collections import OrderedDict
 from typing import Any
 
@@ -67,13 +66,15 @@ class UnicycleBridge(HerdingNode):
         self.yaw_at: OrderedDict[int, float] = OrderedDict()  # heading by pose stamp
         self.pose_key = -1
         self.pending: PlanarTwist | None = None
-        self.last_setpoint = time.monotonic()
         self.stopped = True
         self.cmd_pub: Any = None
         self.wheel_pub: Any = None
         subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
         self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, COMMAND_QOS, raw=True)
-        self.create_timer(min(0.05, self.timeout / 2), self.check_timeout)
+        # A watchdog, not a poll: it is reset by every command, so it wakes the process only when
+        # no setpoint came for ``timeout`` (a 50 ms poll was 20 wake-ups a second, each costing
+        # about as much as a message here).
+        self.watchdog = self.create_timer(self.timeout, self.check_timeout)
         # The commands are written once the pose and the setpoint are read: whoever waits for this
         # bridge's writers (the simulator for a unicycle's cmd_vel, a recorder for both) then
         # waits for a bridge that can answer frame 0. A reader can match its writer seconds late
@@ -133,8 +134,8 @@ class UnicycleBridge(HerdingNode):
                 "no pose yet: cannot turn a setpoint into wheel speeds", throttle_duration_sec=1.0
             )
             return
-        self.last_setpoint = time.monotonic()
         self.stopped = False
+        self.watchdog.reset()
         v, w = si_to_unicycle(np.array([ux, uy]), np.array(yaw), self.d)
         self.send(key, float(v), float(w))
 
@@ -149,7 +150,8 @@ class UnicycleBridge(HerdingNode):
         self.wheel_pub.publish(serialize_wheels(key, self.name, float(left), float(right), *units, bool(saturated)))
 
     def check_timeout(self) -> None:
-        if not self.stopped and time.monotonic() - self.last_setpoint > self.timeout:
+        """The watchdog fired: ``timeout`` s (its period) since the last setpoint was taken."""
+        if not self.stopped:
             self.get_logger().warning(f"no setpoint for {self.timeout:g} s: commanding zero")
             self.stopped = True
             self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)
