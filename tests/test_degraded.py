@@ -89,20 +89,25 @@ def _pose(t, x, y):
 @pytest.mark.parametrize("sync", ["exact", "latest"])
 def test_a_frame_missing_a_body_completes_after_the_wait_with_its_last_pose_marked_stale(sync):
     fa = FrameAssembler(["a", "b"], sync)
+    assert not fa.has_partial()
     assert fa.add("a", _pose(0.0, 1.0, 0.0)) is None
+    assert fa.has_partial()  # a dog's flush timer runs while this holds (dog_node.arm_flush)
     assert fa.add("b", _pose(0.0, 2.0, 0.0)) is not None
+    assert not fa.has_partial()
     assert fa.add("a", _pose(0.05, 1.1, 0.0)) is None  # b's pose of 0.05 never comes
+    assert fa.has_partial()
     assert fa.flush_partial(0.05) is None  # not yet due
     time.sleep(0.06)
     f = fa.flush_partial(0.05)
     assert f is not None and f.t == pytest.approx(0.05)
     np.testing.assert_allclose(f.x, [[1.1, 0.0], [2.0, 0.0]])
     assert f.stale == {"b": pytest.approx(0.05)}
+    assert not fa.has_partial()
     assert fa.flush_partial(0.05) is None  # once
     # b is back: the next frame is whole again
     fa.add("a", _pose(0.10, 1.2, 0.0))
     g = fa.add("b", _pose(0.10, 2.1, 0.0))
-    assert g is not None and g.stale == {}
+    assert g is not None and g.stale == {} and not fa.has_partial()
     # garbage is dropped, not used
     assert fa.add("a", _pose(0.15, float("nan"), 0.0)) is None
     assert fa.add("b", _pose(0.15, 5e3, 0.0)) is None

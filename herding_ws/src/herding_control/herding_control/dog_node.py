@@ -172,9 +172,11 @@ class DogNode(HerdingNode):
                     self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
                 )
         subscribe_mocap(self, common, self.frames.names, self.on_pose, self.on_whole_frame)
-        # A partial frame is completed within pose_wait / 2 of its due time. Every wake of an idle
-        # process costs about 0.45 ms here: at 20 ms this timer made an idle dog 2.3 % of a core.
-        self.create_timer(min(0.05, self.pose_wait / 2), self.flush_partial_frame)
+        # A partial frame is completed within pose_wait / 2 of its due time. The timer runs only
+        # while there is one, or a frame waits for the graph (arm_flush): every wake of a process
+        # costs about as much as a message here, and whole sound frames leave nothing to flush.
+        self.flush_timer = self.create_timer(min(0.05, self.pose_wait / 2), self.flush_partial_frame)
+        self.flush_timer.cancel()
         if self.scenario.controller == "dual_subgradient":
             self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS, event_callbacks=QUIET_PUB)
             # Raw: a message's sender is read from its first bytes, and only a neighbour's is
@@ -212,6 +214,7 @@ class DogNode(HerdingNode):
             self.get_logger().warning(f"dropped a non-finite or out-of-range pose of {body}", throttle_duration_sec=1.0)
         if frame is not None:
             self.on_frame(frame)
+        self.arm_flush()
 
     def on_whole_frame(self, whole: WholeFrame) -> None:
         """A whole mocap frame (``frame_topic``): what ``on_pose`` does for each of its bodies."""
@@ -226,6 +229,12 @@ class DogNode(HerdingNode):
             )
         for frame in frames:
             self.on_frame(frame)
+        self.arm_flush()
+
+    def arm_flush(self) -> None:
+        """Start the flush timer if a partial frame or a frame waiting for the graph is pending."""
+        if self.flush_timer.is_canceled() and (self.waiting_frame is not None or self.frames.has_partial()):
+            self.flush_timer.reset()
 
     def flush_partial_frame(self) -> None:
         frame = self.frames.flush_partial(self.pose_wait)
@@ -233,6 +242,8 @@ class DogNode(HerdingNode):
             frame, self.waiting_frame = self.waiting_frame, None
         if frame is not None:
             self.on_frame(frame)
+        if self.waiting_frame is None and not self.frames.has_partial():
+            self.flush_timer.cancel()
 
     def on_liveliness(self, r: int, alive: bool) -> None:
         self.get_logger().info(f"DDS: {self.dogs[r]} {'alive' if alive else 'gone (its liveliness lapsed)'}")
@@ -281,6 +292,7 @@ class DogNode(HerdingNode):
     def on_frame(self, frame: Frame) -> None:
         if not self.matched():  # the first frames wait (lockstep: the simulator waits too)
             self.waiting_frame = frame
+            self.arm_flush()
             return
         if not self.due(frame):
             return

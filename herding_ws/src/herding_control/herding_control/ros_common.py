@@ -968,6 +968,14 @@ class FrameAssembler:
                     out.append(frame)
         return out
 
+    def has_partial(self) -> bool:
+        """Some body's pose of a frame not yet yielded is here, and the frame is not complete: what
+        ``flush_partial`` may complete later (a whole sound frame leaves nothing partial)."""
+        if self.sync == "exact":
+            return any(k > self.last_frame_key for k in self._pending)
+        fresh = sum(self._key[n] > self.last_frame_key for n in self.names)
+        return 0 < fresh < len(self.names)
+
     def flush_partial(self, wait: float) -> Frame | None:
         """The oldest pending frame, once it has waited ``wait`` s (wall) for bodies that have not
         come (a frozen or dropped marker): completed with those bodies' last poses, which the
