@@ -579,12 +579,10 @@ class WholeFrame:
 
     @cached_property
     def yaw(self) -> np.ndarray:  # (N,)
-        _, _, _, qx, qy, qz, qw = self.values.T
-        a, b = 2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)
-        # math.atan2 per body, as MocapPose.yaw: numpy's arctan2 takes a SIMD path on AVX-512
-        # machines that differs from C's atan2 in the last bit, and a dog reading whole frames
-        # must hold the headings a bridge reading one pose holds
-        return np.array([math.atan2(y, x) for y, x in zip(a.tolist(), b.tolist(), strict=True)], dtype=float)
+        # MocapPose.yaw, body by body: numpy's arctan2 takes a SIMD path on AVX-512 machines that
+        # differs from C's atan2 in the last bit, and a dog reading whole frames must hold the
+        # headings a bridge reading one pose holds
+        return np.array([p.yaw for p in self.poses], dtype=float)
 
 
 _last_frame: tuple[bytes, WholeFrame | None] = (b"", None)

@@ -85,9 +85,12 @@ class UnicycleBridge(HerdingNode):
 
     def open_when_read(self) -> None:
         """Make the command writers once every reader of this bridge has matched a writer."""
-        if self.cmd_pub is not None or any(r.get_publisher_count() < 1 for r in self._readers):
-            return
-        self._gate.cancel()
+        if self.cmd_pub is None and all(r.get_publisher_count() >= 1 for r in self._readers):
+            self.open()
+
+    def open(self) -> None:
+        """Make the command writers; the gate's timer goes (it would be in every wait after)."""
+        self.destroy_timer(self._gate)
         self.cmd_pub = self.create_publisher(
             TwistStamped, cmd_vel_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
         )
@@ -141,9 +144,8 @@ class UnicycleBridge(HerdingNode):
 
     def send(self, key: int, v: float, w: float) -> None:
         """cmd_vel and the wheel speeds, stamped ``key`` ns (the setpoint's), in the robot's frame."""
-        if self.cmd_pub is None:  # a setpoint and a pose came before discovery said so: open now
-            self._readers = []
-            self.open_when_read()
+        if self.cmd_pub is None:  # a setpoint and a pose came before the gate looked: open now
+            self.open()
         left, right, v, w, saturated = unicycle_to_wheels(v, w, self.robot)
         self.cmd_pub.publish(serialize_twist(key, self.name, float(v), 0.0, float(w)))
         units = int(wheel_units(left, self.robot)), int(wheel_units(right, self.robot))

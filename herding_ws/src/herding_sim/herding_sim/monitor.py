@@ -223,7 +223,7 @@ class Monitor(HerdingNode):
         if short and waited < self.wait_for_writers:
             return
         if self._gate is not None:
-            self._gate.cancel()
+            self.destroy_timer(self._gate)  # else it would be in every wait from now on
             self._gate = None
             if short:
                 self.get_logger().warning(
