@@ -24,11 +24,23 @@ def test_list_shows_every_library_scenario_with_its_description():
 
 @pytest.mark.slow
 def test_run_takes_a_library_name(tmp_path):
-    r = herd("run", "arena_dual_2v4", "--engine", "in_process", "--out", str(tmp_path / "o"))
+    r = herd("run", "paper_2v2", "--engine", "in_process", "--out", str(tmp_path / "o"))
     assert r.returncode == 0, r.stderr
     summary = json.loads((tmp_path / "o" / "summary.json").read_text())
-    assert summary["scenario"] == "arena_dual_2v4" and summary["controller"] == "dual_subgradient"
+    assert summary["scenario"] == "paper_2v2" and summary["controller"] == "one_to_one"
     assert "snapshots.png" in summary["outputs"]
+
+
+def test_run_without_plots_writes_the_data_and_no_figure(tmp_path):
+    short = tmp_path / "short.yaml"
+    short.write_text((SCENARIOS / "paper_2v2.yaml").read_text().replace("duration: 15.0", "duration: 1.0"))
+    r = herd("run", str(short), "--engine", "in_process", "--no-plots", "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["outputs"] == ["summary.json", "trajectory.csv"] and summary["steps"] == 20
+    assert not list((tmp_path / "o").glob("*.png"))
+    r = herd("run", str(short), "--no-plots", "--animate", "--out", str(tmp_path / "p"))
+    assert r.returncode == 2 and "--animate draws a figure" in r.stderr and not (tmp_path / "p").exists()
 
 
 def test_run_refuses_an_unknown_scenario_and_a_bad_file(tmp_path):

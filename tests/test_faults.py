@@ -37,10 +37,10 @@ def frames_of(scenario_file) -> int:
 
 
 def herd_run(tmp_path, scenario, *faults, timeout=240):
-    """`scripts/herd run` as a user runs it; always ended by the test, with its process group."""
+    """`scripts/herd run --no-plots` as a user runs it; always ended by the test, with its process group."""
     out = tmp_path / "out"
     p = subprocess.Popen(
-        [sys.executable, "-m", "herding_sim.cli", "run", str(scenario), "--out", str(out), *faults],
+        [sys.executable, "-m", "herding_sim.cli", "run", str(scenario), "--out", str(out), "--no-plots", *faults],
         env=isolated_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
@@ -106,7 +106,10 @@ def test_a_killed_dog_is_noticed_and_the_others_go_on(controller, tmp_path):
 
 
 def test_lost_multiplier_messages_leave_the_rounds_going(tmp_path):
-    f = _scenario(tmp_path, "dual_subgradient", duration=3.0)
+    f = _scenario(tmp_path, "dual_subgradient", duration=1.5)
+    data = yaml.safe_load(f.read_text())
+    data["dual"] = {**data.get("dual", {}), "round_timeout": 0.05}  # a lost message costs a timeout
+    f.write_text(yaml.safe_dump(data))
     code, text, summary, out = herd_run(tmp_path, f, "--drop", "/herding/dual:0.3")
     assert code == 0, text
     assert summary["ended"] == "completed" and summary["frames"] == frames_of(f)

@@ -35,7 +35,7 @@ def ring_run(tmp_path, drop: float = 0.0):
     s = parse_scenario(data, str(f))
     faults = parse_faults(s, [], [f"/herding/dual:{drop}"] if drop else [], [], [], [])
     before = set(namespaces())
-    code, summary = run_graph(s, f, tmp_path / "out", timeout=300, netns=True, faults=faults)
+    code, summary = run_graph(s, f, tmp_path / "out", timeout=300, netns=True, faults=faults, plots=False)
     assert set(namespaces()) == before  # every namespace of the run is gone
     assert code == 0, summary.get("events")
     _, x = read_trajectory(tmp_path / "out" / "trajectory.csv", [b.name for b in s.sheep + s.dogs])

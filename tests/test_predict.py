@@ -153,11 +153,12 @@ def test_every_start_the_bound_calls_lost_is_breached_in_robust_and_predictive_m
     the sheep (0.3 against 0.4 m/s) lose some starts for sure."""
     lost = 0
     for seed in range(12):
-        if not race_bound(parse_scenario(random_scenario(ranges(False, max_speed=0.3), "one_to_one", seed))).lost:
+        verdict = race_bound(parse_scenario(random_scenario(ranges(False, max_speed=0.3), "one_to_one", seed)))
+        if not verdict.lost:
             continue
         lost += 1
-        for predict in (False, True):
-            data = random_scenario(ranges(predict, max_speed=0.3, duration=6.0), "one_to_one", seed)
+        for predict in (False, True):  # run until a second after the bound has the sheep in
+            data = random_scenario(ranges(predict, max_speed=0.3, duration=verdict.t_in + 1.0), "one_to_one", seed)
             assert simulate(parse_scenario(data)).summary()["breached"] is True, (seed, predict)
     assert lost >= 3
 

@@ -78,6 +78,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.compose < 0:
         print("herd: --compose: dogs per process must be >= 0", file=sys.stderr)
         return 2
+    if args.animate and not args.plots:
+        print("herd: --animate draws a figure: it does not combine with --no-plots", file=sys.stderr)
+        return 2
     if args.compose and faults.kill:
         print("herd: --kill needs a process per dog (leave out --compose)", file=sys.stderr)
         return 2
@@ -142,6 +145,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 netns=args.netns,
                 netem=args.netem,
                 poses=args.poses,
+                plots=args.plots,
             )
         except NetnsError as e:
             print(f"herd: --netns: {e}", file=sys.stderr)
@@ -151,7 +155,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from herding_sim.outputs import write_run
 
         run = simulate(scenario, progress=_progress(scenario.duration))
-        summary = write_run(run, out, animate=args.animate)
+        summary = write_run(run, out, animate=args.animate, plots=args.plots)
         code = 0 if run.ended == "completed" else 1
     if summary.get("breached") is None:
         verdict = "no result"
@@ -286,6 +290,12 @@ def main(argv: list[str] | None = None) -> int:
         help="ros: the multi-process ROS 2 graph (default); in_process: the same core, one process",
     )
     r.add_argument("--animate", action="store_true", help="also write run.gif, the run as an animation")
+    r.add_argument(
+        "--no-plots",
+        dest="plots",
+        action="store_false",
+        help="write no figures: summary.json, trajectory.csv and run.mcap only (batches of runs)",
+    )
     r.add_argument("--mode", choices=("faithful", "robust"), help="override the scenario's mode")
     r.add_argument("--max-speed", dest="max_speed", type=float, metavar="M_S", help="override robot.max_speed (m/s)")
     r.add_argument(

@@ -96,11 +96,13 @@ class Graph:
         compose: int = 0,
         netns: LabNetwork | None = None,
         poses: str = "frame",
+        plots: bool = True,
     ):
         if poses not in POSES:
             raise ValueError(f"poses must be one of {', '.join(POSES)}; got {poses!r}")
         self.poses = poses
         self.animate = animate
+        self.plots = plots
         self.netns = netns  # each dog on a host (network namespace) of its own; None: all on this one
         self.compose = compose  # dogs (with their bridges) per process; 0: a process per dog and per bridge
         self.overrides = overrides or {}  # parameters every node takes (mode, max_speed)
@@ -186,7 +188,14 @@ class Graph:
             "monitor",
             # its pose readers (which the simulator waits for) once the nodes' writers have matched
             # its other readers: less than the simulator's discovery_timeout (30 s)
-            {**base, **frames, "out_dir": self.out, "animate": str(self.animate).lower(), "wait_for_writers": 20.0},
+            {
+                **base,
+                **frames,
+                "out_dir": self.out,
+                "animate": str(self.animate).lower(),
+                "plots": str(self.plots).lower(),
+                "wait_for_writers": 20.0,
+            },
         )
         dogs = [d.name for d in s.dogs]
         for i in range(0, len(dogs) if self.compose else 0, max(self.compose, 1)):
@@ -268,6 +277,7 @@ def run_graph(
     netns: bool = False,
     netem: str | None = None,
     poses: str = "frame",
+    plots: bool = True,
 ) -> tuple[int, dict]:
     """Run the whole graph to the end of the scenario. Returns (exit status, summary).
 
@@ -277,6 +287,7 @@ def run_graph(
     ``netns``: each dog on a network namespace of its own, ``netem`` shaping its link (netns.py);
     the namespaces are removed at the end, also on failure (NetnsError when they cannot be made).
     ``poses``: the dogs read whole frames from FRAME_TOPIC ("frame") or a topic per body ("per_body").
+    ``plots``: the monitor draws the figures at the end (False: summary, trajectory and bag only).
     """
     if netns and compose:
         raise ValueError("--netns puts each dog on a host of its own: it does not combine with --compose")
@@ -285,7 +296,19 @@ def run_graph(
     lab = LabNetwork([d.name for d in scenario.dogs], netem) if netns else None
     try:
         code, summary = _run_graph(
-            scenario, scenario_path, out, clock, timeout, extra_params, animate, faults, overrides, compose, lab, poses
+            scenario,
+            scenario_path,
+            out,
+            clock,
+            timeout,
+            extra_params,
+            animate,
+            faults,
+            overrides,
+            compose,
+            lab,
+            poses,
+            plots,
         )
     finally:
         if lab is not None:
@@ -306,6 +329,7 @@ def _run_graph(
     compose: int,
     lab: LabNetwork | None,
     poses: str = "frame",
+    plots: bool = True,
 ) -> tuple[int, dict]:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sim_summary.json", "progress", "hold", "hold.done", "recorded"):
@@ -314,7 +338,7 @@ def _run_graph(
     if faults:
         for name, ps in faults.node_params(scenario).items():
             params.setdefault(name, {}).update(ps)
-    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab, poses)
+    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab, poses, plots)
     kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
     reported: set[str] = set()
     wall0 = time.monotonic()
@@ -340,6 +364,8 @@ def _run_graph(
                 if g.sim.popen.returncode != 0:
                     how = "crashed"
                     g.events.append(f"sheep_sim exited with status {g.sim.popen.returncode}")
+                break
+            if (out / "sim_summary.json").exists():  # it has ended the run; stopped below, once recorded
                 break
             t_sim = _sim_time(out)
             if clock == "lockstep":  # the simulator holds the kill's frame until it is done

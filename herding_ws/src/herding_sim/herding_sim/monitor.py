@@ -100,6 +100,7 @@ class Monitor(HerdingNode):
         self.out = Path(out)
         self.out.mkdir(parents=True, exist_ok=True)
         self.record = declare(self, "record", True, "Record every topic to run.mcap.")
+        self.plots = declare(self, "plots", True, "Draw the run's figures at the end (trajectories, h, speeds).")
         self.animate = declare(self, "animate", False, "Also write run.gif at the end.")
         self.marker_period = declare(
             self,
@@ -451,7 +452,7 @@ class Monitor(HerdingNode):
         self._csv_fh.close()
         summary = self.summary()
         outputs = ["summary.json", "trajectory.csv"] + (["run.mcap"] if self.bag is not None else [])
-        if len(self.t) > 1:
+        if len(self.t) > 1 and self.plots:
             m = len(self.sheep)
             x = np.array(self.x)
             # commanded speeds in answer to frames 0 .. K-1, NaN where no status was heard

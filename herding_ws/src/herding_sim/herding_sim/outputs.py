@@ -263,19 +263,21 @@ def write_run_trajectory(run, path: Path) -> None:
     write_trajectory(path, run.t, names, positions, yaws)
 
 
-def write_run(run, outdir: str | Path, animate: bool = False) -> dict:
-    """Write every output of an in-process run into ``outdir``; returns the summary."""
+def write_run(run, outdir: str | Path, animate: bool = False, plots: bool = True) -> dict:
+    """Write every output of an in-process run into ``outdir`` (the figures only with ``plots``);
+    returns the summary."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     s = run.scenario
     write_run_trajectory(run, outdir / "trajectory.csv")
     summary = run.summary()
-    plots = plot_run(
-        outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked, "  (BREACHED)" if summary["breached"] else ""
-    )
-    plots.append(plot_snapshots(outdir, s, run.t, run.x_S, run.x_D, run.theta))
-    if animate:
-        plots.append(animate_run(outdir, s, run.t, run.x_S, run.x_D))
-    summary["outputs"] = ["summary.json", "trajectory.csv"] + [p.name for p in plots]
+    figures = []
+    if plots:
+        title = "  (BREACHED)" if summary["breached"] else ""
+        figures = plot_run(outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked, title)
+        figures.append(plot_snapshots(outdir, s, run.t, run.x_S, run.x_D, run.theta))
+        if animate:
+            figures.append(animate_run(outdir, s, run.t, run.x_S, run.x_D))
+    summary["outputs"] = ["summary.json", "trajectory.csv"] + [p.name for p in figures]
     write_summary(outdir / "summary.json", summary)
     return summary

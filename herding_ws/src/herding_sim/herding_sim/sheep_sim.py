@@ -533,12 +533,23 @@ class SheepSim(HerdingNode):
         self.ended = how
         self.write_summary()
         self.get_logger().info(f"{how} at frame {self.k} (t = {self.k * self.scenario.dt:.2f} s)")
-        # Give the last frame time to reach every subscriber before the process exits.
-        self.create_timer(0.5, self._exit)
+        # Give the last frame time to reach every subscriber before the process exits; the
+        # launcher, which knows when the recorder has it all, stops the process sooner.
+        self._finished_wall = time.monotonic()
+        self._exit_timer = self.create_timer(0.05, self._exit_when_acked)
 
-    def _exit(self) -> None:
-        # The recorder reads the whole frames reliably: leave once it has every one (or give up).
-        if self.frame_pub is not None and not self.frame_pub.wait_for_all_acked(Duration(seconds=FRAME_ACK_WAIT)):
+    def _exit_when_acked(self) -> None:
+        """Leave 0.5 s after the last frame, once the whole frames' reliable readers have
+        acknowledged every one (or FRAME_ACK_WAIT after it, with a warning). Polled, not waited
+        on: a reader acknowledges at the writer's next heartbeat (seconds apart), and a blocking
+        wait would not see the launcher's SIGINT until then."""
+        waited = time.monotonic() - self._finished_wall
+        if waited < 0.5:
+            return
+        acked = self.frame_pub is None or self.frame_pub.wait_for_all_acked(Duration(seconds=0))
+        if not acked and waited < FRAME_ACK_WAIT:
+            return
+        if not acked:
             self.get_logger().warning(
                 f"a reader of {self.frame_pub.topic_name} had not acknowledged every frame {FRAME_ACK_WAIT:g} s "
                 "after the last one"
