@@ -134,6 +134,13 @@ class _Plan:
                 w.add_to_wait_set(ws)
 
 
+def _charge(account: CallbackAccount, what: str, since: int) -> int:
+    """Charge the CPU time since ``since`` (ns) to ``what``; returns now."""
+    now = time.thread_time_ns()
+    account.add(what, now - since)
+    return now
+
+
 def _run(coroutine) -> None:
     """Run a coroutine that does not wait on anything (a QoS event handler's execute)."""
     try:
@@ -144,13 +151,42 @@ def _run(coroutine) -> None:
     raise UnsupportedEntityError("LeanExecutor: a waitable's execute() awaited something; it runs no tasks")
 
 
-class LeanExecutor(Executor):
-    """Runs callbacks in the thread that calls ``spin``, one wait set kept across waits."""
+def _entity_name(entity) -> str:
+    """What a callback is for, in an account: its topic, its timer's callback, its service."""
+    if isinstance(entity, Subscription):
+        return f"subscription {entity.topic_name}"
+    callback = getattr(entity, "callback", None)
+    kind = "timer" if isinstance(entity, Timer) else type(entity).__name__.lower()
+    name = getattr(callback, "__qualname__", None) or getattr(entity, "srv_name", None) or repr(callback)
+    return f"{kind} {name}"
 
-    def __init__(self, *, context=None) -> None:
+
+class CallbackAccount:
+    """CPU time (this thread's) and calls per callback and per part of a wake-up: where a
+    node process's Python time goes, at the cost of two clock reads a callback."""
+
+    def __init__(self) -> None:
+        self.cpu_ns: dict[str, int] = {}
+        self.calls: dict[str, int] = {}
+
+    def add(self, what: str, ns: int, calls: int = 1) -> None:
+        self.cpu_ns[what] = self.cpu_ns.get(what, 0) + ns
+        self.calls[what] = self.calls.get(what, 0) + calls
+
+    def to_dict(self) -> dict:
+        order = sorted(self.cpu_ns, key=lambda k: -self.cpu_ns[k])
+        return {k: {"cpu_ms": round(self.cpu_ns[k] / 1e6, 3), "calls": self.calls[k]} for k in order}
+
+
+class LeanExecutor(Executor):
+    """Runs callbacks in the thread that calls ``spin``, one wait set kept across waits.
+    ``account``: a CallbackAccount to charge each callback's CPU time to (None: no accounting)."""
+
+    def __init__(self, *, context=None, account: CallbackAccount | None = None) -> None:
         super().__init__(context=context)
         self._plan: _Plan | None = None
         self._events_at = -math.inf  # when the QoS events were last in the wait set (monotonic s)
+        self.account = account
 
     def create_task(self, callback: Callable, *args, **kwargs):
         raise UnsupportedEntityError("LeanExecutor runs no tasks; use rclpy's SingleThreadedExecutor")
@@ -164,6 +200,8 @@ class LeanExecutor(Executor):
             plan = self._plan = _Plan(self)
         now = time.monotonic()
         polled = now - self._events_at >= EVENT_PERIOD
+        account = self.account
+        t0 = time.thread_time_ns() if account is not None else 0
         try:
             plan.fill(polled)
         except (InvalidHandle, _rclpy.RCLError):  # an entity destroyed since the plan was made (by a
@@ -174,7 +212,13 @@ class LeanExecutor(Executor):
         if not polled and (plan.waitables or plan.services or plan.polled_subs):  # wake in time to look again
             left = max(0, int((EVENT_PERIOD - (now - self._events_at)) * 1e9))
             timeout = left if timeout < 0 else min(timeout, left)
+        if account is not None:
+            t1 = time.thread_time_ns()
+            account.add("executor: fill the wait set", t1 - t0)
         ws.wait(timeout)
+        if account is not None:
+            t2 = time.thread_time_ns()
+            account.add("executor: wait", t2 - t1)
         if self._is_shutdown:
             return
         if not self._context.ok():
@@ -189,21 +233,29 @@ class LeanExecutor(Executor):
             services = ws.get_ready_entities("service")
         timers = ws.get_ready_entities("timer")
         subs = ws.get_ready_entities("subscription")
+        if account is not None:
+            account.add("executor: ready entities", time.thread_time_ns() - t2)
         try:
-            self._dispatch(plan, ready_waitables, timers, subs, guards, services)
+            self._dispatch(plan, ready_waitables, timers, subs, guards, services, account)
         except InvalidHandle:  # a callback destroyed an entity that was ready: skip the rest
             self._plan = None
 
     @staticmethod
-    def _dispatch(plan: _Plan, waitables, timers, subs, guards, services) -> None:
+    def _dispatch(plan: _Plan, waitables, timers, subs, guards, services, account=None) -> None:
         """The callbacks of one wake-up, in rclpy's order: events, timers, messages, guards, services."""
+        clock = time.thread_time_ns
+        t = clock() if account is not None else 0
         for w in waitables:
             _run(w.execute(w.take_data()))
+            if account is not None:
+                t = _charge(account, "QoS event", t)
         for p in timers:
-            t = plan.timer_of.get(p)
-            if t is not None and t.handle.is_timer_ready():
-                t.handle.call_timer()
-                t.callback()
+            timer = plan.timer_of.get(p)
+            if timer is not None and timer.handle.is_timer_ready():
+                timer.handle.call_timer()
+                timer.callback()
+                if account is not None:
+                    t = _charge(account, _entity_name(timer), t)
         for p in subs:
             s = plan.sub_of.get(p)
             if s is None:
@@ -217,10 +269,14 @@ class LeanExecutor(Executor):
                     s.callback(*taken)
                 else:
                     s.callback(taken[0])
+                if account is not None:
+                    t = _charge(account, _entity_name(s), t)
         for p in guards:
             g = plan.guard_of.get(p)
             if g is not None and g.callback is not None:
                 g.callback()
+                if account is not None:
+                    t = _charge(account, _entity_name(g), t)
         for p in services:
             srv = plan.service_of.get(p)
             if srv is None:
@@ -228,6 +284,8 @@ class LeanExecutor(Executor):
             request, header = srv.handle.service_take_request(srv.srv_type.Request)
             if header is not None:
                 srv.send_response(srv.callback(request, srv.srv_type.Response()), header)
+            if account is not None:
+                t = _charge(account, _entity_name(srv), t)
 
     def spin_once_until_future_complete(self, future, timeout_sec=None) -> None:
         raise UnsupportedEntityError("LeanExecutor runs no futures; use rclpy's SingleThreadedExecutor")

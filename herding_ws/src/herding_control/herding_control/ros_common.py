@@ -6,6 +6,7 @@ This module imports rclpy; the core modules never do.
 from __future__ import annotations
 
 import faulthandler
+import json
 import math
 import os
 import signal
@@ -39,7 +40,7 @@ from rclpy.qos import (
 )
 
 from herding_control.estimation import stamp_ns
-from herding_control.executor import LeanExecutor, poll_only
+from herding_control.executor import CallbackAccount, LeanExecutor, poll_only
 from herding_control.scenario import MAX_COORDINATE, Scenario, ScenarioError, load_scenario, with_mode
 
 # docs/INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
@@ -770,12 +771,18 @@ def make_executor() -> Executor:
         raise ParameterError(
             f"environment variable {EXECUTOR_ENV}: must be one of {', '.join(EXECUTORS)}; got {which!r}"
         )
-    return LeanExecutor() if which == "lean" else SingleThreadedExecutor()
+    if which == "rclpy":
+        return SingleThreadedExecutor()
+    return LeanExecutor(account=CallbackAccount() if os.environ.get(CALLBACK_CPU_ENV) else None)
 
 
 # A folder: each node process writes there a cProfile of its spin in CPU time (process_time, so
 # that a wait or a preemption does not count), NODE.prof, read with `python -m pstats`.
 PROFILE_ENV = "HERDING_PROFILE"
+# A folder: each node process on a LeanExecutor writes there NODE.callbacks.json, the CPU time
+# (its executor thread's) and the calls of each callback and each part of a wake-up. Unlike a
+# cProfile, it adds two clock reads a callback, so the figures stand as they are.
+CALLBACK_CPU_ENV = "HERDING_CALLBACK_CPU"
 
 
 @contextmanager
@@ -795,6 +802,22 @@ def cpu_profile(name: str):
         profile.disable()
         os.makedirs(folder, exist_ok=True)
         profile.dump_stats(os.path.join(folder, f"{name}.prof"))
+
+
+@contextmanager
+def callback_account(executor: Executor, name: str):
+    """Write the executor's CallbackAccount to $HERDING_CALLBACK_CPU/NAME.callbacks.json at the
+    end, with the process's whole CPU time (every thread: DDS's too) beside it."""
+    account = getattr(executor, "account", None)
+    try:
+        yield
+    finally:
+        folder = os.environ.get(CALLBACK_CPU_ENV)
+        if folder and account is not None:
+            os.makedirs(folder, exist_ok=True)
+            data = {"process_cpu_ms": round(time.process_time() * 1e3, 1), "callbacks": account.to_dict()}
+            with open(os.path.join(folder, f"{name}.callbacks.json"), "w") as fh:
+                json.dump(data, fh, indent=1)
 
 
 STACK_SIGNAL = signal.SIGUSR1  # a node process writes its threads' stacks to stderr on it
@@ -825,7 +848,7 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
         executor = make_executor()
         for n in nodes:
             executor.add_node(n)
-        with cpu_profile(nodes[0].get_name()):
+        with cpu_profile(nodes[0].get_name()), callback_account(executor, nodes[0].get_name()):
             executor.spin()
     except ParameterError as e:
         print(f"[FATAL] {e}", file=sys.stderr, flush=True)
