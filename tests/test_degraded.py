@@ -143,6 +143,51 @@ def test_poses_are_read_and_written_as_rclpy_serializes_them(rng):
     assert parse_pose(serialize_message(_pose(1.0, 1.0, 2.0))[:30]) is None  # cut short
 
 
+def test_marker_scenes_are_written_as_rclpy_serializes_them(rng):
+    """The monitor's scene (herding_sim.markers, without rclpy's message classes) is the
+    MarkerArray rclpy would send for the same markers, field for field and byte count."""
+    from builtin_interfaces.msg import Time
+    from geometry_msgs.msg import Point
+    from rclpy.serialization import deserialize_message, serialize_message
+    from visualization_msgs.msg import Marker, MarkerArray
+
+    from herding_sim.markers import ARROW, LINE_STRIP, SPHERE, Mark, serialize_marker_array
+
+    for frame_id, n_points, text in (("world", 0, ""), ("", 2, "sheep_0"), ("vicon/world", 49, "dog_12")):
+        key = int(rng.integers(0, 2**31)) * 1_000_000_000 + int(rng.integers(0, 1_000_000_000))
+        marks = [
+            Mark(
+                f"ns{i}",
+                i,
+                kind,
+                tuple(rng.uniform(0, 1, 4).astype(np.float32).tolist()),  # ColorRGBA holds float32
+                tuple(rng.uniform(0, 1, 3).tolist()),
+                tuple(rng.normal(size=2).tolist()),
+                rng.normal(size=(n_points, 2)) if n_points else None,
+                text,
+            )
+            for i, kind in enumerate((SPHERE, LINE_STRIP, ARROW))
+        ]
+        expected = MarkerArray()
+        for mark in marks:
+            mk = Marker()
+            mk.header.frame_id = frame_id
+            mk.header.stamp = Time(sec=key // 1_000_000_000, nanosec=key % 1_000_000_000)
+            mk.ns, mk.id, mk.type, mk.action = mark.ns, mark.id, mark.type, Marker.ADD
+            mk.color.r, mk.color.g, mk.color.b, mk.color.a = mark.rgba
+            mk.scale.x, mk.scale.y, mk.scale.z = mark.scale
+            mk.pose.position.x, mk.pose.position.y = mark.position
+            mk.pose.orientation.w = 1.0
+            if mark.points is not None:
+                mk.points = [Point(x=float(px), y=float(py), z=0.0) for px, py in mark.points]
+            mk.text = text
+            expected.markers.append(mk)
+        mine = serialize_marker_array(key, frame_id, marks)
+        assert len(mine) == len(serialize_message(expected))
+        assert deserialize_message(mine, MarkerArray) == expected
+    assert deserialize_message(serialize_marker_array(0, "world", []), MarkerArray) == MarkerArray()
+
+
 def test_commands_are_read_and_written_as_rclpy_serializes_them(rng):
     """The raw CDR reader of TwistStamped and the writers of TwistStamped and WheelSpeeds (a
     setpoint is read by its bridge, the simulator and the monitor every frame) agree with

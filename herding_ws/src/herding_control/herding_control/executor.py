@@ -3,21 +3,22 @@
 rclpy's SingleThreadedExecutor (7.1.6, Jazzy) builds a new wait set for every callback: it
 gathers every entity of every node through callback-group filters, enters each handle in an
 ExitStack, allocates an ``rcl_wait_set_t``, and wraps the callback in a Task. It then triggers
-its own guard condition twice, so every message costs a second, empty wait as well. Profiled
-in a 5 v 5 lockstep run (py-spy), that machinery was about 40 % of a dog process's CPU and more
-of the monitor's, on 2 cores shared by 12 processes.
+its own guard condition twice, so every message costs a second, empty wait as well. Profiled in
+a 5 v 5 lockstep run (py-spy), that machinery was about 40 % of a dog process's CPU and more of
+the monitor's, on 2 cores shared by 12 processes.
 
-This executor keeps one wait set and the entity lists across waits (rebuilt when rclpy says
-the graph of entities changed: a node added or removed, an entity created or destroyed, which
-all trigger the executor's guard condition), calls each ready entity's callback directly, and
+This executor keeps one wait set and the entity lists across waits (rebuilt when rclpy says the
+graph of entities changed: a node added or removed, an entity created or destroyed, which all
+trigger the executor's guard condition), calls each ready entity's callback directly, and
 drains every queued message of a ready subscription in one wake-up. QoS events and service
-requests are looked at every 20 ms (EVENT_PERIOD), not at every wake-up: a parameter request
-is answered within 20 ms, and the six parameter services of every node are not entered in
-every wait. It serves what the herding nodes have: subscriptions (raw or not), timers, guard
-conditions, services (the parameter services: ``ros2 param`` keeps working) and QoS event
-handlers. It refuses, by name, what it does not serve: clients, tasks and coroutine callbacks
-(use SingleThreadedExecutor for those).
-Ctrl-C and SIGTERM end its spin as they end rclpy's (KeyboardInterrupt, ExternalShutdownException).
+requests are looked at on a wake-up at most every 20 ms (EVENT_PERIOD), and a process is woken
+for them after 100 ms without one (EVENT_IDLE_PERIOD): a parameter request is answered within
+100 ms, and the six parameter services of every node are not entered in every wait. It serves
+what the herding nodes have: subscriptions (raw or not), timers, guard conditions, services
+(the parameter services: ``ros2 param`` keeps working) and QoS event handlers. It refuses, by
+name, what it does not serve: clients, tasks and coroutine callbacks (use
+SingleThreadedExecutor for those). Ctrl-C and SIGTERM end its spin as they end rclpy's
+(KeyboardInterrupt, ExternalShutdownException).
 """
 
 from __future__ import annotations
@@ -41,8 +42,12 @@ DRAIN = 64  # messages taken from one subscription per wake-up at most (others g
 # QoS events (liveliness changed, incompatible QoS) and service requests are looked at once per
 # EVENT_PERIOD at most, not at every wake-up: each event handler and service costs Python calls
 # per wait, and a process can have hundreds (a simulator watching 50 dogs; six parameter
-# services per node). A liveliness lapse or a parameter request is then seen this much later.
+# services per node). They are looked at on a wake-up that a message or a timer brings; a
+# process that nothing wakes is woken for them only after EVENT_IDLE_PERIOD, since a wake-up
+# costs about as much as a message (a bridge between two frames 50 ms apart woke twice for
+# them). A liveliness lapse or a parameter request is then seen at most this much later.
 EVENT_PERIOD = 0.02  # s
+EVENT_IDLE_PERIOD = 0.1  # s
 
 
 _POLLED: weakref.WeakSet = weakref.WeakSet()  # subscriptions looked at with the QoS events only
@@ -210,7 +215,7 @@ class LeanExecutor(Executor):
         ws = plan.wait_set
         timeout = timeout_sec_to_nsec(timeout_sec)
         if not polled and (plan.waitables or plan.services or plan.polled_subs):  # wake in time to look again
-            left = max(0, int((EVENT_PERIOD - (now - self._events_at)) * 1e9))
+            left = max(0, int((EVENT_IDLE_PERIOD - (now - self._events_at)) * 1e9))
             timeout = left if timeout < 0 else min(timeout, left)
         if account is not None:
             t1 = time.thread_time_ns()

@@ -16,11 +16,10 @@ import time
 from pathlib import Path
 
 import numpy as np
-from builtin_interfaces.msg import Duration, Time
-from geometry_msgs.msg import Point, PoseStamped, TwistStamped
+from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message, serialize_message
-from visualization_msgs.msg import Marker, MarkerArray
+from rclpy.serialization import deserialize_message
+from visualization_msgs.msg import MarkerArray
 
 from herding_control.barrier import hdef
 from herding_control.ros_common import (
@@ -53,6 +52,7 @@ from herding_control.ros_common import (
 from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
 from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
+from herding_sim.markers import ARROW, CYLINDER, LINE_LIST, LINE_STRIP, SPHERE, Mark, serialize_marker_array
 from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_atomic, write_summary
 from herding_sim.summary import CommandRecord, summarize
 
@@ -71,6 +71,7 @@ RECORD_RELIABLE = QoSProfile(
 # (a burst of two fast dogs' after a 1 s stall overflowed 1000), so this reader keeps all and
 # each dog's writer (keep last 1000) bounds what a monitor that fell behind can still get.
 RECORD_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+RECORDED_PERIOD = 0.1  # s: partial frames are completed, and DIR/recorded written, this often
 
 
 def header_stamp_ns(raw: bytes, msg_type, default: int) -> int:
@@ -211,7 +212,7 @@ class Monitor(HerdingNode):
             except LiveViewError as e:  # the run goes on without it
                 self.get_logger().error(f"live view off: {e}")
         self.publish_markers(static_only=True)
-        self.create_timer(0.05, self.flush_partial_frame)
+        self.create_timer(RECORDED_PERIOD, self.flush_partial_frame)
         self._gate = self.create_timer(0.05, self._read_poses) if self.wait_for_writers > 0 else None
         if self._gate is None:
             self._read_poses()
@@ -279,11 +280,14 @@ class Monitor(HerdingNode):
         if frame is not None:
             self.stale_frames += 1
             self.on_frame(frame)
-        self.write_recorded()
+        if time.monotonic() - self.last_wall >= RECORDED_PERIOD:
+            self.write_recorded()
 
     def write_recorded(self) -> None:
         """DIR/recorded: the newest frame and each dog's newest status this monitor has taken in
-        (JSON, replaced whole), for the launcher to wait on at the end of a run."""
+        (JSON, replaced whole), for the launcher to wait on at the end of a run: written once
+        frames have stopped for RECORDED_PERIOD (while they flow nobody reads it, and a write
+        cost about 0.5 ms here)."""
         text = json.dumps({"frame": self.t[-1] if self.t else None, "status": self.status_t, "statuses": self.status_n})
         if text != self._recorded:
             self._recorded = text
@@ -352,65 +356,40 @@ class Monitor(HerdingNode):
         buffers, the goal, every body (dogs with their heading), short trails, a line from each
         dog to each sheep it holds, and each dog's commanded velocity. Stamped with the frame."""
         s = self.scenario
-        arr = MarkerArray()
         key = self.keys[-1] if self.keys and not static_only else 0
-        stamp = Time(sec=key // 1_000_000_000, nanosec=key % 1_000_000_000)
-
-        def marker(ns: str, mid: int, mtype: int, rgba, scale) -> Marker:
-            mk = Marker()
-            mk.header.frame_id = WORLD_FRAME
-            mk.header.stamp = stamp
-            mk.ns, mk.id, mk.type, mk.action = ns, mid, mtype, Marker.ADD
-            mk.color.r, mk.color.g, mk.color.b, mk.color.a = rgba
-            mk.scale.x, mk.scale.y, mk.scale.z = scale
-            mk.pose.orientation.w = 1.0
-            mk.lifetime = Duration()
-            return mk
-
+        marks: list[Mark] = []
         ring = np.linspace(0.0, 2.0 * np.pi, 49)
         for z, (c, R) in enumerate(zip(s.zone_centers, s.zone_radii, strict=True)):
-            mk = marker("zones", z, Marker.CYLINDER, (0.2, 0.7, 0.3, 0.4), (2 * R, 2 * R, 0.01))
-            mk.pose.position.x, mk.pose.position.y = c
-            arr.markers.append(mk)
-            buf = marker("buffers", z, Marker.LINE_STRIP, (0.2, 0.7, 0.3, 0.8), (0.01, 0.0, 0.0))
+            marks.append(Mark("zones", z, CYLINDER, (0.2, 0.7, 0.3, 0.4), (2 * R, 2 * R, 0.01), tuple(c)))
             rb = R + s.r  # the barrier's buffer: h < 0 inside it (eq. 3)
-            buf.points = [Point(x=c[0] + rb * np.cos(a), y=c[1] + rb * np.sin(a), z=0.0) for a in ring]
-            arr.markers.append(buf)
-        g = marker("goal", 0, Marker.SPHERE, (0.55, 0.0, 0.0, 0.9), (0.12, 0.12, 0.12))
-        g.pose.position.x, g.pose.position.y = s.goal
-        arr.markers.append(g)
+            buffer = np.column_stack([c[0] + rb * np.cos(ring), c[1] + rb * np.sin(ring)])
+            marks.append(Mark("buffers", z, LINE_STRIP, (0.2, 0.7, 0.3, 0.8), (0.01, 0.0, 0.0), points=buffer))
+        marks.append(Mark("goal", 0, SPHERE, (0.55, 0.0, 0.0, 0.9), (0.12, 0.12, 0.12), tuple(s.goal)))
         if not static_only and self.x:
             m = len(self.sheep)
             x, yaw = self.x[-1], self.yaws[-1]
             trail = np.array(self.x[-60:])[::-3][::-1]  # the last 60 frames (3 s at 20 Hz), every 3rd
             for j, name in enumerate(self.frames.names):
                 rgba = (0.85, 0.2, 0.2, 1.0) if j < m else (0.15, 0.4, 0.85, 1.0)
-                a = marker("agents", j, Marker.SPHERE, rgba, (0.1, 0.1, 0.05))
-                a.pose.position.x, a.pose.position.y = float(x[j, 0]), float(x[j, 1])
-                a.text = name
-                arr.markers.append(a)
-                tr = marker("trails", j, Marker.LINE_STRIP, (*rgba[:3], 0.6), (0.015, 0.0, 0.0))
-                tr.points = [Point(x=float(p[0]), y=float(p[1]), z=0.0) for p in trail[:, j]]
-                arr.markers.append(tr)
+                position = (float(x[j, 0]), float(x[j, 1]))
+                marks.append(Mark("agents", j, SPHERE, rgba, (0.1, 0.1, 0.05), position, text=name))
+                marks.append(Mark("trails", j, LINE_STRIP, (*rgba[:3], 0.6), (0.015, 0.0, 0.0), points=trail[:, j]))
             for k, dog in enumerate(self.dogs):
-                p = Point(x=float(x[m + k, 0]), y=float(x[m + k, 1]), z=0.0)
-                if s.kinematics == "unicycle":
-                    h = marker("headings", k, Marker.ARROW, (0.1, 0.2, 0.5, 1.0), (0.0, 0.0, 0.0))
-                    h.scale.x, h.scale.y, h.scale.z = 0.02, 0.05, 0.05  # shaft, head diameter and length
-                    c, sn = float(np.cos(yaw[m + k])), float(np.sin(yaw[m + k]))
-                    h.points = [p, Point(x=p.x + 0.15 * c, y=p.y + 0.15 * sn, z=0.0)]
-                    arr.markers.append(h)
-                v = self.velocity.get(dog, (0.0, 0.0))
-                arrow = marker("velocities", k, Marker.ARROW, (0.95, 0.6, 0.1, 1.0), (0.015, 0.04, 0.04))
-                arrow.points = [p, Point(x=p.x + float(v[0]), y=p.y + float(v[1]), z=0.0)]  # 1 m per m/s
-                arr.markers.append(arrow)
-                held = marker("assignment", k, Marker.LINE_LIST, (0.5, 0.5, 0.5, 0.7), (0.008, 0.0, 0.0))
-                for sheep in self.assigned.get(dog, []):
-                    if sheep in self.sheep:
-                        i = self.sheep.index(sheep)
-                        held.points += [p, Point(x=float(x[i, 0]), y=float(x[i, 1]), z=0.0)]
-                arr.markers.append(held)
-        raw = serialize_message(arr)  # once, for the topic, the bag and the live view
+                p = x[m + k]
+                if s.kinematics == "unicycle":  # shaft, head diameter and length
+                    tip = p + 0.15 * np.array([np.cos(yaw[m + k]), np.sin(yaw[m + k])])
+                    marks.append(Mark("headings", k, ARROW, (0.1, 0.2, 0.5, 1.0), (0.02, 0.05, 0.05), points=[p, tip]))
+                v = self.velocity.get(dog, (0.0, 0.0))  # drawn 1 m per m/s
+                arrow = [p, p + np.asarray(v, dtype=float)]
+                marks.append(Mark("velocities", k, ARROW, (0.95, 0.6, 0.1, 1.0), (0.015, 0.04, 0.04), points=arrow))
+                held = [
+                    q
+                    for sheep in self.assigned.get(dog, [])
+                    if sheep in self.sheep
+                    for q in (p, x[self.sheep.index(sheep)])
+                ]
+                marks.append(Mark("assignment", k, LINE_LIST, (0.5, 0.5, 0.5, 0.7), (0.008, 0.0, 0.0), points=held))
+        raw = serialize_marker_array(key, WORLD_FRAME, marks)  # once, for the topic, the bag and the live view
         self.marker_pub.publish(raw)
         now = time.time_ns()
         if self.bag is not None:

@@ -214,6 +214,7 @@ class SheepSim(HerdingNode):
         self.answer_latency: list[float] = []
         self._answered_key: dict[int, int] = {}
         self.resend = lambda: None
+        self.lockstep_watchdog = None  # lockstep, once frame 0 is out: wakes only when an answer is late
         self.mocap_frames = 0  # pose frames published (a re-sent frame 0 counts once)
         self.answers: dict[int, int] = {}  # lockstep: frames each dog has answered
         self.frame_key = -1
@@ -268,7 +269,10 @@ class SheepSim(HerdingNode):
         if self.clock_mode == "realtime":
             self._first_timer = self.create_timer(0.02, self.start_realtime)
         else:
-            self.create_timer(0.05, self.lockstep_check)  # commands trigger the check; this catches timeouts
+            # Commands trigger the check; this watchdog catches a late answer (frame 0 sent again,
+            # command_timeout). Reset by every frame: a run whose answers flow never wakes it.
+            period = max(1e-3, min(self.command_timeout, RESEND_FIRST) / 4)
+            self.lockstep_watchdog = self.create_timer(period, self.lockstep_check)
 
     def start_realtime(self) -> None:
         """Realtime: the clock starts once every live dog has answered frame 0 (sent again until
@@ -461,6 +465,8 @@ class SheepSim(HerdingNode):
         self.send_poses(t)
         self.frame_key = time_key(t)
         self.frame_wall = time.monotonic()
+        if self.lockstep_watchdog is not None:
+            self.lockstep_watchdog.reset()
         if self.k >= self.scenario.steps:
             self.finish("completed")
 
