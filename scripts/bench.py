@@ -10,6 +10,8 @@
 - transport: where a lockstep frame's CPU goes: the same run with rclpy's executor or
   LeanExecutor, and the dogs reading a pose topic per body or one frame message; CPU ms per
   frame per kind of process (dog, bridge, simulator, monitor).
+- callbacks: the same per callback (HERDING_CALLBACK_CPU), 5 v 5 one_to_one, lockstep and
+  realtime 20 Hz: each callback's CPU and calls a frame, beside each process's whole CPU.
 - realtime: 20 Hz of wall time for 60 s per controller; scale: past 10 dogs, composed.
 - sparse: approach 2 on ring and path graphs (rounds to eq. (12), relay against the paper's
   rule), under message loss, on range-limited graphs, and with each dog on a network
@@ -1249,12 +1251,87 @@ def bench_transport(sizes, controllers, duration: float) -> dict:
     return out
 
 
+def callback_kind(process: str) -> str:
+    """The kind of a node process by its name: dog, bridge, simulator, monitor (one classifier
+    for the callback figures)."""
+    if process.endswith("_controller") or process.startswith("dogs_"):
+        return "dog"
+    if process.endswith("_bridge"):
+        return "bridge"
+    return {"sheep_sim": "simulator"}.get(process, process)
+
+
+def bench_callbacks(n: int = 5, controller: str = "one_to_one", duration: float = 10.0) -> dict:
+    """Issue 11's profile per callback: a lockstep run (faithful) and a realtime 20 Hz run
+    (robust) of n v n with HERDING_CALLBACK_CPU, beside the round-trip floor of the same bench
+    run. Per kind of process: each callback's CPU a frame (executor thread, summed over the
+    processes of the kind; names with dog_k / sheep_j for any k, j) and calls a frame per
+    process, the executor thread's total, and the process's whole CPU a frame from /proc
+    (what is left is DDS's threads). A process's figures span its whole spin (start-up
+    included), over the run's frames."""
+    import re
+
+    out: dict = {"floor": bench_floor(), "n": n, "controller": controller}
+    print(f"\n== where a frame's CPU goes, per callback: {n} v {n} {controller} ==")
+    print(f"   (floor: a PoseStamped round trip {out['floor']['round_trip_p50_ms']:.2f} ms p50)")
+    for clock, mode in (("lockstep", "faithful"), ("realtime", "robust")):
+        data = nvn_scenario(n, controller, duration if clock == "lockstep" else 2 * duration)
+        if mode == "robust":
+            make_robust(data)
+        with tempfile.TemporaryDirectory() as folder:
+            os.environ["HERDING_CALLBACK_CPU"] = folder
+            try:
+                code, summary, _ = graph_run(data, timeout=600, clock=clock)
+            finally:
+                os.environ.pop("HERDING_CALLBACK_CPU", None)
+            accounts = {f.name.split(".")[0]: json.loads(f.read_text()) for f in Path(folder).glob("*.callbacks.json")}
+        frames = max(summary.get("frames", 0), 1)
+        kinds: dict[str, dict] = {}
+        for process, acc in accounts.items():
+            k = kinds.setdefault(callback_kind(process), {"processes": 0, "callbacks": {}, "thread_ms": 0.0})
+            k["processes"] += 1
+            for name, v in acc["callbacks"].items():
+                name = re.sub(r"sheep_\d+", "sheep_j", re.sub(r"dog_\d+", "dog_k", name))
+                c = k["callbacks"].setdefault(name, {"ms_per_frame": 0.0, "calls_per_frame": 0.0})
+                c["ms_per_frame"] += v["cpu_ms"] / frames
+                c["calls_per_frame"] += v["calls"] / frames
+                k["thread_ms"] += v["cpu_ms"] / frames
+        for name, ms in (summary.get("cpu_per_frame_ms") or {}).items():
+            k = kinds.get(callback_kind(name))
+            if k is not None:
+                k["process_ms"] = k.get("process_ms", 0.0) + ms
+        for k in kinds.values():
+            for c in k["callbacks"].values():
+                c["calls_per_frame"] /= k["processes"]  # a process's calls, the CPU summed over the kind
+        sim = summary.get("simulator", {})
+        key = f"{n}v{n}/{controller}/{mode}/{clock}"
+        out[key] = {
+            "ok": code == 0,
+            "clock": clock,
+            "mode": mode,
+            "frames": frames,
+            "steady_fps": summary.get("steady_fps"),
+            "faults": len(summary.get("fault_events", [])) + (sim.get("missing_commands") or 0),
+            "kinds": kinds,
+        }
+        print(f"  {key}: {frames} frames" + ("" if code == 0 else " (did not complete)"))
+        for kind, k in sorted(kinds.items()):
+            print(
+                f"    {kind:>9} x{k['processes']}: executor thread {k['thread_ms']:.2f} ms a frame of "
+                f"{k.get('process_ms', float('nan')):.2f} (the process, /proc)"
+            )
+            top = sorted(k["callbacks"].items(), key=lambda kv: -kv[1]["ms_per_frame"])[:6]
+            for name, c in top:
+                print(f"      {c['ms_per_frame']:7.3f} ms a frame, {c['calls_per_frame']:5.2f} calls  {name}")
+    return out
+
+
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument(
         "parts",
         nargs="*",
-        help="core, graph, transport, realtime, scale, sparse, live, predict (default: core, graph)",
+        help="core, graph, transport, callbacks, realtime, scale, sparse, live, predict (default: core, graph)",
     )
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
@@ -1278,7 +1355,7 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    parts = ("core", "graph", "transport", "scale", "realtime", "sparse", "live", "predict")
+    parts = ("core", "graph", "transport", "callbacks", "scale", "realtime", "sparse", "live", "predict")
     unknown = sorted(set(a.parts) - set(parts))
     if unknown:
         p.error(f"unknown part(s) {', '.join(unknown)}: choose from {', '.join(parts)}")
@@ -1299,6 +1376,8 @@ def main() -> int:
         results["transport"] = bench_transport(
             [int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), a.transport_duration
         )
+    if "callbacks" in a.parts:  # issue 11: where a frame's CPU goes, per callback
+        results["callbacks"] = bench_callbacks()
     if "realtime" in a.parts:  # rows of other controllers from an earlier run are kept
         rt = bench_realtime([int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), 60.0)
         results["realtime"] = {**results.get("realtime", {}), **rt}

@@ -1174,8 +1174,50 @@ def graph_data(bench_path: Path) -> dict:
         "graph": graph,
         "realtime": {k: slim(v) for k, v in b["realtime"].items()},
         "scale": {k: slim(v) for k, v in b["scale"].items()},
+        "callbacks": b.get("callbacks"),  # optional: scripts/bench callbacks
         "source": str(bench_path.relative_to(ROOT)),
     }
+
+
+CALLBACKS_SHOWN = 4  # the costliest callbacks of each kind of process
+
+
+def render_callbacks(d: dict | None, when: str) -> list[str]:
+    """Where a frame's CPU goes, per callback (bench_callbacks), beside each kind's whole CPU."""
+    if not d:
+        return []
+    floor = d["floor"]["round_trip_p50_ms"]
+    lines = [
+        "",
+        f"Where a frame's CPU goes, per callback: {d['n']} v {d['n']} {d['controller']} (`scripts/bench callbacks`, "
+        f"measured {when}, with `HERDING_CALLBACK_CPU`; a PoseStamped round trip took {floor:.2f} ms p50 in the "
+        "same run). The executor thread's CPU per callback and per part of a wake-up, summed over the processes "
+        "of a kind, against those processes' whole CPU a frame from /proc: the rest is DDS's own threads. The "
+        f"{CALLBACKS_SHOWN} costliest callbacks of each kind:",
+        "",
+        "| run | kind | CPU a frame (ms) | executor thread (ms) | callback | ms a frame | calls a frame, each process "
+        "| us a call |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for row in d.values():
+        if not isinstance(row, dict) or "kinds" not in row:
+            continue
+        run = f"{row['clock']}, {row['mode']}" + ("" if row["ok"] else " (did not complete)")
+        for kind, k in sorted(row["kinds"].items()):
+            top = sorted(k["callbacks"].items(), key=lambda kv: -kv[1]["ms_per_frame"])[:CALLBACKS_SHOWN]
+            for i, (name, c) in enumerate(top):
+                per_call = 1e3 * c["ms_per_frame"] / max(c["calls_per_frame"] * k["processes"], 1e-12)
+                head = (
+                    f"| {run} | {kind} x {k['processes']} | {k.get('process_ms', float('nan')):.2f} | "
+                    f"{k['thread_ms']:.2f} "
+                    if i == 0
+                    else "| | | | "
+                )
+                lines.append(
+                    f"{head}| {name} | {c['ms_per_frame']:.3f} | {c['calls_per_frame']:.2f} | {per_call:.0f} |"
+                )
+            run = ""
+    return lines
 
 
 def cpu_by_kind(cpu: dict[str, float] | None) -> dict[str, float]:
@@ -1347,6 +1389,7 @@ def render_graph(d: dict) -> list[str]:
             f"| {n} | {c} | {mode} | {k['dogs']:.1f} | {k['bridges']:.1f} | {k['simulator']:.1f} | "
             f"{k['monitor']:.1f} | {sum(k.values()):.1f} | {cores * 1e3 / row['steady_fps']:.1f} |"
         )
+    lines += render_callbacks(d.get("callbacks"), when("callbacks"))
     return [*lines, ""]
 
 

@@ -196,3 +196,48 @@ def test_a_callback_that_destroys_an_entity_leaves_the_spin_going(contexts):
     assert once == [1]
     assert sub not in list(node.subscriptions) and timer not in list(node.timers)
     node.destroy_node()
+
+
+def test_a_minimum_wake_interval_takes_what_arrives_meanwhile_in_one_wake_up(contexts):
+    """min_wake_interval (the monitor's): messages sent 1 ms apart are all taken, in order, in
+    far fewer wake-ups than messages, each with the reception time DDS gave it (the message
+    info), not the later time its callback ran; and the account says where the CPU went."""
+    from herding_control.executor import CallbackAccount
+
+    lean_ctx, other_ctx = contexts
+    node = rclpy.create_node("recorder", context=lean_ctx)
+    other = rclpy.create_node("sender", context=other_ctx)
+    account = CallbackAccount()
+    ex = LeanExecutor(context=lean_ctx, account=account)
+    ex.min_wake_interval = 0.05
+    ex.add_node(node)
+    got: list[tuple[float, int, int]] = []
+
+    def on_message(m, info) -> None:
+        got.append((m.twist.linear.x, info["received_timestamp"], time.time_ns()))
+
+    node.create_subscription(TwistStamped, "/t", on_message, RELIABLE)
+    pub = other.create_publisher(TwistStamped, "/t", RELIABLE)
+    spin_until(ex, lambda: pub.get_subscription_count() > 0, 10.0, "the reader to match")
+    n = 40
+
+    def send() -> None:  # while the executor spins
+        for i in range(n):
+            m = TwistStamped()
+            m.twist.linear.x = float(i)
+            pub.publish(m)
+            time.sleep(0.001)
+
+    waits_before = account.calls.get("executor: wait", 0)
+    sender = threading.Thread(target=send)
+    sender.start()
+    try:
+        spin_until(ex, lambda: len(got) == n, 10.0, "every message")
+    finally:
+        sender.join()
+    assert [v for v, _, _ in got] == [float(i) for i in range(n)]
+    assert account.calls["executor: wait"] - waits_before <= n // 4
+    assert max(taken - received for _, received, taken in got) > 5e6  # taken late, logged as received
+    assert account.calls["subscription /t"] == n and account.cpu_ns["subscription /t"] > 0
+    node.destroy_node()
+    other.destroy_node()

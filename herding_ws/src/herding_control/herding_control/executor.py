@@ -192,6 +192,11 @@ class LeanExecutor(Executor):
         self._plan: _Plan | None = None
         self._events_at = -math.inf  # when the QoS events were last in the wait set (monotonic s)
         self.account = account
+        # Seconds between the starts of two wake-ups at least (0: none): what arrives meanwhile
+        # is taken in one wake-up. For a node that only records (it then reads each message's
+        # reception time from its message info, not the clock in its callback).
+        self.min_wake_interval = 0.0
+        self._woke_at = -math.inf
 
     def create_task(self, callback: Callable, *args, **kwargs):
         raise UnsupportedEntityError("LeanExecutor runs no tasks; use rclpy's SingleThreadedExecutor")
@@ -204,6 +209,9 @@ class LeanExecutor(Executor):
         if plan is None:
             plan = self._plan = _Plan(self)
         now = time.monotonic()
+        if now - self._woke_at < self.min_wake_interval:
+            time.sleep(self.min_wake_interval - (now - self._woke_at))
+            now = time.monotonic()
         polled = now - self._events_at >= EVENT_PERIOD
         account = self.account
         t0 = time.thread_time_ns() if account is not None else 0
@@ -221,6 +229,7 @@ class LeanExecutor(Executor):
             t1 = time.thread_time_ns()
             account.add("executor: fill the wait set", t1 - t0)
         ws.wait(timeout)
+        self._woke_at = time.monotonic()
         if account is not None:
             t2 = time.thread_time_ns()
             account.add("executor: wait", t2 - t1)

@@ -733,6 +733,9 @@ class HerdingNode(Node):
     and ``ended_by``, how it ended when it did not complete ("interrupted" or "launcher_died")."""
 
     ended_by: str = "interrupted"
+    # LeanExecutor.min_wake_interval of the process that spins this node (the largest of its
+    # nodes'): a node that only records can take what arrives over a few ms in one wake-up.
+    min_wake_interval: float = 0.0
 
     def close(self) -> None:
         """Release what the node holds (files, bags); called once before the node is destroyed."""
@@ -846,6 +849,8 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
         nodes = built if isinstance(built, list) else [built]
         watch_parent(nodes[0])
         executor = make_executor()
+        if isinstance(executor, LeanExecutor):
+            executor.min_wake_interval = max(n.min_wake_interval for n in nodes)
         for n in nodes:
             executor.add_node(n)
         with cpu_profile(nodes[0].get_name()), callback_account(executor, nodes[0].get_name()):

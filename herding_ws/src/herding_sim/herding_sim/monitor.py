@@ -91,6 +91,11 @@ MARKER_SHARE = 5.0  # the scene is rebuilt at most every MARKER_SHARE times its 
 
 
 class Monitor(HerdingNode):
+    # It only records: what arrives within 5 ms is taken in one wake-up (about 30 messages a
+    # frame at 5 v 5 came in 8-9 wake-ups, each costing about 0.3 ms of its own), and each
+    # message is logged at its reception time (the message info), not when it is taken.
+    min_wake_interval = 0.005
+
     def __init__(self) -> None:
         super().__init__("monitor")
         common = common_parameters(self, need_name=False)
@@ -180,7 +185,11 @@ class Monitor(HerdingNode):
             if topic != DUAL_TOPIC and (self.live_all or topic in LAYOUT_TOPICS):
                 live_channels.append((topic, type_name))
             read = parse or (lambda raw: deserialize_message(raw, msg_type))
-            args = (msg_type, topic, lambda raw: self.on_raw(topic, type_name, msg_type, raw, handler, read), qos)
+
+            def on_message(raw, info, topic=topic, type_name=type_name, msg_type=msg_type, handler=handler, read=read):
+                self.on_raw(topic, type_name, msg_type, raw, handler, read, info.get("received_timestamp"))
+
+            args = (msg_type, topic, on_message, qos)
             if not writers:
                 self._pose_subs.append((args, kw))
                 return
@@ -236,8 +245,10 @@ class Monitor(HerdingNode):
             self.create_subscription(*args, raw=True, **kw)
         self._pose_subs = []
 
-    def on_raw(self, topic, type_name, msg_type, raw: bytes, handler, read) -> None:
-        now = time.time_ns()
+    def on_raw(self, topic, type_name, msg_type, raw: bytes, handler, read, received: int | None = None) -> None:
+        """Record one message, logged at ``received`` (ns, the reception time DDS gives; the
+        clock now when unknown), serve it live, and hand it, read, to ``handler``."""
+        now = received or time.time_ns()
         if self.bag is not None:
             self.bag.write(topic, type_name, raw, now, header_stamp_ns(raw, msg_type, now))
         if self.live is not None and topic != DUAL_TOPIC and (self.live_all or topic in LAYOUT_TOPICS):
