@@ -387,7 +387,7 @@ def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
     assert topics["/dog_0/wheel_speeds"] == "herding_msgs/msg/WheelSpeeds"
     assert topics["/herding/status"] == "herding_msgs/msg/DogStatus"
     assert topics["/herding/dual"] == "herding_msgs/msg/DualMultipliers"
-    assert len(stamps) == s.steps + 1, counts
+    assert len(stamps) == s.steps + 1, (sorted(stamps), counts)
     assert counts["/herding/status"] == 2 * (s.steps + 1) or counts["/herding/status"] == 2 * s.steps
     for d in ("dog_0", "dog_1"):
         # every setpoint from frame 0 on: the monitor reads poses once the dogs' writers matched it

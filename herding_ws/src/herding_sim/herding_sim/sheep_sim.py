@@ -229,7 +229,7 @@ class SheepSim(HerdingNode):
         self.finished = False
         self.ended = "running"
         self._progress_at = 0.0
-        self.create_timer(0.05, self.wait_for_graph)
+        self._graph_timer = self.create_timer(0.05, self.wait_for_graph)
         self.get_logger().info(f"{s.name}: {len(self.sheep)} sheep, {len(self.dogs)} dogs, {self.clock_mode} clock")
 
     # -- start ------------------------------------------------------------------------------
@@ -258,6 +258,7 @@ class SheepSim(HerdingNode):
         if short:
             self.get_logger().warning(f"starting without a complete graph after {waited:.1f} s: {short[:5]}")
         self.discovered = True
+        self.destroy_timer(self._graph_timer)  # else it would wake this process 20 times a second for the run
         self.get_logger().info(f"graph discovered in {waited:.2f} s")
         self._start_timer = self.create_timer(0.3, self._start_once)  # let the dogs discover each other too
 
