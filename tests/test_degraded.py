@@ -143,6 +143,58 @@ def test_poses_are_read_and_written_as_rclpy_serializes_them(rng):
     assert parse_pose(serialize_message(_pose(1.0, 1.0, 2.0))[:30]) is None  # cut short
 
 
+def test_statuses_are_read_and_written_as_rclpy_serializes_them(rng):
+    """The raw DogStatus writer (each dog, every frame) and reader (the monitor, every dog's every
+    frame) agree with rclpy's message, field for field, for any contents."""
+    from rclpy.serialization import deserialize_message, serialize_message
+
+    from herding_control.ros_common import StatusFields, parse_status, serialize_status
+    from herding_msgs.msg import DogStatus
+
+    def names(k: int) -> list[str]:
+        return [f"dög_{int(rng.integers(0, 100))}" * int(rng.integers(1, 3)) for _ in range(k)]
+
+    for _ in range(50):
+        n = [int(v) for v in rng.integers(0, 4, 8)]
+        fields = StatusFields(
+            key=int(rng.integers(0, 2**31)) * 1_000_000_000 + int(rng.integers(0, 1_000_000_000)),
+            frame_id=str(rng.choice(["world", "", "vicon/world"])),
+            dog=names(1)[0],
+            controller="dual_subgradient",
+            assigned_sheep=names(n[0]),
+            h_labels=names(n[1]),
+            h=rng.normal(size=n[1]).tolist(),
+            qp_status=int(rng.integers(0, 4)),
+            qp_status_text="max_iter",
+            solve_time=float(rng.uniform(0, 0.1)),
+            iterations=int(rng.integers(0, 2**32)),
+            residual=float(rng.normal()),
+            missed_rounds=int(rng.integers(0, 100)),
+            commanded_speed=float(rng.uniform(0, 1)),
+            saturated=bool(rng.integers(0, 2)),
+            mode=str(rng.choice(["faithful", "robust"])),
+            slack=float(rng.uniform(0, 1)),
+            stale_bodies=names(n[2]),
+            stopped_stale=bool(rng.integers(0, 2)),
+            alive_dogs=names(n[3]),
+            events=names(n[4]),
+            barrier_met=int(rng.integers(-1, 2)),
+            neighbours=names(n[5]),
+            graph_pieces=int(rng.integers(0, 2**32)),
+        )
+        msg = DogStatus(**{k: v for k, v in fields._asdict().items() if k not in ("key", "frame_id")})
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(fields.key, 1_000_000_000)
+        msg.header.frame_id = fields.frame_id
+        mine = serialize_status(fields)
+        theirs = serialize_message(msg)
+        # rclpy's sometimes ends 8 bytes later, after the last field (an empty h): read by no one
+        assert len(theirs) - 8 <= len(mine) <= len(theirs)
+        assert deserialize_message(mine, DogStatus) == msg
+        assert parse_status(theirs) == fields
+    assert parse_status(theirs[:40]) is None  # cut short
+    assert parse_status(b"\x00\x00\x00\x00" + theirs[4:]) is None  # big-endian CDR: not read here
+
+
 def test_marker_scenes_are_written_as_rclpy_serializes_them(rng):
     """The monitor's scene (herding_sim.markers, without rclpy's message classes) is the
     MarkerArray rclpy would send for the same markers, field for field and byte count."""

@@ -36,6 +36,7 @@ from herding_control.ros_common import (
     HerdingNode,
     MocapPose,
     ParameterError,
+    StatusFields,
     WholeFrame,
     alive_topic,
     all_matched,
@@ -46,6 +47,7 @@ from herding_control.ros_common import (
     parse_dual,
     run_node,
     serialize_dual,
+    serialize_status,
     serialize_twist,
     setpoint_topic,
     subscribe_mocap,
@@ -450,7 +452,9 @@ class DogNode(HerdingNode):
                 self.pending_events.append(event)
                 self.get_logger().warning(event)
             self.graph_pieces = cmd.graph_pieces
-        st = DogStatus(
+        st = StatusFields(
+            key=step.frame.key,
+            frame_id=WORLD_FRAME,
             dog=self.name,
             controller=self.scenario.controller,
             assigned_sheep=self.assigned(),
@@ -475,9 +479,7 @@ class DogNode(HerdingNode):
             graph_pieces=int(cmd.graph_pieces),
         )
         self.pending_events = []
-        st.header.stamp = step.frame.stamp
-        st.header.frame_id = WORLD_FRAME
-        self.status_pub.publish(st)
+        self.status_pub.publish(serialize_status(st))  # a DogStatus, serialized here (about 60 us in rclpy)
 
 
 def main() -> None:

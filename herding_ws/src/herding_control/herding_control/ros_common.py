@@ -306,6 +306,7 @@ _CDR_LE = b"\x00\x01\x00\x00"
 _POSE_HEAD = struct.Struct("<iII")
 _POSE_BODY = struct.Struct("<7d")
 _U32 = struct.Struct("<I")
+_I32_U32 = struct.Struct("<iI")
 
 
 def _read_header(raw: bytes) -> tuple[int, int] | None:
@@ -439,6 +440,202 @@ def parse_dual(raw: bytes) -> DualFields | None:
     except (struct.error, ValueError, IndexError):
         return None
     return DualFields(key, dog, rnd, mu, residual, block_dogs, blocks, complete, stand_in, resent)
+
+
+class CdrWriter:
+    """Appends little-endian CDR (XCDR1) fields, each aligned to its size from the start of the
+    body (after the encapsulation header): for the messages written every frame."""
+
+    def __init__(self) -> None:
+        self.out = bytearray()
+
+    def align(self, n: int) -> None:
+        self.out += bytes(-len(self.out) % n)
+
+    def u32(self, v: int) -> None:
+        self.align(4)
+        self.out += _U32.pack(v)
+
+    def f64(self, v: float) -> None:
+        self.align(8)
+        self.out += _F64.pack(v)
+
+    def byte(self, v: int) -> None:  # uint8, int8 (as its unsigned byte) or bool
+        self.out.append(v & 0xFF)
+
+    def string(self, v: str) -> None:
+        b = v.encode()
+        self.u32(len(b) + 1)
+        self.out += b + b"\x00"
+
+    def strings(self, vs: Sequence[str]) -> None:
+        self.u32(len(vs))
+        for v in vs:
+            self.string(v)
+
+    def f64s(self, vs: Sequence[float]) -> None:
+        self.u32(len(vs))
+        if len(vs):  # an empty sequence has no padding
+            self.align(8)
+            self.out += struct.pack(f"<{len(vs)}d", *vs)
+
+    def message(self) -> bytes:
+        return _CDR_LE + bytes(self.out)
+
+
+class CdrReader:
+    """Reads what CdrWriter writes, from ``off`` in ``body`` (the bytes after the encapsulation
+    header); raises ValueError (or struct.error) when the message is cut short."""
+
+    def __init__(self, body: memoryview, off: int) -> None:
+        self.body, self.off = body, off
+
+    def u32(self) -> int:
+        self.off += -self.off % 4
+        (v,) = _U32.unpack_from(self.body, self.off)
+        self.off += 4
+        return v
+
+    def f64(self) -> float:
+        self.off += -self.off % 8
+        (v,) = _F64.unpack_from(self.body, self.off)
+        self.off += 8
+        return v
+
+    def byte(self) -> int:
+        v = self.body[self.off]
+        self.off += 1
+        return v
+
+    def string(self) -> str:
+        m = self.u32()
+        if m == 0 or self.off + m > len(self.body):
+            raise ValueError("string cut short")
+        v = bytes(self.body[self.off : self.off + m - 1]).decode(errors="replace")
+        self.off += m
+        return v
+
+    def strings(self) -> list[str]:
+        return [self.string() for _ in range(self.u32())]
+
+    def f64s(self) -> list[float]:
+        n = self.u32()
+        if n == 0:
+            return []
+        self.off += -self.off % 8
+        if self.off + 8 * n > len(self.body):
+            raise ValueError("sequence cut short")
+        v = list(struct.unpack_from(f"<{n}d", self.body, self.off))
+        self.off += 8 * n
+        return v
+
+
+class StatusFields(NamedTuple):
+    """A herding_msgs/DogStatus as the monitor reads it (every field, the stamp in ns)."""
+
+    key: int
+    frame_id: str
+    dog: str
+    controller: str
+    assigned_sheep: list[str]
+    h_labels: list[str]
+    h: list[float]
+    qp_status: int
+    qp_status_text: str
+    solve_time: float
+    iterations: int
+    residual: float
+    missed_rounds: int
+    commanded_speed: float
+    saturated: bool
+    mode: str
+    slack: float
+    stale_bodies: list[str]
+    stopped_stale: bool
+    alive_dogs: list[str]
+    events: list[str]
+    barrier_met: int
+    neighbours: list[str]
+    graph_pieces: int
+
+
+def serialize_status(st: StatusFields) -> bytes:
+    """A herding_msgs/DogStatus as the CDR bytes Publisher.publish would send for it (every dog
+    sends one a frame: built as a message and serialized by rclpy it took about 60 us here)."""
+    w = CdrWriter()
+    sec, nanosec = divmod(st.key, 1_000_000_000)
+    w.out += _I32_U32.pack(sec, nanosec)  # header.stamp
+    w.string(st.frame_id)
+    w.string(st.dog)
+    w.string(st.controller)
+    w.strings(st.assigned_sheep)
+    w.strings(st.h_labels)
+    w.f64s(st.h)
+    w.byte(st.qp_status)
+    w.string(st.qp_status_text)
+    w.f64(st.solve_time)
+    w.u32(st.iterations)
+    w.f64(st.residual)
+    w.u32(st.missed_rounds)
+    w.f64(st.commanded_speed)
+    w.byte(bool(st.saturated))
+    w.string(st.mode)
+    w.f64(st.slack)
+    w.strings(st.stale_bodies)
+    w.byte(bool(st.stopped_stale))
+    w.strings(st.alive_dogs)
+    w.strings(st.events)
+    w.byte(st.barrier_met)
+    w.strings(st.neighbours)
+    w.u32(st.graph_pieces)
+    return w.message()
+
+
+def parse_status(raw: bytes) -> StatusFields | None:
+    """A serialized DogStatus without rclpy's deserializer; None when it is not little-endian
+    CDR or is cut short. The layout is DogStatus.msg's fields in order (serialize_status)."""
+    if raw[:2] != _CDR_LE[:2] or len(raw) < 16:
+        return None
+    body = memoryview(raw)[4:]
+    try:
+        sec, nanosec = _I32_U32.unpack_from(body, 0)
+        r = CdrReader(body, 8)
+        frame_id, dog, controller = r.string(), r.string(), r.string()
+        assigned, labels, h = r.strings(), r.strings(), r.f64s()
+        qp_status, qp_text = r.byte(), r.string()
+        solve_time, iterations, residual, missed = r.f64(), r.u32(), r.f64(), r.u32()
+        speed, saturated, mode, slack = r.f64(), r.byte() != 0, r.string(), r.f64()
+        stale, stopped, alive, events = r.strings(), r.byte() != 0, r.strings(), r.strings()
+        met = r.byte()
+        neighbours, pieces = r.strings(), r.u32()
+    except (struct.error, ValueError, IndexError):
+        return None
+    return StatusFields(
+        sec * 1_000_000_000 + nanosec,
+        frame_id,
+        dog,
+        controller,
+        assigned,
+        labels,
+        h,
+        qp_status,
+        qp_text,
+        solve_time,
+        iterations,
+        residual,
+        missed,
+        speed,
+        saturated,
+        mode,
+        slack,
+        stale,
+        stopped,
+        alive,
+        events,
+        met - 256 if met > 127 else met,  # int8
+        neighbours,
+        pieces,
+    )
 
 
 # geometry_msgs/TwistStamped and herding_msgs/WheelSpeeds, the commands: the header as above,

@@ -35,18 +35,18 @@ from herding_control.ros_common import (
     MocapPose,
     ParameterError,
     PlanarTwist,
+    StatusFields,
     cmd_vel_topic,
     common_parameters,
     declare,
     header_and_name,
     parse_pose,
+    parse_status,
     parse_twist,
     pose_topic,
     read_frame,
     run_node,
     setpoint_topic,
-    stamp_key,
-    stamp_to_sec,
     wheel_topic,
 )
 from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
@@ -211,7 +211,7 @@ class Monitor(HerdingNode):
             sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, on_setpoint, parse_twist, writers=1)
             sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE, writers=1)
             sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE, writers=1)
-        sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status, writers=n)
+        sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status, parse_status, writers=n)
         if s.controller == "dual_subgradient":
             sub(DualMultipliers, DUAL_TOPIC, RECORD_RELIABLE, writers=n)
         if live_port:  # once its channels are known: they exist before any client can connect
@@ -332,13 +332,16 @@ class Monitor(HerdingNode):
             self.publish_markers()
             self._markers_cost = time.thread_time() - t0
 
-    def on_status(self, msg: DogStatus) -> None:
+    def on_status(self, msg: StatusFields | None) -> None:
+        if msg is None:
+            self.get_logger().warning("dropped a malformed status", throttle_duration_sec=1.0)
+            return
         if msg.dog not in self.dogs:
             return
-        key = stamp_key(msg.header.stamp)
+        key = msg.key
         k = self.dogs.index(msg.dog)
         for e in msg.events:
-            self.fault_events.append({"t": round(stamp_to_sec(msg.header.stamp), 4), "dog": msg.dog, "event": e})
+            self.fault_events.append({"t": round(key * 1e-9, 4), "dog": msg.dog, "event": e})
         met = None if msg.barrier_met == DogStatus.BARRIER_UNKNOWN else msg.barrier_met == DogStatus.BARRIER_MET
         self.commands.append(
             CommandRecord(
