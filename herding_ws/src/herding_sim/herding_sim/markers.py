@@ -14,14 +14,14 @@ from typing import NamedTuple
 
 import numpy as np
 
+from herding_control.ros_common import CdrWriter
+
 # visualization_msgs/Marker types and actions (Marker.msg)
 ARROW, CYLINDER, SPHERE, LINE_STRIP, LINE_LIST = 0, 3, 2, 4, 5
 ADD = 0
 
-_CDR_LE = b"\x00\x01\x00\x00"  # little-endian CDR (XCDR1); alignment counts from after it
 _I32x2 = struct.Struct("<iI")
 _I32x3 = struct.Struct("<3i")
-_U32 = struct.Struct("<I")
 _POSE_SCALE = struct.Struct("<10d")  # pose (position, orientation xyzw) and scale
 _COLOR = struct.Struct("<4f")
 
@@ -39,31 +39,12 @@ class Mark(NamedTuple):
     text: str = ""
 
 
-class _Writer:
-    """Appends CDR fields, each aligned to its size from the start of the body."""
-
-    def __init__(self) -> None:
-        self.out = bytearray()
-
-    def align(self, n: int) -> None:
-        self.out += bytes(-len(self.out) % n)
-
-    def u32(self, v: int) -> None:
-        self.align(4)
-        self.out += _U32.pack(v)
-
-    def string(self, v: str) -> None:
-        b = v.encode()
-        self.u32(len(b) + 1)
-        self.out += b + b"\x00"
-
-
 def serialize_marker_array(key: int, frame_id: str, marks: Iterable[Mark]) -> bytes:
     """A MarkerArray of ``marks``, each stamped ``key`` ns in ``frame_id`` with action ADD and
     lifetime 0 (for ever), as the CDR bytes Publisher.publish would send for the message."""
     sec, nanosec = divmod(key, 1_000_000_000)
     marks = list(marks)
-    w = _Writer()
+    w = CdrWriter()
     w.u32(len(marks))
     for m in marks:
         w.align(4)
@@ -96,4 +77,4 @@ def serialize_marker_array(key: int, frame_id: str, marks: Iterable[Mark]) -> by
         w.string("")  # mesh_file.filename
         w.u32(0)  # mesh_file.data
         w.out += b"\x00"  # mesh_use_embedded_materials
-    return _CDR_LE + bytes(w.out)
+    return w.message()
