@@ -190,8 +190,9 @@ class DogNode(HerdingNode):
             # not one each. Algorithm 1 sends only when a round is complete: it advances at once
             # and spares the wake-up that a guard costs.
             self.dual_ready = self.create_guard_condition(self.advance_dual) if settings.step == "relay" else None
-            # A watchdog, reset by every round this dog sends: rounds that flow never wake it.
-            self.round_watchdog = self.create_timer(settings.round_timeout, self.check_round_timeout)
+            # A poll, not a watchdog reset by every round sent: rcl's timer reset wakes the
+            # executor, an empty wake-up a round.
+            self.create_timer(min(0.05, settings.round_timeout / 4), self.check_round_timeout)
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({self.scenario.mode}) on {s.name} "
             f"({len(self.dogs)} dogs, {len(self.sheep)} sheep), "
@@ -344,7 +345,6 @@ class DogNode(HerdingNode):
     def send(self, messages: list[DualMessage]) -> None:
         if messages:
             self.round_started = time.monotonic()
-            self.round_watchdog.reset()
         key = self.step.frame.key
         for d in messages:
             relay = d.blocks is not None
@@ -413,8 +413,7 @@ class DogNode(HerdingNode):
         if self.ctrl is None:
             return
         agent = self.ctrl.controller.agent(self.k)
-        # fired: nothing sent for round_timeout (the clocks may differ by a tick)
-        if not agent.done and time.monotonic() - self.round_started > 0.9 * self.scenario.dual.round_timeout:
+        if not agent.done and time.monotonic() - self.round_started > self.scenario.dual.round_timeout:
             self.send(agent.advance(timed_out=True))
             self.finish_dual()
 

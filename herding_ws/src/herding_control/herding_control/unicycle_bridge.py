@@ -9,6 +9,7 @@ pose and setpoint readers have matched a writer each (``open_when_read``).
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
 from typing import Any
 
@@ -71,10 +72,12 @@ class UnicycleBridge(HerdingNode):
         self.wheel_pub: Any = None
         subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
         self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, COMMAND_QOS, raw=True)
-        # A watchdog, not a poll: it is reset by every command, so it wakes the process only when
-        # no setpoint came for ``timeout`` (a 50 ms poll was 20 wake-ups a second, each costing
-        # about as much as a message here).
-        self.watchdog = self.create_timer(self.timeout, self.check_timeout)
+        # Every timeout / 2, not a 50 ms poll (20 wake-ups a second, each costing about as much as
+        # a message here), and not a watchdog reset by every setpoint: rcl's timer reset wakes
+        # the executor, an empty wake-up a frame. A robot stops timeout to 1.5 timeout after its
+        # last setpoint.
+        self.last_setpoint = time.monotonic()
+        self.watchdog = self.create_timer(self.timeout / 2, self.check_timeout)
         # The commands are written once the pose and the setpoint are read: whoever waits for this
         # bridge's writers (the simulator for a unicycle's cmd_vel, a recorder for both) then
         # waits for a bridge that can answer frame 0. A reader can match its writer seconds late
@@ -138,7 +141,7 @@ class UnicycleBridge(HerdingNode):
             )
             return
         self.stopped = False
-        self.watchdog.reset()
+        self.last_setpoint = time.monotonic()
         v, w = si_to_unicycle(np.array([ux, uy]), np.array(yaw), self.d)
         self.send(key, float(v), float(w))
 
@@ -152,8 +155,8 @@ class UnicycleBridge(HerdingNode):
         self.wheel_pub.publish(serialize_wheels(key, self.name, float(left), float(right), *units, bool(saturated)))
 
     def check_timeout(self) -> None:
-        """The watchdog fired: ``timeout`` s (its period) since the last setpoint was taken."""
-        if not self.stopped:
+        """Stop the robot once, when no setpoint was taken for ``timeout`` s."""
+        if not self.stopped and time.monotonic() - self.last_setpoint >= self.timeout:
             self.get_logger().warning(f"no setpoint for {self.timeout:g} s: commanding zero")
             self.stopped = True
             self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)

@@ -214,7 +214,6 @@ class SheepSim(HerdingNode):
         self.answer_latency: list[float] = []
         self._answered_key: dict[int, int] = {}
         self.resend = lambda: None
-        self.lockstep_watchdog = None  # lockstep, once frame 0 is out: wakes only when an answer is late
         self.mocap_frames = 0  # pose frames published (a re-sent frame 0 counts once)
         self.answers: dict[int, int] = {}  # lockstep: frames each dog has answered
         self.frame_key = -1
@@ -270,10 +269,10 @@ class SheepSim(HerdingNode):
         if self.clock_mode == "realtime":
             self._first_timer = self.create_timer(0.02, self.start_realtime)
         else:
-            # Commands trigger the check; this watchdog catches a late answer (frame 0 sent again,
-            # command_timeout). Reset by every frame: a run whose answers flow never wakes it.
-            period = max(1e-3, min(self.command_timeout, RESEND_FIRST) / 4)
-            self.lockstep_watchdog = self.create_timer(period, self.lockstep_check)
+            # Commands trigger the check; this timer catches a late answer (frame 0 sent again,
+            # command_timeout): 8 wake-ups a second at the defaults, not 20. Not reset by every
+            # frame: rcl's timer reset wakes the executor, an empty wake-up a frame.
+            self.create_timer(max(1e-3, min(self.command_timeout, RESEND_FIRST) / 4), self.lockstep_check)
 
     def start_realtime(self) -> None:
         """Realtime: the clock starts once every live dog has answered frame 0 (sent again until
@@ -466,8 +465,6 @@ class SheepSim(HerdingNode):
         self.send_poses(t)
         self.frame_key = time_key(t)
         self.frame_wall = time.monotonic()
-        if self.lockstep_watchdog is not None:
-            self.lockstep_watchdog.reset()
         if self.k >= self.scenario.steps:
             self.finish("completed")
 
