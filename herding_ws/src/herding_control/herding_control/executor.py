@@ -257,8 +257,7 @@ class LeanExecutor(Executor):
     @staticmethod
     def _dispatch(plan: _Plan, waitables, timers, subs, guards, services, account=None) -> None:
         """The callbacks of one wake-up, in rclpy's order: events, timers, messages, guards, services."""
-        clock = time.thread_time_ns
-        t = clock() if account is not None else 0
+        t = time.thread_time_ns() if account is not None else 0
         for w in waitables:
             _run(w.execute(w.take_data()))
             if account is not None:

@@ -386,62 +386,6 @@ class DualFields:
 _F64 = struct.Struct("<d")
 
 
-def parse_dual(raw: bytes) -> DualFields | None:
-    """A serialized DualMultipliers without rclpy's deserializer (a dog reads one from every
-    neighbour every round); None when it is not little-endian CDR or is cut short. The layout,
-    after the header: the sender's name, round (uint32), mu (uint32 count, then float64s aligned
-    to 8; an empty sequence has no padding), residual (float64), block_dogs (count, then strings),
-    blocks (as mu), complete (bool), stand_in_dogs, resent (bool)."""
-    head = _read_header(raw)
-    if head is None:
-        return None
-    key, off = head
-    body = memoryview(raw)[4:]
-    try:
-
-        def strings(off: int, count: int) -> tuple[list[str], int]:
-            out = []
-            for _ in range(count):
-                off += -off % 4
-                (m,) = _U32.unpack_from(body, off)
-                if m == 0 or off + 4 + m > len(body):
-                    raise ValueError("string cut short")
-                out.append(bytes(body[off + 4 : off + 3 + m]).decode(errors="replace"))
-                off += 4 + m
-            return out, off
-
-        def doubles(off: int) -> tuple[np.ndarray, int]:
-            off += -off % 4
-            (count,) = _U32.unpack_from(body, off)
-            off += 4
-            if count == 0:
-                return np.zeros(0), off
-            off += -off % 8
-            if off + 8 * count > len(body):
-                raise ValueError("sequence cut short")
-            return np.frombuffer(body, "<f8", count, off).astype(float), off + 8 * count
-
-        (dog,), off = strings(off, 1)
-        off += -off % 4
-        (rnd,) = _U32.unpack_from(body, off)
-        mu, off = doubles(off + 4)
-        off += -off % 8
-        (residual,) = _F64.unpack_from(body, off)
-        off += 8
-        (n_blocks,) = _U32.unpack_from(body, off)  # aligned: after a float64
-        block_dogs, off = strings(off + 4, n_blocks)
-        blocks, off = doubles(off)
-        complete = body[off] != 0
-        off += 1
-        off += -off % 4
-        (n_stand,) = _U32.unpack_from(body, off)
-        stand_in, off = strings(off + 4, n_stand)
-        resent = body[off] != 0
-    except (struct.error, ValueError, IndexError):
-        return None
-    return DualFields(key, dog, rnd, mu, residual, block_dogs, blocks, complete, stand_in, resent)
-
-
 class CdrWriter:
     """Appends little-endian CDR (XCDR1) fields, each aligned to its size from the start of the
     body (after the encapsulation header): for the messages written every frame."""
@@ -530,6 +474,26 @@ class CdrReader:
         return v
 
 
+def parse_dual(raw: bytes) -> DualFields | None:
+    """A serialized DualMultipliers without rclpy's deserializer (a dog reads one from every
+    neighbour every round); None when it is not little-endian CDR or is cut short. The layout,
+    after the header: the sender's name, round (uint32), mu (uint32 count, then float64s aligned
+    to 8; an empty sequence has no padding), residual (float64), block_dogs (count, then strings),
+    blocks (as mu), complete (bool), stand_in_dogs, resent (bool)."""
+    head = _read_header(raw)
+    if head is None:
+        return None
+    key, off = head
+    try:
+        r = CdrReader(memoryview(raw)[4:], off)
+        dog, rnd, mu, residual = r.string(), r.u32(), np.array(r.f64s(), dtype=float), r.f64()
+        block_dogs, blocks, complete = r.strings(), np.array(r.f64s(), dtype=float), r.byte() != 0
+        stand_in, resent = r.strings(), r.byte() != 0
+    except (struct.error, ValueError, IndexError):
+        return None
+    return DualFields(key, dog, rnd, mu, residual, block_dogs, blocks, complete, stand_in, resent)
+
+
 class StatusFields(NamedTuple):
     """A herding_msgs/DogStatus as the monitor reads it (every field, the stamp in ns)."""
 
@@ -563,9 +527,7 @@ def serialize_status(st: StatusFields) -> bytes:
     """A herding_msgs/DogStatus as the CDR bytes Publisher.publish would send for it (every dog
     sends one a frame: built as a message and serialized by rclpy it took about 60 us here)."""
     w = CdrWriter()
-    sec, nanosec = divmod(st.key, 1_000_000_000)
-    w.out += _I32_U32.pack(sec, nanosec)  # header.stamp
-    w.string(st.frame_id)
+    w.out += _header(st.key, st.frame_id)
     w.string(st.dog)
     w.string(st.controller)
     w.strings(st.assigned_sheep)
@@ -698,31 +660,18 @@ def serialize_dual(
 ) -> bytes:
     """A herding_msgs/DualMultipliers stamped ``key`` ns, as CDR bytes (the layout ``parse_dual``
     reads): a dog sends one every round of every step."""
-    out = bytearray(_header(key, frame_id))
-
-    def string(v: str) -> None:
-        b = v.encode()
-        out.extend(bytes(-len(out) % 4) + _U32.pack(len(b) + 1) + b + b"\x00")
-
-    def doubles(v: Sequence[float]) -> None:
-        out.extend(bytes(-len(out) % 4) + _U32.pack(len(v)))
-        if len(v):
-            out.extend(bytes(-len(out) % 8) + struct.pack(f"<{len(v)}d", *v))
-
-    string(dog)
-    out.extend(bytes(-len(out) % 4) + _U32.pack(round_))
-    doubles(mu)
-    out.extend(bytes(-len(out) % 8) + _F64.pack(residual))
-    out.extend(_U32.pack(len(block_dogs)))  # aligned: after a float64
-    for d in block_dogs:
-        string(d)
-    doubles(blocks)
-    out.append(bool(complete))
-    out.extend(bytes(-len(out) % 4) + _U32.pack(len(stand_in_dogs)))
-    for d in stand_in_dogs:
-        string(d)
-    out.append(bool(resent))
-    return _CDR_LE + bytes(out)
+    w = CdrWriter()
+    w.out += _header(key, frame_id)
+    w.string(dog)
+    w.u32(round_)
+    w.f64s(mu)
+    w.f64(residual)
+    w.strings(block_dogs)
+    w.f64s(blocks)
+    w.byte(bool(complete))
+    w.strings(stand_in_dogs)
+    w.byte(bool(resent))
+    return w.message()
 
 
 def serialize_pose(key: int, frame_id: str, x: float, y: float, yaw: float) -> bytes:

@@ -186,7 +186,7 @@ class Monitor(HerdingNode):
                 live_channels.append((topic, type_name))
             read = parse or (lambda raw: deserialize_message(raw, msg_type))
 
-            def on_message(raw, info, topic=topic, type_name=type_name, msg_type=msg_type, handler=handler, read=read):
+            def on_message(raw, info):  # with the message info: the reception time
                 self.on_raw(topic, type_name, msg_type, raw, handler, read, info.get("received_timestamp"))
 
             args = (msg_type, topic, on_message, qos)
