@@ -102,7 +102,7 @@ class Problem:
 
     @property
     def finite(self) -> bool:
-        return bool(np.all(np.isfinite(self.rows_n.A)) and np.all(np.isfinite(self.rows_n.b)))
+        return bool(np.isfinite(self.rows_n.A).all() and np.isfinite(self.rows_n.b).all())
 
 
 def violation(rows: HerdingRows, u: np.ndarray) -> float:
@@ -114,7 +114,7 @@ def violation(rows: HerdingRows, u: np.ndarray) -> float:
 
 def rows_met(A: np.ndarray, b: np.ndarray, u: np.ndarray) -> bool:
     """A u <= b to FEAS_TOL (relative to max(1, |b|)), for A (R, d), u (d,)."""
-    return bool(np.all(A @ u - b <= FEAS_TOL * np.maximum(1.0, np.abs(b))))
+    return bool((A @ u - b <= FEAS_TOL * np.maximum(1.0, np.abs(b))).all())
 
 
 class Controller(ABC):
@@ -162,7 +162,7 @@ class Controller(ABC):
     ) -> DogCommand:
         """A dog's command from its raw answer: non-finite -> zero (status FAILED), speed limit."""
         u = np.asarray(u, dtype=float).reshape(2)
-        nonfinite = not bool(np.all(np.isfinite(u)))
+        nonfinite = not bool(np.isfinite(u).all())
         if nonfinite:
             u, status, met = np.zeros(2), QPStatus.FAILED, None
         u_sent, saturated = saturate(u[None], self.max_speed)
@@ -299,6 +299,9 @@ def rows_met_scaled(A: np.ndarray, b: np.ndarray, u: np.ndarray, s: float) -> bo
 # --------------------------------------------------------------------------------------
 
 
+_FMAX = np.finfo(float).max
+
+
 def min_norm_halfplanes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """argmin |u|^2 s.t. a_r . u <= b_r, in closed form, for K independent 2-variable problems.
 
@@ -325,15 +328,18 @@ def min_norm_halfplanes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.nd
         vert[~ok] = np.nan
         cands.append(vert)
     c = np.concatenate(cands, axis=1)  # (K, C, 2)
-    slack = np.einsum("krd,kcd->kcr", a, np.nan_to_num(c, nan=0.0)) - b[:, None, :]
+    missing = np.isnan(c[..., 0])  # a crossing of parallel lines
+    # as np.nan_to_num(c) does it (NaN -> 0, +-inf -> +-max), at a fraction of its cost
+    c = np.where(np.isnan(c), 0.0, np.minimum(np.maximum(c, -_FMAX), _FMAX))
+    slack = np.einsum("krd,kcd->kcr", a, c) - b[:, None, :]
     scale = np.maximum(1.0, np.abs(b))[:, None, :]
-    worst = np.max(slack / scale, axis=2)
-    worst = np.where(np.isnan(c[..., 0]), np.inf, worst)
+    worst = (slack / scale).max(axis=2)
+    worst[missing] = np.inf
     feasible_c = worst <= FEAS_TOL
-    norms = np.where(feasible_c, np.einsum("kcd,kcd->kc", np.nan_to_num(c), np.nan_to_num(c)), np.inf)
+    norms = np.where(feasible_c, np.einsum("kcd,kcd->kc", c, c), np.inf)
     feasible = feasible_c.any(axis=1)
-    pick = np.where(feasible, np.argmin(norms, axis=1), np.argmin(worst, axis=1))
-    u = np.nan_to_num(c[np.arange(K), pick])
+    pick = np.where(feasible, norms.argmin(axis=1), worst.argmin(axis=1))
+    u = c[np.arange(K), pick]
     return u, np.asarray(feasible)
 
 
