@@ -9,6 +9,7 @@ between it and /herding/dual.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -46,6 +47,7 @@ from herding_control.ros_common import (
     liveliness_qos,
     parse_dual,
     run_node,
+    sender_prefix,
     serialize_dual,
     serialize_status,
     serialize_twist,
@@ -184,6 +186,10 @@ class DogNode(HerdingNode):
             # Raw: a message's sender is read from its first bytes, and only a neighbour's is
             # deserialized (one topic carries every dog's rounds, this dog's own included).
             self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS, raw=True)
+            # This dog's own rounds come back to it (one topic for all): known by their first
+            # bytes after the stamp, the frame_id and sender as ``serialize_dual`` writes them.
+            self.own_dual = sender_prefix(WORLD_FRAME, self.name)
+            self.dog_index = {d: r for r, d in enumerate(self.dogs)}
             # The relay sends what is new: what the received messages allow is computed once per
             # batch the executor delivers (a guard condition runs after the subscriptions that
             # were ready with it), so that news from several neighbours goes out in one message,
@@ -277,7 +283,7 @@ class DogNode(HerdingNode):
         """The control period of mocap time t: k for k dt <= t < (k + 1) dt, the same grid for
         every dog. Algorithm 1's messages are grouped by it, so dogs that acted on different
         frames of one period (the mocap faster than control) still run one step together."""
-        return int(np.floor(t / self.scenario.dt + 1e-6))
+        return math.floor(t / self.scenario.dt + 1e-6)
 
     def due(self, frame: Frame) -> bool:
         """Once per control period (``herding.Pacer``): approach 2's rounds are never cut short
@@ -365,33 +371,35 @@ class DogNode(HerdingNode):
             )
 
     def on_dual(self, raw: bytes) -> None:
-        head = header_and_name(raw)
-        if head is None or self.ctrl is None:
+        if raw[12 : 12 + len(self.own_dual)] == self.own_dual or self.ctrl is None:
+            return  # this dog's own round, back from the topic; or no frame yet
+        msg = parse_dual(raw)
+        if msg is None:
+            head = header_and_name(raw)
+            if head is not None:
+                self.get_logger().warning(
+                    f"malformed multiplier message from {head[1]}: dropped", throttle_duration_sec=1.0
+                )
             return
-        sender = head[1]
-        if sender == self.name or sender not in self.dogs:
+        r = self.dog_index.get(msg.dog)
+        if r is None or r == self.k:
             return
-        if not self.ctrl.controller.adjacency[self.k, self.dogs.index(sender)]:
+        if not self.ctrl.controller.adjacency[self.k, r]:
             return  # not a neighbour on the scenario's graph (comm_radius only removes edges)
         if self.drop_dual > 0 and self.drop_rng.random() < self.drop_dual:
             return  # fault injection: this message is lost
-        msg = parse_dual(raw)
-        if msg is None:
-            self.get_logger().warning(f"malformed multiplier message from {sender}: dropped", throttle_duration_sec=1.0)
-            return
         agent = self.ctrl.controller.agent(self.k)
-        r = self.dogs.index(msg.dog)
         sec, nanosec = divmod(msg.key, 1_000_000_000)
         key = self.period(sec + nanosec * 1e-9)  # stamp_to_sec of its header
         blocks = None
         if msg.block_dogs:
             flat = msg.blocks
-            if flat.size % len(msg.block_dogs) or any(d not in self.dogs for d in msg.block_dogs):
+            if flat.size % len(msg.block_dogs) or any(d not in self.dog_index for d in msg.block_dogs):
                 self.get_logger().warning(f"malformed relay message from {msg.dog}: dropped", throttle_duration_sec=1.0)
                 return
             parts = np.split(flat, len(msg.block_dogs))
-            blocks = {self.dogs.index(d): p for d, p in zip(msg.block_dogs, parts, strict=True)}
-        later = tuple(self.dogs.index(d) for d in msg.stand_in_dogs if d in self.dogs)
+            blocks = {self.dog_index[d]: p for d, p in zip(msg.block_dogs, parts, strict=True)}
+        later = tuple(self.dog_index[d] for d in msg.stand_in_dogs if d in self.dog_index)
         agent.receive(DualMessage(r, key, msg.round, msg.mu, msg.residual, blocks, msg.complete, later, msg.resent))
         if self.dual_ready is not None:
             self.dual_ready.trigger()
@@ -406,8 +414,12 @@ class DogNode(HerdingNode):
         neighbour still on its step), and the command once they end."""
         if self.ctrl is None:
             return
-        self.send(self.ctrl.controller.agent(self.k).advance())
-        self.finish_dual()
+        agent = self.ctrl.controller.agent(self.k)
+        messages = agent.advance()
+        if messages:
+            self.send(messages)
+        if agent.done:
+            self.finish_dual()
 
     def check_round_timeout(self) -> None:
         if self.ctrl is None:

@@ -367,6 +367,16 @@ def header_and_name(raw: bytes) -> tuple[int, str] | None:
     return key, raw[off + 4 : off + 3 + m].decode(errors="replace")
 
 
+def sender_prefix(frame_id: str, name: str) -> bytes:
+    """The bytes after the stamp of a message that starts with a std_msgs/Header and a string,
+    through that string (``header_and_name``'s fields): ``raw[12:12 + len(prefix)] == prefix``
+    tells a message of this frame_id and sender without reading it."""
+    w = CdrWriter()
+    w.out += _header(0, frame_id)
+    w.string(name)
+    return bytes(w.out[8:])
+
+
 @dataclass
 class DualFields:
     """A herding_msgs/DualMultipliers as a dog reads it (``parse_dual``)."""
@@ -479,19 +489,55 @@ def parse_dual(raw: bytes) -> DualFields | None:
     neighbour every round); None when it is not little-endian CDR or is cut short. The layout,
     after the header: the sender's name, round (uint32), mu (uint32 count, then float64s aligned
     to 8; an empty sequence has no padding), residual (float64), block_dogs (count, then strings),
-    blocks (as mu), complete (bool), stand_in_dogs, resent (bool)."""
+    blocks (as mu), complete (bool), stand_in_dogs, resent (bool).
+
+    Read inline, field by field: a round's message of Algorithm 1 (no blocks, no stand-ins)
+    costs a few struct reads; the relay's blocks and stand-ins are read with ``CdrReader``."""
     head = _read_header(raw)
     if head is None:
         return None
     key, off = head
+    body = memoryview(raw)[4:]
+    size = len(body)
     try:
-        r = CdrReader(memoryview(raw)[4:], off)
-        dog, rnd, mu, residual = r.string(), r.u32(), np.array(r.f64s(), dtype=float), r.f64()
+        off += -off % 4
+        (m,) = _U32.unpack_from(body, off)
+        off += 4
+        if m == 0 or off + m > size:
+            return None
+        dog = bytes(body[off : off + m - 1]).decode(errors="replace")
+        off += m
+        off += -off % 4
+        rnd, n = _U32x2.unpack_from(body, off)  # round, then mu's count (both aligned to 4)
+        off += 8
+        if n:
+            off += -off % 8
+            if off + 8 * n > size:
+                return None
+            mu = np.frombuffer(body, dtype="<f8", count=n, offset=off).astype(float)
+            off += 8 * n
+        else:
+            mu = np.zeros(0)
+        off += -off % 8
+        (residual,) = _F64.unpack_from(body, off)
+        off += 8
+        if body[off : off + 8] == _NO_BLOCKS:  # no block_dogs, no blocks
+            complete = body[off + 8] != 0
+            tail = off + 9
+            tail += -tail % 4
+            (k,) = _U32.unpack_from(body, tail)
+            if k == 0:  # no stand-ins
+                return DualFields(key, dog, rnd, mu, residual, [], np.zeros(0), complete, [], body[tail + 4] != 0)
+        r = CdrReader(body, off)
         block_dogs, blocks, complete = r.strings(), np.array(r.f64s(), dtype=float), r.byte() != 0
         stand_in, resent = r.strings(), r.byte() != 0
     except (struct.error, ValueError, IndexError):
         return None
     return DualFields(key, dog, rnd, mu, residual, block_dogs, blocks, complete, stand_in, resent)
+
+
+_U32x2 = struct.Struct("<II")
+_NO_BLOCKS = bytes(8)  # block_dogs and blocks, both empty: two zero counts
 
 
 class StatusFields(NamedTuple):
