@@ -12,6 +12,8 @@
   frame per kind of process (dog, bridge, simulator, monitor).
 - callbacks: the same per callback (HERDING_CALLBACK_CPU), 5 v 5 one_to_one, lockstep and
   realtime 20 Hz: each callback's CPU and calls a frame, beside each process's whole CPU.
+- dual_qos: approach 2's rounds reliable (the default) against best effort (dual.reliability),
+  5 v 5 lockstep: frames/s and CPU a frame beside each QoS's bare all-to-all round.
 - realtime: 20 Hz of wall time for 60 s per controller; scale: past 10 dogs, composed.
 - sparse: approach 2 on ring and path graphs (rounds to eq. (12), relay against the paper's
   rule), under message loss, on range-limited graphs, and with each dog on a network
@@ -1261,6 +1263,48 @@ def callback_kind(process: str) -> str:
     return {"sheep_sim": "simulator"}.get(process, process)
 
 
+def bench_dual_qos(n: int = 5, duration: float = 5.0, repeats: int = 2) -> dict:
+    """Approach 2's rounds reliable (the contract's default) against best effort
+    (``dual.reliability``), n v n, lockstep, faithful, Algorithm 1 on the complete graph: steady
+    frames/s and the CPU a frame of all the processes, beside the floor of each QoS measured in
+    the same bench run (an all-to-all round of n bare processes and a recorder, ROUND_PEER). The
+    runs alternate, ``repeats`` of each."""
+    global ROUND_PEER
+
+    reliable_peer = ROUND_PEER
+    best_effort_peer = ROUND_PEER.replace(
+        "reliability=ReliabilityPolicy.RELIABLE,\n                 durability=DurabilityPolicy.TRANSIENT_LOCAL",
+        "reliability=ReliabilityPolicy.BEST_EFFORT",
+    )
+    assert best_effort_peer != reliable_peer, "ROUND_PEER's QoS line changed: update bench_dual_qos"
+    out: dict = {"floor": bench_floor(), "n": n, "duration": duration, "runs": {}}
+    print(f"\n== approach 2's rounds, reliable against best effort: {n} v {n} lockstep, faithful ==")
+    for reliability, peer in (("reliable", reliable_peer), ("best_effort", best_effort_peer)):
+        ROUND_PEER = peer
+        try:
+            out["runs"].setdefault(reliability, {})["round_floor_ms"] = bench_round_floor(n)
+        finally:
+            ROUND_PEER = reliable_peer
+    for _ in range(repeats):
+        for reliability in ("reliable", "best_effort"):
+            data = {**nvn_scenario(n, "dual_subgradient", duration), "dual": {"reliability": reliability}}
+            code, summary, _ = graph_run(data, timeout=600, clock="lockstep")
+            row = out["runs"][reliability]
+            cpu = summary.get("cpu_per_frame_ms") or {}
+            row.setdefault("steady_fps", []).append(summary.get("steady_fps"))
+            row.setdefault("cpu_per_frame_ms", []).append(sum(cpu.values()) if cpu else None)
+            row.setdefault("ok", []).append(
+                code == 0 and summary.get("ended") == "completed" and not summary.get("fault_events")
+            )
+            print(
+                f"  {reliability:>11}: {summary.get('steady_fps') or float('nan'):6.1f} frames/s, "
+                f"{row['cpu_per_frame_ms'][-1] or float('nan'):6.1f} ms of CPU a frame; "
+                f"bare round {row['round_floor_ms']:.3f} ms",
+                flush=True,
+            )
+    return out
+
+
 def bench_callbacks(n: int = 5, controller: str = "one_to_one", duration: float = 10.0) -> dict:
     """Issue 11's profile per callback: a lockstep run (faithful) and a realtime 20 Hz run
     (robust) of n v n with HERDING_CALLBACK_CPU, beside the round-trip floor of the same bench
@@ -1355,7 +1399,7 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    parts = ("core", "graph", "transport", "callbacks", "scale", "realtime", "sparse", "live", "predict")
+    parts = ("core", "graph", "transport", "callbacks", "dual_qos", "scale", "realtime", "sparse", "live", "predict")
     unknown = sorted(set(a.parts) - set(parts))
     if unknown:
         p.error(f"unknown part(s) {', '.join(unknown)}: choose from {', '.join(parts)}")
@@ -1378,6 +1422,8 @@ def main() -> int:
         )
     if "callbacks" in a.parts:  # issue 11: where a frame's CPU goes, per callback
         results["callbacks"] = bench_callbacks()
+    if "dual_qos" in a.parts:  # issue 11: approach 2's rounds reliable against best effort
+        results["dual_qos"] = bench_dual_qos()
     if "realtime" in a.parts:  # rows of other controllers from an earlier run are kept
         rt = bench_realtime([int(x) for x in a.graph_sizes.split(",")], a.controllers.split(","), 60.0)
         results["realtime"] = {**results.get("realtime", {}), **rt}

@@ -1175,6 +1175,7 @@ def graph_data(bench_path: Path) -> dict:
         "realtime": {k: slim(v) for k, v in b["realtime"].items()},
         "scale": {k: slim(v) for k, v in b["scale"].items()},
         "callbacks": b.get("callbacks"),  # optional: scripts/bench callbacks
+        "dual_qos": b.get("dual_qos"),  # optional: scripts/bench dual_qos
         "source": str(bench_path.relative_to(ROOT)),
     }
 
@@ -1217,6 +1218,30 @@ def render_callbacks(d: dict | None, when: str) -> list[str]:
                     f"{head}| {name} | {c['ms_per_frame']:.3f} | {c['calls_per_frame']:.2f} | {per_call:.0f} |"
                 )
             run = ""
+    return lines
+
+
+def render_dual_qos(d: dict | None, when: str) -> list[str]:
+    """Approach 2's rounds reliable against best effort (bench_dual_qos), beside each QoS's floor."""
+    if not d:
+        return []
+    floor = d["floor"]["round_trip_p50_ms"]
+    lines = [
+        "",
+        f"Approach 2's rounds reliable (the default) or best effort (`dual.reliability: best_effort`), "
+        f"{d['n']} v {d['n']}, lockstep, faithful, {d['duration']:g} s (`scripts/bench dual_qos`, measured {when}; "
+        f"a PoseStamped round trip took {floor:.2f} ms p50 in the same run). Bare round: an all-to-all round of "
+        f"{d['n']} bare processes and a recorder with the same QoS. Each run, in the order run:",
+        "",
+        "| dual.reliability | bare round (ms) | frames/s (steady), each run | CPU a frame, all processes (ms) | "
+        "fault-free |",
+        "|---|---|---|---|---|",
+    ]
+    for name, row in d["runs"].items():
+        fps = ", ".join("-" if v is None else f"{v:.1f}" for v in row.get("steady_fps", []))
+        cpu = ", ".join("-" if v is None else f"{v:.1f}" for v in row.get("cpu_per_frame_ms", []))
+        ok = "yes" if all(row.get("ok", [])) else "**no**"
+        lines.append(f"| {name} | {row['round_floor_ms']:.3f} | {fps} | {cpu} | {ok} |")
     return lines
 
 
@@ -1390,6 +1415,7 @@ def render_graph(d: dict) -> list[str]:
             f"{k['monitor']:.1f} | {sum(k.values()):.1f} | {cores * 1e3 / row['steady_fps']:.1f} |"
         )
     lines += render_callbacks(d.get("callbacks"), when("callbacks"))
+    lines += render_dual_qos(d.get("dual_qos"), when("dual_qos"))
     return [*lines, ""]
 
 

@@ -86,20 +86,35 @@ def assert_csv_equals_in_process(graph_csv: Path, ref, in_process_csv: Path) -> 
 
 
 @pytest.mark.parametrize(
-    ("controller", "poses"),
-    [("centralized", "frame"), ("one_to_one", "frame"), ("dual_subgradient", "frame"), ("one_to_one", "per_body")],
+    ("controller", "poses", "dual"),
+    [
+        ("centralized", "frame", {}),
+        ("one_to_one", "frame", {}),
+        ("dual_subgradient", "frame", {}),
+        ("dual_subgradient", "frame", {"reliability": "best_effort"}),
+        ("one_to_one", "per_body", {}),
+    ],
+    ids=["centralized", "one_to_one", "dual_subgradient", "dual_subgradient-best_effort", "one_to_one-per_body"],
 )
-def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(controller, poses, tmp_path, isolated):
+def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(
+    controller, poses, dual, tmp_path, isolated
+):
     """The paper's scale, robust mode: a process per dog and per bridge, lockstep, the same
     trajectory as the in-process engine at every frame, and no fault where none was injected;
-    the dogs reading whole frames (`herd run`'s default) or a pose topic per body (vrpn_mocap's)."""
+    the dogs reading whole frames (`herd run`'s default) or a pose topic per body (vrpn_mocap's);
+    approach 2's rounds reliable (the default) or best effort (``dual.reliability``), recorded
+    either way."""
     from herding_sim.sweep import Ranges, random_scenario
 
     r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
-    summary, x, ref, x_ref = graph_and_in_process(tmp_path, random_scenario(r, controller, 7), poses=poses)
+    data = {**random_scenario(r, controller, 7), **({"dual": dual} if dual else {})}
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, data, poses=poses)
     assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert_fault_free(summary)
+    if controller == "dual_subgradient":  # every dog's rounds are in the bag
+        senders = {m.dog for topic, m in _bag(tmp_path / "out") if topic == "/herding/dual"}
+        assert senders == {f"dog_{k}" for k in range(5)}, senders
 
 
 def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, isolated):

@@ -88,6 +88,7 @@ _DELETE = object()
         ("dual", {"graph": "mesh"}, "dual.graph", "one of complete, ring, path, star"),
         ("dual", {"comm_radius": -1.0}, "dual.comm_radius", "must be > 0"),
         ("dual", {"K_max": 2.5}, "dual.K_max", "whole number"),
+        ("dual", {"reliability": "reliable_please"}, "dual.reliability", "best_effort"),
         ("snapshots", [0, 9.0], "snapshots[1]", "after the end of the run"),
         ("snapshots", 3, "snapshots", "list of times"),
     ],

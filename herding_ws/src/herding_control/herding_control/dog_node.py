@@ -25,7 +25,6 @@ from herding_control.graph import graph_event
 from herding_control.herding import HerdingController, Liveness, Pacer, predict_sheep
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
-    DUAL_QOS,
     DUAL_TOPIC,
     LIVENESS_LEASE,
     QUIET_PUB,
@@ -43,6 +42,7 @@ from herding_control.ros_common import (
     all_matched,
     common_parameters,
     declare,
+    dual_qos,
     header_and_name,
     liveliness_qos,
     parse_dual,
@@ -99,6 +99,7 @@ class DogNode(HerdingNode):
             graph=d.graph,
             graph_kind=d.graph_kind,
             comm_radius=d.comm_radius,
+            reliability=d.reliability,  # the scenario's: every dog and the recorder must agree
             round_timeout=declare(
                 self,
                 "dual.round_timeout",
@@ -182,10 +183,11 @@ class DogNode(HerdingNode):
         self.flush_timer = self.create_timer(min(0.05, self.pose_wait / 2), self.flush_partial_frame)
         self.flush_timer.cancel()
         if self.scenario.controller == "dual_subgradient":
-            self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, DUAL_QOS, event_callbacks=QUIET_PUB)
+            qos = dual_qos(settings.reliability)
+            self.dual_pub = self.create_publisher(DualMultipliers, DUAL_TOPIC, qos, event_callbacks=QUIET_PUB)
             # Raw: a message's sender is read from its first bytes, and only a neighbour's is
             # deserialized (one topic carries every dog's rounds, this dog's own included).
-            self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, DUAL_QOS, raw=True)
+            self.dual_sub = self.create_subscription(DualMultipliers, DUAL_TOPIC, self.on_dual, qos, raw=True)
             # This dog's own rounds come back to it (one topic for all): known by their first
             # bytes after the stamp, the frame_id and sender as ``serialize_dual`` writes them.
             self.own_dual = sender_prefix(WORLD_FRAME, self.name)

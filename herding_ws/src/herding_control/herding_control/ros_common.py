@@ -97,6 +97,22 @@ DUAL_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+# dual.reliability: best_effort. No acknowledgements, no resends by DDS: a round's message costs
+# its writer and each reader less (scripts/bench dual_qos); one lost is sent again by the dog
+# after round_timeout (DualAgent), so a loss costs time, not agreement. Volatile: a best-effort
+# reader gets no history anyway.
+DUAL_QOS_BEST_EFFORT = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
+def dual_qos(reliability: str) -> QoSProfile:
+    """The QoS of /herding/dual for the scenario's ``dual.reliability``."""
+    if reliability == "reliable":
+        return DUAL_QOS
+    if reliability == "best_effort":
+        return DUAL_QOS_BEST_EFFORT
+    raise ValueError(f"dual.reliability must be reliable or best_effort, got {reliability!r}")
+
+
 # Statuses go to the recorder only: a deep history, like the frames', so that a monitor that fell
 # seconds behind still gets every one (the run summary's solve times and speeds come from them).
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE)

@@ -23,6 +23,7 @@ from herding_control.registry import CONTROLLERS
 MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
 DUAL_STEPS = ("diminishing", "accelerated", "relay")
+DUAL_RELIABILITY = ("reliable", "best_effort")  # QoS of /herding/dual (ros_common.dual_qos)
 GRAPH_KINDS = ("complete", "ring", "path", "star")
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 # Bodies closer than this at the start are "on top of each other" (1/d^3 couplings blow up).
@@ -54,6 +55,9 @@ class DualSettings:
     graph_kind: str = "complete"  # how the edges were given: complete | ring | path | star | edges
     comm_radius: float | None = None  # m: only dogs this close talk (recomputed every frame)
     round_timeout: float = 0.25  # s to wait for a neighbour's round before using its last value
+    # /herding/dual's QoS: 'reliable' (the contract's default) or 'best_effort' (no acknowledgements:
+    # cheaper on one computer; a lost round costs a round_timeout, never agreement)
+    reliability: str = "reliable"
 
 
 @dataclass(frozen=True)
@@ -315,6 +319,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         graph_kind=graph_raw if isinstance(graph_raw, str) else "edges",
         comm_radius=comm_radius,
         round_timeout=dr.number("round_timeout", 0.25, positive=True),
+        reliability=dr.string("reliability", "reliable", choices=DUAL_RELIABILITY),
     )
     dr.done()
     robust = _robust(_Reader(source, "robust", top.raw("robust", {})))

@@ -63,6 +63,9 @@ from herding_sim.summary import CommandRecord, summarize
 # A reader's depth (FRAME_HISTORY here) is shared by all the topic's writers: every dog's rounds
 # on /herding/dual (whose writers keep only the last 100 each); the statuses' reader keeps all.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+RECORD_BEST_EFFORT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.BEST_EFFORT
+)
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
 RECORD_RELIABLE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE
@@ -213,7 +216,9 @@ class Monitor(HerdingNode):
             sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE, writers=1)
         sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status, parse_status, writers=n)
         if s.controller == "dual_subgradient":
-            sub(DualMultipliers, DUAL_TOPIC, RECORD_RELIABLE, writers=n)
+            # best-effort rounds (dual.reliability) match only a best-effort reader
+            qos = RECORD_RELIABLE if s.dual.reliability == "reliable" else RECORD_BEST_EFFORT
+            sub(DualMultipliers, DUAL_TOPIC, qos, writers=n)
         if live_port:  # once its channels are known: they exist before any client can connect
             try:
                 self.live = LiveView(live_port, live_host, channels=live_channels)
