@@ -86,35 +86,20 @@ def assert_csv_equals_in_process(graph_csv: Path, ref, in_process_csv: Path) -> 
 
 
 @pytest.mark.parametrize(
-    ("controller", "poses", "dual"),
-    [
-        ("centralized", "frame", {}),
-        ("one_to_one", "frame", {}),
-        ("dual_subgradient", "frame", {}),
-        ("dual_subgradient", "frame", {"reliability": "best_effort"}),
-        ("one_to_one", "per_body", {}),
-    ],
-    ids=["centralized", "one_to_one", "dual_subgradient", "dual_subgradient-best_effort", "one_to_one-per_body"],
+    ("controller", "poses"),
+    [("centralized", "frame"), ("one_to_one", "frame"), ("dual_subgradient", "frame"), ("one_to_one", "per_body")],
 )
-def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(
-    controller, poses, dual, tmp_path, isolated
-):
+def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(controller, poses, tmp_path, isolated):
     """The paper's scale, robust mode: a process per dog and per bridge, lockstep, the same
     trajectory as the in-process engine at every frame, and no fault where none was injected;
-    the dogs reading whole frames (`herd run`'s default) or a pose topic per body (vrpn_mocap's);
-    approach 2's rounds reliable (the default) or best effort (``dual.reliability``), recorded
-    either way."""
+    the dogs reading whole frames (`herd run`'s default) or a pose topic per body (vrpn_mocap's)."""
     from herding_sim.sweep import Ranges, random_scenario
 
     r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
-    data = {**random_scenario(r, controller, 7), **({"dual": dual} if dual else {})}
-    summary, x, ref, x_ref = graph_and_in_process(tmp_path, data, poses=poses)
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, random_scenario(r, controller, 7), poses=poses)
     assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert_fault_free(summary)
-    if controller == "dual_subgradient":  # every dog's rounds are in the bag
-        senders = {m.dog for topic, m in _bag(tmp_path / "out") if topic == "/herding/dual"}
-        assert senders == {f"dog_{k}" for k in range(5)}, senders
 
 
 def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, isolated):
@@ -147,14 +132,16 @@ def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, 
 
 @pytest.mark.parametrize(
     "dual",
-    [{"graph": "ring"}, {"graph": "path"}, {"graph": "star"}, {"comm_radius": 1.0}],
-    ids=["ring", "path", "star", "comm_radius"],
+    [{"graph": "ring"}, {"graph": "path", "reliability": "best_effort"}, {"graph": "star"}, {"comm_radius": 1.0}],
+    ids=["ring", "path-best_effort", "star", "comm_radius"],
 )
 def test_approach_2_on_a_sparse_graph_through_the_graph_equals_the_in_process_run(dual, tmp_path, isolated):
     """5 dogs that talk only to their ring, path or star neighbours, or only within 1 m (recomputed every
     frame from the poses), relaying blocks over /herding/dual: the in-process run at every
     frame (whose commands are eq. (12)'s, tests/test_graphs.py), the graph in use reported, and
-    a split of the graph reported as an event, never a fault."""
+    a split of the graph reported as an event, never a fault. On the path (the most rounds a
+    step), the rounds go best effort (``dual.reliability``): the same run, and every dog's rounds
+    recorded by the monitor's best-effort reader."""
     from herding_sim.sweep import Ranges, random_scenario
 
     r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
@@ -166,6 +153,9 @@ def test_approach_2_on_a_sparse_graph_through_the_graph_equals_the_in_process_ru
     splits = [e for e in summary["fault_events"] if e["event"].startswith("communication graph")]
     assert summary["fault_events"] == splits
     assert summary["simulator"]["missing_commands"] == 0 and summary["simulator"]["faults_seen"] == []
+    if "reliability" in dual:
+        senders = {m.dog for topic, m in _bag(tmp_path / "out") if topic == "/herding/dual"}
+        assert senders == {f"dog_{k}" for k in range(5)}, senders
     if "graph" in dual:
         assert summary["graph_pieces_max"] == 1 and not splits
     else:  # this start's dogs drift apart: the graph splits in 36 of its 60 steps (in-process)
