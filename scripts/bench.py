@@ -1202,6 +1202,7 @@ def bench_transport(sizes, controllers, duration: float) -> dict:
     costs per frame (from /proc, while frames flowed), beside the in-process engine."""
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
+    from herding_sim.launcher import process_kind
 
     out: dict = {"floor": bench_floor()}
     print("\n== where a lockstep frame's CPU goes: executor x pose transport ==")
@@ -1224,8 +1225,8 @@ def bench_transport(sizes, controllers, duration: float) -> dict:
                     os.environ.pop("HERDING_EXECUTOR", None)
                 cpu = summary.get("cpu_per_frame_ms") or {}
 
-                def kind(suffix: str, cpu=cpu) -> float:
-                    v = [ms for name, ms in cpu.items() if name.endswith(suffix)]
+                def kind(which: str, cpu=cpu) -> float:  # the mean over the processes of a kind
+                    v = [ms for name, ms in cpu.items() if process_kind(name) == which]
                     return float(np.mean(v)) if v else float("nan")
 
                 frames, wall = summary.get("frames", 0), summary.get("wall_time") or float("nan")
@@ -1236,9 +1237,9 @@ def bench_transport(sizes, controllers, duration: float) -> dict:
                     "in_process_fps": len(ref.t) / ref.wall_time,
                     "wall_ratio_graph_to_in_process": wall / ref.wall_time,
                     "cpu_ms_per_frame": cpu,
-                    "dog_cpu_ms": kind("_controller"),
-                    "bridge_cpu_ms": kind("_bridge"),
-                    "sim_cpu_ms": kind("sheep_sim"),
+                    "dog_cpu_ms": kind("dog"),
+                    "bridge_cpu_ms": kind("bridge"),
+                    "sim_cpu_ms": kind("simulator"),
                     "monitor_cpu_ms": kind("monitor"),
                     "total_cpu_ms": float(sum(cpu.values())) if cpu else float("nan"),
                     "faults": len(summary.get("fault_events", [])) + (sim.get("missing_commands") or 0),
@@ -1251,16 +1252,6 @@ def bench_transport(sizes, controllers, duration: float) -> dict:
                     f"{row['total_cpu_ms']:>6.1f} {row['faults']:>6}" + ("" if row["ok"] else "  (did not complete)")
                 )
     return out
-
-
-def callback_kind(process: str) -> str:
-    """The kind of a node process by its name: dog, bridge, simulator, monitor (one classifier
-    for the callback figures)."""
-    if process.endswith("_controller") or process.startswith("dogs_"):
-        return "dog"
-    if process.endswith("_bridge"):
-        return "bridge"
-    return {"sheep_sim": "simulator"}.get(process, process)
 
 
 def bench_dual_qos(n: int = 5, duration: float = 5.0, repeats: int = 2) -> dict:
@@ -1315,6 +1306,8 @@ def bench_callbacks(n: int = 5, controller: str = "one_to_one", duration: float 
     included), over the run's frames."""
     import re
 
+    from herding_sim.launcher import process_kind
+
     out: dict = {"floor": bench_floor(), "n": n, "controller": controller}
     print(f"\n== where a frame's CPU goes, per callback: {n} v {n} {controller} ==")
     print(f"   (floor: a PoseStamped round trip {out['floor']['round_trip_p50_ms']:.2f} ms p50)")
@@ -1332,7 +1325,7 @@ def bench_callbacks(n: int = 5, controller: str = "one_to_one", duration: float 
         frames = max(summary.get("frames", 0), 1)
         kinds: dict[str, dict] = {}
         for process, acc in accounts.items():
-            k = kinds.setdefault(callback_kind(process), {"processes": 0, "callbacks": {}, "thread_ms": 0.0})
+            k = kinds.setdefault(process_kind(process), {"processes": 0, "callbacks": {}, "thread_ms": 0.0})
             k["processes"] += 1
             for name, v in acc["callbacks"].items():
                 name = re.sub(r"sheep_\d+", "sheep_j", re.sub(r"dog_\d+", "dog_k", name))
@@ -1341,7 +1334,7 @@ def bench_callbacks(n: int = 5, controller: str = "one_to_one", duration: float 
                 c["calls_per_frame"] += v["calls"] / frames
                 k["thread_ms"] += v["cpu_ms"] / frames
         for name, ms in (summary.get("cpu_per_frame_ms") or {}).items():
-            k = kinds.get(callback_kind(name))
+            k = kinds.get(process_kind(name))
             if k is not None:
                 k["process_ms"] = k.get("process_ms", 0.0) + ms
         for k in kinds.values():

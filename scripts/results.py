@@ -1246,17 +1246,16 @@ def render_dual_qos(d: dict | None, when: str) -> list[str]:
 
 
 def cpu_by_kind(cpu: dict[str, float] | None) -> dict[str, float]:
-    """A run's CPU a frame (ms, from /proc) summed by kind of process: dogs, bridges, simulator, monitor."""
+    """A run's CPU a frame (ms, from /proc) summed by kind of process (launcher.process_kind):
+    dogs, bridges, simulator, monitor."""
+    from herding_sim.launcher import process_kind
+
     out = {"dogs": 0.0, "bridges": 0.0, "simulator": 0.0, "monitor": 0.0}
+    column = {"dog": "dogs", "bridge": "bridges", "simulator": "simulator", "monitor": "monitor"}
     for name, ms in (cpu or {}).items():
-        if name.endswith("_controller") or name.startswith("dogs_"):
-            out["dogs"] += ms
-        elif name.endswith("_bridge"):
-            out["bridges"] += ms
-        elif name == "sheep_sim":
-            out["simulator"] += ms
-        elif name == "monitor":
-            out["monitor"] += ms
+        kind = column.get(process_kind(name))
+        if kind is not None:
+            out[kind] += ms
     return out
 
 

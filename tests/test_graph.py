@@ -340,6 +340,9 @@ def test_each_controller_through_the_graph_matches_the_in_process_run(controller
     # one OS process per dog, and per bridge
     procs = summary["processes"]
     assert {f"{d.name}_controller" for d in s.dogs} <= set(procs) and {f"{d.name}_bridge" for d in s.dogs} <= set(procs)
+    from herding_sim.launcher import process_kind  # what the CPU figures sum by
+
+    assert {process_kind(p) for p in procs} == {"dog", "bridge", "simulator", "monitor"}, procs
     assert summary["frames"] == s.steps + 1
     for f in ("run.mcap", "trajectory.csv", "trajectories.png", "h.png", "summary.json"):
         assert (out / f).stat().st_size > 0

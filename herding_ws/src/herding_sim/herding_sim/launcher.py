@@ -35,6 +35,17 @@ FRAME_TOPIC = "/herding/mocap_frames"
 POSES = ("frame", "per_body")  # how the dogs read the mocap
 
 
+def process_kind(name: str) -> str:
+    """What a process of ``Graph`` runs, by the name the launcher gives it: ``dog`` (DOG_controller,
+    or dogs_I_J composed), ``bridge`` (DOG_bridge), ``simulator`` (sheep_sim), ``monitor``; any
+    other name is its own kind. The one classifier of the CPU and callback figures."""
+    if name.endswith("_controller") or name.startswith("dogs_"):
+        return "dog"
+    if name.endswith("_bridge"):
+        return "bridge"
+    return {"sheep_sim": "simulator"}.get(name, name)
+
+
 def find_executable(package: str, executable: str) -> Path:
     """lib/PACKAGE/EXECUTABLE under a prefix of AMENT_PREFIX_PATH, as `ros2 run` finds it."""
     for prefix in filter(None, os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)):
