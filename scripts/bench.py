@@ -532,13 +532,13 @@ def bench_fanout_floor(n: int, executor: str = "lean", frames: int = 1000) -> fl
     return float(hub)
 
 
-def bench_round_floor(n: int, executor: str = "lean", rounds: int = 600) -> float:
-    """ms a round of ``n`` bare peer processes and a recorder, all to all (ROUND_PEER): the floor
-    of approach 2's rounds on a complete graph, with no herding in them."""
+def bench_round_floor(n: int, executor: str = "lean", rounds: int = 600, peer: str = ROUND_PEER) -> float:
+    """ms a round of ``n`` bare peer processes and a recorder, all to all (``peer``, ROUND_PEER by
+    default): the floor of approach 2's rounds on a complete graph, with no herding in them."""
     import subprocess
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(90 + os.getpid() % 10), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    argv = [sys.executable, "-c", ROUND_PEER]
+    argv = [sys.executable, "-c", peer]
     procs = [
         subprocess.Popen([*argv, str(i), str(n), str(rounds), executor], env=env, stdout=subprocess.PIPE, text=True)
         for i in range(-1, n)
@@ -1260,8 +1260,6 @@ def bench_dual_qos(n: int = 5, duration: float = 5.0, repeats: int = 2) -> dict:
     frames/s and the CPU a frame of all the processes, beside the floor of each QoS measured in
     the same bench run (an all-to-all round of n bare processes and a recorder, ROUND_PEER). The
     runs alternate, ``repeats`` of each."""
-    global ROUND_PEER
-
     reliable_peer = ROUND_PEER
     best_effort_peer = ROUND_PEER.replace(
         "reliability=ReliabilityPolicy.RELIABLE,\n                 durability=DurabilityPolicy.TRANSIENT_LOCAL",
@@ -1271,11 +1269,7 @@ def bench_dual_qos(n: int = 5, duration: float = 5.0, repeats: int = 2) -> dict:
     out: dict = {"floor": bench_floor(), "n": n, "duration": duration, "runs": {}}
     print(f"\n== approach 2's rounds, reliable against best effort: {n} v {n} lockstep, faithful ==")
     for reliability, peer in (("reliable", reliable_peer), ("best_effort", best_effort_peer)):
-        ROUND_PEER = peer
-        try:
-            out["runs"].setdefault(reliability, {})["round_floor_ms"] = bench_round_floor(n)
-        finally:
-            ROUND_PEER = reliable_peer
+        out["runs"].setdefault(reliability, {})["round_floor_ms"] = bench_round_floor(n, peer=peer)
     for _ in range(repeats):
         for reliability in ("reliable", "best_effort"):
             data = {**nvn_scenario(n, "dual_subgradient", duration), "dual": {"reliability": reliability}}

@@ -411,13 +411,14 @@ class DogNode(HerdingNode):
         if join is not None:
             self.on_frame(join)  # join the neighbours on the frame they are on
 
-    def advance_dual(self) -> None:
+    def advance_dual(self, timed_out: bool = False) -> None:
         """The rounds the messages received so far allow (a stopped agent may answer a
-        neighbour still on its step), and the command once they end."""
+        neighbour still on its step), and the command once they end; ``timed_out``: the
+        neighbours were silent for round_timeout (``DualAgent.advance``)."""
         if self.ctrl is None:
             return
         agent = self.ctrl.controller.agent(self.k)
-        messages = agent.advance()
+        messages = agent.advance(timed_out=timed_out)
         if messages:
             self.send(messages)
         if agent.done:
@@ -428,8 +429,7 @@ class DogNode(HerdingNode):
             return
         agent = self.ctrl.controller.agent(self.k)
         if not agent.done and time.monotonic() - self.round_started > self.scenario.dual.round_timeout:
-            self.send(agent.advance(timed_out=True))
-            self.finish_dual()
+            self.advance_dual(timed_out=True)
 
     def finish_dual(self) -> None:
         """Publish the command once the agent has stopped on the current frame (once per frame)."""

@@ -388,7 +388,7 @@ def sender_prefix(frame_id: str, name: str) -> bytes:
     through that string (``header_and_name``'s fields): ``raw[12:12 + len(prefix)] == prefix``
     tells a message of this frame_id and sender without reading it."""
     w = CdrWriter()
-    w.out += _header(0, frame_id)
+    w.header(0, frame_id)
     w.string(name)
     return bytes(w.out[8:])
 
@@ -421,6 +421,11 @@ class CdrWriter:
 
     def align(self, n: int) -> None:
         self.out += bytes(-len(self.out) % n)
+
+    def header(self, key: int, frame_id: str) -> None:
+        """A std_msgs/Header stamped ``key`` ns (``_header``), aligned to 4."""
+        self.align(4)
+        self.out += _header(key, frame_id)
 
     def u32(self, v: int) -> None:
         self.align(4)
@@ -589,7 +594,7 @@ def serialize_status(st: StatusFields) -> bytes:
     """A herding_msgs/DogStatus as the CDR bytes Publisher.publish would send for it (every dog
     sends one a frame: built as a message and serialized by rclpy it took about 60 us here)."""
     w = CdrWriter()
-    w.out += _header(st.key, st.frame_id)
+    w.header(st.key, st.frame_id)
     w.string(st.dog)
     w.string(st.controller)
     w.strings(st.assigned_sheep)
@@ -723,7 +728,7 @@ def serialize_dual(
     """A herding_msgs/DualMultipliers stamped ``key`` ns, as CDR bytes (the layout ``parse_dual``
     reads): a dog sends one every round of every step."""
     w = CdrWriter()
-    w.out += _header(key, frame_id)
+    w.header(key, frame_id)
     w.string(dog)
     w.u32(round_)
     w.f64s(mu)

@@ -20,7 +20,6 @@ from herding_control.ros_common import CdrWriter
 ARROW, CYLINDER, SPHERE, LINE_STRIP, LINE_LIST = 0, 3, 2, 4, 5
 ADD = 0
 
-_I32x2 = struct.Struct("<iI")
 _I32x3 = struct.Struct("<3i")
 _POSE_SCALE = struct.Struct("<10d")  # pose (position, orientation xyzw) and scale
 _COLOR = struct.Struct("<4f")
@@ -42,14 +41,11 @@ class Mark(NamedTuple):
 def serialize_marker_array(key: int, frame_id: str, marks: Iterable[Mark]) -> bytes:
     """A MarkerArray of ``marks``, each stamped ``key`` ns in ``frame_id`` with action ADD and
     lifetime 0 (for ever), as the CDR bytes Publisher.publish would send for the message."""
-    sec, nanosec = divmod(key, 1_000_000_000)
     marks = list(marks)
     w = CdrWriter()
     w.u32(len(marks))
     for m in marks:
-        w.align(4)
-        w.out += _I32x2.pack(sec, nanosec)  # header.stamp
-        w.string(frame_id)
+        w.header(key, frame_id)
         w.string(m.ns)
         w.align(4)
         w.out += _I32x3.pack(m.id, m.type, ADD)
@@ -57,7 +53,8 @@ def serialize_marker_array(key: int, frame_id: str, marks: Iterable[Mark]) -> by
         x, y = m.position
         w.out += _POSE_SCALE.pack(x, y, 0.0, 0.0, 0.0, 0.0, 1.0, *m.scale)
         w.out += _COLOR.pack(*m.rgba)  # aligned: after float64s
-        w.out += _I32x2.pack(0, 0)  # lifetime
+        w.u32(0)  # lifetime (int32 sec, uint32 nanosec: 0)
+        w.u32(0)
         w.out += b"\x00"  # frame_locked
         pts = np.zeros((0, 2)) if m.points is None else np.asarray(m.points, dtype=float).reshape(-1, 2)
         w.u32(len(pts))
@@ -66,9 +63,7 @@ def serialize_marker_array(key: int, frame_id: str, marks: Iterable[Mark]) -> by
             w.out += np.column_stack([pts, np.zeros(len(pts))]).astype("<f8").tobytes()
         w.u32(0)  # colors
         w.string("")  # texture_resource
-        w.align(4)
-        w.out += _I32x2.pack(0, 0)  # texture.header.stamp
-        w.string("")  # texture.header.frame_id
+        w.header(0, "")  # texture.header
         w.string("")  # texture.format
         w.u32(0)  # texture.data
         w.u32(0)  # uv_coordinates

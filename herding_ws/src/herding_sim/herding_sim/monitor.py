@@ -63,7 +63,9 @@ from herding_sim.summary import CommandRecord, summarize
 # A reader's depth (FRAME_HISTORY here) is shared by all the topic's writers: every dog's rounds
 # on /herding/dual (whose writers keep only the last 100 each); the statuses' reader keeps all.
 RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
-RECORD_BEST_EFFORT = QoSProfile(
+# Best-effort rounds (dual.reliability: best_effort) match only a best-effort reader: this one
+# is as deep as the reliable readers (every dog's rounds share it), unlike the poses' RECORD_BE.
+RECORD_ROUNDS_BE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.BEST_EFFORT
 )
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
@@ -216,8 +218,7 @@ class Monitor(HerdingNode):
             sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE, writers=1)
         sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status, parse_status, writers=n)
         if s.controller == "dual_subgradient":
-            # best-effort rounds (dual.reliability) match only a best-effort reader
-            qos = RECORD_RELIABLE if s.dual.reliability == "reliable" else RECORD_BEST_EFFORT
+            qos = RECORD_RELIABLE if s.dual.reliability == "reliable" else RECORD_ROUNDS_BE
             sub(DualMultipliers, DUAL_TOPIC, qos, writers=n)
         if live_port:  # once its channels are known: they exist before any client can connect
             try:
