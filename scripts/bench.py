@@ -429,15 +429,19 @@ def timed(publish, complete, patience=30.0):
 
 
 # One peer of an all-to-all round, the floor of approach 2's rounds: publish round r (a
-# 160-byte message, raw, on one reliable topic shared by all, like /herding/dual), wait until
-# round r of every other peer is in, repeat; print the mean ms a round after 20 warm-up rounds.
-# argv: peer index (-1: a recorder that only reads, like the monitor), peers, rounds, executor.
+# 160-byte message, raw, on one topic shared by all, like /herding/dual), wait until round r
+# of every other peer is in, repeat; print the mean ms a round after 20 warm-up rounds. argv:
+# peer index (-1: a recorder that only reads, like the monitor), peers, rounds, executor, and
+# the topic's QoS as dual.reliability names it (reliable, the default, or best_effort).
 ROUND_PEER = (
     PEER_PRELUDE
     + r"""
 rounds = count
-qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+if len(sys.argv) > 5 and sys.argv[5] == "best_effort":  # as ros_common.DUAL_QOS_BEST_EFFORT
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+else:  # as ros_common.DUAL_QOS
+    qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 pub = node.create_publisher(String, "/bench/round", qos)
 have = {}
 def on(raw):
@@ -532,15 +536,18 @@ def bench_fanout_floor(n: int, executor: str = "lean", frames: int = 1000) -> fl
     return float(hub)
 
 
-def bench_round_floor(n: int, executor: str = "lean", rounds: int = 600, peer: str = ROUND_PEER) -> float:
-    """ms a round of ``n`` bare peer processes and a recorder, all to all (``peer``, ROUND_PEER by
-    default): the floor of approach 2's rounds on a complete graph, with no herding in them."""
+def bench_round_floor(n: int, executor: str = "lean", rounds: int = 600, reliability: str = "reliable") -> float:
+    """ms a round of ``n`` bare peer processes and a recorder, all to all (ROUND_PEER), on a topic
+    of ``reliability`` (dual.reliability's names): the floor of approach 2's rounds on a complete
+    graph, with no herding in them."""
     import subprocess
 
     env = dict(os.environ, ROS_DOMAIN_ID=str(90 + os.getpid() % 10), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
-    argv = [sys.executable, "-c", peer]
+    argv = [sys.executable, "-c", ROUND_PEER]
     procs = [
-        subprocess.Popen([*argv, str(i), str(n), str(rounds), executor], env=env, stdout=subprocess.PIPE, text=True)
+        subprocess.Popen(
+            [*argv, str(i), str(n), str(rounds), executor, reliability], env=env, stdout=subprocess.PIPE, text=True
+        )
         for i in range(-1, n)
     ]
     try:
@@ -1260,18 +1267,14 @@ def bench_dual_qos(n: int = 5, duration: float = 5.0, repeats: int = 2) -> dict:
     frames/s and the CPU a frame of all the processes, beside the floor of each QoS measured in
     the same bench run (an all-to-all round of n bare processes and a recorder, ROUND_PEER). The
     runs alternate, ``repeats`` of each."""
-    reliable_peer = ROUND_PEER
-    best_effort_peer = ROUND_PEER.replace(
-        "reliability=ReliabilityPolicy.RELIABLE,\n                 durability=DurabilityPolicy.TRANSIENT_LOCAL",
-        "reliability=ReliabilityPolicy.BEST_EFFORT",
-    )
-    assert best_effort_peer != reliable_peer, "ROUND_PEER's QoS line changed: update bench_dual_qos"
+    from herding_control.scenario import DUAL_RELIABILITY
+
     out: dict = {"floor": bench_floor(), "n": n, "duration": duration, "runs": {}}
     print(f"\n== approach 2's rounds, reliable against best effort: {n} v {n} lockstep, faithful ==")
-    for reliability, peer in (("reliable", reliable_peer), ("best_effort", best_effort_peer)):
-        out["runs"].setdefault(reliability, {})["round_floor_ms"] = bench_round_floor(n, peer=peer)
+    for reliability in DUAL_RELIABILITY:
+        out["runs"].setdefault(reliability, {})["round_floor_ms"] = bench_round_floor(n, reliability=reliability)
     for _ in range(repeats):
-        for reliability in ("reliable", "best_effort"):
+        for reliability in DUAL_RELIABILITY:
             data = {**nvn_scenario(n, "dual_subgradient", duration), "dual": {"reliability": reliability}}
             code, summary, _ = graph_run(data, timeout=600, clock="lockstep")
             row = out["runs"][reliability]
@@ -1362,7 +1365,8 @@ def main() -> int:
     p.add_argument(
         "parts",
         nargs="*",
-        help="core, graph, transport, callbacks, realtime, scale, sparse, live, predict (default: core, graph)",
+        help="core, graph, transport, callbacks, dual_qos, realtime, scale, sparse, live, predict "
+        "(default: core, graph)",
     )
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
