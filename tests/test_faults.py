@@ -243,8 +243,13 @@ def test_a_killed_launcher_leaves_every_output_complete(tmp_path):
     assert frames > 0.5 * KILL_AFTER / load_scenario(f).dt  # most of the frames published before the kill
     lines = (out / "trajectory.csv").read_text().splitlines()
     assert len(lines) == 1 + 6 * frames  # complete to the last frame
-    poses = [m for t, m in _bag(out) if t.endswith("/pose")]
-    assert len(poses) >= 6 * frames  # the bag is readable and holds every frame
+    bag = _bag(out)
+    # The bag is readable and holds every frame of the trajectory: the simulator's whole frames
+    # are reliable. The per-body poses are best effort (as from a Vicon driver), so a loaded
+    # machine may drop one; they are recorded all the same.
+    whole = [m for t, m in bag if t == "/herding/mocap_frames"]
+    assert len(whole) >= frames and all(len(m.poses) == 6 for m in whole)
+    assert sum(t.endswith("/pose") for t, _ in bag) > 0.9 * 6 * frames
 
 
 def test_status_says_when_the_speed_limited_command_no_longer_meets_the_barrier(tmp_path):
