@@ -431,11 +431,9 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
     """Each configuration in robust and predictive mode on the same seeds; every breached start put
     to the winnability bound (herding_control.winnable); the arena scenarios in both modes."""
     import csv
-    from dataclasses import replace
 
-    from herding_control.scenario import PredictSettings, load_scenario, parse_scenario
+    from herding_control.scenario import parse_scenario
     from herding_control.winnable import dog_free_depths, race_bound
-    from herding_sim.engine import simulate
     from herding_sim.sweep import Ranges, random_scenario, sweep
 
     rows = []
@@ -517,22 +515,7 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
                     else [],
                 }
             )
-    arena, arena_bound = [], {}
-    for name in PREDICT_ARENA:
-        s = load_scenario(SCEN / f"{name}.yaml")
-        arena_bound[name] = race_bound(s).describe([b.name for b in s.sheep])
-        for mode, predict in (("robust", None), ("predictive", PredictSettings())):
-            run = simulate(replace(s, robust=replace(s.robust, predict=predict)))
-            summ = run.summary()
-            arena.append(
-                {
-                    "scenario": name,
-                    "mode": mode,
-                    "dt": s.dt,
-                    "breached": summ["breached"],
-                    "min_zone_clearance": summ["min_zone_clearance"],
-                }
-            )
+    arena, arena_bound = predict_arena_data()
     runs_for = {k: v for k, v in PREDICT_RUNS.items() if v > runs}
     return {
         "runs": runs,
@@ -542,6 +525,33 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
         "arena_bound": arena_bound,
         "step": predict_step_times(),
     }
+
+
+def predict_arena_data() -> tuple[list[dict], dict[str, str]]:
+    """The arena scenarios of the predict section in robust and predictive mode, and the bound's
+    word on each."""
+    from dataclasses import replace
+
+    from herding_control.scenario import PredictSettings, load_scenario
+    from herding_control.winnable import race_bound
+    from herding_sim.engine import simulate
+
+    arena, arena_bound = [], {}
+    for name in PREDICT_ARENA:
+        s = load_scenario(SCEN / f"{name}.yaml")
+        arena_bound[name] = race_bound(s).describe([b.name for b in s.sheep])
+        for mode, predict in (("robust", None), ("predictive", PredictSettings())):
+            summ = simulate(replace(s, robust=replace(s.robust, predict=predict))).summary()
+            arena.append(
+                {
+                    "scenario": name,
+                    "mode": mode,
+                    "dt": s.dt,
+                    "breached": summ["breached"],
+                    "min_zone_clearance": summ["min_zone_clearance"],
+                }
+            )
+    return arena, arena_bound
 
 
 def predict_step_times() -> list[dict]:
@@ -802,12 +812,16 @@ def _g(v: float | None, fmt: str, none: str = "overflow") -> str:
     return none if v is None else format(v, fmt)
 
 
-def render_library(rows: list[dict]) -> list[str]:
+LIBRARY_TITLE = "## The scenario library"
+
+
+def render_library(rows: list[dict], when: str | None = None) -> list[str]:
     lines = [
-        "## The scenario library",
+        LIBRARY_TITLE,
         "",
         "Each library scenario at its own dt and at dt = 0.01 s. 'without dogs' is the clearance the sheep "
-        "reach with the dogs removed (negative: they breach, which every library scenario must).",
+        "reach with the dogs removed (negative: they breach, which every library scenario must)."
+        + (f" Measured on {when} (`scripts/results --section library`)." if when else ""),
         "",
         "| scenario | stands for | controller | mode | dt (s) | without dogs | breached | reproduces the paper | "
         "min clearance (m) | peak commanded speed (m/s) | dog path (m) |",
@@ -1449,7 +1463,7 @@ def render(data: dict) -> str:
         "by adaptive Dormand-Prince between control steps.",
         "",
     ]
-    doc += render_library(data["library"])
+    doc += render_library(data["library"], data.get("library_date"))
     doc += ["## Seeded sweeps", ""]
     for i, sw in enumerate(data["sweeps"]):
         doc += render_sweep(sw)
@@ -1474,7 +1488,10 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
     section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is."""
     data_path, doc_path = out / "results.json", out / "RESULTS.md"
     data = json.loads(data_path.read_text()) if data_path.exists() else {}
-    if section == "sparse":
+    if section == "library":
+        data[section], data["library_date"] = library_data(), time.strftime("%Y-%m-%d")
+        render_one, title = (lambda rows: render_library(rows, data["library_date"])), LIBRARY_TITLE
+    elif section == "sparse":
         data[section], render_one, title = sparse_data(), render_sparse, SPARSE_TITLE
     elif section == "graph":
         data[section], render_one, title = graph_data(ROOT / "bench" / "results.json"), render_graph, GRAPH_TITLE
@@ -1491,6 +1508,17 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
         doc = doc.replace("## Reading these numbers", text + "\n## Reading these numbers", 1)
     else:
         doc += "\n" + text
+    if section == "library" and "predict" in data and PREDICT_TITLE in doc:  # its arena rows are library runs
+        data["predict"]["arena"], data["predict"]["arena_bound"] = predict_arena_data()
+        data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
+        head, rest = doc.split(PREDICT_TITLE, 1)
+        nxt = rest.find("\n## ")
+        text = "\n".join(render_predict(data["predict"]))
+        doc = head + text.rstrip("\n") + ("\n\n" + rest[nxt + 1 :] if nxt >= 0 else "\n")
+    if section == "library" and "## Reading these numbers" in doc:  # it reads the library's numbers
+        head, rest = doc.split("## Reading these numbers", 1)
+        tail = rest[rest.find("\n_Generated") :] if "\n_Generated" in rest else "\n"
+        doc = head + "\n".join(render_reading(data)).rstrip("\n") + "\n" + tail
     doc_path.write_text(doc)
     print(f"written: the {section} section of {doc_path} and {data_path}")
     return 0
@@ -1507,9 +1535,10 @@ def main() -> int:
     p.add_argument("--predict-runs", type=int, default=300, help="seeded starts per configuration, predict section")
     p.add_argument(
         "--section",
-        choices=("sparse", "predict", "graph"),
+        choices=("library", "sparse", "predict", "graph"),
         help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md "
-        "(graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals)",
+        "(library: the scenario library's runs, and the reading of them at the end; "
+        "graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals)",
     )
     a = p.parse_args()
     warnings.filterwarnings("ignore")

@@ -17,10 +17,10 @@ from herding_control.controllers import DogCommand
 from herding_control.estimation import VelocityEstimator, stamp_time
 from herding_control.herding import HerdingController, velocities
 from herding_control.scenario import Scenario
-from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
+from herding_control.unicycle import Khepera, heading_read_back, si_to_unicycle, unicycle_to_wheels
 from herding_sim.integrate import IntegrationError
 from herding_sim.summary import CommandRecord, summarize
-from herding_sim.world import World
+from herding_sim.world import World, body_yaws
 
 
 @dataclass
@@ -114,7 +114,10 @@ def simulate(scenario: Scenario, progress=None) -> Run:
         run.commands.append(commands)
         u_sent = velocities(commands, sent=True)
         if s.kinematics == "unicycle":
-            v, w = si_to_unicycle(u_sent, st.theta, s.lookahead)
+            # each dog's heading as its bridge reads it from the mocap pose (yaw, as a quaternion)
+            yaw = body_yaws(world.model, st.x_S, st.x_D, st.theta)[len(st.x_S) :]
+            theta_read = np.array([heading_read_back(float(a)) for a in yaw])
+            v, w = si_to_unicycle(u_sent, theta_read, s.lookahead)
             _, _, v, w, _ = unicycle_to_wheels(v, w, robot)
             command = np.stack([v, w], axis=1)
         else:
