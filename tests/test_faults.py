@@ -136,22 +136,16 @@ def test_a_frozen_body_is_predicted_then_the_dogs_stop(tmp_path):
 
 
 def test_a_nan_pose_is_dropped_and_no_node_publishes_a_non_finite_command(tmp_path):
+    """Two NaN poses, in a mocap delayed by 30 ms: both dropped, every command finite, no breach."""
     f = _scenario(tmp_path, "centralized", duration=3.0)
-    code, text, summary, out = herd_run(tmp_path, f, "--nan", "dog_0@1", "--nan", "sheep_1@2")
+    code, text, summary, out = herd_run(tmp_path, f, "--nan", "dog_0@1", "--nan", "sheep_1@2", "--delay", "MOCAP:0.03")
     assert code == 0, text
-    assert summary["ended"] == "completed"
+    assert summary["ended"] == "completed" and not summary["breached"]
+    assert "delay the mocap by 0.03 s" in summary["faults"]
     assert summary["dropped_poses"]["nonfinite"] == 2
     for topic, m in _bag(out):
         if topic.endswith("velocity_setpoint"):
             assert np.isfinite([m.twist.linear.x, m.twist.linear.y]).all()
-
-
-def test_mocap_delay_is_survived(tmp_path):
-    f = _scenario(tmp_path, "one_to_one", duration=3.0)
-    code, text, summary, _ = herd_run(tmp_path, f, "--delay", "MOCAP:0.03")
-    assert code == 0, text
-    assert summary["ended"] == "completed" and not summary["breached"]
-    assert "delay the mocap by 0.03 s" in summary["faults"]
 
 
 @pytest.mark.parametrize(

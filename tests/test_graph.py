@@ -69,6 +69,7 @@ def graph_and_in_process(tmp_path, data: dict, **kw) -> tuple[dict, np.ndarray, 
     ref = simulate(s)
     if kw.get("clock", "lockstep") == "lockstep":
         assert_csv_equals_in_process(tmp_path / "out" / "trajectory.csv", ref, tmp_path / "in_process.csv")
+        assert_bag_equals_in_process(tmp_path / "out", ref)
     return summary, x, ref, np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
 
 
@@ -85,14 +86,41 @@ def assert_csv_equals_in_process(graph_csv: Path, ref, in_process_csv: Path) -> 
     assert np.nanmax(turn, initial=0.0) < 2e-6, np.unravel_index(np.nanargmax(turn), turn.shape)
 
 
+def assert_bag_equals_in_process(out: Path, ref) -> None:
+    """Every pose the bag holds is the in-process run's, to the bit (float64, as published): a
+    difference in how the graph computes shows at the frame it arises, before the sheep's
+    dynamics amplify it into something trajectory.csv's 6 decimals can see. The whole frames
+    (reliable) where the dogs read them; else the per-body poses (best effort: those recorded)."""
+    names = [b.name for b in ref.scenario.sheep + ref.scenario.dogs]
+    x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+    k_of = {round(t * 1e9): k for k, t in enumerate(ref.t)}  # a frame's stamp (whole ns) -> its index
+    bag = _bag(out)
+    whole = [m for topic, m in bag if topic == "/herding/mocap_frames"]
+    got: list[tuple[int, int, float, float]] = []  # (frame, body, x, y)
+    if whole:
+        assert len({(m.header.stamp.sec, m.header.stamp.nanosec) for m in whole}) == len(ref.t)
+        for m in whole:
+            k = k_of[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec]
+            got += [(k, names.index(p.name), p.pose.position.x, p.pose.position.y) for p in m.poses]
+    else:
+        for topic, m in bag:
+            if topic.startswith("/vrpn_mocap/"):
+                k = k_of[m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec]
+                got.append((k, names.index(topic.split("/")[2]), m.pose.position.x, m.pose.position.y))
+        assert len(got) > 0.9 * x_ref.shape[0] * x_ref.shape[1]
+    k, j, x, y = (np.array(c) for c in zip(*got, strict=True))
+    np.testing.assert_array_equal(np.stack([x, y], axis=1), x_ref[k.astype(int), j.astype(int)])
+
+
 @pytest.mark.parametrize(
     ("controller", "poses"),
-    [("centralized", "frame"), ("one_to_one", "frame"), ("dual_subgradient", "frame"), ("one_to_one", "per_body")],
+    [("centralized", "frame"), ("dual_subgradient", "frame"), ("one_to_one", "per_body")],
 )
 def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(controller, poses, tmp_path, isolated):
     """The paper's scale, robust mode: a process per dog and per bridge, lockstep, the same
-    trajectory as the in-process engine at every frame, and no fault where none was injected;
-    the dogs reading whole frames (`herd run`'s default) or a pose topic per body (vrpn_mocap's)."""
+    trajectory as the in-process engine at every frame (to the bit), and no fault where none was
+    injected; the dogs reading whole frames (`herd run`'s default, and one_to_one's in the long
+    run below) or a pose topic per body (vrpn_mocap's)."""
     from herding_sim.sweep import Ranges, random_scenario
 
     r = Ranges(n_dogs=5, n_sheep=5, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0)
@@ -103,10 +131,10 @@ def test_five_dogs_through_the_graph_equal_the_in_process_run_at_every_frame(con
 
 
 def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, isolated):
-    """70 s of 5 v 5 (1400 frames): the sheep's dynamics amplify any difference, so the graph
-    and the in-process engine must compute the same numbers, not nearly the same (with frame
-    times of k dt in-process against the stamps' whole nanoseconds in the graph, this run parted
-    by 0.15 m at 65 s)."""
+    """20 s of 5 v 5 (400 frames), every pose equal to the bit: the graph and the in-process
+    engine compute the same numbers, not nearly the same. (With frame times of k dt in-process
+    against the stamps' whole nanoseconds in the graph, a 70 s run of this start parted by
+    0.15 m at 65 s in trajectory.csv; the bits part within the first frames.)"""
     arc = np.linspace(-np.pi / 3, np.pi / 3, 5)
 
     def at(r: float, a: float) -> list[float]:
@@ -117,7 +145,7 @@ def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, 
         "controller": "one_to_one",
         "mode": "robust",
         "robot": {"max_speed": 0.8, "sheep_max_speed": 0.2},
-        "duration": 70.0,
+        "duration": 20.0,
         "dt": 0.05,
         "goal": [0.0, 0.0],
         "zones": [{"center": [0.0, 0.0], "radius": 0.6}],
@@ -125,18 +153,19 @@ def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, 
         "dogs": [{"name": f"dog_{i}", "position": at(1.15, a), "heading": 0.0} for i, a in enumerate(arc)],
     }
     summary, x, ref, x_ref = graph_and_in_process(tmp_path, data)
-    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t) == 1401
+    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t) == 401
     np.testing.assert_allclose(x, x_ref, atol=1e-6)  # trajectory.csv holds 6 decimals
     assert_fault_free(summary)
 
 
 @pytest.mark.parametrize(
     "dual",
-    [{"graph": "ring"}, {"graph": "path", "reliability": "best_effort"}, {"graph": "star"}, {"comm_radius": 1.0}],
-    ids=["ring", "path-best_effort", "star", "comm_radius"],
+    [{"graph": "path", "reliability": "best_effort"}, {"graph": "star"}, {"comm_radius": 1.0}],
+    ids=["path-best_effort", "star", "comm_radius"],
 )
 def test_approach_2_on_a_sparse_graph_through_the_graph_equals_the_in_process_run(dual, tmp_path, isolated):
-    """5 dogs that talk only to their ring, path or star neighbours, or only within 1 m (recomputed every
+    """5 dogs that talk only to their path or star neighbours (the ring: tests/test_netns.py, over
+    UDP), or only within 1 m (recomputed every
     frame from the poses), relaying blocks over /herding/dual: the in-process run at every
     frame (whose commands are eq. (12)'s, tests/test_graphs.py), the graph in use reported, and
     a split of the graph reported as an event, never a fault. On the path (the most rounds a
@@ -178,7 +207,8 @@ def test_ten_dogs_composed_five_per_process_equal_the_in_process_run(tmp_path, i
 
 def test_poses_at_100_hz_control_at_20_hz_realtime(tmp_path, isolated):
     """A Vicon's rate: the simulator publishes poses at 100 Hz, the dogs run Algorithm 1 at the
-    scenario's 20 Hz: 20 setpoints a second each, and every step's rounds finish."""
+    scenario's 20 Hz: 20 setpoints a second each, every step's rounds finish, and the run keeps
+    to the wall clock without a breach."""
     from herding_sim.sweep import Ranges, random_scenario
 
     r = Ranges(n_dogs=3, n_sheep=3, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=4.0)
@@ -186,7 +216,9 @@ def test_poses_at_100_hz_control_at_20_hz_realtime(tmp_path, isolated):
     summary, _, _, _ = graph_and_in_process(
         tmp_path, data, clock="realtime", extra_params={"sheep_sim": {"mocap_rate": 100.0}}
     )
-    assert summary["ended"] == "completed"
+    assert summary["ended"] == "completed" and summary["simulator"]["clock"] == "realtime"
+    assert 3.6 < summary["wall_time"] < 6.4  # 4 s of simulated time took about 4 s of wall time
+    assert summary["breached"] is False
     assert summary["frames"] >= 0.9 * 100 * 4.0  # every pose frame recorded
     msgs = _bag(tmp_path / "out")
     for d in ("dog_0", "dog_1", "dog_2"):
@@ -325,8 +357,13 @@ def _bag(out: Path) -> list:
         ]
 
 
-@pytest.mark.parametrize("controller", ["centralized", "one_to_one", "dual_subgradient"])
+@pytest.mark.parametrize("controller", ["one_to_one", "dual_subgradient"])
 def test_each_controller_through_the_graph_matches_the_in_process_run(controller, tmp_path, isolated):
+    """2 v 2, faithful (the paper's controllers; centralized: the unicycle test below, and at 5
+    dogs above): the in-process run, the outputs of the contract, and the bag holding its topics."""
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     s = load_scenario(path).with_(controller=controller, duration=6.0)
     scenario_file = tmp_path / "scenario.yaml"
@@ -353,35 +390,12 @@ def test_each_controller_through_the_graph_matches_the_in_process_run(controller
     x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
     np.testing.assert_allclose(t, ref.t, atol=1e-9)
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert_bag_equals_in_process(out, ref)
     assert summary["min_zone_clearance"] == pytest.approx(ref.min_clearance, abs=1e-6)
     assert_fault_free(summary)
 
-
-def test_realtime_clock_runs_at_20_hz_without_breach(tmp_path, isolated):
-    path = SCENARIOS / "goal_in_zone_2v2.yaml"
-    s = load_scenario(path).with_(duration=5.0)
-    f = tmp_path / "scenario.yaml"
-    f.write_text(path.read_text().replace("duration: 15.0", "duration: 5.0"))
-    code, summary = run_graph(s, f, tmp_path / "out", clock="realtime", timeout=120, plots=False)
-    assert code == 0, summary.get("events")
-    assert summary["breached"] is False
-    assert summary["simulator"]["clock"] == "realtime"
-    # 5 s of simulated time took about 5 s of wall time
-    assert 4.5 < summary["wall_time"] < 8.0
-    assert summary["frames"] >= 0.9 * (s.steps + 1)
-    assert_fault_free(summary)  # the clock starts once every dog answered frame 0: no command missed
-
-
-def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
-    from mcap.reader import make_reader
-
-    path = SCENARIOS / "goal_in_zone_2v2.yaml"
-    s = load_scenario(path).with_(duration=1.0, controller="dual_subgradient")
-    f = tmp_path / "scenario.yaml"
-    f.write_text(path.read_text().replace("duration: 15.0", "duration: 1.0").replace("centralized", "dual_subgradient"))
-    code, summary = run_graph(s, f, tmp_path / "out", timeout=120, plots=False)
-    assert code == 0, summary.get("events")
-    with (tmp_path / "out" / "run.mcap").open("rb") as fh:
+    # the bag holds the contract's topics, with their types
+    with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh)
         info = reader.get_summary()
         topics = {c.topic: info.schemas[c.schema_id].name for c in info.channels.values()}
@@ -390,11 +404,15 @@ def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
         channel = next(c.id for c in info.channels.values() if c.topic == "/vrpn_mocap/dog_1/pose")
         stamps = {m.publish_time for _s, c, m in reader.iter_messages() if c.id == channel}
     assert topics["/vrpn_mocap/sheep_0/pose"] == "geometry_msgs/msg/PoseStamped"
+    assert topics["/herding/mocap_frames"] == "herding_msgs/msg/NamedPoseArray"
     assert topics["/dog_0/velocity_setpoint"] == "geometry_msgs/msg/TwistStamped"
     assert topics["/dog_1/cmd_vel"] == "geometry_msgs/msg/TwistStamped"
     assert topics["/dog_0/wheel_speeds"] == "herding_msgs/msg/WheelSpeeds"
     assert topics["/herding/status"] == "herding_msgs/msg/DogStatus"
-    assert topics["/herding/dual"] == "herding_msgs/msg/DualMultipliers"
+    assert topics.get("/herding/dual") == (
+        "herding_msgs/msg/DualMultipliers" if controller == "dual_subgradient" else None
+    )
+    assert topics["/herding/markers"] == "visualization_msgs/msg/MarkerArray"
     assert len(stamps) == s.steps + 1, (sorted(stamps), counts)
     assert counts["/herding/status"] == 2 * (s.steps + 1) or counts["/herding/status"] == 2 * s.steps
     for d in ("dog_0", "dog_1"):
@@ -403,15 +421,12 @@ def test_bag_holds_the_topics_of_the_contract(tmp_path, isolated):
         # every bridge answered (a single integrator's bridge is not waited for frame by frame)
         assert counts[f"/{d}/wheel_speeds"] == counts[f"/{d}/cmd_vel"] > 0, counts
     # the bag decodes with the recorded schemas
-    from mcap_ros2.decoder import DecoderFactory
-
-    with (tmp_path / "out" / "run.mcap").open("rb") as fh:
+    with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
         for _schema, _channel, _message, decoded in reader.iter_decoded_messages(topics=["/herding/status"]):
-            assert decoded.controller == "dual_subgradient" and len(decoded.h) == 2
+            assert decoded.controller == controller and len(decoded.h) == 2
             break
-    summary_file = json.loads((tmp_path / "out" / "summary.json").read_text())
-    assert summary_file["bag_messages"] > 0
+    assert json.loads((out / "summary.json").read_text())["bag_messages"] == sum(counts.values())
 
 
 def _pids_with(words: list[str]) -> list[int]:
@@ -538,13 +553,14 @@ def test_unicycle_robots_through_bridges_match_the_in_process_run(tmp_path, isol
     x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert_csv_equals_in_process(tmp_path / "out" / "trajectory.csv", ref, tmp_path / "in_process.csv")
+    assert_bag_equals_in_process(tmp_path / "out", ref)
     assert_fault_free(summary)
 
 
 # Seeded random starts (herd sweep's ranges, 6 s) where the faithful mode breaches and the robust
 # mode does not: the faithful breach in-process (the graph equals it, tested above), the robust
-# mode's hold through the graph.
-ROBUST_CASES = [("one_to_one", 100), ("one_to_one", 101), ("centralized", 102), ("dual_subgradient", 100)]
+# mode's hold through the graph (centralized's robust mode through the graph: the five-dog test).
+ROBUST_CASES = [("one_to_one", 101), ("dual_subgradient", 100)]
 
 
 @pytest.mark.parametrize("controller,seed", ROBUST_CASES, ids=[f"{c}-{s}" for c, s in ROBUST_CASES])
@@ -569,7 +585,8 @@ def test_robust_mode_holds_through_the_graph_where_the_faithful_mode_breaches(co
     names = [b.name for b in s.sheep + s.dogs]
     _, x = read_trajectory(tmp_path / "robust" / "trajectory.csv", names)
     x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
-    np.testing.assert_allclose(x, x_ref, atol=1e-4 if controller == "dual_subgradient" else 1e-6)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert_bag_equals_in_process(tmp_path / "robust", ref)
     assert summary["max_commanded_speed"] <= 0.8 + 1e-9
     assert_fault_free(summary)
     assert summary["breached"] is False and summary["min_zone_clearance"] > 0

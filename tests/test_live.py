@@ -107,7 +107,13 @@ def test_a_live_graph_serves_the_scene_and_the_status_as_recorded(tmp_path, isol
     client.start()
     try:
         code, summary = run_graph(
-            s, f, tmp_path / "out", clock="realtime", timeout=240, extra_params={"monitor": {"live_port": port}}
+            s,
+            f,
+            tmp_path / "out",
+            clock="realtime",
+            timeout=240,
+            plots=False,
+            extra_params={"monitor": {"live_port": port}},
         )
     finally:
         client.halt.set()

@@ -44,23 +44,21 @@ def ring_run(tmp_path, drop: float = 0.0):
     return summary, x, x_ref
 
 
-def test_dogs_on_hosts_of_their_own_talk_over_udp_and_equal_the_in_process_run(tmp_path, isolated):  # noqa: F811
-    summary, x, x_ref = ring_run(tmp_path)
+def test_dogs_on_hosts_of_their_own_lose_thirty_percent_of_relay_messages_and_change_no_command(
+    tmp_path,
+    isolated,  # noqa: F811
+):
+    """Over UDP between the hosts, with 30 % of the relay messages lost: a lost message is sent
+    again after round_timeout, so the run is the lossless one, the in-process run, fault-free."""
+    summary, x, x_ref = ring_run(tmp_path, drop=0.3)
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert_fault_free(summary)
+    counts = summary["qp_status_counts"]
+    assert counts["solved"] == sum(counts.values()) > 0  # every step ended with every block (exact)
     net = summary["network"]
     assert set(net["dogs"]) == {f"dog_{k}" for k in range(5)}
     for dog, link in net["links"].items():  # the rounds and setpoints crossed each dog's own link
         assert link["tx_bytes"] > 100_000 and link["rx_bytes"] > 100_000, (dog, link)
-
-
-def test_thirty_percent_of_relay_messages_lost_between_hosts_changes_no_command(tmp_path, isolated):  # noqa: F811
-    """A lost relay message is sent again after round_timeout: the run is the lossless one."""
-    summary, x, x_ref = ring_run(tmp_path, drop=0.3)
-    np.testing.assert_allclose(x, x_ref, atol=1e-6)
-    assert summary["simulator"]["missing_commands"] == 0
-    counts = summary["qp_status_counts"]
-    assert counts["solved"] == sum(counts.values()) > 0  # every step ended with every block (exact)
 
 
 def test_a_link_that_cannot_be_shaped_is_refused_clearly_and_leaves_nothing(tmp_path):

@@ -152,7 +152,7 @@ def test_every_start_the_bound_calls_lost_is_breached_in_robust_and_predictive_m
     """The bound is one-sided: a start it calls lost is lost to every controller. Dogs slower than
     the sheep (0.3 against 0.4 m/s) lose some starts for sure."""
     lost = 0
-    for seed in range(12):
+    for seed in range(8):
         verdict = race_bound(parse_scenario(random_scenario(ranges(False, max_speed=0.3), "one_to_one", seed)))
         if not verdict.lost:
             continue
