@@ -324,7 +324,7 @@ def _stop_a_stuck_node(tmp_path, where: str) -> tuple[list[str], int, str, float
             assert p.poll() is None and time.monotonic() < deadline, log.read_text()
             time.sleep(0.1)
         t0 = time.monotonic()
-        events = stop_processes([Proc("stuck", p)], grace=1.0 if where == "close" else 10.0)
+        events = stop_processes([Proc("stuck", p)], grace=1.0 if where == "close" else 10.0, logs=tmp_path)
         took = time.monotonic() - t0
     finally:
         if p.poll() is None:
@@ -351,6 +351,9 @@ def test_a_node_whose_dds_teardown_hangs_leaves_on_its_own_with_its_stacks(tmp_p
 
     events, code, text, took = _stop_a_stuck_node(tmp_path, "teardown")
     assert TEARDOWN_TIMEOUT <= took < TEARDOWN_TIMEOUT + 5
-    assert events == ["stuck exited with status 1 as it stopped (logs/stuck.log)"]
+    assert events == [
+        "stuck stopped, then its DDS teardown hung: its watchdog ended it after 0:00:03 "
+        "(status 1; every thread's stack in logs/stuck.log)"
+    ]
     assert code == 1
     assert "Timeout" in text and "in destroy_node" in text, text[-2000:]

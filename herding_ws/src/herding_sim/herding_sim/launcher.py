@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import os
 import random
+import re
 import signal
 import subprocess
 import sys
@@ -29,6 +30,9 @@ from herding_sim.outputs import write_atomic
 PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
 STACK_SIGNAL = signal.SIGUSR1  # = ros_common.STACK_SIGNAL: a node writes its threads' stacks to its log
 STACK_WAIT = 0.5  # s a stuck process is given to write them before it is killed
+# What faulthandler's watchdog writes as it ends a process (run_node arms it for the DDS teardown,
+# ros_common.TEARDOWN_TIMEOUT, after close() has written everything the node owes).
+WATCHDOG_MARK = re.compile(rb"Timeout \((\d+:\d\d:\d\d(?:\.\d+)?)\)!")
 # Whole mocap frames (herding_msgs/NamedPoseArray) from the simulator to the dogs: one message
 # per frame instead of one per body (the per-body topics stay, for the bridges and the bag).
 FRAME_TOPIC = "/herding/mocap_frames"
@@ -65,10 +69,23 @@ class Proc:
     essential: bool = True
 
 
-def stop_processes(procs: list[Proc], grace: float) -> list[str]:
+def _teardown_watchdog(log: Path) -> str | None:
+    """How long the DDS teardown watchdog waited, if it is what ended the process logging to
+    ``log`` (its mark in the log's tail); else None."""
+    try:
+        with log.open("rb") as fh:
+            fh.seek(max(0, log.stat().st_size - 65536))
+            marks = WATCHDOG_MARK.findall(fh.read())
+    except OSError:
+        return None
+    return marks[-1].decode() if marks else None
+
+
+def stop_processes(procs: list[Proc], grace: float, logs: Path | None = None) -> list[str]:
     """SIGINT to each process's group, then ``grace`` seconds for all of them to end; one that
     has not is sent STACK_SIGNAL (its threads' stacks go to its log) and killed. Returns the
-    events: which were killed, and where to read why."""
+    events: which were killed, which left through the DDS teardown watchdog (their logs, in
+    ``logs``, say so), and where to read why."""
     events = []
     running = [p for p in procs if p.popen.poll() is None]
     for p in running:
@@ -80,8 +97,15 @@ def stop_processes(procs: list[Proc], grace: float) -> list[str]:
     for p in procs:
         try:
             p.popen.wait(max(0.0, deadline - time.monotonic()))
-            if p in running and p.popen.returncode != 0:  # e.g. 1: its DDS teardown hung (run_node)
-                events.append(f"{p.name} exited with status {p.popen.returncode} as it stopped (logs/{p.name}.log)")
+            if p in running and p.popen.returncode != 0:
+                hung = _teardown_watchdog(logs / f"{p.name}.log") if logs is not None else None
+                if p.popen.returncode == 1 and hung:  # run_node's watchdog: Fast DDS 2.14's teardown deadlock
+                    events.append(
+                        f"{p.name} stopped, then its DDS teardown hung: its watchdog ended it after {hung} "
+                        f"(status 1; every thread's stack in logs/{p.name}.log)"
+                    )
+                else:
+                    events.append(f"{p.name} exited with status {p.popen.returncode} as it stopped (logs/{p.name}.log)")
         except subprocess.TimeoutExpired:
             events.append(f"{p.name} did not stop in {grace:g} s: killed (where it was stuck: logs/{p.name}.log)")
             try:  # its threads' stacks into its log (run_node), then the kill
@@ -248,7 +272,7 @@ class Graph:
         return [p for p in self.procs if not p.essential and p.popen.poll() is not None]
 
     def stop(self, procs: list[Proc], grace: float) -> None:
-        self.events += stop_processes(procs, grace)
+        self.events += stop_processes(procs, grace, self.logs)
 
     def stop_all(self) -> None:
         """Every process started, the monitor last (so that it writes every output); also when
