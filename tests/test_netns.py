@@ -10,7 +10,12 @@ import os
 import numpy as np
 import pytest
 import yaml
-from test_graph import assert_fault_free, isolated, read_trajectory  # noqa: F401  (isolated: a fixture)
+from test_graph import (  # noqa: F401  (isolated: a fixture)
+    assert_bag_equals_in_process,
+    assert_fault_free,
+    isolated,
+    read_trajectory,
+)
 
 from herding_control.scenario import parse_scenario
 from herding_sim.faults import parse_faults
@@ -41,6 +46,7 @@ def ring_run(tmp_path, drop: float = 0.0):
     _, x = read_trajectory(tmp_path / "out" / "trajectory.csv", [b.name for b in s.sheep + s.dogs])
     ref = simulate(s)
     x_ref = np.array([np.vstack([a, b]) for a, b in zip(ref.x_S, ref.x_D, strict=True)])
+    assert_bag_equals_in_process(tmp_path / "out", ref)  # to the bit, over UDP
     return summary, x, x_ref
 
 
