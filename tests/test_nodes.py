@@ -13,8 +13,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph import ros_processes, wait_for
 
 from conftest import SCENARIOS
+from herding_control.cdr import sec_to_stamp, set_yaw
 from herding_control.herding import HerdingController, velocities
-from herding_control.ros_common import COMMAND_QOS, POSE_QOS, sec_to_stamp, set_yaw
+from herding_control.ros_common import COMMAND_QOS, POSE_QOS
 from herding_control.scenario import load_scenario
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import DogStatus, NamedPose, NamedPoseArray, WheelSpeeds

@@ -18,6 +18,17 @@ import numpy as np
 from geometry_msgs.msg import TwistStamped
 from std_msgs.msg import Empty
 
+from herding_control.cdr import (
+    MocapPose,
+    StatusFields,
+    WholeFrame,
+    header_and_name,
+    parse_dual,
+    sender_prefix,
+    serialize_dual,
+    serialize_status,
+    serialize_twist,
+)
 from herding_control.controllers import DogCommand, QPStatus
 from herding_control.dual import DualMessage
 from herding_control.estimation import VelocityEstimator
@@ -34,23 +45,14 @@ from herding_control.ros_common import (
     Frame,
     FrameAssembler,
     HerdingNode,
-    MocapPose,
     ParameterError,
-    StatusFields,
-    WholeFrame,
     alive_topic,
     all_matched,
     common_parameters,
     declare,
     dual_qos,
-    header_and_name,
     liveliness_qos,
-    parse_dual,
     run_node,
-    sender_prefix,
-    serialize_dual,
-    serialize_status,
-    serialize_twist,
     setpoint_topic,
     subscribe_mocap,
     watch_liveliness,

@@ -24,8 +24,8 @@ class Khepera:
 
 def heading_read_back(yaw: float) -> float:
     """The heading a mocap reader gets back from a planar pose of heading ``yaw``: the quaternion
-    (0, 0, sin(yaw/2), cos(yaw/2)) that the simulator sends (ros_common.serialize_pose) read as
-    atan2(2 (qw qz + qx qy), 1 - 2 (qy^2 + qz^2)) (ros_common.MocapPose.yaw). It is ``yaw`` up to
+    (0, 0, sin(yaw/2), cos(yaw/2)) that the simulator sends (cdr.serialize_pose) read as
+    atan2(2 (qw qz + qx qy), 1 - 2 (qy^2 + qz^2)) (cdr.MocapPose.yaw). It is ``yaw`` up to
     the last bits; the in-process engine steers its unicycles by it, as a bridge does, so both
     engines compute the same numbers."""
     qx = qy = 0.0

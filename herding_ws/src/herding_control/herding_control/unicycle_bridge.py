@@ -16,21 +16,16 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 
+from herding_control.cdr import MocapPose, PlanarTwist, parse_twist, pose_is_finite, serialize_twist, serialize_wheels
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
     COMMAND_QOS,
     QUIET_PUB,
     HerdingNode,
-    MocapPose,
-    PlanarTwist,
     cmd_vel_topic,
     common_parameters,
     declare,
-    parse_twist,
-    pose_is_finite,
     run_node,
-    serialize_twist,
-    serialize_wheels,
     setpoint_topic,
     subscribe_mocap,
     wheel_topic,

@@ -22,6 +22,16 @@ from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 
 from herding_control.barrier import hdef
+from herding_control.cdr import (
+    MocapPose,
+    PlanarTwist,
+    StatusFields,
+    header_and_name,
+    parse_pose,
+    parse_status,
+    parse_twist,
+    read_frame,
+)
 from herding_control.ros_common import (
     DUAL_TOPIC,
     FRAME_HISTORY,
@@ -32,19 +42,11 @@ from herding_control.ros_common import (
     WORLD_FRAME,
     FrameAssembler,
     HerdingNode,
-    MocapPose,
     ParameterError,
-    PlanarTwist,
-    StatusFields,
     cmd_vel_topic,
     common_parameters,
     declare,
-    header_and_name,
-    parse_pose,
-    parse_status,
-    parse_twist,
     pose_topic,
-    read_frame,
     run_node,
     setpoint_topic,
     wheel_topic,

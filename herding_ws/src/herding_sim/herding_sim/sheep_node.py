@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 
+from herding_control.cdr import MocapPose
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
     WORLD_FRAME,
     FrameAssembler,
     HerdingNode,
-    MocapPose,
     ParameterError,
     common_parameters,
     run_node,

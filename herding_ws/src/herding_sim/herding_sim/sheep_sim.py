@@ -30,6 +30,7 @@ from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Empty
 
+from herding_control.cdr import PlanarTwist, parse_twist, serialize_frame, serialize_pose, time_key
 from herding_control.ros_common import (
     DUAL_TOPIC,
     FRAME_PUB_QOS,
@@ -38,19 +39,14 @@ from herding_control.ros_common import (
     WORLD_FRAME,
     HerdingNode,
     ParameterError,
-    PlanarTwist,
     alive_topic,
     cmd_vel_topic,
     common_parameters,
     declare,
     liveliness_qos,
-    parse_twist,
     pose_topic,
     run_node,
-    serialize_frame,
-    serialize_pose,
     setpoint_topic,
-    time_key,
     watch_liveliness,
 )
 from herding_msgs.msg import NamedPoseArray
