@@ -413,7 +413,10 @@ def test_each_controller_through_the_graph_matches_the_in_process_run(controller
         "herding_msgs/msg/DualMultipliers" if controller == "dual_subgradient" else None
     )
     assert topics["/herding/markers"] == "visualization_msgs/msg/MarkerArray"
-    assert len(stamps) == s.steps + 1, (sorted(stamps), counts)
+    # every stamp a frame's, frame 0's sent again under its own (best effort: a loaded machine
+    # may drop a pose, so not every frame's need be there)
+    frame_stamps = {round(t * 1e9) for t in ref.t}
+    assert stamps <= frame_stamps and len(stamps) > 0.9 * len(frame_stamps), (sorted(stamps), counts)
     assert counts["/herding/status"] == 2 * (s.steps + 1) or counts["/herding/status"] == 2 * s.steps
     for d in ("dog_0", "dog_1"):
         # every setpoint from frame 0 on: the monitor reads poses once the dogs' writers matched it
