@@ -165,7 +165,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"herd: {verdict}; min clearance {_num(summary, 'min_zone_clearance', '.3f')} m, "
         f"dog path {_num(summary, 'dog_path_length', '.2f')} m, peak commanded speed "
         f"{_num(summary, 'max_commanded_speed', '.3g')} m/s, {_num(summary, 'steps', 'd')} steps "
-        f"in {_num(summary, 'wall_time', '.1f')} s; outputs in {out}",
+        f"in {_num(summary, 'wall_time', '.1f')} s"
+        + (f" (after {summary['start_up_s']:.1f} s of start-up)" if summary.get("start_up_s") is not None else "")
+        + f"; outputs in {out}",
         file=sys.stderr,
     )
     if summary.get("frames_not_recorded"):

@@ -144,6 +144,7 @@ class Graph:
         self.s, self.path, self.out, self.clock = scenario, scenario_path.resolve(), out, clock
         self.extra = extra_params or {}
         self.logs = out / "logs"
+        self.launched_unix: float | None = None  # when the first process was started (Unix time, s)
         self.logs.mkdir(parents=True, exist_ok=True)
         self.env = dict(os.environ)
         if "ROS_DOMAIN_ID" not in self.env:
@@ -215,6 +216,7 @@ class Graph:
 
     def launch(self) -> None:
         s = self.s
+        self.launched_unix = time.time()
         base = {"scenario": self.path, **self.overrides}
         frames = {"frame_topic": FRAME_TOPIC} if self.poses == "frame" else {}
         self.monitor = self.start(
@@ -566,6 +568,9 @@ def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> di
     summary["frames_not_recorded"] = max(0, published - seen) if published is not None and seen is not None else None
     summary["ended"] = how if how != "completed" or summary.get("ended") == "completed" else summary.get("ended")
     summary["launcher_wall_time"] = wall
+    # wall s from the launch to frame 0: the processes' start (imports, DDS participants) and discovery
+    first = sim.get("first_frame_unix")
+    summary["start_up_s"] = round(first - g.launched_unix, 3) if first is not None and g.launched_unix else None
     summary["wall_time"] = summary.get("wall_time", wall)
     summary["events"] = g.events
     summary["processes"] = {p.name: p.popen.returncode for p in g.procs}

@@ -221,6 +221,8 @@ class SheepSim(HerdingNode):
         self.fault_log: list[str] = []
         self.started_wall = time.monotonic()
         self.discovered = False
+        self.discovery_s: float | None = None  # wall s from this node's start to the graph complete
+        self.first_frame_unix: float | None = None  # when frame 0 was first sent (Unix time, s)
         self.finished = False
         self.ended = "running"
         self._progress_at = 0.0
@@ -253,6 +255,7 @@ class SheepSim(HerdingNode):
         if short:
             self.get_logger().warning(f"starting without a complete graph after {waited:.1f} s: {short[:5]}")
         self.discovered = True
+        self.discovery_s = waited
         self.destroy_timer(self._graph_timer)  # else it would wake this process 20 times a second for the run
         self.get_logger().info(f"graph discovered in {waited:.2f} s")
         self._start_timer = self.create_timer(0.3, self._start_once)  # let the dogs discover each other too
@@ -261,6 +264,7 @@ class SheepSim(HerdingNode):
         self._start_timer.cancel()
         if self.k >= 0:
             return
+        self.first_frame_unix = time.time()
         self.publish_frame()
         if self.clock_mode == "realtime":
             self._first_timer = self.create_timer(0.02, self.start_realtime)
@@ -575,6 +579,8 @@ class SheepSim(HerdingNode):
             "answer_latency_ms": latency_figures(self.answer_latency),
             "faults_seen": self.fault_log,
             "clock": self.clock_mode,
+            "discovery_s": self.discovery_s,
+            "first_frame_unix": self.first_frame_unix,
         }
         write_atomic(
             Path(self.out_dir, "sim_summary.json"),
