@@ -637,11 +637,12 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
         f"{'in-proc fps':>11} "
         f"{'wall ratio':>10} {'lat p50 ms':>11} {'/ rtt':>6} {'lat p99 ms':>11} {'rounds':>7} {'ms/round':>9} "
         f"{'/ floor':>7} "
-        f"{'dog MB':>7} {'total MB':>8} {'procs':>6} {'faults':>6}"
+        f"{'dog MB':>7} {'total MB':>8} {'procs':>6} {'faults':>6} {'start s':>7}"
     )
     print("   (fps: all frames over the run's wall time; steady: once frame 0 is answered, the latency p99 too;")
     print("    x floor: a steady frame's time over the bare lockstep frame's; ms/round: the slope of a dog's step")
-    print("    time against its rounds (round_cost); / floor: that over a bare round's)")
+    print("    time against its rounds (round_cost); / floor: that over a bare round's; start s: the launch to")
+    print("    frame 0, summary.json's start_up_s)")
     for n in sizes:
         for c, mode in [(c, m) for c in controllers for m in ("faithful", "robust")]:
             data = nvn_scenario(n, c, duration)
@@ -691,6 +692,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 "processes": len(summary.get("processes", {})),
                 **cpu_fields(summary),
                 "breached": summary.get("breached"),
+                "start_up_s": summary.get("start_up_s"),  # the launch to frame 0
                 # the in-process run left the arena (the faithful approach 1 can run away): the
                 # graph drops those poses as garbage and its dogs wait pose_wait for each frame
                 "runaway": bool(np.abs(np.asarray(ref.x_D)).max() > MAX_COORDINATE),
@@ -708,7 +710,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 f"{row['latency_p50_ms'] / rtt:>6.1f} {row['steady_latency_p99_ms']:>11.2f} {rounds:>7} {per:>9} "
                 f"{floor:>7} "
                 f"{row['dog_peak_rss_mb'] or 0:>7.0f} {row['total_peak_rss_mb']:>8.0f} {row['processes']:>6} "
-                f"{row['fault_events'] + (row['missing_commands'] or 0):>6}"
+                f"{row['fault_events'] + (row['missing_commands'] or 0):>6} {row['start_up_s'] or np.nan:>7.1f}"
                 + ("" if row["ok"] else "  (did not complete)")
                 + ("  (runaway: dogs beyond the arena, poses dropped)" if row["runaway"] else "")
             )
