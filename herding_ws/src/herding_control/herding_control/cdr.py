@@ -42,12 +42,31 @@ def stamp_key(stamp: Any) -> int:
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
+def quaternion_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
+    """The yaw of a quaternion (q.y * q.y, not q.y**2: C's pow differs from the product in the
+    last bit at times)."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+
+
+def yaw_quaternion(yaw: float) -> tuple[float, float]:
+    """(qz, qw) of a planar heading ``yaw`` (qx = qy = 0): what every pose this stack sends holds."""
+    return math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def heading_read_back(yaw: float) -> float:
+    """The heading a mocap reader gets back from a planar pose of heading ``yaw`` (its quaternion,
+    read as MocapPose.yaw reads it): ``yaw`` up to the last bits. The in-process engine steers
+    its unicycles by it, as a bridge does, so both engines compute the same numbers."""
+    return quaternion_yaw(0.0, 0.0, *yaw_quaternion(yaw))
+
+
 def yaw_of(q: Any) -> float:  # a geometry_msgs/Quaternion
-    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+    return quaternion_yaw(q.x, q.y, q.z, q.w)
 
 
 def set_yaw(q: Any, yaw: float) -> None:
-    q.x, q.y, q.z, q.w = 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+    q.x, q.y = 0.0, 0.0
+    q.z, q.w = yaw_quaternion(yaw)
 
 
 @dataclass(frozen=True)
@@ -70,10 +89,7 @@ class MocapPose:
 
     @property
     def yaw(self) -> float:
-        # as yaw_of (q.y * q.y, not q.y**2: C's pow differs from the product in the last bit at times)
-        return math.atan2(
-            2.0 * (self.qw * self.qz + self.qx * self.qy), 1.0 - 2.0 * (self.qy * self.qy + self.qz * self.qz)
-        )
+        return quaternion_yaw(self.qx, self.qy, self.qz, self.qw)
 
 
 # geometry_msgs/PoseStamped in little-endian CDR (XCDR1): encapsulation header, stamp (int32
@@ -105,7 +121,7 @@ def _header(key: int, frame_id: str) -> bytes:
 
 def _planar_pose(x: float, y: float, yaw: float) -> bytes:
     """A geometry_msgs/Pose at (x, y, 0) heading ``yaw``, as CDR (aligned to 8 by the caller)."""
-    return _POSE_BODY.pack(x, y, 0.0, 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw))
+    return _POSE_BODY.pack(x, y, 0.0, 0.0, 0.0, *yaw_quaternion(yaw))
 
 
 def _body_after_header(raw: bytes, size: int) -> tuple[int, int] | None:

@@ -6,7 +6,6 @@ moves with velocity u when v = [cos th, sin th] . u and omega = [-sin th, cos th
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,17 +19,6 @@ class Khepera:
     wheel_radius: float = 0.021  # m
     speed_unit: float = 0.6781e-3  # m/s of rim speed per Khepera speed unit
     max_wheel_speed: float = 0.8  # m/s of rim speed
-
-
-def heading_read_back(yaw: float) -> float:
-    """The heading a mocap reader gets back from a planar pose of heading ``yaw``: the quaternion
-    (0, 0, sin(yaw/2), cos(yaw/2)) that the simulator sends (cdr.serialize_pose) read as
-    atan2(2 (qw qz + qx qy), 1 - 2 (qy^2 + qz^2)) (cdr.MocapPose.yaw). It is ``yaw`` up to
-    the last bits; the in-process engine steers its unicycles by it, as a bridge does, so both
-    engines compute the same numbers."""
-    qx = qy = 0.0
-    qz, qw = math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 def si_to_unicycle(u: np.ndarray, theta: np.ndarray, d: float) -> tuple[np.ndarray, np.ndarray]:

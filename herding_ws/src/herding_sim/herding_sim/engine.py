@@ -13,14 +13,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from herding_control.barrier import hdef
+from herding_control.cdr import heading_read_back
 from herding_control.controllers import DogCommand
 from herding_control.estimation import VelocityEstimator, stamp_time
 from herding_control.herding import HerdingController, velocities
 from herding_control.scenario import Scenario
-from herding_control.unicycle import Khepera, heading_read_back, si_to_unicycle, unicycle_to_wheels
+from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
 from herding_sim.integrate import IntegrationError
 from herding_sim.summary import CommandRecord, summarize
-from herding_sim.world import World, body_yaws
+from herding_sim.world import World, dog_yaws
 
 
 @dataclass
@@ -115,8 +116,7 @@ def simulate(scenario: Scenario, progress=None) -> Run:
         u_sent = velocities(commands, sent=True)
         if s.kinematics == "unicycle":
             # each dog's heading as its bridge reads it from the mocap pose (yaw, as a quaternion)
-            yaw = body_yaws(world.model, st.x_S, st.x_D, st.theta)[len(st.x_S) :]
-            theta_read = np.array([heading_read_back(float(a)) for a in yaw])
+            theta_read = np.array([heading_read_back(float(a)) for a in dog_yaws(st.theta)])
             v, w = si_to_unicycle(u_sent, theta_read, s.lookahead)
             _, _, v, w, _ = unicycle_to_wheels(v, w, robot)
             command = np.stack([v, w], axis=1)

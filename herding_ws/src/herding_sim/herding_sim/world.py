@@ -21,8 +21,13 @@ def body_yaws(model: SheepModel, x_S: np.ndarray, x_D: np.ndarray, theta: np.nda
     quaternion gives them back. One definition for the pose topics and for trajectory.csv,
     in-process and through the graph."""
     f = model.velocity(x_S, x_D)
+    return np.concatenate([np.arctan2(f[:, 1], f[:, 0]), dog_yaws(theta)])
+
+
+def dog_yaws(theta: np.ndarray) -> np.ndarray:
+    """The dogs' part of ``body_yaws``: each heading wrapped to (-pi, pi]."""
     th = np.asarray(theta, float).reshape(-1)
-    return np.concatenate([np.arctan2(f[:, 1], f[:, 0]), np.arctan2(np.sin(th), np.cos(th))])
+    return np.arctan2(np.sin(th), np.cos(th))
 
 
 @dataclass
