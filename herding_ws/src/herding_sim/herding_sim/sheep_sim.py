@@ -220,8 +220,7 @@ class SheepSim(HerdingNode):
         self.unresponsive: set[int] = set()
         self.fault_log: list[str] = []
         self.started_wall = time.monotonic()
-        self.discovered = False
-        self.discovery_s: float | None = None  # wall s from this node's start to the graph complete
+        self.discovery_s: float | None = None  # wall s from this node's start to the graph complete (None: not yet)
         self.first_frame_unix: float | None = None  # when frame 0 was first sent (Unix time, s)
         self.finished = False
         self.ended = "running"
@@ -231,7 +230,7 @@ class SheepSim(HerdingNode):
 
     # -- start ------------------------------------------------------------------------------
     def wait_for_graph(self) -> None:
-        if self.discovered:
+        if self.discovery_s is not None:
             return
         s = self.scenario
         need = {
@@ -254,7 +253,6 @@ class SheepSim(HerdingNode):
             return
         if short:
             self.get_logger().warning(f"starting without a complete graph after {waited:.1f} s: {short[:5]}")
-        self.discovered = True
         self.discovery_s = waited
         self.destroy_timer(self._graph_timer)  # else it would wake this process 20 times a second for the run
         self.get_logger().info(f"graph discovered in {waited:.2f} s")
