@@ -1483,6 +1483,13 @@ def render(data: dict) -> str:
     return "\n".join(doc)
 
 
+def _replace_section(doc: str, title: str, text: str) -> str:
+    """``doc`` with its section ``title`` (up to the next "## ") replaced by ``text``."""
+    head, rest = doc.split(title, 1)
+    nxt = rest.find("\n## ")
+    return head + text.rstrip("\n") + ("\n\n" + rest[nxt + 1 :] if nxt >= 0 else "\n")
+
+
 def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) -> int:
     """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
     section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is."""
@@ -1497,24 +1504,19 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
         data[section], render_one, title = graph_data(ROOT / "bench" / "results.json"), render_graph, GRAPH_TITLE
     else:
         data[section], render_one, title = predict_data(work, jobs, runs), render_predict, PREDICT_TITLE
+    if section == "library" and "predict" in data:  # the predict section's arena rows are library runs
+        data["predict"]["arena"], data["predict"]["arena_bound"] = predict_arena_data()
     data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
     text = "\n".join(render_one(data[section]))
     doc = doc_path.read_text() if doc_path.exists() else "# Results\n\n"
     if title in doc:
-        head, rest = doc.split(title, 1)
-        nxt = rest.find("\n## ")
-        doc = head + text.rstrip("\n") + ("\n\n" + rest[nxt + 1 :] if nxt >= 0 else "\n")
+        doc = _replace_section(doc, title, text)
     elif "## Reading these numbers" in doc:
         doc = doc.replace("## Reading these numbers", text + "\n## Reading these numbers", 1)
     else:
         doc += "\n" + text
-    if section == "library" and "predict" in data and PREDICT_TITLE in doc:  # its arena rows are library runs
-        data["predict"]["arena"], data["predict"]["arena_bound"] = predict_arena_data()
-        data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
-        head, rest = doc.split(PREDICT_TITLE, 1)
-        nxt = rest.find("\n## ")
-        text = "\n".join(render_predict(data["predict"]))
-        doc = head + text.rstrip("\n") + ("\n\n" + rest[nxt + 1 :] if nxt >= 0 else "\n")
+    if section == "library" and "predict" in data and PREDICT_TITLE in doc:
+        doc = _replace_section(doc, PREDICT_TITLE, "\n".join(render_predict(data["predict"])))
     if section == "library" and "## Reading these numbers" in doc:  # it reads the library's numbers
         head, rest = doc.split("## Reading these numbers", 1)
         tail = rest[rest.find("\n_Generated") :] if "\n_Generated" in rest else "\n"
