@@ -78,5 +78,5 @@ def solve_rows(
     n = rows.A.shape[1]
     u_est = np.zeros((n, 2)) if u_est is None else u_est
     alive = np.ones(n, dtype=bool) if alive is None else alive
-    cmds = ctrl.solve(Problem(rows, rows.normalized(), u_est, alive, u_nom), list(range(n)))
+    cmds = ctrl.solve(Problem(rows, u_est, alive, u_nom), list(range(n)))
     return np.array([c.u for c in cmds]), cmds

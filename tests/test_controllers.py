@@ -85,7 +85,7 @@ def test_approach_1_equals_proxsuite_on_each_dogs_qp(rng):
             expected = _proxsuite_min_norm(rows.A[mine, k], rows.b_H(k, u_est)[mine])
             np.testing.assert_allclose(u[k], expected, atol=1e-6)
             # what dog k's own process computes: its command alone
-            (own,) = ctrl.solve(Problem(rows, rows.normalized(), u_est, np.ones(3, bool)), [k])
+            (own,) = ctrl.solve(Problem(rows, u_est, np.ones(3, bool)), [k])
             assert own.status == QPStatus.SOLVED
             np.testing.assert_allclose(own.u, u[k], atol=1e-12)
 

@@ -289,7 +289,7 @@ def test_a_whole_frame_judges_and_reads_every_body_as_one_pose_is_judged_and_rea
         for i in np.flatnonzero(rng.random(n) < 0.1):
             v[i, rng.integers(0, 7)] = rng.choice([np.nan, np.inf, -np.inf])
         poses = [MocapPose(7, *map(float, row)) for row in v]
-        whole = WholeFrame(7, tuple(f"b{i}" for i in range(n)), poses)
+        whole = WholeFrame.of_poses(7, [f"b{i}" for i in range(n)], poses)
         assert whole.ok.tolist() == [pose_is_finite(p) for p in poses]
         assert np.array_equal(whole.yaw, np.array([p.yaw for p in poses], dtype=float), equal_nan=True)
         assert np.array_equal(whole.xy, v[:, :2].reshape(-1, 2), equal_nan=True)
@@ -328,6 +328,43 @@ def test_whole_frames_are_read_and_written_as_rclpy_serializes_them(rng):
             if count:
                 assert read_frame(theirs[:-1]) is None  # cut short
     assert read_frame(b"\x00\x00\x00\x00" + bytes(60)) is None  # big-endian CDR: not read here
+
+
+def test_a_frame_read_by_the_last_frames_layout_is_read_as_if_field_by_field(rng):
+    """A frame whose lengths and names lie where the last frame's did is read by that layout
+    (two numpy calls): the same stamp, names and poses, to the bit, as reading it field by field;
+    and a frame that differs in any of them (a name of the same length, another frame_id length,
+    a body more, a message cut short) is not taken for the last one."""
+    from herding_control import cdr
+
+    def fresh(raw: bytes):
+        cdr._layout = None
+        return cdr._parse_frame(raw)
+
+    base = ["sheep_0", "sheep_1", "dog_0", "dog_1"]
+    layouts = [base, ["sheep_0", "sheep_1", "dog_0", "dog_2"], [*base, "dog_9"], base[:1], []]
+    fast, names, frame_id = 0, base, "world"
+    for _ in range(400):
+        if rng.random() < 0.3:  # mostly the stream's own layout, now and then another
+            names = layouts[int(rng.integers(len(layouts)))]
+            frame_id = str(rng.choice(["world", "wORLD", "map", "vicon/world"]))
+        x, yaw = rng.normal(size=(len(names), 2)), rng.uniform(-math.pi, math.pi, len(names))
+        x[rng.random(x.shape) < 0.05] = np.nan
+        key = int(rng.integers(0, 2**40))
+        raw = cdr.serialize_frame(key, frame_id, names, x, yaw)
+        if rng.random() < 0.1:
+            raw = raw[: int(rng.integers(0, len(raw)))]  # cut short
+        layout = cdr._layout
+        fast += layout is not None and layout.matches(raw)
+        got = cdr._parse_frame(raw)
+        want = fresh(raw)
+        if want is None:
+            assert got is None
+            continue
+        assert (got.key, got.names) == (want.key, want.names) == (key, tuple(names))
+        assert np.array_equal(got.values, want.values, equal_nan=True)
+        assert got.poses == want.poses or np.isnan(want.values).any()
+    assert fast > 150  # the layout was used, not only the field-by-field reading
 
 
 @pytest.mark.parametrize("sync", ["exact", "latest"])

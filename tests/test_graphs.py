@@ -172,7 +172,7 @@ def test_a_graph_in_pieces_is_reported_and_each_piece_shares_b(rng):
     x_S, _ = random_state(rng, m, n)
     x_D = np.array([[1.2, 0.0], [1.2, 0.5], [1.2, 1.0], [-1.2, 0.0], [-1.2, 0.5]])
     rows = herding_rows(x_S, x_D, MODEL, ZONE, 0.1, 3.0, 2.0)
-    p = Problem(rows, rows.normalized(), np.zeros((n, 2)), np.ones(n, dtype=bool), None, x_S, x_D)
+    p = Problem(rows, np.zeros((n, 2)), np.ones(n, dtype=bool), None, x_S, x_D)
     cmds = ctrl.solve(p, list(range(n)))
     assert [c.graph_pieces for c in cmds] == [2] * n
     assert cmds[0].neighbours == (1,) and cmds[1].neighbours == (0, 2) and cmds[3].neighbours == (4,)

@@ -87,7 +87,18 @@ class HerdingRows:
 
         The feasible set and the min-norm solution do not change; the dual of Algorithm 1
         becomes well conditioned (unit diagonal curvature) instead of spanning the 1/d^3 range.
+        Worked out once, when first asked for (approach 1 never asks), and read-only, as the
+        rows are.
         """
+        done = self.__dict__.get("_normalized")
+        if done is None:
+            done = self._normalize()
+            for a in (done.A, done.b):
+                a.flags.writeable = self.A.flags.writeable
+            object.__setattr__(self, "_normalized", done)
+        return done
+
+    def _normalize(self) -> HerdingRows:
         C = self.A_C
         peak = np.max(np.abs(C), axis=1, initial=0.0)
         safe = np.where(peak > 0, peak, 1.0)

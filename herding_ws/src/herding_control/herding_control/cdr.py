@@ -544,17 +544,24 @@ def serialize_frame(key: int, frame_id: str, names: list[str], x: np.ndarray, ya
 @dataclass
 class WholeFrame:
     """One NamedPoseArray read once per process (the dogs of a process share it): its stamp,
-    its bodies' names and poses; which poses are sound (``pose_is_finite``), the positions and
-    the headings are worked out once for all bodies, when first asked for (a bridge reads one
-    body only), each as ``pose_is_finite`` and ``MocapPose.yaw`` work it out for one."""
+    its bodies' names and their poses as rows of ``values``. The poses as ``MocapPose``, which
+    are sound (``pose_is_finite``), the positions and the headings are worked out for all bodies
+    when first asked for (a dog asks for positions and headings only), each as
+    ``pose_is_finite`` and ``MocapPose.yaw`` work it out for one body."""
 
     key: int
     names: tuple[str, ...]
-    poses: list[MocapPose]
+    values: np.ndarray  # (N, 7): x, y, z, qx, qy, qz, qw
+
+    @classmethod
+    def of_poses(cls, key: int, names: Sequence[str], poses: Sequence[MocapPose]) -> WholeFrame:
+        v = np.array([(q.x, q.y, q.z, q.qx, q.qy, q.qz, q.qw) for q in poses], dtype=float).reshape(-1, 7)
+        return cls(key, tuple(names), v)
 
     @cached_property
-    def values(self) -> np.ndarray:  # (N, 7): x, y, z, qx, qy, qz, qw
-        return np.array([(q.x, q.y, q.z, q.qx, q.qy, q.qz, q.qw) for q in self.poses], dtype=float).reshape(-1, 7)
+    def poses(self) -> list[MocapPose]:
+        key = self.key
+        return [MocapPose(key, *row) for row in self.values.tolist()]
 
     @cached_property
     def ok(self) -> np.ndarray:  # (N,) bool
@@ -570,10 +577,10 @@ class WholeFrame:
 
     @cached_property
     def yaw(self) -> np.ndarray:  # (N,)
-        # MocapPose.yaw, body by body: numpy's arctan2 takes a SIMD path on AVX-512 machines that
-        # differs from C's atan2 in the last bit, and a dog reading whole frames must hold the
-        # headings a bridge reading one pose holds
-        return np.array([p.yaw for p in self.poses], dtype=float)
+        # MocapPose.yaw (quaternion_yaw), body by body: numpy's arctan2 takes a SIMD path on
+        # AVX-512 machines that differs from C's atan2 in the last bit, and a dog reading whole
+        # frames must hold the headings a bridge reading one pose holds
+        return np.array([quaternion_yaw(*row[3:]) for row in self.values.tolist()], dtype=float)
 
 
 _last_frame: tuple[bytes, WholeFrame | None] = (b"", None)
@@ -592,31 +599,62 @@ def read_frame(raw: bytes) -> WholeFrame | None:
     return out
 
 
+@dataclass(frozen=True)
+class _FrameLayout:
+    """Where a NamedPoseArray's fields lie, for one frame_id length and list of names: every
+    frame of a mocap stream has the same, so a frame that matches it byte for byte where its
+    lengths and names are is read with two numpy calls instead of a Python step per body."""
+
+    size: int  # bytes of the whole message
+    names: tuple[str, ...]
+    where: np.ndarray  # offsets (in the message) of the frame_id length, the count, each name's length and bytes
+    expect: np.ndarray  # (uint8) the bytes there
+    rows: np.ndarray  # (N, 7): each pose's fields, as float64 indices from the message's byte 4
+
+    def matches(self, raw: bytes) -> bool:
+        return len(raw) == self.size and bool((np.frombuffer(raw, np.uint8)[self.where] == self.expect).all())
+
+    def values(self, raw: bytes) -> np.ndarray:
+        return np.frombuffer(raw, "<f8", count=(self.size - 4) // 8, offset=4)[self.rows].astype(float, copy=False)
+
+
+_layout: _FrameLayout | None = None
+
+
 def _parse_frame(raw: bytes) -> WholeFrame | None:
+    global _layout
     head = _read_header(raw)
     if head is None:
         return None
     key, off = head
+    if _layout is not None and _layout.matches(raw):
+        return WholeFrame(key, _layout.names, _layout.values(raw))
     body = memoryview(raw)[4:]
+    where = [range(12, 16)]  # the frame_id's length: every offset after it depends on it
     off += -off % 4
     if len(body) < off + 4:
         return None
     (count,) = _U32.unpack_from(body, off)
+    where.append(range(4 + off, 8 + off))
     off += 4
-    names, poses = [], []
+    names, rows = [], []
     for _ in range(count):
         off += -off % 4
         if len(body) < off + 4:
             return None
         (m,) = _U32.unpack_from(body, off)
         end = off + 4 + m
+        where.append(range(4 + off, 4 + end))
         off = end + (-end % 8)
         if m == 0 or len(body) < off + 56:
             return None
         names.append(bytes(body[end - m : end - 1]).decode(errors="replace"))
-        poses.append(MocapPose(key, *_POSE_BODY.unpack_from(body, off)))
+        rows.append(range(off // 8, off // 8 + 7))
         off += 56
-    return WholeFrame(key, tuple(names), poses)
+    at = np.array([i for r in where for i in r], dtype=np.intp)
+    poses = np.array(rows, dtype=np.intp).reshape(-1, 7)
+    _layout = _FrameLayout(len(raw), tuple(names), at, np.frombuffer(raw, np.uint8)[at].copy(), poses)
+    return WholeFrame(key, _layout.names, _layout.values(raw))
 
 
 def pose_is_finite(p: MocapPose) -> bool:

@@ -92,7 +92,6 @@ class Problem:
     """One frame's problem: the barrier rows and what the dogs know about each other."""
 
     rows: HerdingRows  # eq. (11) as built
-    rows_n: HerdingRows  # the same, each row scaled to |A^C_i| = 1 (same feasible set and solution)
     u_est: np.ndarray  # (n, 2) the dogs' velocities as estimated from the frames (Assumption 2)
     alive: np.ndarray  # (n,) bool: dogs that take part (a dead dog is commanded zero)
     u_nom: np.ndarray | None = None  # (n, 2) robust mode's guard nominal; None = min-norm
@@ -101,8 +100,15 @@ class Problem:
     predicted: np.ndarray | None = None  # (n,) bool: the dog's nominal is a predicted plan (robust.predict)
 
     @property
+    def rows_n(self) -> HerdingRows:
+        """The rows, each scaled to |A^C_i| = 1 (same feasible set and solution), for the
+        controllers that solve them so (``HerdingRows.normalized``, worked out once)."""
+        return self.rows.normalized()
+
+    @property
     def finite(self) -> bool:
-        return bool(np.isfinite(self.rows_n.A).all() and np.isfinite(self.rows_n.b).all())
+        """Every row is finite (A and b, as built): else no controller answers the frame."""
+        return bool(np.isfinite(self.rows.A).all() and np.isfinite(self.rows.b).all())
 
 
 def violation(rows: HerdingRows, u: np.ndarray) -> float:

@@ -173,10 +173,6 @@ class HerdingController:
             x_S, x_D, self.model, self.zones, s.r, self.poles.alpha, self.poles.beta, capped=self.robust is not None
         )
 
-    def _rows_pair(self, x_S: np.ndarray, x_D: np.ndarray) -> tuple[HerdingRows, HerdingRows]:
-        rows = self.rows(x_S, x_D)
-        return rows, rows.normalized()
-
     def guard_targets(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
         """The sheep each dog guards (n,), -1 for none (a dead dog guards nothing)."""
         live = self.alive
@@ -203,10 +199,10 @@ class HerdingController:
     def problem(
         self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray, dogs: Sequence[int] | None = None
     ) -> Problem:
-        """This frame's problem: rows, normalized rows, the nominal (robust) and the live dogs.
+        """This frame's problem: the rows, the nominal (robust) and the live dogs.
         ``dogs``: the dogs that will be asked for commands (the predictive guard plans for them)."""
         frame = (x_S.tobytes(), x_D.tobytes())
-        rows, rows_n = _SHARED.get(self._config, frame, lambda: self._rows_pair(x_S, x_D))
+        rows = _SHARED.get(self._config, frame, lambda: self.rows(x_S, x_D))
         if self.robust is None:
             plans = None
         elif self.predictor is None:  # the guard nominal: the same for every dog of the frame
@@ -216,7 +212,6 @@ class HerdingController:
             plans = self.nominal(x_S, x_D, rows, dogs)
         return Problem(
             rows,
-            rows_n,
             np.asarray(u_est, float),
             self.alive.copy(),
             None if plans is None else plans.u,

@@ -538,7 +538,8 @@ class FrameAssembler:
             raise ValueError(f"frame sync must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
         self.names = list(names)
         self.sync = sync
-        self.latest: dict[str, MocapPose] = {}
+        self._latest: dict[str, MocapPose] = {}
+        self._latest_whole: tuple[WholeFrame, np.ndarray] | None = None  # poses not yet in _latest
         self._key = {n: -1 for n in self.names}
         self._pending: dict[int, dict[str, MocapPose]] = {}
         self._since: dict[int, float] = {}  # wall time the first pose of each stamp arrived
@@ -547,6 +548,17 @@ class FrameAssembler:
         self.dropped_old = 0
         self._named = set(self.names)
         self._index: dict[tuple[str, ...], np.ndarray] = {}  # a frame's names -> where each of ours is in it
+
+    @property
+    def latest(self) -> dict[str, MocapPose]:
+        """Each body's latest pose. Those of a whole frame go in when first asked for: a frame
+        complete and sound needs none of them (``add_frame``)."""
+        if self._latest_whole is not None:
+            whole, idx = self._latest_whole
+            self._latest_whole = None
+            poses = whole.poses
+            self._latest.update(zip(self.names, [poses[i] for i in idx], strict=True))
+        return self._latest
 
     def add(self, name: str, msg: MocapPose | PoseStamped | None) -> Frame | None:
         """A body's pose (None: a message that could not be read, counted as garbage)."""
@@ -599,12 +611,12 @@ class FrameAssembler:
             and bool(whole.ok[idx].all())
             and max(self._key.values()) < key
         ):
-            poses = [whole.poses[i] for i in idx]
             self._key.update(dict.fromkeys(self.names, key))
-            self.latest.update(zip(self.names, poses, strict=True))
-            self._forget_through(key)
+            self._latest_whole = (whole, idx)
+            if self._pending or self._since:
+                self._forget_through(key)
             self.last_frame_key = key
-            return [Frame(key, key * 1e-9, whole.xy[idx], whole.yaw[idx])]
+            return [Frame(key, key * 1e-9, whole.values[idx, :2], whole.yaw[idx])]
         out = []
         for body, pose in zip(whole.names, whole.poses, strict=True):
             if body in self._named:
