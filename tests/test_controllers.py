@@ -63,6 +63,36 @@ def test_min_norm_halfplanes_closed_form_equals_proxsuite(rng):
             assert feasible.all()  # one row with a != 0 is always feasible (Theorem 1)
 
 
+def test_one_row_takes_a_shorter_path_to_the_same_answer_bit_for_bit(rng):
+    """With one row a problem (one zone: eq. 14, a dog's step every frame), min_norm_halfplanes
+    answers without building every candidate: its answer and feasibility are those of the
+    general path to the bit, at every scale, for rows of zero norm, b of either sign, b within
+    the feasibility tolerance of 0, and non-finite rows (which take the general path)."""
+    from herding_control import controllers as c
+
+    K = 4000
+    a = rng.normal(size=(K, 1, 2)) * 10.0 ** rng.integers(-8, 9, size=(K, 1, 1))
+    b = rng.normal(size=(K, 1)) * 10.0 ** rng.integers(-12, 9, size=(K, 1))
+    a[::17] = 0.0
+    a[5::23, 0, 0] = 0.0
+    b[::13] = 0.0
+    b[3::29] = -0.5 * c.FEAS_TOL
+    b[7::31] = -0.0
+    a[11::37, 0, 1] = 1e-200
+    norm2 = np.einsum("krc,krc->kr", a, a)
+    safe = np.where(norm2 > 0, norm2, 1.0)
+    proj = a * (np.minimum(b, 0.0) / safe)[..., None]
+    for rows in (slice(None), slice(0, 1), slice(7, 8)):
+        got = c.min_norm_halfplanes(a[rows], b[rows])
+        want = c._vertices(a[rows], b[rows], norm2[rows], proj[rows])
+        assert got[0].tobytes() == want[0].tobytes() and np.array_equal(got[1], want[1])
+    assert not c.min_norm_halfplanes(np.zeros((1, 1, 2)), np.array([[-1.0]]))[1][0]  # 0 . u <= -1
+    bad = np.array([[[np.inf, 1.0]], [[np.nan, 0.0]], [[1.0, 1.0]]]), np.array([[-1.0], [-1.0], [-np.inf]])
+    with np.errstate(invalid="ignore", over="ignore"):
+        u, feasible = c.min_norm_halfplanes(*bad)
+    assert np.isfinite(u).all() and not feasible[1]
+
+
 def test_min_norm_halfplanes_reports_an_empty_intersection_with_a_finite_answer():
     a = np.array([[[1.0, 0.0], [-1.0, 0.0]]])  # x <= -1 and -x <= -1: no point
     b = np.array([[-1.0, -1.0]])

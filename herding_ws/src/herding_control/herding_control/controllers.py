@@ -321,6 +321,30 @@ def min_norm_halfplanes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.nd
     norm2 = np.einsum("krc,krc->kr", a, a)
     safe = np.where(norm2 > 0, norm2, 1.0)
     proj = a * (np.minimum(b, 0.0) / safe)[..., None]  # (K, R, 2): 0 where b >= 0
+    if R == 1 and np.isfinite(proj).all():
+        return _one_halfplane(a, b, proj)
+    return _vertices(a, b, norm2, proj)
+
+
+def _one_halfplane(a: np.ndarray, b: np.ndarray, proj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``min_norm_halfplanes`` with one row a problem (one zone, eq. 14) and a finite projection:
+    the same two candidates (0 and the projection), judged and picked by the same arithmetic as
+    ``_vertices``, in a third of its numpy calls (a dog's step takes it every frame)."""
+    scale = np.maximum(1.0, np.abs(b))  # (K, 1)
+    zero_worst = (0.0 - b) / scale  # the slack of u = 0
+    proj_worst = (np.einsum("krd,krd->kr", a, proj) - b) / scale
+    zero_ok = zero_worst[:, 0] <= FEAS_TOL
+    proj_ok = proj_worst[:, 0] <= FEAS_TOL
+    # 0 where it is feasible (the shortest), else the projection where it is, else the candidate
+    # of the smaller violation, 0 on a tie (argmin's first)
+    take = ~zero_ok & (proj_ok | (proj_worst[:, 0] < zero_worst[:, 0]))
+    u = np.where(take[:, None], proj[:, 0], 0.0)
+    return u, zero_ok | proj_ok
+
+
+def _vertices(a: np.ndarray, b: np.ndarray, norm2: np.ndarray, proj: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``min_norm_halfplanes`` over every candidate: 0, each row's projection, each crossing."""
+    K, R, _ = a.shape
     cands = [np.zeros((K, 1, 2)), proj]
     if R > 1:
         r, s = np.triu_indices(R, 1)
