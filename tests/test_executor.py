@@ -15,7 +15,7 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph import isolated_env
 
-from herding_control.executor import LeanExecutor, UnsupportedEntityError, poll_only
+from herding_control.executor import LeanExecutor, UnsupportedEntityError, on_demand, poll_only, take_queued
 from herding_control.ros_common import liveliness_qos
 
 pytestmark = pytest.mark.ros  # starts DDS participants
@@ -239,5 +239,46 @@ def test_a_minimum_wake_interval_takes_what_arrives_meanwhile_in_one_wake_up(con
     assert account.calls["executor: wait"] - waits_before <= n // 4
     assert max(taken - received for _, received, taken in got) > 5e6  # taken late, logged as received
     assert account.calls["subscription /t"] == n and account.cpu_ns["subscription /t"] > 0
+    node.destroy_node()
+    other.destroy_node()
+
+
+def test_an_on_demand_subscription_wakes_the_executor_only_while_wanted(contexts):
+    """on_demand (a bridge's pose): while not wanted, its messages wait in its queue and never
+    wake the executor; take_queued runs its callback on each of them, in order; once wanted,
+    a message wakes the executor for it as for any subscription."""
+    from herding_control.executor import CallbackAccount
+
+    lean_ctx, other_ctx = contexts
+    node = rclpy.create_node("taker", context=lean_ctx)
+    other = rclpy.create_node("sender", context=other_ctx)
+    account = CallbackAccount()
+    ex = LeanExecutor(context=lean_ctx, account=account)
+    ex.add_node(node)
+    got, want = [], [False]
+    sub = on_demand(
+        node.create_subscription(TwistStamped, "/t", lambda m: got.append(m.twist.linear.x), RELIABLE),
+        lambda: want[0],
+    )
+    pub = other.create_publisher(TwistStamped, "/t", RELIABLE)
+    spin_until(ex, lambda: pub.get_subscription_count() > 0 and sub.get_publisher_count() > 0, 10.0, "a match")
+
+    def send(x: float) -> None:
+        m = TwistStamped()
+        m.twist.linear.x = x
+        pub.publish(m)
+
+    for i in range(3):
+        send(float(i))
+    end = time.monotonic() + 0.5
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.05)
+    assert got == [] and "subscription /t" not in account.calls
+    assert take_queued(sub) == 3 and got == [0.0, 1.0, 2.0]
+    assert take_queued(sub) == 0
+    want[0] = True
+    send(3.0)
+    spin_until(ex, lambda: got[-1] == 3.0, 5.0, "the message once wanted")
+    assert account.calls["subscription /t"] == 1
     node.destroy_node()
     other.destroy_node()

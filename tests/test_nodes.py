@@ -331,6 +331,63 @@ def test_a_bad_parameter_stops_the_node_naming_it(tmp_path):
         assert r.returncode == 2 and "parameter 'scenario': required" in procs.log("no_scenario")
 
 
+def test_a_bridge_turns_each_setpoint_with_the_heading_of_the_frame_it_answers(tmp_path):
+    """A bridge takes its pose when a setpoint comes: with the mocap faster than control
+    (poses of three frames, then a setpoint of the second) it steers by the second frame's
+    heading, not the newest; a setpoint that overtakes its frame's pose waits for that pose
+    and is then turned by it."""
+    from herding_control.cdr import heading_read_back
+
+    path = SCENARIOS / "goal_in_zone_2v2.yaml"
+    s = load_scenario(path)
+    u = np.array([0.12, -0.07])
+    headings = {1: 0.3, 2: 1.4, 3: -2.6, 4: 2.2}  # frame (of 10 ms) -> heading
+    with ros_processes(tmp_path) as procs:
+        ros2_run(procs, "bridge", "herding_control", "unicycle_bridge", f"scenario:={path}", "name:=dog_0")
+        mocap = MocapStandIn(int(procs.env["ROS_DOMAIN_ID"]), s)
+        setpoint = mocap.node.create_publisher(TwistStamped, "/dog_0/velocity_setpoint", COMMAND_QOS)
+        x = np.vstack([s.x_S0, s.x_D0])
+
+        def pose(k: int) -> None:
+            yaw = np.zeros(len(x))
+            yaw[len(s.sheep)] = headings[k]
+            mocap.publish(0.01 * k, x, yaw)
+
+        def send(k: int) -> None:
+            m = TwistStamped()
+            sec_to_stamp(0.01 * k, m.header.stamp)
+            m.header.frame_id = "world"
+            m.twist.linear.x, m.twist.linear.y = float(u[0]), float(u[1])
+            setpoint.publish(m)
+
+        try:
+            mocap.spin_until(
+                lambda: mocap.pubs["dog_0"].get_subscription_count() >= 1 and setpoint.get_subscription_count() >= 1,
+                30,
+                "the bridge's readers",
+            )
+            mocap.spin(0.5)
+            for k in (1, 2, 3):
+                pose(k)
+                mocap.spin(0.05)
+            send(2)
+            mocap.spin_until(lambda: 20_000_000 in mocap.cmd["dog_0"], 10, "the command of frame 2")
+            send(4)  # before frame 4's pose
+            mocap.spin(0.3)
+            early = 40_000_000 in mocap.cmd["dog_0"]
+            pose(4)
+            mocap.spin_until(lambda: 40_000_000 in mocap.cmd["dog_0"], 10, "the command of frame 4")
+        finally:
+            mocap.close()
+    assert not early, "the setpoint of frame 4 was turned before frame 4's pose came"
+    d = s.lookahead
+    for k in (2, 4):
+        v, w = si_to_unicycle(u, np.array(heading_read_back(headings[k])), d)
+        _, _, v, w, _ = unicycle_to_wheels(float(v), float(w), Khepera())
+        c = mocap.cmd["dog_0"][k * 10_000_000]
+        assert (c.twist.linear.x, c.twist.angular.z) == pytest.approx((float(v), float(w)), abs=1e-12), k
+
+
 def test_nodes_stop_cleanly_on_sigint_and_sigterm(tmp_path):
     import signal
 

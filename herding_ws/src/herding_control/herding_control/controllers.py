@@ -317,7 +317,7 @@ def min_norm_halfplanes(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.nd
     Returns ``u`` (K, 2) and ``feasible`` (K,). Where no point is feasible, ``u`` is the
     candidate with the smallest worst violation (finite).
     """
-    K, R, _ = a.shape
+    R = a.shape[1]
     norm2 = np.einsum("krc,krc->kr", a, a)
     safe = np.where(norm2 > 0, norm2, 1.0)
     proj = a * (np.minimum(b, 0.0) / safe)[..., None]  # (K, R, 2): 0 where b >= 0

@@ -15,7 +15,9 @@ requests are looked at on a wake-up at most every 20 ms (EVENT_PERIOD), and a pr
 for them after 100 ms without one (EVENT_IDLE_PERIOD): a parameter request is answered within
 100 ms, and the six parameter services of every node are not entered in every wait. It serves
 what the herding nodes have: subscriptions (raw or not), timers, guard conditions, services
-(the parameter services: ``ros2 param`` keeps working) and QoS event handlers. It refuses, by
+(the parameter services: ``ros2 param`` keeps working) and QoS event handlers. A subscription
+can be looked at only with the events (``poll_only``) or only while its node wants it
+(``on_demand``: its node takes the messages itself, ``take_queued``). It refuses, by
 name, what it does not serve: clients, tasks and coroutine callbacks (use
 SingleThreadedExecutor for those). Ctrl-C and SIGTERM end its spin as they end rclpy's
 (KeyboardInterrupt, ExternalShutdownException).
@@ -62,6 +64,31 @@ def poll_only(subscription: Subscription) -> Subscription:
     return subscription
 
 
+_ON_DEMAND: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # subscription -> wanted()
+
+
+def on_demand(subscription: Subscription, wanted: Callable[[], bool]) -> Subscription:
+    """Enter ``subscription`` in a LeanExecutor's wait set only while ``wanted()`` says so: for a
+    subscription whose node takes its messages itself when it needs them (``take_queued``), and
+    waits for one only now and then. A bridge takes its robot's pose when a setpoint comes,
+    instead of being woken for the pose as well (a wake-up costs about as much as a message
+    here). Under another executor the subscription is in every wait, as any other."""
+    _ON_DEMAND[subscription] = wanted
+    return subscription
+
+
+def take_queued(subscription: Subscription, at_most: int = DRAIN) -> int:
+    """Run ``subscription``'s callback on each message queued for it now (at most ``at_most``),
+    without waiting: what a wake-up for it would do. Returns how many there were."""
+    with_info = subscription._callback_type is not Subscription.CallbackType.MessageOnly
+    for count in range(at_most):
+        taken = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+        if taken is None:
+            return count
+        subscription.callback(*taken) if with_info else subscription.callback(taken[0])
+    return at_most
+
+
 class UnsupportedEntityError(RuntimeError):
     """A node on a LeanExecutor has an entity it does not serve (a client, a task, a coroutine)."""
 
@@ -72,6 +99,7 @@ class _Plan:
     def __init__(self, executor: LeanExecutor) -> None:
         self.subs: list[Subscription] = []
         self.polled_subs: list[Subscription] = []  # poll_only
+        self.demand_subs: list[tuple[Subscription, Callable[[], bool]]] = []  # on_demand
         self.timers: list[Timer] = []
         self.guards: list[Any] = []
         self.services: list[Any] = []
@@ -84,7 +112,11 @@ class _Plan:
                     "use rclpy's SingleThreadedExecutor"
                 )
             for sub in node.subscriptions:
-                (self.polled_subs if sub in _POLLED else self.subs).append(sub)
+                wanted = _ON_DEMAND.get(sub)
+                if wanted is not None:
+                    self.demand_subs.append((sub, wanted))
+                else:
+                    (self.polled_subs if sub in _POLLED else self.subs).append(sub)
             self.timers += node.timers
             self.guards += node.guards
             self.services += node.services
@@ -95,7 +127,7 @@ class _Plan:
                 raise UnsupportedEntityError(f"LeanExecutor does not run coroutine callbacks ({callback!r})")
         self.own_guards = [executor._guard.handle, executor._sigint_gc.handle]
         n = NumberOfEntities(
-            len(self.subs) + len(self.polled_subs),
+            len(self.subs) + len(self.polled_subs) + len(self.demand_subs),
             len(self.guards) + len(self.own_guards),
             len(self.timers),
             0,
@@ -112,7 +144,7 @@ class _Plan:
             n.num_events,
             executor.context.handle,
         )
-        self.sub_of = {s.handle.pointer: s for s in self.subs + self.polled_subs}
+        self.sub_of = {s.handle.pointer: s for s in self.subs + self.polled_subs + [d for d, _ in self.demand_subs]}
         self.timer_of = {t.handle.pointer: t for t in self.timers}
         self.guard_of = {g.handle.pointer: g for g in self.guards}
         self.service_of = {s.handle.pointer: s for s in self.services}
@@ -124,6 +156,9 @@ class _Plan:
         ws.clear_entities()
         for s in self.subs:
             ws.add_subscription(s.handle)
+        for s, wanted in self.demand_subs:
+            if wanted():
+                ws.add_subscription(s.handle)
         for t in self.timers:
             ws.add_timer(t.handle)
         for g in self.guards:

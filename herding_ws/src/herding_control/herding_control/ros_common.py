@@ -143,18 +143,20 @@ def wheel_topic(robot: str) -> str:
 
 
 def subscribe_poses(
-    node: Node, prefix: str, bodies: list[str], on_pose: Callable[[str, MocapPose | None], None]
-) -> None:
+    node: Node, prefix: str, bodies: list[str], on_pose: Callable[[str, MocapPose | None], None], qos: QoSProfile
+) -> list[Any]:
     """A raw subscription per body's mocap topic, read without rclpy's deserializer."""
-    for body in bodies:
+    return [
         node.create_subscription(
             PoseStamped,
             pose_topic(prefix, body),
             lambda raw, b=body: on_pose(b, parse_pose(raw)),
-            POSE_QOS,
+            qos,
             raw=True,
             event_callbacks=QUIET_SUB,
         )
+        for body in bodies
+    ]
 
 
 def subscribe_mocap(
@@ -163,15 +165,16 @@ def subscribe_mocap(
     bodies: list[str],
     on_pose: Callable[[str, MocapPose | None], None],
     on_whole: Callable[[WholeFrame], None] | None = None,
-) -> None:
+    qos: QoSProfile = POSE_QOS,
+) -> list[Any]:
     """The mocap poses of ``bodies``, each as ``on_pose(body, pose)``: from a PoseStamped topic per
     body under ``common.mocap_prefix`` (``subscribe_poses``), or, when ``common.frame_topic`` is
     set, from one herding_msgs/NamedPoseArray per frame on it (one callback per frame, not one
     per body; bodies of the frame not in ``bodies`` are skipped, a body absent from it is not
-    called). With ``on_whole``, a frame message goes to it whole instead (``WholeFrame``)."""
+    called). With ``on_whole``, a frame message goes to it whole instead (``WholeFrame``).
+    ``qos``: best effort, of any depth (a reader's depth is its own). Returns the subscriptions."""
     if not common.frame_topic:
-        subscribe_poses(node, common.mocap_prefix, bodies, on_pose)
-        return
+        return subscribe_poses(node, common.mocap_prefix, bodies, on_pose, qos)
     wanted = set(bodies)
 
     def on_frame(raw: bytes) -> None:
@@ -188,9 +191,9 @@ def subscribe_mocap(
 
     from herding_msgs.msg import NamedPoseArray
 
-    node.create_subscription(
-        NamedPoseArray, common.frame_topic, on_frame, POSE_QOS, raw=True, event_callbacks=QUIET_SUB
-    )
+    return [
+        node.create_subscription(NamedPoseArray, common.frame_topic, on_frame, qos, raw=True, event_callbacks=QUIET_SUB)
+    ]
 
 
 def alive_topic(robot: str) -> str:

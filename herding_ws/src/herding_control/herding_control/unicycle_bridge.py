@@ -1,7 +1,8 @@
 """unicycle_bridge: a world-frame velocity setpoint to unicycle (v, omega) and Khepera IV wheels.
 
-Subscribes /<robot>/velocity_setpoint and the robot's mocap pose (for its heading); publishes
-/<robot>/cmd_vel (body frame, stamped with the setpoint's stamp) and /<robot>/wheel_speeds.
+Subscribes /<robot>/velocity_setpoint and the robot's mocap pose (for its heading, taken when a
+setpoint comes); publishes /<robot>/cmd_vel (body frame, stamped with the setpoint's stamp) and
+/<robot>/wheel_speeds.
 With no setpoint for ``timeout`` seconds it commands zero. Its command writers appear once its
 pose and setpoint readers have matched a writer each (``open_when_read``).
 """
@@ -15,11 +16,14 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
+from rclpy.qos import HistoryPolicy, QoSProfile
 
 from herding_control.cdr import MocapPose, PlanarTwist, parse_twist, pose_is_finite, serialize_twist, serialize_wheels
+from herding_control.executor import on_demand, take_queued
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
     COMMAND_QOS,
+    POSE_QOS,
     QUIET_PUB,
     HerdingNode,
     cmd_vel_topic,
@@ -32,6 +36,14 @@ from herding_control.ros_common import (
 )
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import WheelSpeeds
+
+# The bridge's pose reader keeps this many poses (best effort, as every pose reader): the poses
+# of the frames between two setpoints, at a mocap rate a few times the control rate, so that a
+# setpoint finds the heading of the frame it answers.
+POSE_QUEUE = 16
+POSE_QUEUE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=POSE_QUEUE, reliability=POSE_QOS.reliability, durability=POSE_QOS.durability
+)
 
 
 class UnicycleBridge(HerdingNode):
@@ -65,7 +77,13 @@ class UnicycleBridge(HerdingNode):
         self.stopped = True
         self.cmd_pub: Any = None
         self.wheel_pub: Any = None
-        subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p))
+        # Its pose is taken when a setpoint comes (``take_queued``), not in a wake-up of its own:
+        # the reader keeps the poses since (POSE_QUEUE), and wakes the bridge only while a
+        # setpoint waits for its frame's pose (``on_demand``, LeanExecutor).
+        self.pose_subs = [
+            on_demand(sub, lambda: self.pending is not None)
+            for sub in subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p), qos=POSE_QUEUE_QOS)
+        ]
         self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, COMMAND_QOS, raw=True)
         # Every timeout / 2, not a 50 ms poll (20 wake-ups a second, each costing about as much as
         # a message here), and not a watchdog reset by every setpoint: rcl's timer reset wakes
@@ -110,6 +128,8 @@ class UnicycleBridge(HerdingNode):
             self.on_setpoint(pending)
 
     def on_raw_setpoint(self, raw: bytes) -> None:
+        for sub in self.pose_subs:  # the poses that came since the last setpoint
+            take_queued(sub)
         msg = parse_twist(raw)
         if msg is None:
             self.get_logger().warning("dropped a malformed setpoint", throttle_duration_sec=1.0)

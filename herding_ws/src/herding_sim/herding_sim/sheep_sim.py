@@ -493,12 +493,20 @@ class SheepSim(HerdingNode):
 
         counted = False
 
+        dogs = set(self.dogs)
+
         def send() -> None:
             nonlocal counted
+            # The dogs' poses first: each bridge then holds its robot's pose when its dog's
+            # setpoint comes (it takes the pose then, without a wake-up for it).
+            for body, m in msgs:
+                if body in dogs:
+                    self.pubs[body].publish(m)
             if frame is not None:
                 self.frame_pub.publish(frame)
             for body, m in msgs:
-                self.pubs[body].publish(m)
+                if body not in dogs:
+                    self.pubs[body].publish(m)
             self.sent_wall = time.monotonic()
             if t > 0:  # frame 0 waits for the whole graph: not a latency
                 self.sent_at.setdefault(key, self.sent_wall)
