@@ -189,6 +189,10 @@ class DualFields:
 _F64 = struct.Struct("<d")
 
 
+_STRINGS: dict[tuple[tuple[str, ...], int], bytes] = {}  # CdrWriter.strings, encoded
+_STRINGS_KEPT = 256
+
+
 class CdrWriter:
     """Appends little-endian CDR (XCDR1) fields, each aligned to its size from the start of the
     body (after the encapsulation header): for the messages written every frame."""
@@ -221,9 +225,21 @@ class CdrWriter:
         self.out += b + b"\x00"
 
     def strings(self, vs: Sequence[str]) -> None:
-        self.u32(len(vs))
-        for v in vs:
-            self.string(v)
+        # A string sequence's bytes depend only on its strings and on where it starts modulo 4
+        # (its counts align to 4): the names a status carries every frame are encoded once.
+        key = (tuple(vs), len(self.out) % 4)
+        done = _STRINGS.get(key)
+        if done is None:
+            w = CdrWriter()
+            w.out = bytearray(key[1])
+            w.u32(len(vs))
+            for v in vs:
+                w.string(v)
+            done = bytes(w.out[key[1] :])
+            if len(_STRINGS) >= _STRINGS_KEPT:
+                _STRINGS.clear()
+            _STRINGS[key] = done
+        self.out += done
 
     def f64s(self, vs: Sequence[float]) -> None:
         self.u32(len(vs))

@@ -153,6 +153,7 @@ class DogNode(HerdingNode):
         self.pending_events: list[str] = []
         self.graph_pieces = 1  # approach 2: pieces of the communication graph at the last command
         self.step: StepContext | None = None
+        self.h_labels: list[str] = []  # "sheep/zone_z" of each barrier row
         self.round_started = 0.0  # when this dog last sent a round (round_timeout counts from it)
         self.ready = False  # its readers have matched (see matched)
         self.created = time.monotonic()
@@ -336,8 +337,9 @@ class DogNode(HerdingNode):
         u_est = self.estimator.update(frame.t, x_D)
         problem = self.ctrl.problem(x_S, x_D, u_est, [self.k])
         rows = problem.rows
-        labels = [f"{self.sheep[i]}/zone_{z}" for i, z in zip(rows.sheep, rows.zone, strict=True)]
-        self.step = StepContext(frame, started, labels, [float(v) for v in rows.h], sorted(stale), stopped)
+        if len(self.h_labels) != rows.h.size:  # the rows are the same pairs every frame (barrier.py)
+            self.h_labels = [f"{self.sheep[i]}/zone_{z}" for i, z in zip(rows.sheep, rows.zone, strict=True)]
+        self.step = StepContext(frame, started, self.h_labels, rows.h.tolist(), sorted(stale), stopped)
         if stopped:
             self.publish(self.ctrl.controller.command(np.zeros(2), QPStatus.FAILED, started))
         elif self.ctrl.distributed:
