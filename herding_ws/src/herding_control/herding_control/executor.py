@@ -64,7 +64,7 @@ def poll_only(subscription: Subscription) -> Subscription:
     return subscription
 
 
-_ON_DEMAND: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()  # subscription -> wanted()
+_WANTED = "_herding_wanted"  # the attribute on_demand gives a subscription
 
 
 def on_demand(subscription: Subscription, wanted: Callable[[], bool]) -> Subscription:
@@ -72,8 +72,10 @@ def on_demand(subscription: Subscription, wanted: Callable[[], bool]) -> Subscri
     subscription whose node takes its messages itself when it needs them (``take_queued``), and
     waits for one only now and then. A bridge takes its robot's pose when a setpoint comes,
     instead of being woken for the pose as well (a wake-up costs about as much as a message
-    here). Under another executor the subscription is in every wait, as any other."""
-    _ON_DEMAND[subscription] = wanted
+    here). Under another executor the subscription is in every wait, as any other. ``wanted``
+    is kept on the subscription (it usually refers to the node, which holds the subscription:
+    they go together)."""
+    setattr(subscription, _WANTED, wanted)
     return subscription
 
 
@@ -112,7 +114,7 @@ class _Plan:
                     "use rclpy's SingleThreadedExecutor"
                 )
             for sub in node.subscriptions:
-                wanted = _ON_DEMAND.get(sub)
+                wanted = getattr(sub, _WANTED, None)
                 if wanted is not None:
                     self.demand_subs.append((sub, wanted))
                 else:
