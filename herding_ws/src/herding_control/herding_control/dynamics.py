@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import ClassVar, NamedTuple, Protocol
 
 import numpy as np
@@ -36,30 +37,42 @@ def _norm(v: np.ndarray) -> np.ndarray:
     return np.hypot(v[..., 0], v[..., 1])
 
 
+@lru_cache(maxsize=64)
+def _diagonal(m: int) -> np.ndarray:
+    """0 .. m - 1, read-only: the diagonal's indices, made once per herd size."""
+    i = np.arange(m)
+    i.flags.writeable = False
+    return i
+
+
 def _pairs(x_S: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """d[..., i, j] = x_Sj - x_Si and |d|, with inf on the diagonal (no self-interaction)."""
     d = x_S[..., None, :, :] - x_S[..., :, None, :]
     dist = _norm(d)
-    m = x_S.shape[-2]
-    dist[..., np.arange(m), np.arange(m)] = np.inf
+    i = _diagonal(x_S.shape[-2])
+    dist[..., i, i] = np.inf
     return d, dist
 
 
 class _Geometry(NamedTuple):
     """What eq. (1) and its Jacobians share at a state: the sheep-sheep offsets ``d`` (..., m, m, 2)
-    (``d[i, j] = x_Sj - x_Si``) and distances ``dist`` (inf on the diagonal), the sheep-dog offsets
-    ``e`` (..., m, n, 2) (``e[i, l] = x_Si - x_Dl``) and distances ``r``."""
+    (``d[i, j] = x_Sj - x_Si``), their distances ``dist`` (inf on the diagonal) and ``dist3`` =
+    dist^3, the sheep-dog offsets ``e`` (..., m, n, 2) (``e[i, l] = x_Si - x_Dl``), their
+    distances ``r`` and directions ``e_hat`` = e / r."""
 
     d: np.ndarray
     dist: np.ndarray
     e: np.ndarray
     r: np.ndarray
+    dist3: np.ndarray
+    e_hat: np.ndarray
 
 
 def _geometry(x_S: np.ndarray, x_D: np.ndarray) -> _Geometry:
     d, dist = _pairs(x_S)
     e = x_S[..., :, None, :] - x_D[..., None, :, :]
-    return _Geometry(d, dist, e, _norm(e))
+    r = _norm(e)
+    return _Geometry(d, dist, e, r, dist**3, e / r[..., None])
 
 
 def sheep_dynamics(
@@ -71,26 +84,25 @@ def sheep_dynamics(
     (..., m, 2), one herd per batch entry (the predictive guard rolls many futures at once).
     ``geo``: the state's ``_geometry``, when the caller has it already.
     """
-    d, dist, e, r = _geometry(x_S, x_D) if geo is None else geo
-    cohesion = gains.k_S * np.einsum("...ij,...ijk->...ik", 1.0 - gains.R_S**3 / dist**3, d)
+    d, _, _, r, dist3, e_hat = _geometry(x_S, x_D) if geo is None else geo
+    cohesion = gains.k_S * np.einsum("...ij,...ijk->...ik", 1.0 - gains.R_S**3 / dist3, d)
     goal = gains.k_G * (np.asarray(x_G) - x_S)
     # e / |e|^3 written as e_hat / |e|^2: no overflow when a dog is very far away.
-    repulsion = gains.k_D * np.einsum("...il,...ilk->...ik", (1.0 / r) ** 2, e / r[..., None])
+    repulsion = gains.k_D * np.einsum("...il,...ilk->...ik", (1.0 / r) ** 2, e_hat)
     return cohesion + goal + repulsion
 
 
-def _cohesion_jacobian(d: np.ndarray, dist: np.ndarray, R_S: float) -> np.ndarray:
+def _cohesion_jacobian(d: np.ndarray, dist: np.ndarray, dist3: np.ndarray, R_S: float) -> np.ndarray:
     """G(d) = d/dd [(1 - R^3/|d|^3) d] = (1 - R^3/|d|^3) I + 3 R^3 d d^T / |d|^5, per pair."""
-    scale = 1.0 - R_S**3 / dist**3
+    scale = 1.0 - R_S**3 / dist3
     unit = d / dist[..., None]  # 0 on the diagonal (dist = inf there)
     outer = np.einsum("...a,...b->...ab", unit, unit)
-    return scale[..., None, None] * _I2 + (3.0 * R_S**3 / dist**3)[..., None, None] * outer
+    return scale[..., None, None] * _I2 + (3.0 * R_S**3 / dist3)[..., None, None] * outer
 
 
-def _repulsion_jacobian(e: np.ndarray, r: np.ndarray) -> np.ndarray:
-    """Q(e) = d/de [e / |e|^3] = I / |e|^3 - 3 e e^T / |e|^5, per pair (``r`` = |e|)."""
-    unit = e / r[..., None]
-    outer = np.einsum("...a,...b->...ab", unit, unit)
+def _repulsion_jacobian(e_hat: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Q(e) = d/de [e / |e|^3] = I / |e|^3 - 3 e e^T / |e|^5, per pair (``e_hat`` = e / |e|, ``r`` = |e|)."""
+    outer = np.einsum("...a,...b->...ab", e_hat, e_hat)
     return ((1.0 / r) ** 3)[..., None, None] * (_I2 - 3.0 * outer)
 
 
@@ -104,14 +116,15 @@ def sheep_jacobians(
     ``[a, b] = d f_i[a] / d x[b]``. ``geo``: the state's ``_geometry``, when the caller has it.
     """
     m = x_S.shape[0]
-    d, dist, e, r = _geometry(x_S, x_D) if geo is None else geo  # d[i, j] = x_Sj - x_Si, e[i, l]
-    G = _cohesion_jacobian(d, dist, gains.R_S)  # G[i, j]; zero on the diagonal since d = 0 there
-    G[np.arange(m), np.arange(m)] = 0.0
-    Q = _repulsion_jacobian(e, r)  # Q[i, l]
+    d, dist, _, r, dist3, e_hat = _geometry(x_S, x_D) if geo is None else geo  # d[i, j] = x_Sj - x_Si
+    G = _cohesion_jacobian(d, dist, dist3, gains.R_S)  # G[i, j]; zero on the diagonal since d = 0 there
+    i = _diagonal(m)
+    G[i, i] = 0.0
+    Q = _repulsion_jacobian(e_hat, r)  # Q[i, l]
 
     J_S = gains.k_S * np.swapaxes(G, 0, 1).copy()  # J_S[j, i] = k_S G(d_ij), j != i
     diag = -gains.k_S * G.sum(axis=1) - gains.k_G * _I2 + gains.k_D * Q.sum(axis=1)
-    J_S[np.arange(m), np.arange(m)] = diag
+    J_S[i, i] = diag
     J_D = -gains.k_D * np.swapaxes(Q, 0, 1)  # J_D[l, i]
     return J_S, J_D
 
