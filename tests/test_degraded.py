@@ -289,7 +289,7 @@ def test_a_whole_frame_judges_and_reads_every_body_as_one_pose_is_judged_and_rea
         for i in np.flatnonzero(rng.random(n) < 0.1):
             v[i, rng.integers(0, 7)] = rng.choice([np.nan, np.inf, -np.inf])
         poses = [MocapPose(7, *map(float, row)) for row in v]
-        whole = WholeFrame.of_poses(7, [f"b{i}" for i in range(n)], poses)
+        whole = WholeFrame(7, tuple(f"b{i}" for i in range(n)), v.reshape(-1, 7))
         assert whole.ok.tolist() == [pose_is_finite(p) for p in poses]
         assert np.array_equal(whole.yaw, np.array([p.yaw for p in poses], dtype=float), equal_nan=True)
         assert np.array_equal(whole.xy, v[:, :2].reshape(-1, 2), equal_nan=True)

@@ -569,11 +569,6 @@ class WholeFrame:
     names: tuple[str, ...]
     values: np.ndarray  # (N, 7): x, y, z, qx, qy, qz, qw
 
-    @classmethod
-    def of_poses(cls, key: int, names: Sequence[str], poses: Sequence[MocapPose]) -> WholeFrame:
-        v = np.array([(q.x, q.y, q.z, q.qx, q.qy, q.qz, q.qw) for q in poses], dtype=float).reshape(-1, 7)
-        return cls(key, tuple(names), v)
-
     @cached_property
     def poses(self) -> list[MocapPose]:
         key = self.key
@@ -587,9 +582,9 @@ class WholeFrame:
             unit = np.abs(q[:, 0] * q[:, 0] + q[:, 1] * q[:, 1] + q[:, 2] * q[:, 2] + q[:, 3] * q[:, 3] - 1.0) < 0.1
             return np.isfinite(v).all(axis=1) & (np.abs(v[:, :3]).max(axis=1, initial=0.0) <= MAX_COORDINATE) & unit
 
-    @cached_property
-    def xy(self) -> np.ndarray:  # (N, 2)
-        return self.values[:, :2].copy()
+    @property
+    def xy(self) -> np.ndarray:  # (N, 2), a view of values
+        return self.values[:, :2]
 
     @cached_property
     def yaw(self) -> np.ndarray:  # (N,)

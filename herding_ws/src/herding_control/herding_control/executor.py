@@ -310,17 +310,11 @@ class LeanExecutor(Executor):
             s = plan.sub_of.get(p)
             if s is None:
                 continue
-            with_info = s._callback_type is not Subscription.CallbackType.MessageOnly
-            for _ in range(DRAIN):
-                taken = s.handle.take_message(s.msg_type, s.raw)
-                if taken is None:
-                    break
-                if with_info:
-                    s.callback(*taken)
-                else:
-                    s.callback(taken[0])
-                if account is not None:
-                    t = _charge(account, _entity_name(s), t)
+            taken = take_queued(s)
+            if account is not None and taken:
+                now = time.thread_time_ns()
+                account.add(_entity_name(s), now - t, taken)
+                t = now
         for p in guards:
             g = plan.guard_of.get(p)
             if g is not None and g.callback is not None:

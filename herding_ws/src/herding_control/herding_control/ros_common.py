@@ -619,7 +619,7 @@ class FrameAssembler:
             if self._pending or self._since:
                 self._forget_through(key)
             self.last_frame_key = key
-            return [Frame(key, key * 1e-9, whole.values[idx, :2], whole.yaw[idx])]
+            return [Frame(key, key * 1e-9, whole.xy[idx], whole.yaw[idx])]
         out = []
         for body, pose in zip(whole.names, whole.poses, strict=True):
             if body in self._named:
