@@ -693,8 +693,11 @@ def render_predict(d: dict) -> list[str]:
         "sheep the other dog has planned too, and two plans made for the same threat collide: the herd comes "
         "closer than under the guard nominals, and more starts are lost than won. A sequential best "
         "response (each dog planning on the plans of the dogs before it, which a centralized dog can afford) "
-        "breached 17 of the first 30 2 v 4 centralized starts against 19 for the robust mode: measured once, "
-        "not adopted.",
+        "breached 17 of the first 30 2 v 4 centralized starts against 19 for the robust mode; measured again "
+        "on 2026-12-21 on the first 40 (a prototype in which every dog plans on the chosen plans of the dogs "
+        "of lower index, which each dog of the graph can compute from the frame alone), it breached 23, "
+        "against 24 for the robust mode and 24 for this mode. Not adopted: one start in 40, for twice a "
+        "dog's planning.",
         "",
         *(regress or ["- none."]),
         "",
