@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from conftest import SCENARIOS
+from herding_control.barrier import clearance
 from herding_control.scenario import load_scenario
 from herding_sim.engine import clearance_without_dogs, simulate
 from herding_sim.outputs import write_run
@@ -75,6 +76,41 @@ def test_recorded_breaches_complete_with_finite_numbers(name, controller, dt, tm
     assert on_disk["breached"] is True
     for key in ("min_h", "min_zone_clearance", "sim_time", "wall_time", "steps"):
         assert isinstance(on_disk[key], (int, float)) and math.isfinite(on_disk[key]), key
+    # who got in, when and how deep: each entry is its sheep's first frame inside a zone
+    clear = np.array([clearance(x, run.scenario.zones).min(axis=1) for x in run.x_S])  # (K, m)
+    names = [b.name for b in run.scenario.sheep]
+    assert on_disk["breaches"] and [b["t_in"] for b in on_disk["breaches"]] == sorted(
+        b["t_in"] for b in on_disk["breaches"]
+    )
+    assert {b["sheep"] for b in on_disk["breaches"]} == {names[i] for i in np.flatnonzero((clear < 0).any(axis=0))}
+    for b in on_disk["breaches"]:
+        i = names.index(b["sheep"])
+        k = int(np.argmax(clear[:, i] < 0))
+        assert b["t_in"] == run.t[k] and b["x_in"] == run.x_S[k][i].tolist()
+        assert b["frames_inside"] == int((clear[:, i] < 0).sum())
+        assert b["min_clearance"] == clear[:, i].min() >= on_disk["min_zone_clearance"]
+
+
+def test_breaches_list_each_sheep_seen_inside_once_in_the_order_they_got_in():
+    """summary.json's ``breaches`` from the frames alone: a sheep that walks in and out is listed
+    once with its first frame inside; a frame where a sheep was not seen (NaN) neither starts nor
+    ends its time inside; a run that stays out has none."""
+    from herding_sim.summary import breaches
+
+    s = _scenario("paper_2v2")
+    (cx, cy), R = s.zone_centers[0], s.zone_radii[0]
+    t = [0.0, 0.1, 0.2, 0.3, 0.4]
+    out = [cx + R + 1.0, cy]
+    a = [out, [cx + R - 0.1, cy], [np.nan, np.nan], [cx, cy], out]  # in at 0.1 s, 0.6 m deep at 0.3 s
+    b = [out, out, out, [cx - R + 0.05, cy], out]  # in at 0.3 s only
+    x_S = np.array([[p, q] for p, q in zip(a, b, strict=True)])
+    got = breaches(s, t, x_S)
+    assert [(e["sheep"], e["t_in"], e["frames_inside"]) for e in got] == [
+        (s.sheep[0].name, 0.1, 2),
+        (s.sheep[1].name, 0.3, 1),
+    ]
+    assert got[0]["min_clearance"] == pytest.approx(-R) and got[0]["x_in"] == a[1] and got[0]["zone"] == 0
+    assert breaches(s, t, np.full_like(x_S, 5.0)) == [] and breaches(s, [], np.zeros((0, 2, 2))) == []
 
 
 def test_runaway_speeds_are_recorded_in_the_summary():

@@ -597,6 +597,26 @@ def test_robust_mode_holds_through_the_graph_where_the_faithful_mode_breaches(co
     assert summary["breached"] is False and summary["min_zone_clearance"] > 0
 
 
+def test_a_breach_through_the_graph_is_reported_as_in_process(tmp_path, isolated):
+    """The faithful mode's breach of ROBUST_CASES' first start: the monitor's summary.json says
+    which sheep got in, at which frame and how deep, as the in-process run's does."""
+    from herding_sim.sweep import Ranges, random_scenario
+
+    controller, seed = ROBUST_CASES[0]
+    data = random_scenario(Ranges(mode="faithful", max_speed=0.8, sheep_max_speed=0.2, duration=6.0), controller, seed)
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, data)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    want = ref.summary()["breaches"]
+    assert want and summary["breached"] is True
+    assert [(b["sheep"], b["zone"], b["t_in"], b["frames_inside"]) for b in summary["breaches"]] == [
+        (b["sheep"], b["zone"], b["t_in"], b["frames_inside"]) for b in want
+    ]
+    for got, b in zip(summary["breaches"], want, strict=True):
+        assert got["min_clearance"] == pytest.approx(b["min_clearance"], abs=1e-6)
+        np.testing.assert_allclose(got["x_in"], b["x_in"], atol=1e-6)
+    assert_fault_free(summary)
+
+
 # Seeded starts (herd sweep's ranges) that the robust mode breaches and the predictive guard holds
 # for the whole 15 s in-process (tests/test_predict.py); here each runs long enough for the robust
 # mode's breach (t = 2.2 s and 6.95 s).

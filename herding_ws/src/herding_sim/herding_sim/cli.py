@@ -47,6 +47,14 @@ def _progress(duration: float):
     return show
 
 
+def _breaches_line(breaches: list[dict], shown: int = 3) -> str:
+    """summary.json's ``breaches`` in a few words: who got in, when, how deep."""
+    parts = [f"{b['sheep']} in at t = {b['t_in']:.2f} s, {-b['min_clearance']:.2f} m deep" for b in breaches[:shown]]
+    if len(breaches) > shown:
+        parts.append(f"{len(breaches) - shown} more")
+    return "; ".join(parts)
+
+
 def _num(summary: dict, key: str, fmt: str) -> str:
     """A summary number for the CLI line; "unknown" where the summary has none (null or absent)."""
     v = summary.get(key)
@@ -161,6 +169,8 @@ def cmd_run(args: argparse.Namespace) -> int:
         verdict = "no result"
     else:
         verdict = "BREACHED" if summary["breached"] else "no breach"
+        if summary.get("breaches"):
+            verdict += f" ({_breaches_line(summary['breaches'])})"
     print(
         f"herd: {verdict}; min clearance {_num(summary, 'min_zone_clearance', '.3f')} m, "
         f"dog path {_num(summary, 'dog_path_length', '.2f')} m, peak commanded speed "

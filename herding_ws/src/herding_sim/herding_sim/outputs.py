@@ -10,12 +10,14 @@ from pathlib import Path
 
 import numpy as np
 
+from herding_sim.summary import breaches
 from herding_sim.world import body_yaws
 
 DOG_COLOR = "tab:blue"
 SHEEP_COLOR = "tab:red"
 ZONE_COLOR = "tab:green"
 GOAL_COLOR = "darkred"
+BREACH_COLOR = "black"
 
 
 def _json_safe(value):
@@ -96,6 +98,14 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     ax.plot([], [], color=SHEEP_COLOR, label="sheep"), ax.plot([], [], color=DOG_COLOR, label="dogs")
     ax.plot([], [], marker="o", mfc="white", mec="gray", ls="none", label="start")
     ax.plot([], [], marker="o", color="gray", ls="none", label="end")
+    entries = breaches(scenario, t, x_S)
+    for b in entries:  # where each breaching sheep was first seen inside a zone, and when
+        ax.plot(*b["x_in"], marker="X", ms=10, color=BREACH_COLOR, mec="white", mew=0.8, ls="none", zorder=5)
+        ax.annotate(
+            f"{b['t_in']:.1f} s", b["x_in"], textcoords="offset points", xytext=(6, -11), fontsize=8, color=BREACH_COLOR
+        )
+    if entries:
+        ax.plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")

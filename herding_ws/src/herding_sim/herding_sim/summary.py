@@ -7,7 +7,10 @@ per dog command; every number of the summary is computed here from those, once:
 - **clearance**: ``barrier.clearance``, a sheep's distance to a zone's edge (negative inside),
   Problem 1's measure. ``min_zone_clearance`` is its minimum over the frames and, where the
   engine sees between frames (the in-process integrator's accepted steps), over those too.
-  ``breached`` is ``min_zone_clearance < 0``.
+  ``breached`` is ``min_zone_clearance < 0``. ``breaches`` lists, per sheep the frames show
+  inside a zone, when it was first seen in and how deep it went (``breaches``): a sheep inside
+  only between two frames (seen by the in-process integrator alone) counts in ``breached`` but
+  has no entry.
 - **dog path length**: the length of each dog's polyline through the recorded frames, summed
   over the dogs (metres).
 - **steps**: control periods simulated (``frames - 1`` when the mocap runs at the control rate).
@@ -104,6 +107,7 @@ class RunSummary:
     breached: bool
     min_h: float | None
     min_zone_clearance: float | None
+    breaches: list[dict[str, Any]]  # per sheep seen inside a zone: when first, how deep (``breaches``)
     dog_path_length: float
     sim_time: float
     wall_time: float
@@ -143,6 +147,34 @@ class RunSummary:
         d = asdict(self)
         d.update(d.pop("extra"))
         return d
+
+
+def breaches(scenario: Scenario, t: Sequence[float], x_S: Sequence[np.ndarray] | np.ndarray) -> list[dict[str, Any]]:
+    """Each sheep that the frames (``t`` (K,), ``x_S`` (K, m, 2)) show inside a protected zone, in
+    the order they got in: its name, the zone it was first seen in, that frame's time ``t_in`` and
+    position ``x_in``, how many frames showed it inside, and its deepest clearance over the frames
+    (``barrier.clearance``, negative: metres past the zone's edge). summary.json, ``herd run``'s
+    line and the trajectories plot all take it from here."""
+    xs = np.asarray(x_S, float).reshape(len(t), len(scenario.sheep), 2)
+    if not len(t):
+        return []
+    with np.errstate(invalid="ignore"):
+        clear = np.array([clearance(f, scenario.zones) for f in xs])  # (K, m, Z), NaN where not seen
+    inside = np.nan_to_num(clear, nan=np.inf).min(axis=2) < 0.0  # (K, m)
+    out = []
+    for i in np.flatnonzero(inside.any(axis=0)):
+        k = int(np.argmax(inside[:, i]))
+        out.append(
+            {
+                "sheep": scenario.sheep[i].name,
+                "zone": int(np.nanargmin(clear[k, i])),
+                "t_in": float(t[k]),
+                "x_in": [float(v) for v in xs[k, i]],
+                "frames_inside": int(inside[:, i].sum()),
+                "min_clearance": float(np.nanmin(clear[:, i])),
+            }
+        )
+    return sorted(out, key=lambda b: (b["t_in"], b["sheep"]))
 
 
 def summarize(
@@ -194,6 +226,7 @@ def summarize(
         breached=bool(min_clear < 0.0),
         min_h=float(np.nanmin(h)) if h.size and np.isfinite(h).any() else None,
         min_zone_clearance=_finite_or_none(min_clear),
+        breaches=breaches(s, t, xs),
         dog_path_length=dog_path_length(xd),
         sim_time=float(t[-1]) if len(t) else 0.0,
         wall_time=float(wall_time),
