@@ -615,6 +615,15 @@ def test_a_breach_through_the_graph_is_reported_as_in_process(tmp_path, isolated
         assert got["min_clearance"] == pytest.approx(b["min_clearance"], abs=1e-6)
         np.testing.assert_allclose(got["x_in"], b["x_in"], atol=1e-6)
     assert_fault_free(summary)
+    # the bag's last scene is the last frame's, and shows where each sheep that got in was first seen inside
+    last = [m for topic, m in _bag(tmp_path / "out") if topic == "/herding/markers"][-1]
+    assert {(mk.header.stamp.sec, mk.header.stamp.nanosec) for mk in last.markers} == {
+        divmod(round(ref.t[-1] * 1e9), 10**9)
+    }
+    shown = {mk.text: (mk.pose.position.x, mk.pose.position.y) for mk in last.markers if mk.ns == "breaches"}
+    assert set(shown) == {f"{b['sheep']} in at {b['t_in']:.2f} s" for b in want}
+    for b in want:
+        np.testing.assert_allclose(shown[f"{b['sheep']} in at {b['t_in']:.2f} s"], b["x_in"], atol=1e-6)
 
 
 # Seeded starts (herd sweep's ranges) that the robust mode breaches and the predictive guard holds

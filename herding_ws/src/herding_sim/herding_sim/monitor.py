@@ -56,7 +56,7 @@ from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
 from herding_sim.markers import ARROW, CYLINDER, LINE_LIST, LINE_STRIP, SPHERE, Mark, serialize_marker_array
 from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_atomic, write_summary
-from herding_sim.summary import CommandRecord, summarize
+from herding_sim.summary import BreachLog, CommandRecord, summarize
 
 # Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
 # reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
@@ -162,6 +162,9 @@ class Monitor(HerdingNode):
         self.yaws: list[np.ndarray] = []
         self.x: list[np.ndarray] = []
         self.h: list[np.ndarray] = []
+        self.breach_log = BreachLog(s)  # who got in, when: drawn in the scene (summary.json has the same)
+        self.inside = np.zeros(len(self.sheep), dtype=bool)  # which sheep the last frame shows inside a zone
+        self.scene_key: int | None = None  # the frame of the last scene drawn
         self.speeds: dict[int, np.ndarray] = {}
         self.commands: list[CommandRecord] = []  # one per dog status: the summary's input
         self.stale_frames = 0  # frames completed without some body's pose (faults)
@@ -319,6 +322,7 @@ class Monitor(HerdingNode):
         self.last_wall = now
         m = len(self.sheep)
         self.h.append(hdef(frame.x[:m], self.zones, self.scenario.r))
+        self.inside = self.breach_log.add(frame.t, frame.x[:m])
         self.t.append(frame.t)
         self.keys.append(frame.key)
         self.x.append(frame.x)
@@ -373,10 +377,12 @@ class Monitor(HerdingNode):
         self.assigned[msg.dog] = list(msg.assigned_sheep)
 
     # -- markers --------------------------------------------------------------------------
-    def publish_markers(self, static_only: bool = False) -> None:
+    def publish_markers(self, static_only: bool = False, final: bool = False) -> None:
         """The scene on /herding/markers, also recorded and served live: zones and their
-        buffers, the goal, every body (dogs with their heading), short trails, a line from each
-        dog to each sheep it holds, and each dog's commanded velocity. Stamped with the frame."""
+        buffers, the goal, every body (dogs with their heading; a sheep inside a zone dark), short
+        trails, a line from each dog to each sheep it holds, each dog's commanded velocity, and
+        where each sheep that got in was first seen inside. Stamped with the frame. ``final``: the
+        last frame's scene, into the bag only (the node is closing: its topic may be gone)."""
         s = self.scenario
         key = self.keys[-1] if self.keys and not static_only else 0
         marks: list[Mark] = []
@@ -392,7 +398,13 @@ class Monitor(HerdingNode):
             x, yaw = self.x[-1], self.yaws[-1]
             trail = np.array(self.x[-60:])[::-3][::-1]  # the last 60 frames (3 s at 20 Hz), every 3rd
             for j, name in enumerate(self.frames.names):
-                rgba = (0.85, 0.2, 0.2, 1.0) if j < m else (0.15, 0.4, 0.85, 1.0)
+                rgba = (
+                    (0.15, 0.4, 0.85, 1.0)
+                    if j >= m
+                    else (0.4, 0.0, 0.0, 1.0)
+                    if self.inside[j]
+                    else (0.85, 0.2, 0.2, 1.0)
+                )
                 position = (float(x[j, 0]), float(x[j, 1]))
                 marks.append(Mark("agents", j, SPHERE, rgba, (0.1, 0.1, 0.05), position, text=name))
                 marks.append(Mark("trails", j, LINE_STRIP, (*rgba[:3], 0.6), (0.015, 0.0, 0.0), points=trail[:, j]))
@@ -411,12 +423,21 @@ class Monitor(HerdingNode):
                     for q in (p, x[self.sheep.index(sheep)])
                 ]
                 marks.append(Mark("assignment", k, LINE_LIST, (0.5, 0.5, 0.5, 0.7), (0.008, 0.0, 0.0), points=held))
+            for n, e in enumerate(self.breach_log.entries()):  # where each sheep that got in was first seen inside
+                text = f"{e['sheep']} in at {e['t_in']:.2f} s"
+                marks.append(
+                    Mark(
+                        "breaches", n, SPHERE, (0.05, 0.05, 0.05, 0.9), (0.07, 0.07, 0.02), tuple(e["x_in"]), text=text
+                    )
+                )
         raw = serialize_marker_array(key, WORLD_FRAME, marks)  # once, for the topic, the bag and the live view
-        self.marker_pub.publish(raw)
+        self.scene_key = key
+        if not final:
+            self.marker_pub.publish(raw)
         now = time.time_ns()
         if self.bag is not None:
             self.bag.write(MARKERS_TOPIC, MARKERS_TYPE, raw, now, key)
-        if self.live is not None:
+        if self.live is not None and not final:
             self.live.send(MARKERS_TOPIC, MARKERS_TYPE, raw, key)
 
     # -- end ------------------------------------------------------------------------------
@@ -446,6 +467,8 @@ class Monitor(HerdingNode):
             return
         self.closed = True
         if self.bag is not None:
+            if self.keys and self.scene_key != self.keys[-1]:
+                self.publish_markers(final=True)  # the bag's last scene is the run's last frame
             self.bag.close()
         if self.live is not None:
             self.get_logger().info(f"live view: {self.live.sent} messages sent, {self.scenes} scenes built")

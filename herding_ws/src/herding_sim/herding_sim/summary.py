@@ -149,32 +149,52 @@ class RunSummary:
         return d
 
 
+class BreachLog:
+    """Breaches frame by frame, as ``breaches`` lists them: the monitor feeds it every frame it
+    records and draws its entries in the live scene; ``breaches`` feeds it a run's frames."""
+
+    def __init__(self, scenario: Scenario) -> None:
+        self.scenario = scenario
+        self._entries: dict[int, dict[str, Any]] = {}  # sheep index -> its entry
+
+    def add(self, t: float, x_S: np.ndarray) -> np.ndarray:
+        """One frame (``x_S`` (m, 2); NaN where a sheep was not seen): which sheep it shows inside
+        a zone (m,) bool."""
+        with np.errstate(invalid="ignore"):
+            clear = clearance(np.asarray(x_S, float), self.scenario.zones)  # (m, Z)
+        nearest = np.nan_to_num(clear, nan=np.inf).min(axis=1)
+        inside = nearest < 0.0
+        for i in np.flatnonzero(inside):
+            e = self._entries.get(int(i))
+            if e is None:
+                self._entries[int(i)] = {
+                    "sheep": self.scenario.sheep[i].name,
+                    "zone": int(np.argmin(np.nan_to_num(clear[i], nan=np.inf))),
+                    "t_in": float(t),
+                    "x_in": [float(v) for v in x_S[i]],
+                    "frames_inside": 1,
+                    "min_clearance": float(nearest[i]),
+                }
+            else:
+                e["frames_inside"] += 1
+                e["min_clearance"] = min(e["min_clearance"], float(nearest[i]))
+        return inside
+
+    def entries(self) -> list[dict[str, Any]]:
+        """Each sheep seen inside a zone so far, in the order they got in (``breaches``)."""
+        return sorted((dict(e) for e in self._entries.values()), key=lambda e: (e["t_in"], e["sheep"]))
+
+
 def breaches(scenario: Scenario, t: Sequence[float], x_S: Sequence[np.ndarray] | np.ndarray) -> list[dict[str, Any]]:
     """Each sheep that the frames (``t`` (K,), ``x_S`` (K, m, 2)) show inside a protected zone, in
     the order they got in: its name, the zone it was first seen in, that frame's time ``t_in`` and
     position ``x_in``, how many frames showed it inside, and its deepest clearance over the frames
     (``barrier.clearance``, negative: metres past the zone's edge). summary.json, ``herd run``'s
-    line and the trajectories plot all take it from here."""
-    xs = np.asarray(x_S, float).reshape(len(t), len(scenario.sheep), 2)
-    if not len(t):
-        return []
-    with np.errstate(invalid="ignore"):
-        clear = np.array([clearance(f, scenario.zones) for f in xs])  # (K, m, Z), NaN where not seen
-    inside = np.nan_to_num(clear, nan=np.inf).min(axis=2) < 0.0  # (K, m)
-    out = []
-    for i in np.flatnonzero(inside.any(axis=0)):
-        k = int(np.argmax(inside[:, i]))
-        out.append(
-            {
-                "sheep": scenario.sheep[i].name,
-                "zone": int(np.nanargmin(clear[k, i])),
-                "t_in": float(t[k]),
-                "x_in": [float(v) for v in xs[k, i]],
-                "frames_inside": int(inside[:, i].sum()),
-                "min_clearance": float(np.nanmin(clear[:, i])),
-            }
-        )
-    return sorted(out, key=lambda b: (b["t_in"], b["sheep"]))
+    line, the trajectories plot and the monitor's live scene (``BreachLog``) all take it from here."""
+    log = BreachLog(scenario)
+    for k, x in enumerate(np.asarray(x_S, float).reshape(len(t), len(scenario.sheep), 2)):
+        log.add(t[k], x)
+    return log.entries()
 
 
 def summarize(
