@@ -189,7 +189,8 @@ def _limits(x_S, x_D, scenario):
 
 def plot_snapshots(outdir: Path, scenario, t, x_S, x_D, theta=None) -> Path:
     """Panels of the run at the scenario's snapshot times, as the paper's figures show them:
-    trails so far, bodies now (dogs with their heading for unicycles)."""
+    trails so far, bodies now (dogs with their heading for unicycles), and an X where each sheep
+    that had got into a zone by then was first seen inside."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -199,6 +200,7 @@ def plot_snapshots(outdir: Path, scenario, t, x_S, x_D, theta=None) -> Path:
     x_S, x_D = np.asarray(x_S), np.asarray(x_D)
     times = list(scenario.snapshots) or list(np.linspace(0.0, t[-1], 4))
     lo, hi = _limits(x_S, x_D, scenario)
+    entries = breaches(scenario, t, x_S)
     fig, axes = plt.subplots(1, len(times), figsize=(3.6 * len(times), 3.4), dpi=110, squeeze=False)
     for ax, ts in zip(axes[0], times, strict=True):
         k = int(np.argmin(np.abs(t - ts)))
@@ -207,6 +209,9 @@ def plot_snapshots(outdir: Path, scenario, t, x_S, x_D, theta=None) -> Path:
             for j in range(xs.shape[1]):
                 ax.plot(xs[: k + 1, j, 0], xs[: k + 1, j, 1], color=color, lw=1.0, alpha=0.6)
                 ax.plot(*xs[k, j], marker="o", color=color, ms=6, ls="none")
+        for b in entries:  # the sheep that had got in by then, where each was first seen inside
+            if b["t_in"] <= t[k]:
+                ax.plot(*b["x_in"], marker="X", ms=8, color=BREACH_COLOR, mec="white", mew=0.6, ls="none", zorder=5)
         if theta is not None and scenario.kinematics == "unicycle":
             th = np.asarray(theta)[k]
             ax.quiver(x_D[k, :, 0], x_D[k, :, 1], np.cos(th), np.sin(th), color=DOG_COLOR, scale=12, width=0.01)
