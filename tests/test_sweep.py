@@ -2,6 +2,7 @@
 failures recorded with their reason."""
 
 import csv
+import math
 
 import pytest
 
@@ -40,6 +41,42 @@ def test_sweep_writes_rows_summary_and_figure_and_resumes(tmp_path):
     rows2 = _rows(tmp_path)
     assert len(rows2) == 8
     assert rows2[:6] == rows
+
+
+def test_a_breach_rate_comes_with_its_95_percent_interval():
+    """summary.csv's breach_rate_low / high: the Wilson score interval, which holds the rate, stays
+    inside [0, 1] at 0 and at every run breached, and narrows as the runs grow."""
+    assert sw.breach_interval(0, 10) == pytest.approx((0.0, 0.2775), abs=1e-4)
+    assert sw.breach_interval(10, 10) == pytest.approx((0.7225, 1.0), abs=1e-4)
+    assert sw.breach_interval(5, 10) == pytest.approx((0.2366, 0.7634), abs=1e-4)
+    lo, hi = sw.breach_interval(205, 300)  # RESULTS' P2, robust
+    assert lo < 205 / 300 < hi and hi - lo < sw.breach_interval(20, 30)[1] - sw.breach_interval(20, 30)[0]
+    assert all(math.isnan(v) for v in sw.breach_interval(0, 0))
+    summ = sw.summarize(
+        [
+            {
+                "controller": "c",
+                "status": "ok",
+                "breached": str(i < 3),
+                **dict.fromkeys(
+                    (
+                        "infeasible_steps",
+                        "fallback_steps",
+                        "min_zone_clearance",
+                        "dog_path_length",
+                        "solve_time_median_us",
+                        "max_commanded_speed",
+                        "slack_steps",
+                    ),
+                    "0",
+                ),
+                "seed": i,
+            }
+            for i in range(12)
+        ],
+        ["c"],
+    )
+    assert (summ[0]["breach_rate_low"], summ[0]["breach_rate_high"]) == sw.breach_interval(3, 12)
 
 
 def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):

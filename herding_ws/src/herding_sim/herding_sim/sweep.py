@@ -3,7 +3,9 @@
 Each run is one row of DIR/runs.csv, appended as soon as it finishes, so an interrupted sweep
 keeps every finished row and a second call with the same DIR resumes (done rows are skipped).
 A run that fails is recorded as failed with its reason and does not stop the sweep. At the end:
-DIR/summary.csv (one line per controller), DIR/comparison.png, and the table on the terminal.
+DIR/summary.csv (one line per controller), DIR/comparison.png, and the table on the terminal;
+each breach rate with its 95 % interval (``breach_interval``), so that two rates the seeds cannot
+tell apart are seen to be so.
 """
 
 from __future__ import annotations
@@ -174,6 +176,18 @@ def _num(v) -> float:
     return x
 
 
+def breach_interval(breached: int, runs: int, z: float = 1.959964) -> tuple[float, float]:
+    """The Wilson score interval (95 % by default) of a breach rate of ``breached`` in ``runs``
+    starts: where the rate of a controller on such starts lies, given the seeds drawn. Two rates
+    whose intervals overlap widely are not told apart by the sweep. (nan, nan) for no runs."""
+    if runs <= 0:
+        return math.nan, math.nan
+    p, z2 = breached / runs, z * z
+    centre = (p + z2 / (2 * runs)) / (1 + z2 / runs)
+    half = z * math.sqrt(p * (1 - p) / runs + z2 / (4 * runs * runs)) / (1 + z2 / runs)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
 def summarize(rows: list[dict], controllers: list[str]) -> list[dict]:
     out = []
     for c in controllers:
@@ -186,12 +200,15 @@ def summarize(rows: list[dict], controllers: list[str]) -> list[dict]:
         step_us = np.array([_num(r["solve_time_median_us"]) for r in ok])
         peak = np.array([_num(r["max_commanded_speed"]) for r in ok])
         slack = [r for r in ok if _num(r.get("slack_steps")) > 0]
+        low, high = breach_interval(len(breached), len(ok))
         out.append(
             {
                 "controller": c,
                 "runs": len(mine),
                 "failed": len(mine) - len(ok),
                 "breach_rate": len(breached) / len(ok) if ok else math.nan,
+                "breach_rate_low": low,  # its 95 % interval (breach_interval)
+                "breach_rate_high": high,
                 "breached_seeds": " ".join(str(r["seed"]) for r in breached[:20]),
                 "infeasible_rate": len(infeasible) / len(ok) if ok else math.nan,
                 "min_clearance_median": float(np.nanmedian(clear)) if clear.size else math.nan,
@@ -216,10 +233,26 @@ def plot_comparison(rows: list[dict], controllers: list[str], path: Path) -> Non
 
     summ = summarize(rows, controllers)
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=110)
+    rate = np.array([s["breach_rate"] for s in summ])
+    spread = np.array([[r - s["breach_rate_low"], s["breach_rate_high"] - r] for r, s in zip(rate, summ, strict=True)])
     axes[0].bar(
-        controllers, [s["breach_rate"] for s in summ], color=["tab:blue", "tab:orange", "tab:green"][: len(summ)]
+        controllers,
+        rate,
+        yerr=spread.T,
+        capsize=6,
+        error_kw={"lw": 1.2},
+        color=["tab:blue", "tab:orange", "tab:green"][: len(summ)],
     )
-    axes[0].set_ylabel("breach rate")
+    for i, (r, s) in enumerate(zip(rate, summ, strict=True)):
+        axes[0].annotate(
+            f"{r:.0%}\n({s['breach_rate_low']:.0%}-{s['breach_rate_high']:.0%})",
+            (i, s["breach_rate_high"]),
+            textcoords="offset points",
+            xytext=(0, 4),
+            ha="center",
+            fontsize=8,
+        )
+    axes[0].set_ylabel("breach rate (bars: 95 % Wilson interval)")
     axes[0].set_ylim(0, 1)
     for ax, key, label in (
         (axes[1], "min_zone_clearance", "min clearance to a zone (m)"),
@@ -307,12 +340,13 @@ def sweep(
 
 def print_table(summ: list[dict]) -> None:
     print(
-        f"{'controller':>17} {'runs':>5} {'failed':>6} {'breach':>7} {'infeas.':>7} {'clear. med':>10} "
-        f"{'clear. min':>10} {'path med':>9} {'step us':>8}"
+        f"{'controller':>17} {'runs':>5} {'failed':>6} {'breach':>7} {'95 % interval':>13} {'infeas.':>7} "
+        f"{'clear. med':>10} {'clear. min':>10} {'path med':>9} {'step us':>8}"
     )
     for s in summ:
         print(
             f"{s['controller']:>17} {s['runs']:>5} {s['failed']:>6} {s['breach_rate']:>7.1%} "
+            f"{s['breach_rate_low']:>6.1%}-{s['breach_rate_high']:<6.1%} "
             f"{s['infeasible_rate']:>7.1%} {s['min_clearance_median']:>10.3f} {s['min_clearance_worst']:>10.3f} "
             f"{s['dog_path_median']:>9.3g} {s['step_time_median_us']:>8.0f}"
         )
