@@ -594,6 +594,8 @@ def fmt_m(v: float | None) -> str:
 
 
 def render_predict(d: dict) -> list[str]:
+    from herding_sim.sweep import breach_interval
+
     lines = [
         PREDICT_TITLE,
         "",
@@ -621,18 +623,22 @@ def render_predict(d: dict) -> list[str]:
         "speed from the start and granted full authority on arrival, with the push of the dogs on their way "
         "allowed for. It favours the dogs, so a start it calls lost is lost to any policy within the speed "
         "limits (assumptions in the module: the herd's own flow does not amplify a deviation, the other sheep "
-        "walk their dog-free paths). **Gap** is the rest: starts a controller could have held.",
+        "walk their dog-free paths). **Gap** is the rest: starts a controller could have held. **95 % interval** "
+        "is the breach rate's Wilson score interval over these runs (`herd sweep`'s `breach_interval`): two "
+        "rates whose intervals overlap are not told apart by these seeds, and a goal inside the interval is "
+        "neither met nor missed beyond what they can tell.",
         "",
         "| id | controller | dogs v sheep | dog / sheep top speed (m/s) | mode | runs | breached | breach rate | "
-        "lost (bound) | gap | median wall per run (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "95 % interval | lost (bound) | gap | median wall per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     cmds, regress = [], []
     for r in d["rows"]:
+        low, high = breach_interval(r["breached"], r["runs"])
         lines.append(
             f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dog_speed']:g} / "
             f"{r['sheep_speed']:g} | {r['mode']} | {r['runs']} | {r['breached']} | **{r['breach_rate']:.1%}** | "
-            f"{r['lost']} | {r['gap']} | {r['run_wall_median_s']:.2f} |"
+            f"{low:.1%}-{high:.1%} | {r['lost']} | {r['gap']} | {r['run_wall_median_s']:.2f} |"
         )
         ranges = {**r["ranges"], "robust": tuple(tuple(x) for x in r["ranges"]["robust"])}
         cmds.append(
