@@ -142,7 +142,15 @@ def test_unicycle_dogs_with_a_speed_limit_run_and_stay_finite():
 def test_run_writes_the_contract_outputs(tmp_path):
     run = simulate(_scenario("paper_2v2", duration=2.0))
     summary = write_run(run, tmp_path)
-    for f in ("summary.json", "trajectory.csv", "trajectories.png", "h.png", "dog_speed.png", "snapshots.png"):
+    for f in (
+        "summary.json",
+        "trajectory.csv",
+        "trajectories.png",
+        "h.png",
+        "clearance.png",
+        "dog_speed.png",
+        "snapshots.png",
+    ):
         assert (tmp_path / f).stat().st_size > 0, f
     for key in (
         "scenario",

@@ -383,7 +383,7 @@ def test_each_controller_through_the_graph_matches_the_in_process_run(controller
     assert summary["frames"] == s.steps + 1
     # how long the graph took to start: the launch to frame 0, the simulator's part of it discovery
     assert 0 < summary["simulator"]["discovery_s"] < summary["start_up_s"] < summary["launcher_wall_time"]
-    for f in ("run.mcap", "trajectory.csv", "trajectories.png", "h.png", "summary.json"):
+    for f in ("run.mcap", "trajectory.csv", "trajectories.png", "h.png", "clearance.png", "summary.json"):
         assert (out / f).stat().st_size > 0
 
     names = [b.name for b in s.sheep + s.dogs]

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from herding_control.barrier import clearance
 from herding_sim.summary import breaches
 from herding_sim.world import body_yaws
 
@@ -68,7 +69,8 @@ SPEED_PLOT_CAP = 1e100
 
 
 def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = "") -> list[Path]:
-    """The figures of a run: trajectories with zones and goal, h(t), each dog's speed."""
+    """The figures of a run: trajectories with zones and goal, h(t), each sheep's clearance, each
+    dog's speed."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -132,6 +134,28 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
     p = outdir / "h.png"
+    fig.savefig(p, bbox_inches="tight")
+    plt.close(fig)
+    out.append(p)
+
+    fig, ax = plt.subplots(figsize=(8, 4), dpi=120)
+    with np.errstate(invalid="ignore"):
+        clear = np.array([clearance(x, scenario.zones).min(axis=1) for x in x_S])  # (K, m), Problem 1's measure
+    for i, b in enumerate(scenario.sheep):
+        ax.plot(t[: clear.shape[0]], clear[:, i], lw=1.3, label=b.name)
+    sheep = [b.name for b in scenario.sheep]
+    for b in entries:
+        k, i = int(np.searchsorted(t, b["t_in"])), sheep.index(b["sheep"])
+        ax.plot(b["t_in"], clear[k, i], marker="X", ms=9, color=BREACH_COLOR, mec="white", mew=0.6, ls="none", zorder=5)
+    if entries:
+        ax.plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
+    ax.axhline(0.0, color="k", lw=1)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel("clearance (m)")
+    ax.set_title("each sheep's distance to the nearest zone's edge (< 0: inside, a breach)", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    p = outdir / "clearance.png"
     fig.savefig(p, bbox_inches="tight")
     plt.close(fig)
     out.append(p)
