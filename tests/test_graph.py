@@ -615,6 +615,9 @@ def test_a_breach_through_the_graph_is_reported_as_in_process(tmp_path, isolated
         assert got["min_clearance"] == pytest.approx(b["min_clearance"], abs=1e-6)
         np.testing.assert_allclose(got["x_in"], b["x_in"], atol=1e-6)
     assert_fault_free(summary)
+    log = (tmp_path / "out" / "logs" / "monitor.log").read_text()
+    for b in want:  # the monitor said so as it happened
+        assert f"breach: {b['sheep']} is inside zone {b['zone']} at t = {b['t_in']:.2f} s" in log, log[-2000:]
     # the bag's last scene is the last frame's, and shows where each sheep that got in was first seen inside
     last = [m for topic, m in _bag(tmp_path / "out") if topic == "/herding/markers"][-1]
     assert {(mk.header.stamp.sec, mk.header.stamp.nanosec) for mk in last.markers} == {

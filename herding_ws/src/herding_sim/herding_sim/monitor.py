@@ -322,7 +322,11 @@ class Monitor(HerdingNode):
         self.last_wall = now
         m = len(self.sheep)
         self.h.append(hdef(frame.x[:m], self.zones, self.scenario.r))
+        before = len(self.breach_log)
         self.inside = self.breach_log.add(frame.t, frame.x[:m])
+        if len(self.breach_log) > before:  # a sheep seen inside a zone for the first time: say so now
+            for e in self.breach_log.entries()[before:]:
+                self.get_logger().warning(f"breach: {e['sheep']} is inside zone {e['zone']} at t = {e['t_in']:.2f} s")
         self.t.append(frame.t)
         self.keys.append(frame.key)
         self.x.append(frame.x)

@@ -180,6 +180,10 @@ class BreachLog:
                 e["min_clearance"] = min(e["min_clearance"], float(nearest[i]))
         return inside
 
+    def __len__(self) -> int:
+        """How many sheep have been seen inside a zone so far."""
+        return len(self._entries)
+
     def entries(self) -> list[dict[str, Any]]:
         """Each sheep seen inside a zone so far, in the order they got in (``breaches``)."""
         return sorted((dict(e) for e in self._entries.values()), key=lambda e: (e["t_in"], e["sheep"]))
