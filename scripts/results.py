@@ -629,17 +629,26 @@ def render_predict(d: dict) -> list[str]:
         "neither met nor missed beyond what they can tell.",
         "",
         "| id | controller | dogs v sheep | dog / sheep top speed (m/s) | mode | runs | breached | breach rate | "
-        "95 % interval | lost (bound) | gap | median wall per run (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "95 % interval | lost (bound) | gap | of it held by the other mode | median wall per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    cmds, regress = [], []
+    breached_by = {(r["id"], r["mode"]): set(r["breached_seeds"]) for r in d["rows"]}
+    cmds, regress, either = [], [], []
     for r in d["rows"]:
         low, high = breach_interval(r["breached"], r["runs"])
+        other = next((v for (i, m), v in breached_by.items() if i == r["id"] and m != r["mode"]), None)
+        held_by_other = "-" if other is None else str(len(breached_by[(r["id"], r["mode"])] - other))
         lines.append(
             f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dog_speed']:g} / "
             f"{r['sheep_speed']:g} | {r['mode']} | {r['runs']} | {r['breached']} | **{r['breach_rate']:.1%}** | "
-            f"{low:.1%}-{high:.1%} | {r['lost']} | {r['gap']} | {r['run_wall_median_s']:.2f} |"
+            f"{low:.1%}-{high:.1%} | {r['lost']} | {r['gap']} | {held_by_other} | {r['run_wall_median_s']:.2f} |"
         )
+        if r["mode"] == "robust" and other is not None:
+            both = breached_by[(r["id"], r["mode"])] & other
+            either.append(
+                f"{r['id']} {r['runs'] - len(both)} of {r['runs']} ({1 - len(both) / r['runs']:.1%}), "
+                f"breached by both {len(both)}"
+            )
         ranges = {**r["ranges"], "robust": tuple(tuple(x) for x in r["ranges"]["robust"])}
         cmds.append(
             f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], r['runs'], 'runs/' + r['id'])}`"
@@ -687,6 +696,11 @@ def render_predict(d: dict) -> list[str]:
         ]
     return [
         *lines,
+        "",
+        "**Of it held by the other mode**: breached starts that the other mode held on the same seed. A policy "
+        "within the speed limits held each of them, so each is certainly that mode's failure, not a lost start; "
+        "the rest of the gap (breached by both) is undecided between the two. Held by at least one mode "
+        "(winnable, by construction): " + "; ".join(either) + ".",
         *depth_table,
         "",
         "Reproduce a row:",
