@@ -101,13 +101,11 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     ax.plot([], [], marker="o", mfc="white", mec="gray", ls="none", label="start")
     ax.plot([], [], marker="o", color="gray", ls="none", label="end")
     entries = breaches(scenario, t, x_S)
-    for b in entries:  # where each breaching sheep was first seen inside a zone, and when
-        ax.plot(*b["x_in"], marker="X", ms=10, color=BREACH_COLOR, mec="white", mew=0.8, ls="none", zorder=5)
+    _mark_breaches(ax, [b["x_in"] for b in entries], ms=10, legend=True)  # where each was first seen inside
+    for b in entries:
         ax.annotate(
             f"{b['t_in']:.1f} s", b["x_in"], textcoords="offset points", xytext=(6, -11), fontsize=8, color=BREACH_COLOR
         )
-    if entries:
-        ax.plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
@@ -127,16 +125,15 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     for i, b in enumerate(scenario.sheep):
         for z in range(Z):
             ax.plot(t[: h.shape[0]], h[:, i, z], lw=1.3, label=f"{b.name} / zone {z}")
-    ax.axhline(0.0, color="k", lw=1)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("h (m$^2$), eq. (3)")
-    ax.set_title("barrier h(t) per sheep and zone (h < 0: inside the buffer)", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    p = outdir / "h.png"
-    fig.savefig(p, bbox_inches="tight")
-    plt.close(fig)
-    out.append(p)
+    out.append(
+        _finish_over_time(
+            fig,
+            ax,
+            outdir / "h.png",
+            "h (m$^2$), eq. (3)",
+            "barrier h(t) per sheep and zone (h < 0: inside the buffer)",
+        )
+    )
 
     fig, ax = plt.subplots(figsize=(8, 4), dpi=120)
     with np.errstate(invalid="ignore"):
@@ -144,21 +141,10 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
     for i, b in enumerate(scenario.sheep):
         ax.plot(t[: clear.shape[0]], clear[:, i], lw=1.3, label=b.name)
     sheep = [b.name for b in scenario.sheep]
-    for b in entries:
-        k, i = int(np.searchsorted(t, b["t_in"])), sheep.index(b["sheep"])
-        ax.plot(b["t_in"], clear[k, i], marker="X", ms=9, color=BREACH_COLOR, mec="white", mew=0.6, ls="none", zorder=5)
-    if entries:
-        ax.plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
-    ax.axhline(0.0, color="k", lw=1)
-    ax.set_xlabel("t (s)")
-    ax.set_ylabel("clearance (m)")
-    ax.set_title("each sheep's distance to the nearest zone's edge (< 0: inside, a breach)", fontsize=10)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
-    p = outdir / "clearance.png"
-    fig.savefig(p, bbox_inches="tight")
-    plt.close(fig)
-    out.append(p)
+    at = [(b["t_in"], clear[int(np.searchsorted(t, b["t_in"])), sheep.index(b["sheep"])]) for b in entries]
+    _mark_breaches(ax, at, ms=9, legend=True)
+    title = "each sheep's distance to the nearest zone's edge (< 0: inside, a breach)"
+    out.append(_finish_over_time(fig, ax, outdir / "clearance.png", "clearance (m)", title))
 
     speeds = np.asarray(speeds, float)
     if speeds.size:
@@ -184,6 +170,31 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
         plt.close(fig)
         out.append(p)
     return out
+
+
+def _mark_breaches(ax, points, ms: float, legend: bool = False) -> None:
+    """An X at each point (where a breaching sheep was first seen inside a zone, in the plot's
+    coordinates); ``legend``: and its entry in the legend, when there is any."""
+    for p in points:
+        ax.plot(*p, marker="X", ms=ms, color=BREACH_COLOR, mec="white", mew=0.7, ls="none", zorder=5)
+    if legend and len(points):
+        ax.plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
+
+
+def _finish_over_time(fig, ax, path: Path, ylabel: str, title: str) -> Path:
+    """The rest of a plot over time whose sign matters (h, clearance): the zero line, labels,
+    legend; saved to ``path`` and closed."""
+    import matplotlib.pyplot as plt
+
+    ax.axhline(0.0, color="k", lw=1)
+    ax.set_xlabel("t (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title, fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return path
 
 
 def _draw_world(ax, scenario) -> None:
@@ -233,9 +244,7 @@ def plot_snapshots(outdir: Path, scenario, t, x_S, x_D, theta=None) -> Path:
             for j in range(xs.shape[1]):
                 ax.plot(xs[: k + 1, j, 0], xs[: k + 1, j, 1], color=color, lw=1.0, alpha=0.6)
                 ax.plot(*xs[k, j], marker="o", color=color, ms=6, ls="none")
-        for b in entries:  # the sheep that had got in by then, where each was first seen inside
-            if b["t_in"] <= t[k]:
-                ax.plot(*b["x_in"], marker="X", ms=8, color=BREACH_COLOR, mec="white", mew=0.6, ls="none", zorder=5)
+        _mark_breaches(ax, [b["x_in"] for b in entries if b["t_in"] <= t[k]], ms=8)  # those in by then
         if theta is not None and scenario.kinematics == "unicycle":
             th = np.asarray(theta)[k]
             ax.quiver(x_D[k, :, 0], x_D[k, :, 1], np.cos(th), np.sin(th), color=DOG_COLOR, scale=12, width=0.01)
