@@ -527,6 +527,79 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
     }
 
 
+def _witness_job(job: tuple[dict, int, str]) -> dict:
+    """One start's witness search (herding_sim.witness), for a pool."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.sweep import Ranges, random_scenario
+    from herding_sim.witness import find_witness
+
+    ranges, seed, controller = job
+    r = Ranges(**{**ranges, "robust": tuple(tuple(x) for x in ranges["robust"])})
+    w = find_witness(parse_scenario(random_scenario(r, controller, seed), f"seed {seed}"))
+    return {"seed": seed, "from": controller, **w.record()}
+
+
+def witness_data(predict: dict, work: Path, jobs: int) -> dict:
+    """A witness searched for (herding_sim.witness) on every start that both modes of a
+    configuration breached, from the robust mode's run; the arena scenarios too. The starts of
+    configurations that differ only in their controller are the same, and searched once. Each
+    answer is kept in WORK/witness/ (delete it to redo). Needs the predict section's rows."""
+    import multiprocessing as mp
+    from dataclasses import asdict
+
+    from herding_control.scenario import load_scenario
+    from herding_sim.witness import SEARCHES, find_witness
+
+    by_start: dict[str, dict[int, dict]] = {}
+    todo = []
+    folder = work / "witness"
+    folder.mkdir(parents=True, exist_ok=True)
+    rows = {(r["id"], r["mode"]): r for r in predict["rows"]}
+    for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
+        if (label, "robust") not in rows:
+            continue
+        robust, predictive = rows[(label, "robust")], rows[(label, "predictive")]
+        both = sorted(set(robust["breached_seeds"]) & set(predictive["breached_seeds"]))
+        key = f"{n}v{m}_{v_D:g}_{v_S:g}"
+        cache = folder / f"{key}.jsonl"
+        if key not in by_start:
+            by_start[key] = (
+                {int(x["seed"]): x for x in map(json.loads, cache.read_text().splitlines())} if cache.exists() else {}
+            )
+        queued = {j[1] for j in todo if j[3] == key}
+        ranges = robust["ranges"]
+        todo += [(ranges, sd, controller, key) for sd in both if sd not in by_start[key] and sd not in queued]
+    if todo:
+        print(f"witness: {len(todo)} starts to search, {jobs} jobs", file=sys.stderr)
+        ctx = mp.get_context("fork")
+        with ctx.Pool(max(1, jobs)) as pool:
+            keys = {(j[1], j[2]): j[3] for j in todo}
+            for k, rec in enumerate(pool.imap_unordered(_witness_job, [j[:3] for j in todo]), 1):
+                key = keys[(rec["seed"], rec["from"])]
+                by_start[key][rec["seed"]] = rec
+                with (folder / f"{key}.jsonl").open("a") as fh:
+                    fh.write(json.dumps(rec) + "\n")
+                print(f"  {k}/{len(todo)} {key} seed {rec['seed']}: {rec['verdict']}", file=sys.stderr)
+    configs = {}
+    for label, _controller, n, m, v_D, v_S in PREDICT_CONFIGS:
+        if (label, "robust") not in rows:
+            continue
+        both = set(rows[(label, "robust")]["breached_seeds"]) & set(rows[(label, "predictive")]["breached_seeds"])
+        found = by_start.get(f"{n}v{m}_{v_D:g}_{v_S:g}", {})
+        configs[label] = {
+            "searched": sorted(both),
+            "held": sorted(sd for sd in both if found[sd]["held"]),
+            "min_clearance": {str(sd): found[sd]["min_clearance"] for sd in sorted(both)},
+            "wall_median_s": float(np.median([found[sd]["wall_time"] for sd in both])) if both else None,
+        }
+    arena = {}
+    for name in PREDICT_ARENA:
+        w = find_witness(load_scenario(SCEN / f"{name}.yaml"))
+        arena[name] = w.record()
+        print(f"  {name}: {w.describe()}", file=sys.stderr)
+    return {"configs": configs, "arena": arena, "searches": [asdict(x) for x in SEARCHES]}
+
+
 def predict_arena_data() -> tuple[list[dict], dict[str, str]]:
     """The arena scenarios of the predict section in robust and predictive mode, and the bound's
     word on each."""
@@ -596,6 +669,8 @@ def fmt_m(v: float | None) -> str:
 def render_predict(d: dict) -> list[str]:
     from herding_sim.sweep import breach_interval
 
+    witness = d.get("witness") or {}
+
     lines = [
         PREDICT_TITLE,
         "",
@@ -629,26 +704,49 @@ def render_predict(d: dict) -> list[str]:
         "neither met nor missed beyond what they can tell.",
         "",
         "| id | controller | dogs v sheep | dog / sheep top speed (m/s) | mode | runs | breached | breach rate | "
-        "95 % interval | lost (bound) | gap | of it held by the other mode | median wall per run (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "95 % interval | lost (bound) | gap | of it held by the other mode | "
+        + ("of it held by a witness | undecided | " if witness else "")
+        + "median wall per run (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if witness else ""),
     ]
     breached_by = {(r["id"], r["mode"]): set(r["breached_seeds"]) for r in d["rows"]}
-    cmds, regress, either = [], [], []
+    cmds, regress, either, with_witness = [], [], [], []
     for r in d["rows"]:
         low, high = breach_interval(r["breached"], r["runs"])
         other = next((v for (i, m), v in breached_by.items() if i == r["id"] and m != r["mode"]), None)
-        held_by_other = "-" if other is None else str(len(breached_by[(r["id"], r["mode"])] - other))
+        mine = breached_by[(r["id"], r["mode"])]
+        held_by_other = "-" if other is None else str(len(mine - other))
+        found = set(witness["configs"][r["id"]]["held"]) if r["id"] in witness.get("configs", {}) else None
+        proof = ""
+        if witness:
+            if found is None or other is None:
+                proof = "- | - | "
+            else:
+                lost = r["breached"] - r["gap"]
+                proof = f"{len(found & mine)} | {len(mine) - lost - len(mine - other) - len(found & mine)} | "
         lines.append(
             f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dog_speed']:g} / "
             f"{r['sheep_speed']:g} | {r['mode']} | {r['runs']} | {r['breached']} | **{r['breach_rate']:.1%}** | "
-            f"{low:.1%}-{high:.1%} | {r['lost']} | {r['gap']} | {held_by_other} | {r['run_wall_median_s']:.2f} |"
+            f"{low:.1%}-{high:.1%} | {r['lost']} | {r['gap']} | {held_by_other} | {proof}"
+            f"{r['run_wall_median_s']:.2f} |"
         )
         if r["mode"] == "robust" and other is not None:
-            both = breached_by[(r["id"], r["mode"])] & other
+            both = mine & other
             either.append(
                 f"{r['id']} {r['runs'] - len(both)} of {r['runs']} ({1 - len(both) / r['runs']:.1%}), "
                 f"breached by both {len(both)}"
             )
+            if found is not None:
+                with_witness.append(
+                    {
+                        "id": r["id"],
+                        "runs": r["runs"],
+                        "winnable": r["runs"] - len(both) + len(found & both),
+                        "witnessed": len(found & both),
+                        "both": len(both),
+                        "wall": witness["configs"][r["id"]].get("wall_median_s"),
+                    }
+                )
         ranges = {**r["ranges"], "robust": tuple(tuple(x) for x in r["ranges"]["robust"])}
         cmds.append(
             f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], r['runs'], 'runs/' + r['id'])}`"
@@ -701,6 +799,7 @@ def render_predict(d: dict) -> list[str]:
         "within the speed limits held each of them, so each is certainly that mode's failure, not a lost start; "
         "the rest of the gap (breached by both) is undecided between the two. Held by at least one mode "
         "(winnable, by construction): " + "; ".join(either) + ".",
+        *(render_witness(witness, with_witness) if witness else []),
         *depth_table,
         "",
         "Reproduce a row:",
@@ -757,9 +856,13 @@ def render_predict(d: dict) -> list[str]:
         "",
         *(
             [
-                "The winnability bound on these starts:",
+                "The winnability bound on these starts" + (", and the witness search" if witness else "") + ":",
                 "",
-                *(f"- {name}: {text}" for name, text in d["arena_bound"].items()),
+                *(
+                    f"- {name}: {text}"
+                    + (f"; {witness['arena'][name]['verdict']}" if name in witness.get("arena", {}) else "")
+                    for name, text in d["arena_bound"].items()
+                ),
                 "",
             ]
             if d.get("arena_bound")
@@ -772,6 +875,29 @@ def render_predict(d: dict) -> list[str]:
         "|---|---|---|---|---|",
         *step,
         "",
+    ]
+
+
+def render_witness(witness: dict, counts: list[dict]) -> list[str]:
+    """The witness columns' explanation and the winnable counts (witness_data's numbers)."""
+    st = witness["searches"][0]
+    winnable = "; ".join(
+        f"{c['id']} {c['winnable']} of {c['runs']} ({c['winnable'] / c['runs']:.1%}), a witness for {c['witnessed']} "
+        f"of the {c['both']} breached by both" + (f" (median {c['wall']:.0f} s a start)" if c["wall"] else "")
+        for c in counts
+    )
+    at_most = ", ".join(f"{c['id']} {(c['runs'] - c['winnable']) / c['runs']:.1%}" for c in counts)
+    return [
+        "",
+        "**Of it held by a witness**: breached starts for which an offline search found a dog trajectory within "
+        "the speed limits under which no sheep gets in, checked by replaying it on the simulator's own world "
+        "(herding_sim/witness.py, `herd winnable --search`): the cross-entropy method over the whole run, "
+        f"{st['iterations']} iterations of {st['samples']} trajectories rolled on the capped eq. (1), corrections "
+        f"to the robust mode's velocities held {st['knot']:g} s. A witness proves its start winnable, so each "
+        "of these breaches is that mode's failure; the search sees the whole run and is no controller. "
+        "**Undecided**: the rest, breached, neither lost by the bound nor held by a witness or the other mode "
+        f"(no witness found proves nothing). Winnable, by either mode or a witness: {winnable}. So on these "
+        f"seeds some policy within the speed limits breaches at most {at_most} of the starts.",
     ]
 
 
@@ -1525,8 +1651,17 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
         data[section], render_one, title = sparse_data(), render_sparse, SPARSE_TITLE
     elif section == "graph":
         data[section], render_one, title = graph_data(ROOT / "bench" / "results.json"), render_graph, GRAPH_TITLE
+    elif section == "witness":  # a part of the predict section: it needs that section's rows
+        if "predict" not in data:
+            print(f"results: --section witness needs the predict section in {data_path}: run it first", file=sys.stderr)
+            return 2
+        data["predict"]["witness"] = witness_data(data["predict"], work, jobs)
+        section, render_one, title = "predict", render_predict, PREDICT_TITLE
     else:
+        witness = (data.get("predict") or {}).get("witness")
         data[section], render_one, title = predict_data(work, jobs, runs), render_predict, PREDICT_TITLE
+        if witness is not None:  # kept, and searched again for the starts now breached by both modes
+            data[section]["witness"] = witness_data(data[section], work, jobs)
     if section == "library" and "predict" in data:  # the predict section's arena rows are library runs
         data["predict"]["arena"], data["predict"]["arena_bound"] = predict_arena_data()
     data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
@@ -1560,9 +1695,10 @@ def main() -> int:
     p.add_argument("--predict-runs", type=int, default=300, help="seeded starts per configuration, predict section")
     p.add_argument(
         "--section",
-        choices=("library", "sparse", "predict", "graph"),
+        choices=("library", "sparse", "predict", "witness", "graph"),
         help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md "
-        "(library: the scenario library's runs, and the reading of them at the end; "
+        "(library: the scenario library's runs, and the reading of them at the end; witness: a witness searched "
+        "for on every start both modes of a predict configuration breached, into the predict section; "
         "graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals)",
     )
     a = p.parse_args()

@@ -1,9 +1,15 @@
-"""A bound on what is winnable: starts that no dog policy within the speed limits could hold.
+"""What is winnable: starts no dog policy within the speed limits could hold, and starts one does.
 
 A breached start is either lost (no policy could have kept that sheep out) or a controller's
-failure. This module decides "lost" by a relaxation that favours the dogs, so a start it calls
-lost is lost to any controller, under the assumptions below; a start it calls winnable may
-still be lost in truth (the bound is one-sided).
+failure. This module decides it from both sides:
+
+- "lost", by a relaxation that favours the dogs (``race_bound``, below): a start it calls lost is
+  lost to any controller, under the assumptions below; a start it calls winnable may still be
+  lost in truth (the bound is one-sided);
+- "winnable", by a witness (``search_witness``, at the end): a dog trajectory within the speed
+  limits, found offline with the whole run in view, under which no sheep gets in. A witness
+  checked on the simulator's own world (``herding_sim.witness``) proves the start winnable, so
+  a controller that breached it failed; no witness found proves nothing.
 
 The relaxation, per sheep i, on eq. (1) with the sheep's speed cap v_S:
 
@@ -40,7 +46,7 @@ from herding_control.barrier import Zones, clearance
 from herding_control.dynamics import Boids
 from herding_control.scenario import Scenario
 
-__all__ = ["Verdict", "dog_free_depths", "dog_free_path", "race_bound"]
+__all__ = ["Verdict", "WitnessSearch", "dog_free_depths", "dog_free_path", "race_bound", "search_witness"]
 
 
 @dataclass(frozen=True)
@@ -135,3 +141,88 @@ def race_bound(scenario: Scenario, step: float = 0.01) -> Verdict:
     if lost:
         return min(lost, key=lambda v: v.t_in)
     return max(verdicts, key=lambda v: v.t_dog)
+
+
+@dataclass(frozen=True)
+class WitnessSearch:
+    """Settings of the witness search: the cross-entropy method over piecewise-constant
+    corrections to a start trajectory (the dogs' velocities of a run, usually the robust mode's)."""
+
+    iterations: int = 120
+    samples: int = 256  # trajectories rolled per iteration
+    elite: int = 16  # the best of them, which the next iteration's spread is fitted to
+    knot: float = 0.5  # s: each correction is held this long
+    sigma: float = 0.4  # m/s: the first spread of a correction
+    margin: float = 0.08  # m: the clearance the search aims for (the world is integrated finer than its rollouts)
+    substeps: int = 2  # Euler steps of a rollout per control period
+    seed: int = 0
+
+
+def search_witness(scenario: Scenario, U0: np.ndarray, st: WitnessSearch = WitnessSearch()) -> tuple[np.ndarray, float]:
+    """The dogs' velocities (steps, n, 2), each within robot.max_speed and held one control
+    period, that keep the herd farthest out of the zones that the search found, starting from
+    ``U0`` (steps, n, 2); and the smallest clearance its rollout predicts (m, negative inside).
+
+    The search sees the whole run: the sheep on the capped eq. (1) (Euler, ``st.substeps`` a
+    period), the dogs as single integrators at their top speed (the point a unicycle's
+    near-identity map steers). Each iteration rolls ``st.samples`` trajectories, U0 plus
+    corrections held ``st.knot`` s, costs each by sum_i max(0, margin - min_t c_i(t))^2 (a
+    breach of any sheep, however brief, costs), and fits the corrections' mean and spread to the
+    ``st.elite`` cheapest. What it returns is a candidate: only the simulator's world, integrated
+    as a run is, decides whether it holds (``herding_sim.witness``).
+    """
+    s = scenario
+    if s.max_speed is None:
+        raise ValueError(f"{s.source}: a witness must keep the dogs within a top speed: robot.max_speed is null")
+    U0 = np.asarray(U0, float)
+    K, n = s.steps, len(s.dogs)
+    if U0.shape != (K, n, 2):
+        raise ValueError(f"{s.source}: the start trajectory is {U0.shape}; the run needs ({K}, {n}, 2)")
+    model = s.make_sheep_model()
+    v_D = s.max_speed
+    rng = np.random.default_rng(st.seed)
+    per_knot = max(1, round(st.knot / s.dt))
+    knots = -(-K // per_knot)
+    at = np.arange(K) // per_knot  # the knot of each control step
+    U0 = _within(U0, v_D)
+    best, best_J, best_c = U0, np.inf, -np.inf
+    mean = np.zeros((knots, n, 2))
+    spread = np.full((knots, n, 2), st.sigma)
+    for _ in range(st.iterations):
+        E = mean + spread * rng.standard_normal((st.samples, knots, n, 2))
+        E[0] = mean
+        U = _within(U0[None] + E[:, at], v_D)
+        U[1] = best
+        c = _rollout_clearance(s, model, U, st.substeps)  # (B, m)
+        J = np.sum(np.maximum(st.margin - c, 0.0) ** 2, axis=1) - 1e-3 * c.min(axis=1)
+        order = np.argsort(J, kind="stable")
+        if J[order[0]] < best_J:
+            best_J, best, best_c = J[order[0]], U[order[0]].copy(), float(c[order[0]].min())
+        elite = E[order[: st.elite]]
+        mean = 0.7 * elite.mean(axis=0) + 0.3 * mean
+        spread = np.maximum(0.7 * elite.std(axis=0) + 0.3 * spread, 0.03)
+    return best, best_c
+
+
+def _within(U: np.ndarray, v_max: float) -> np.ndarray:
+    """U with every velocity longer than v_max scaled back onto it."""
+    speed = np.hypot(U[..., 0], U[..., 1])
+    return U * np.minimum(1.0, v_max / np.maximum(speed, 1e-12))[..., None]
+
+
+def _rollout_clearance(s: Scenario, model, U: np.ndarray, substeps: int) -> np.ndarray:
+    """Each trajectory's smallest clearance per sheep (B, m): the sheep on the capped model, the
+    dogs moving with ``U`` (B, steps, n, 2), Euler."""
+    B = U.shape[0]
+    x_S = np.repeat(s.x_S0[None], B, axis=0)
+    x_D = np.repeat(s.x_D0[None], B, axis=0)
+    h = s.dt / substeps
+    x_P, R_p = s.zones.x_P, s.zones.R_p
+    low = np.full(x_S.shape[:2], np.inf)
+    for k in range(U.shape[1]):
+        for _ in range(substeps):
+            x_S = x_S + h * model.velocity(x_S, x_D)
+            x_D = x_D + h * U[:, k]
+            rel = x_S[:, :, None, :] - x_P
+            np.minimum(low, np.min(np.hypot(rel[..., 0], rel[..., 1]) - R_p, axis=-1), out=low)
+    return low

@@ -1,4 +1,4 @@
-"""`herd`: run a scenario and write its outputs; list the scenario library."""
+"""`herd`: run a scenario and write its outputs; sweep seeded starts; is a start winnable; list the library."""
 
 from __future__ import annotations
 
@@ -239,6 +239,47 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_winnable(args: argparse.Namespace) -> int:
+    import json
+
+    from herding_control.scenario import ScenarioError, load_scenario, with_mode
+    from herding_control.winnable import race_bound
+    from herding_sim.catalog import resolve
+
+    try:
+        s = with_mode(load_scenario(resolve(args.scenario)), args.mode, args.max_speed)
+        bound = race_bound(s)
+    except (FileNotFoundError, ScenarioError, ValueError) as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    names = [b.name for b in s.sheep]
+    print(f"herd: {s.name}: the bound: {bound.describe(names)}", file=sys.stderr)
+    if not args.search:
+        return 0
+    from herding_sim.engine import simulate
+    from herding_sim.outputs import write_run
+    from herding_sim.witness import find_witness
+
+    out = Path(args.out) if args.out else Path("runs") / f"{s.name}-witness-{time.strftime('%Y%m%d-%H%M%S')}"
+    start = simulate(s)
+    held = "held" if start.min_clearance > 0 else "BREACHED"
+    print(
+        f"herd: {s.name}: its controller ({s.controller}, {s.mode}, in-process): {held}, min clearance "
+        f"{start.min_clearance:+.3f} m",
+        file=sys.stderr,
+    )
+    if start.min_clearance <= 0:
+        print("herd: searching for a witness over the whole run (about half a minute a 15 s run)", file=sys.stderr)
+    w = find_witness(s, start=start)
+    print(f"herd: {s.name}: {w.describe()}", file=sys.stderr)
+    summary = write_run(w.run, out, plots=args.plots)
+    record = {"scenario": s.name, "bound": bound.describe(names), **w.record()}
+    (out / "witness.json").write_text(json.dumps(record, indent=2) + "\n")
+    what = "the controller's own run" if w.by == "controller" else "the witness" if w.held else "the best run found"
+    print(f"herd: {what} and witness.json in {out} ({len(summary['outputs'])} outputs)", file=sys.stderr)
+    return 0
+
+
 def cmd_recover(args: argparse.Namespace) -> int:
     from herding_sim.bag import bag_is_complete, recover_bag
 
@@ -387,6 +428,18 @@ def main(argv: list[str] | None = None) -> int:
     sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
     sw.set_defaults(func=cmd_sweep)
+    wn = sub.add_parser(
+        "winnable",
+        help="whether a scenario's start is lost to any policy within the speed limits (the bound), and "
+        "with --search whether a dog trajectory holds it (a witness)",
+    )
+    wn.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="library name or path (default: %(default)s)")
+    wn.add_argument("--search", action="store_true", help="search for a witness and write its run (needs max_speed)")
+    wn.add_argument("--out", help="with --search: output folder (default: runs/NAME-witness-TIMESTAMP)")
+    wn.add_argument("--mode", choices=("faithful", "robust"), help="override the scenario's mode")
+    wn.add_argument("--max-speed", dest="max_speed", type=float, metavar="M_S", help="override robot.max_speed (m/s)")
+    wn.add_argument("--no-plots", dest="plots", action="store_false", help="with --search: write no figures")
+    wn.set_defaults(func=cmd_winnable)
     rc = sub.add_parser("recover", help="make an unclosed run.mcap (its recorder was killed) readable")
     rc.add_argument("run", help="a run folder, or the path of its run.mcap")
     rc.set_defaults(func=cmd_recover)

@@ -17,6 +17,7 @@ from herding_control.cdr import heading_read_back
 from herding_control.controllers import DogCommand
 from herding_control.estimation import VelocityEstimator, stamp_time
 from herding_control.herding import HerdingController, velocities
+from herding_control.qp import QPStatus
 from herding_control.scenario import Scenario
 from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
 from herding_sim.integrate import IntegrationError
@@ -70,9 +71,15 @@ class Run:
         ).to_dict()
 
 
-def simulate(scenario: Scenario, progress=None) -> Run:
-    """Run a scenario in-process. ``progress(t)`` is called after every step, if given."""
+def simulate(scenario: Scenario, progress=None, replay: np.ndarray | None = None) -> Run:
+    """Run a scenario in-process. ``progress(t)`` is called after every step, if given.
+
+    ``replay`` (steps, n, 2): world velocities the dogs send, one per control period, in place
+    of the controller's (a witness, herding_sim/witness.py); each within robot.max_speed. They
+    take the same path to the world as a controller's (a unicycle's map and wheel limits)."""
     s = scenario
+    if replay is not None:
+        replay = _checked_replay(s, replay)
     wall0 = time.perf_counter()
     run = Run(s)
     theta0 = np.array([d.heading for d in s.dogs], float)
@@ -108,8 +115,11 @@ def simulate(scenario: Scenario, progress=None) -> Run:
         u_est = estimator.update(stamp_time(t), st.x_D)  # the frame's time as its stamp gives it
         # The faithful controllers can ask for speeds near the float range (runaway feedback);
         # overflow then shows up as a non-finite command, replaced by zero and recorded.
-        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-            commands, _ = ctrl.step(st.x_S, st.x_D, u_est)
+        if replay is not None:
+            commands = [DogCommand(u, u, False, QPStatus.SOLVED) for u in replay[k]]
+        else:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                commands, _ = ctrl.step(st.x_S, st.x_D, u_est)
         if any(c.nonfinite for c in commands) and not any(c.nonfinite for step in run.commands for c in step):
             run.notes.append(f"t={t:.3f}: first non-finite command (replaced by zero; see nonfinite_command_steps)")
         run.commands.append(commands)
@@ -140,6 +150,15 @@ def simulate(scenario: Scenario, progress=None) -> Run:
     run.substeps = world.substeps
     run.wall_time = time.perf_counter() - wall0
     return run
+
+
+def _checked_replay(s: Scenario, replay: np.ndarray) -> np.ndarray:
+    U = np.asarray(replay, float)
+    if U.shape != (s.steps, len(s.dogs), 2) or not np.all(np.isfinite(U)):
+        raise ValueError(f"{s.source}: a replay is {s.steps} finite velocities of {len(s.dogs)} dogs; got {U.shape}")
+    if s.max_speed is not None and np.hypot(U[..., 0], U[..., 1]).max() > s.max_speed * (1 + 1e-9):
+        raise ValueError(f"{s.source}: a replayed velocity exceeds robot.max_speed ({s.max_speed} m/s)")
+    return U
 
 
 def clearance_without_dogs(scenario: Scenario, distance: float = 60.0) -> float:
