@@ -539,7 +539,7 @@ def _witness_job(job: tuple[dict, int, str]) -> dict:
     return {"seed": seed, "from": controller, **w.record()}
 
 
-def witness_data(predict: dict, work: Path, jobs: int) -> dict:
+def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = None) -> dict:
     """A witness searched for (herding_sim.witness) on every start that both modes of a
     configuration breached, from the robust mode's run; the arena scenarios too. The starts of
     configurations that differ only in their controller are the same, and searched once. Each
@@ -592,12 +592,48 @@ def witness_data(predict: dict, work: Path, jobs: int) -> dict:
             "min_clearance": {str(sd): found[sd]["min_clearance"] for sd in sorted(both)},
             "wall_median_s": float(np.median([found[sd]["wall_time"] for sd in both])) if both else None,
         }
-    arena = {}
+    shown = None
+    if figures is not None and configs.get("P2", {}).get("held"):
+        shown = witness_figure(configs["P2"], rows[("P2", "robust")], figures / "witness_2v4.png")
+    cache = folder / "arena.jsonl"
+    arena = {x["scenario"]: x for x in map(json.loads, cache.read_text().splitlines())} if cache.exists() else {}
     for name in PREDICT_ARENA:
-        w = find_witness(load_scenario(SCEN / f"{name}.yaml"))
-        arena[name] = w.record()
-        print(f"  {name}: {w.describe()}", file=sys.stderr)
-    return {"configs": configs, "arena": arena, "searches": [asdict(x) for x in SEARCHES]}
+        if name not in arena:
+            w = find_witness(load_scenario(SCEN / f"{name}.yaml"))
+            arena[name] = {"scenario": name, **w.record()}
+            with cache.open("a") as fh:
+                fh.write(json.dumps(arena[name]) + "\n")
+            print(f"  {name}: {w.describe()}", file=sys.stderr)
+    arena = {name: arena[name] for name in PREDICT_ARENA}
+    return {"configs": configs, "arena": arena, "searches": [asdict(x) for x in SEARCHES], "figure": shown}
+
+
+def witness_figure(config: dict, robust_row: dict, path: Path) -> dict:
+    """The robust mode's run and its witness side by side, on the witnessed start the witness
+    holds by the widest margin."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.engine import simulate
+    from herding_sim.outputs import plot_paths
+    from herding_sim.sweep import Ranges, random_scenario
+    from herding_sim.witness import find_witness
+
+    seed = max(config["held"], key=lambda sd: config["min_clearance"][str(sd)])
+    ranges = robust_row["ranges"]
+    r = Ranges(**{**ranges, "robust": tuple(tuple(x) for x in ranges["robust"])})
+    s = parse_scenario(random_scenario(r, robust_row["controller"], seed), f"seed {seed}")
+    robust = simulate(s)
+    w = find_witness(s, start=robust)
+    plot_paths(
+        path,
+        s,
+        [
+            (f"robust mode ({robust_row['controller']}): min clearance {robust.min_clearance:+.2f} m", robust),
+            (f"a witness: min clearance {w.min_clearance:+.2f} m", w.run),
+        ],
+        f"{robust_row['n_dogs']} dogs v {robust_row['n_sheep']} sheep, dogs {robust_row['dog_speed']:g} m/s, sheep "
+        f"{robust_row['sheep_speed']:g} m/s, seed {seed}: the same start, {s.duration:g} s",
+    )
+    return {"seed": seed, "file": path.name, "robust": robust.min_clearance, "witness": w.min_clearance}
 
 
 def predict_arena_data() -> tuple[list[dict], dict[str, str]]:
@@ -845,8 +881,13 @@ def render_predict(d: dict) -> list[str]:
         "2-3 m/s here, before the 0.2 m/s cap), so a dog holds or turns one sheep at a time; in 35 of the 40 "
         "starts all four sheep walk into the zone without dogs. The winnability bound above does not capture "
         "this (it lets each dog stop a sheep at once and for good), so it calls none of these starts lost; "
-        "a bound that charges each dog for the time it must spend on each sheep is what would tell whether "
-        "the 40 % goal is within reach of any policy.",
+        + (
+            "the witnesses answer the question from the other side: a start they hold is within reach of a "
+            "policy, a start they do not hold is still undecided."
+            if witness
+            else "a bound that charges each dog for the time it must spend on each sheep is what would tell "
+            "whether the 40 % goal is within reach of any policy."
+        ),
         "",
         "The paper's robot experiments (robust twins of the library's arena scenarios, unicycles, dogs 0.5 m/s):",
         "",
@@ -898,6 +939,18 @@ def render_witness(witness: dict, counts: list[dict]) -> list[str]:
         "**Undecided**: the rest, breached, neither lost by the bound nor held by a witness or the other mode "
         f"(no witness found proves nothing). Winnable, by either mode or a witness: {winnable}. So on these "
         f"seeds some policy within the speed limits breaches at most {at_most} of the starts.",
+        *(
+            [
+                "",
+                f"![the robust mode and a witness on 2 v 4 seed {fig['seed']}](figures/{fig['file']})",
+                "",
+                f"The robust mode and a witness on the same 2 v 4 start (seed {fig['seed']}, the start the witnesses "
+                "hold by the widest margin): the robust mode's dogs each guard the most threatened sheep and the "
+                "herd walks in between them; the witness's dogs push the herd as one round a side of the zone.",
+            ]
+            if (fig := witness.get("figure"))
+            else []
+        ),
     ]
 
 
@@ -1655,13 +1708,13 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
         if "predict" not in data:
             print(f"results: --section witness needs the predict section in {data_path}: run it first", file=sys.stderr)
             return 2
-        data["predict"]["witness"] = witness_data(data["predict"], work, jobs)
+        data["predict"]["witness"] = witness_data(data["predict"], work, jobs, out / "figures")
         section, render_one, title = "predict", render_predict, PREDICT_TITLE
     else:
         witness = (data.get("predict") or {}).get("witness")
         data[section], render_one, title = predict_data(work, jobs, runs), render_predict, PREDICT_TITLE
         if witness is not None:  # kept, and searched again for the starts now breached by both modes
-            data[section]["witness"] = witness_data(data[section], work, jobs)
+            data[section]["witness"] = witness_data(data[section], work, jobs, out / "figures")
     if section == "library" and "predict" in data:  # the predict section's arena rows are library runs
         data["predict"]["arena"], data["predict"]["arena_bound"] = predict_arena_data()
     data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")

@@ -222,6 +222,41 @@ def _limits(x_S, x_D, scenario):
     return lo, hi
 
 
+def plot_paths(path: Path, scenario, panels: list[tuple[str, object]], title: str = "") -> Path:
+    """Runs of one scenario side by side: each panel (its title, an in-process Run) the zones, goal,
+    every body's path from start (open) to end (filled) and an X where each sheep first got in."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    lo, hi = _limits(np.concatenate([r.x_S for _, r in panels]), np.concatenate([r.x_D for _, r in panels]), scenario)
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.4), dpi=120, squeeze=False)
+    for ax, (name, run) in zip(axes[0], panels, strict=True):
+        _draw_world(ax, scenario)
+        x_S, x_D = np.asarray(run.x_S), np.asarray(run.x_D)
+        for xs, color in ((x_S, SHEEP_COLOR), (x_D, DOG_COLOR)):
+            for j in range(xs.shape[1]):
+                ax.plot(xs[:, j, 0], xs[:, j, 1], color=color, lw=1.2, alpha=0.85)
+                ax.plot(*xs[0, j], marker="o", mfc="white", mec=color, ms=6, ls="none")
+                ax.plot(*xs[-1, j], marker="o", color=color, ms=6, ls="none")
+        _mark_breaches(ax, [b["x_in"] for b in breaches(scenario, run.t, x_S)], ms=9)
+        ax.set_xlim(lo[0], hi[0])
+        ax.set_ylim(lo[1], hi[1])
+        ax.set_title(name, fontsize=9)
+        ax.set_xlabel("x (m)")
+    axes[0][0].set_ylabel("y (m)")
+    axes[0][0].plot([], [], color=SHEEP_COLOR, label="sheep")
+    axes[0][0].plot([], [], color=DOG_COLOR, label="dogs")
+    axes[0][0].plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
+    axes[0][0].legend(loc="lower left", fontsize=7, framealpha=0.8)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.savefig(path, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
 def plot_snapshots(outdir: Path, scenario, t, x_S, x_D, theta=None) -> Path:
     """Panels of the run at the scenario's snapshot times, as the paper's figures show them:
     trails so far, bodies now (dogs with their heading for unicycles), and an X where each sheep
