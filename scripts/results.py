@@ -539,6 +539,14 @@ def _witness_job(job: tuple[dict, int, str]) -> dict:
     return {"seed": seed, "from": controller, **w.record()}
 
 
+def _arena_witness_job(name: str) -> dict:
+    """A library scenario's witness search, for a pool."""
+    from herding_control.scenario import load_scenario
+    from herding_sim.witness import find_witness
+
+    return {"scenario": name, **find_witness(load_scenario(SCEN / f"{name}.yaml")).record()}
+
+
 def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = None) -> dict:
     """A witness searched for (herding_sim.witness) on every start that both modes of a
     configuration breached, from the robust mode's run; the arena scenarios too. The starts of
@@ -547,8 +555,7 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
     import multiprocessing as mp
     from dataclasses import asdict
 
-    from herding_control.scenario import load_scenario
-    from herding_sim.witness import SEARCHES, find_witness
+    from herding_sim.witness import SEARCHES
 
     by_start: dict[str, dict[int, dict]] = {}
     todo = []
@@ -597,13 +604,14 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
         shown = witness_figure(configs["P2"], rows[("P2", "robust")], figures / "witness_2v4.png")
     cache = folder / "arena.jsonl"
     arena = {x["scenario"]: x for x in map(json.loads, cache.read_text().splitlines())} if cache.exists() else {}
-    for name in PREDICT_ARENA:
-        if name not in arena:
-            w = find_witness(load_scenario(SCEN / f"{name}.yaml"))
-            arena[name] = {"scenario": name, **w.record()}
-            with cache.open("a") as fh:
-                fh.write(json.dumps(arena[name]) + "\n")
-            print(f"  {name}: {w.describe()}", file=sys.stderr)
+    missing = [name for name in PREDICT_ARENA if name not in arena]
+    if missing:
+        with mp.get_context("fork").Pool(max(1, min(jobs, len(missing)))) as pool:
+            for rec in pool.imap_unordered(_arena_witness_job, missing):
+                arena[rec["scenario"]] = rec
+                with cache.open("a") as fh:
+                    fh.write(json.dumps(rec) + "\n")
+                print(f"  {rec['scenario']}: {rec['verdict']}", file=sys.stderr)
     arena = {name: arena[name] for name in PREDICT_ARENA}
     return {"configs": configs, "arena": arena, "searches": [asdict(x) for x in SEARCHES], "figure": shown}
 
