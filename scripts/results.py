@@ -953,8 +953,8 @@ def render_witness(witness: dict, counts: list[dict]) -> list[str]:
                 f"![the robust mode and a witness on 2 v 4 seed {fig['seed']}](figures/{fig['file']})",
                 "",
                 f"The robust mode and a witness on the same 2 v 4 start (seed {fig['seed']}, the start the witnesses "
-                "hold by the widest margin): the robust mode's dogs each guard the most threatened sheep and the "
-                "herd walks in between them; the witness's dogs push the herd as one round a side of the zone.",
+                "hold by the widest margin): the robust mode's dogs each guard a most threatened sheep, and the "
+                "herd splits round both sides of the zone; the witness's dogs push the herd as one round one side.",
             ]
             if (fig := witness.get("figure"))
             else []

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from herding_control.scenario import load_scenario, parse_scenario
-from herding_control.winnable import WitnessSearch, race_bound, search_witness
+from herding_control.winnable import WitnessSearch, predicted_clearance, race_bound, search_witness
 from herding_sim.catalog import resolve
 from herding_sim.cli import main as herd
 from herding_sim.engine import simulate
@@ -49,6 +49,20 @@ def test_a_replay_of_a_runs_velocities_is_that_run(name):
     for a, b in zip(run.x_S + run.x_D, again.x_S + again.x_D, strict=True):
         np.testing.assert_array_equal(a, b)
     assert again.min_clearance == run.min_clearance
+
+
+@pytest.mark.parametrize("name", ["arena_robust_dual_2v4", "sweep"])
+def test_the_searchs_rollout_of_a_runs_velocities_predicts_that_runs_clearance(name):
+    """The search plans on what the world does with its velocities: single integrators, or unicycles
+    as their bridges drive them (the near-identity map, the wheel limit), within 1 cm over 3 s."""
+    if name == "sweep":
+        s = parse_scenario(random_scenario(replace(P2, duration=3.0), "centralized", 15))
+    else:
+        s = load_scenario(resolve(name)).with_(duration=3.0)
+    run = simulate(s)
+    predicted = predicted_clearance(s, np.array(run.u_cmd)[None], substeps=4)
+    assert predicted.shape == (1, len(s.sheep))
+    assert predicted.min() == pytest.approx(run.min_clearance, abs=0.01)
 
 
 def test_a_replay_refuses_velocities_over_the_top_speed_or_of_the_wrong_shape():

@@ -45,8 +45,17 @@ import numpy as np
 from herding_control.barrier import Zones, clearance
 from herding_control.dynamics import Boids
 from herding_control.scenario import Scenario
+from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
 
-__all__ = ["Verdict", "WitnessSearch", "dog_free_depths", "dog_free_path", "race_bound", "search_witness"]
+__all__ = [
+    "Verdict",
+    "WitnessSearch",
+    "dog_free_depths",
+    "dog_free_path",
+    "predicted_clearance",
+    "race_bound",
+    "search_witness",
+]
 
 
 @dataclass(frozen=True)
@@ -164,12 +173,13 @@ def search_witness(scenario: Scenario, U0: np.ndarray, st: WitnessSearch = Witne
     ``U0`` (steps, n, 2); and the smallest clearance its rollout predicts (m, negative inside).
 
     The search sees the whole run: the sheep on the capped eq. (1) (Euler, ``st.substeps`` a
-    period), the dogs as single integrators at their top speed (the point a unicycle's
-    near-identity map steers). Each iteration rolls ``st.samples`` trajectories, U0 plus
-    corrections held ``st.knot`` s, costs each by sum_i max(0, margin - min_t c_i(t))^2 (a
-    breach of any sheep, however brief, costs), and fits the corrections' mean and spread to the
-    ``st.elite`` cheapest. What it returns is a candidate: only the simulator's world, integrated
-    as a run is, decides whether it holds (``herding_sim.witness``).
+    period), the dogs as single integrators at their top speed, or unicycles driven as their
+    bridges drive them (the near-identity map at the period's heading, the Khepera wheel limit).
+    Each iteration rolls ``st.samples`` trajectories, U0 plus corrections held ``st.knot`` s,
+    costs each by sum_i max(0, margin - min_t c_i(t))^2 (a breach of any sheep, however brief,
+    costs), and fits the corrections' mean and spread to the ``st.elite`` cheapest. What it
+    returns is a candidate: only the simulator's world, integrated as a run is, decides whether
+    it holds (``herding_sim.witness``).
     """
     s = scenario
     if s.max_speed is None:
@@ -193,7 +203,7 @@ def search_witness(scenario: Scenario, U0: np.ndarray, st: WitnessSearch = Witne
         E[0] = mean
         U = _within(U0[None] + E[:, at], v_D)
         U[1] = best
-        c = _rollout_clearance(s, model, U, st.substeps)  # (B, m)
+        c = predicted_clearance(s, U, st.substeps, model)  # (B, m)
         J = np.sum(np.maximum(st.margin - c, 0.0) ** 2, axis=1) - 1e-3 * c.min(axis=1)
         order = np.argsort(J, kind="stable")
         if J[order[0]] < best_J:
@@ -210,19 +220,31 @@ def _within(U: np.ndarray, v_max: float) -> np.ndarray:
     return U * np.minimum(1.0, v_max / np.maximum(speed, 1e-12))[..., None]
 
 
-def _rollout_clearance(s: Scenario, model, U: np.ndarray, substeps: int) -> np.ndarray:
-    """Each trajectory's smallest clearance per sheep (B, m): the sheep on the capped model, the
-    dogs moving with ``U`` (B, steps, n, 2), Euler."""
+def predicted_clearance(s: Scenario, U: np.ndarray, substeps: int = 2, model=None) -> np.ndarray:
+    """What the witness search predicts of trajectories: each one's smallest clearance per sheep
+    (B, m), the sheep on the capped model, the dogs moving with ``U`` (B, steps, n, 2) as their
+    kinematics say (unicycles through the bridge's map), Euler with ``substeps`` a period."""
+    model = s.make_sheep_model() if model is None else model
     B = U.shape[0]
     x_S = np.repeat(s.x_S0[None], B, axis=0)
     x_D = np.repeat(s.x_D0[None], B, axis=0)
+    unicycle = s.kinematics == "unicycle"
+    theta = np.repeat(np.array([d.heading for d in s.dogs], float)[None], B, axis=0)
+    robot = Khepera()
     h = s.dt / substeps
     x_P, R_p = s.zones.x_P, s.zones.R_p
     low = np.full(x_S.shape[:2], np.inf)
     for k in range(U.shape[1]):
+        if unicycle:  # as a bridge turns the setpoint: the near-identity map at the period's heading, the wheel limit
+            v, w = si_to_unicycle(U[:, k], theta, s.lookahead)
+            _, _, v, w, _ = unicycle_to_wheels(v, w, robot)
         for _ in range(substeps):
             x_S = x_S + h * model.velocity(x_S, x_D)
-            x_D = x_D + h * U[:, k]
+            if unicycle:
+                x_D = x_D + h * v[..., None] * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+                theta = theta + h * w
+            else:
+                x_D = x_D + h * U[:, k]
             rel = x_S[:, :, None, :] - x_P
             np.minimum(low, np.min(np.hypot(rel[..., 0], rel[..., 1]) - R_p, axis=-1), out=low)
     return low
