@@ -897,6 +897,25 @@ def render_predict(d: dict) -> list[str]:
             "whether the 40 % goal is within reach of any policy."
         ),
         "",
+        "A common side for the herd (`robust.herd_turn`, measured on 2026-12-21 with `herd sweep` on the same "
+        "seeds; not in the table above, whose sweeps would all have to run again): every dog's guard direction "
+        "turned 45 degrees round its sheep towards the side of the zone the herd is on (`robust.herd_side`: its "
+        "centroid against the line from the zone's centre to the goal), so that the dogs push the herd as one "
+        "round that side, as the witnesses do. P2 (centralized) breached 169 of 300 (56.3 %, 50.7-61.8 %) "
+        "against the robust mode's 205 (68.3 %, 62.9-73.3 %): 37 starts won, 1 lost (seed 299). P3 (approach 2) "
+        "breached 173 (57.7 %, 52.0-63.1 %) against 204: 34 won, 3 lost (seeds 145, 271, 299). P1 (3 v 3, "
+        "approach 1, sheep 0.4 m/s) breached 62 (20.7 %, 16.5-25.6 %) against 67: 10 won, 5 lost (seeds 19, 24, "
+        "151, 186, 247). P4 (3 v 3, sheep 0.2 m/s) breached none of 1000. Of the arena twins it holds "
+        "arena_robust_centralized_3v5 (+0.09 m, against -0.36 m), and breaches arena_robust_centralized_2v4 "
+        "by 0.47 m (0.37) and arena_robust_dual_2v4 by 0.37 m (0.47); arena_robust_dual_2v3_goal_in_zone has "
+        "its goal inside the zone, where the side is not defined (the scenario is refused with herd_turn). "
+        "On the first 40 2 v 4 starts "
+        "15, 30, 45 and 60 degrees breached 21, 21, 18 and 21 (unturned 24; turned the other way, 30 degrees: "
+        "34). It is off by default and does not combine with the predictive guard (whose rollouts take the "
+        "guard nominal unturned). Reproduce P2's: `scripts/herd sweep --out runs/P2_turn --runs 300 "
+        "--controllers centralized --n-dogs 2 --n-sheep 4 --max-speed 0.8 --sheep-max-speed 0.2 --mode robust "
+        "--ranges turn.yaml`, turn.yaml holding `robust: {herd_turn: 45}`.",
+        "",
         "The paper's robot experiments (robust twins of the library's arena scenarios, unicycles, dogs 0.5 m/s):",
         "",
         "| scenario | mode | dt (s) | outcome | min clearance (m) |",

@@ -264,3 +264,51 @@ def test_arrival_assignment_gives_a_threatened_sheep_a_dog_that_can_reach_it_in_
     t_dog = np.linalg.norm(x_S - x_D[dog_of], axis=1) / 0.8
     assert np.all(t_dog < clear / 0.2)
     assert sorted(dog_of) == [0, 1, 2]
+
+
+# 2 dogs v 4 sheep, centralized, dogs 0.8 / sheep 0.2 m/s (RESULTS' P2 ranges): starts the robust
+# mode's guard breaches and robust.herd_turn: 45 holds (found in-process, herd sweep's seeds).
+HELD_BY_HERD_TURN = [8, 10]
+
+
+def test_herd_turn_holds_2v4_starts_the_unturned_guard_breaches():
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=2, n_sheep=4, max_speed=0.8, sheep_max_speed=0.2, mode="robust")
+    for seed in HELD_BY_HERD_TURN:
+        data = random_scenario(r, "centralized", seed)
+        assert simulate(parse_scenario(data)).summary()["breached"] is True, seed
+        turned = simulate(parse_scenario({**data, "robust": {"herd_turn": 45.0}})).summary()
+        assert turned["breached"] is False and turned["max_commanded_speed"] <= 0.8 + 1e-9, seed
+
+
+def test_herd_side_is_the_side_of_the_zone_to_goal_line_the_herd_is_on():
+    from herding_control.robust import guard_law, herd_side
+
+    goal = np.array([-1.5, 0.0])  # the herd comes from +x, the goal beyond the zone at the origin
+    assert herd_side(np.array([[1.0, 0.5], [1.2, 0.1]]), ZONE, goal) == 1.0  # right of the line, facing the goal
+    assert herd_side(np.array([[1.0, -0.5], [1.2, -0.1]]), ZONE, goal) == -1.0
+    # turned by +45 degrees on the herd's side, a dog comes round below its sheep: it pushes it out (+y)
+    st = RobustSettings(max_speed=0.8, herd_turn=45.0)
+    xs, f = np.array([1.0, 0.5]), np.array([-0.2, 0.0])
+    dog = xs + 0.2 * np.array([np.cos(np.radians(206.6 + 45)), np.sin(np.radians(206.6 + 45))])
+    u_turned = guard_law(xs, dog, f, ZONE, st, np.radians(45.0))
+    u_straight = guard_law(xs, dog, f, ZONE, st)
+    assert np.linalg.norm(u_turned - f) < np.linalg.norm(u_straight - f)  # already at its turned guard point
+
+
+def test_herd_turn_is_read_and_bad_values_refused():
+    data = load_scenario(SCENARIOS / "arena_robust_centralized_2v4.yaml")
+    assert data.robust.herd_turn == 0.0
+    from herding_sim.sweep import Ranges, random_scenario
+
+    base = random_scenario(
+        Ranges(n_dogs=2, n_sheep=4, max_speed=0.8, sheep_max_speed=0.2, mode="robust"), "centralized", 0
+    )
+    assert parse_scenario({**base, "robust": {"herd_turn": 30}}).robust.herd_turn == 30.0
+    with pytest.raises(ScenarioError, match=r"robust\.herd_turn.*within \[-90, 90\]"):
+        parse_scenario({**base, "robust": {"herd_turn": 120}})
+    with pytest.raises(ScenarioError, match=r"robust\.herd_turn.*does not combine with robust\.predict"):
+        parse_scenario({**base, "robust": {"herd_turn": 45, "predict": True}})
+    with pytest.raises(ScenarioError, match=r"robust\.herd_turn.*the goal \[0\.0, 0\.0\] is inside a zone"):
+        parse_scenario({**base, "goal": [0.0, 0.0], "robust": {"herd_turn": 45}})

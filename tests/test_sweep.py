@@ -140,3 +140,20 @@ def test_herd_sweep_predict_runs_the_predictive_guard_and_needs_the_robust_mode(
     ranges = json.loads((tmp_path / "ranges.json").read_text())
     assert ranges["mode"] == "robust" and ["predict", True] in ranges["robust"]
     assert _rows(tmp_path)[0]["status"] == "ok"
+
+
+@pytest.mark.parametrize("runs", [7, 1000])
+def test_a_sweep_with_no_breach_and_one_all_breached_plots_its_intervals(tmp_path, runs):
+    """At 0 of N (and N of N) the interval starts (ends) exactly at the rate: its error bar is not
+    a rounding error below zero, which matplotlib refuses (a 1000-start sweep without a breach
+    once ended in that error after all its runs)."""
+    assert sw.breach_interval(0, runs)[0] == 0.0 and sw.breach_interval(runs, runs)[1] == 1.0
+    keys = ("infeasible_steps", "fallback_steps", "min_zone_clearance", "dog_path_length")
+    keys += ("solve_time_median_us", "max_commanded_speed", "slack_steps")
+    rows = [
+        {"controller": c, "status": "ok", "breached": str(c == "b"), "seed": i, **dict.fromkeys(keys, "0")}
+        for c in ("a", "b")
+        for i in range(runs)
+    ]
+    sw.plot_comparison(rows, ["a", "b"], tmp_path / "comparison.png")
+    assert (tmp_path / "comparison.png").stat().st_size > 0

@@ -189,7 +189,7 @@ class HerdingController:
         asked (``dogs``; every dog by default; all of them where the controller shares nominals)."""
         assert self.robust is not None
         targets = self.guard_targets(x_S, x_D)
-        u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust)
+        u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust, np.asarray(self.scenario.goal))
         if self.predictor is None:
             return Plans(u, np.zeros(self.n, dtype=bool))
         if dogs is None or self.controller.shared_nominal:

@@ -50,18 +50,42 @@ def guard_targets(x_S: np.ndarray, x_D: np.ndarray, zones: Zones, dog_of: np.nda
     return out
 
 
+def herd_side(x_S: np.ndarray, zones: Zones, goal: np.ndarray) -> float:
+    """Which side of its nearest zone the herd is on: +1 when its centroid c is to the right of the
+    line from that zone's centre x_P to the goal x_G ((c - x_P) x (x_G - x_P) >= 0), else -1. A
+    guard direction turned by side * herd_turn (herd_turn > 0) has each dog push its sheep further
+    out on that side, the herd as one round it."""
+    c = x_S.mean(axis=0)
+    z = int(np.argmin(np.linalg.norm(zones.x_P - c, axis=1)))
+    r, g = c - zones.x_P[z], np.asarray(goal, float) - zones.x_P[z]
+    return 1.0 if r[0] * g[1] - r[1] * g[0] >= 0.0 else -1.0
+
+
 def guard_velocity(
-    x_S: np.ndarray, x_D: np.ndarray, f: np.ndarray, zones: Zones, targets: np.ndarray, st: RobustSettings
+    x_S: np.ndarray,
+    x_D: np.ndarray,
+    f: np.ndarray,
+    zones: Zones,
+    targets: np.ndarray,
+    st: RobustSettings,
+    goal: np.ndarray | None = None,
 ) -> np.ndarray:
     """Nominal velocities (n, 2): each dog with a target (``targets`` (n,), -1 for none) to the
-    guard point of its sheep (``guard_law``); the others stand still."""
+    guard point of its sheep (``guard_law``); the others stand still. With ``st.herd_turn`` every
+    guard direction is turned by it towards the herd's side of the zone (``herd_side``, which
+    needs the sheep's ``goal``)."""
     n = x_D.shape[0]
     u = np.zeros((n, 2))
     k_ = targets >= 0
     if not k_.any() or st.guard_distance <= 0:
         return u
     i = targets[k_]
-    u[k_] = guard_law(x_S[i], x_D[k_], f[i], zones, st)
+    turn = 0.0
+    if st.herd_turn:
+        if goal is None:
+            raise ValueError("robust.herd_turn needs the sheep's goal")
+        turn = herd_side(x_S, zones, goal) * np.radians(st.herd_turn)
+    u[k_] = guard_law(x_S[i], x_D[k_], f[i], zones, st, turn)
     return u
 
 

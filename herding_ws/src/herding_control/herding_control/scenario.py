@@ -84,6 +84,9 @@ class RobustSettings:
     sides: int = 16  # sides of the speed polygon inscribed in the speed disc
     guard_distance: float = 0.2  # m; 0 = the paper's min-norm objective, else the guard nominal
     guard_gain: float = 2.0  # 1/s
+    # degrees every dog's guard direction is turned round its sheep, towards the side of the zone
+    # the herd is on (robust.herd_side): the dogs push the herd as one round that side; 0: off
+    herd_turn: float = 0.0
     predict: PredictSettings | None = None  # the predictive guard; None (default): off
 
 
@@ -375,8 +378,15 @@ def _robust(r: _Reader) -> RobustSettings:
         sides=int(sides),
         guard_distance=r.number("guard_distance", d.guard_distance, nonneg=True),
         guard_gain=r.number("guard_gain", d.guard_gain, positive=True),
+        herd_turn=r.number("herd_turn", d.herd_turn),
         predict=_predict(r),
     )
+    if not -90.0 <= out.herd_turn <= 90.0:
+        r.fail(f"must be within [-90, 90] degrees, got {out.herd_turn:g}", "robust.herd_turn")
+    if out.herd_turn and out.predict is not None:
+        r.fail(
+            "does not combine with robust.predict (its rollouts take the guard nominal unturned)", "robust.herd_turn"
+        )
     r.done()
     return out
 
@@ -457,6 +467,11 @@ def _check_geometry(s: Scenario) -> None:
     if dup:
         raise ScenarioError(f"{src}: key 'sheep'/'dogs': duplicate body name {dup[0]!r}")
     zones = s.zones
+    if s.robust.herd_turn and np.any(np.linalg.norm(np.asarray(s.goal) - zones.x_P, axis=1) <= zones.R_p):
+        raise ScenarioError(
+            f"{src}: key 'robust.herd_turn': the herd's side of a zone is taken against the line from the zone's "
+            f"centre to the goal, and the goal {list(s.goal)} is inside a zone: leave herd_turn at 0"
+        )
     for i, body in enumerate(s.sheep):
         gap = np.linalg.norm(np.asarray(body.position) - zones.x_P, axis=1) - (zones.R_p + s.r)
         z = int(np.argmin(gap))

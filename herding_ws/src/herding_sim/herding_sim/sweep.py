@@ -185,7 +185,10 @@ def breach_interval(breached: int, runs: int, z: float = 1.959964) -> tuple[floa
     p, z2 = breached / runs, z * z
     centre = (p + z2 / (2 * runs)) / (1 + z2 / runs)
     half = z * math.sqrt(p * (1 - p) / runs + z2 / (4 * runs * runs)) / (1 + z2 / runs)
-    return max(0.0, centre - half), min(1.0, centre + half)
+    # no breach (every start breached): the interval starts (ends) at the rate itself, exactly
+    low = 0.0 if breached == 0 else max(0.0, centre - half)
+    high = 1.0 if breached == runs else min(1.0, centre + half)
+    return low, high
 
 
 def summarize(rows: list[dict], controllers: list[str]) -> list[dict]:
@@ -235,6 +238,7 @@ def plot_comparison(rows: list[dict], controllers: list[str], path: Path) -> Non
     fig, axes = plt.subplots(1, 3, figsize=(13, 4), dpi=110)
     rate = np.array([s["breach_rate"] for s in summ])
     spread = np.array([[r - s["breach_rate_low"], s["breach_rate_high"] - r] for r, s in zip(rate, summ, strict=True)])
+    spread = np.maximum(spread, 0.0)  # matplotlib refuses an error bar of -1e-17
     axes[0].bar(
         controllers,
         rate,
