@@ -670,3 +670,20 @@ def test_the_predictive_guard_through_the_graph_equals_the_in_process_run(
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert summary["breached"] is False and summary["max_commanded_speed"] <= 0.8 + 1e-9
     assert_fault_free(summary)
+
+
+def test_herd_turn_through_the_graph_equals_the_in_process_run(tmp_path, isolated):
+    """robust.herd_turn takes the herd's side from the frame alone, so every centralized dog's
+    process computes the in-process run: a 2 v 4 start the unturned guard loses by t = 5.1 s
+    (tests/test_robust.py: HELD_BY_HERD_TURN) is held through the graph too."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=2, n_sheep=4, max_speed=0.8, sheep_max_speed=0.2, mode="robust", duration=6.0)
+    data = random_scenario(r, "centralized", 8)
+    assert simulate(parse_scenario(data)).summary()["breached"] is True
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, {**data, "robust": {"herd_turn": 45.0}})
+    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert summary["breached"] is False and summary["max_commanded_speed"] <= 0.8 + 1e-9
+    assert_fault_free(summary)
