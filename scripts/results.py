@@ -527,15 +527,21 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
     }
 
 
+def _row_ranges(ranges: dict):
+    """A predict row's ``ranges`` (results.json: robust as lists) as herd sweep's Ranges."""
+    from herding_sim.sweep import Ranges
+
+    return Ranges(**{**ranges, "robust": tuple(tuple(x) for x in ranges["robust"])})
+
+
 def _witness_job(job: tuple[dict, int, str]) -> dict:
     """One start's witness search (herding_sim.witness), for a pool."""
     from herding_control.scenario import parse_scenario
-    from herding_sim.sweep import Ranges, random_scenario
+    from herding_sim.sweep import random_scenario
     from herding_sim.witness import find_witness
 
     ranges, seed, controller = job
-    r = Ranges(**{**ranges, "robust": tuple(tuple(x) for x in ranges["robust"])})
-    w = find_witness(parse_scenario(random_scenario(r, controller, seed), f"seed {seed}"))
+    w = find_witness(parse_scenario(random_scenario(_row_ranges(ranges), controller, seed), f"seed {seed}"))
     return {"seed": seed, "from": controller, **w.record()}
 
 
@@ -557,25 +563,25 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
 
     from herding_sim.witness import SEARCHES
 
-    by_start: dict[str, dict[int, dict]] = {}
-    todo = []
     folder = work / "witness"
     folder.mkdir(parents=True, exist_ok=True)
     rows = {(r["id"], r["mode"]): r for r in predict["rows"]}
+    configs_here = []  # (id, controller, the cache key of its starts, the starts both modes breached)
     for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
-        if (label, "robust") not in rows:
-            continue
-        robust, predictive = rows[(label, "robust")], rows[(label, "predictive")]
-        both = sorted(set(robust["breached_seeds"]) & set(predictive["breached_seeds"]))
-        key = f"{n}v{m}_{v_D:g}_{v_S:g}"
+        if (label, "robust") in rows:
+            both = set(rows[(label, "robust")]["breached_seeds"]) & set(rows[(label, "predictive")]["breached_seeds"])
+            configs_here.append((label, controller, f"{n}v{m}_{v_D:g}_{v_S:g}", sorted(both)))
+    by_start: dict[str, dict[int, dict]] = {}
+    for key in {c[2] for c in configs_here}:
         cache = folder / f"{key}.jsonl"
-        if key not in by_start:
-            by_start[key] = (
-                {int(x["seed"]): x for x in map(json.loads, cache.read_text().splitlines())} if cache.exists() else {}
-            )
-        queued = {j[1] for j in todo if j[3] == key}
-        ranges = robust["ranges"]
-        todo += [(ranges, sd, controller, key) for sd in both if sd not in by_start[key] and sd not in queued]
+        by_start[key] = (
+            {int(x["seed"]): x for x in map(json.loads, cache.read_text().splitlines())} if cache.exists() else {}
+        )
+    todo, queued = [], set()
+    for label, controller, key, both in configs_here:
+        ranges = rows[(label, "robust")]["ranges"]
+        todo += [(ranges, sd, controller, key) for sd in both if sd not in by_start[key] and (key, sd) not in queued]
+        queued |= {(key, sd) for sd in both}
     if todo:
         print(f"witness: {len(todo)} starts to search, {jobs} jobs", file=sys.stderr)
         ctx = mp.get_context("fork")
@@ -588,15 +594,12 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
                     fh.write(json.dumps(rec) + "\n")
                 print(f"  {k}/{len(todo)} {key} seed {rec['seed']}: {rec['verdict']}", file=sys.stderr)
     configs = {}
-    for label, _controller, n, m, v_D, v_S in PREDICT_CONFIGS:
-        if (label, "robust") not in rows:
-            continue
-        both = set(rows[(label, "robust")]["breached_seeds"]) & set(rows[(label, "predictive")]["breached_seeds"])
-        found = by_start.get(f"{n}v{m}_{v_D:g}_{v_S:g}", {})
+    for label, _controller, key, both in configs_here:
+        found = by_start[key]
         configs[label] = {
-            "searched": sorted(both),
-            "held": sorted(sd for sd in both if found[sd]["held"]),
-            "min_clearance": {str(sd): found[sd]["min_clearance"] for sd in sorted(both)},
+            "searched": both,
+            "held": [sd for sd in both if found[sd]["held"]],
+            "min_clearance": {str(sd): found[sd]["min_clearance"] for sd in both},
             "wall_median_s": float(np.median([found[sd]["wall_time"] for sd in both])) if both else None,
         }
     shown = None
@@ -622,12 +625,11 @@ def witness_figure(config: dict, robust_row: dict, path: Path) -> dict:
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
     from herding_sim.outputs import plot_paths
-    from herding_sim.sweep import Ranges, random_scenario
+    from herding_sim.sweep import random_scenario
     from herding_sim.witness import find_witness
 
     seed = max(config["held"], key=lambda sd: config["min_clearance"][str(sd)])
-    ranges = robust_row["ranges"]
-    r = Ranges(**{**ranges, "robust": tuple(tuple(x) for x in ranges["robust"])})
+    r = _row_ranges(robust_row["ranges"])
     s = parse_scenario(random_scenario(r, robust_row["controller"], seed), f"seed {seed}")
     robust = simulate(s)
     w = find_witness(s, start=robust)

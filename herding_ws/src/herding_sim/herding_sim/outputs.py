@@ -88,15 +88,7 @@ def plot_run(outdir: Path, scenario, t, x_S, x_D, h, speeds, title_extra: str = 
             Circle(c, R + scenario.r, fill=False, ls="--", color=ZONE_COLOR, lw=1, label="buffer r" if z == 0 else None)
         )
     ax.plot(*scenario.goal, marker="*", ms=16, color=GOAL_COLOR, ls="none", label="sheep goal")
-    for xs, color, names in (
-        (x_S, SHEEP_COLOR, [b.name for b in scenario.sheep]),
-        (x_D, DOG_COLOR, [b.name for b in scenario.dogs]),
-    ):
-        for j, name in enumerate(names):
-            ax.plot(xs[:, j, 0], xs[:, j, 1], color=color, lw=1.4, alpha=0.85)
-            ax.plot(*xs[0, j], marker="o", mfc="white", mec=color, ms=7, ls="none")
-            ax.plot(*xs[-1, j], marker="o", color=color, ms=7, ls="none")
-            ax.annotate(name, xs[-1, j], textcoords="offset points", xytext=(5, 4), fontsize=8, color=color)
+    _draw_paths(ax, scenario, x_S, x_D, lw=1.4, ms=7, names=True)
     ax.plot([], [], color=SHEEP_COLOR, label="sheep"), ax.plot([], [], color=DOG_COLOR, label="dogs")
     ax.plot([], [], marker="o", mfc="white", mec="gray", ls="none", label="start")
     ax.plot([], [], marker="o", color="gray", ls="none", label="end")
@@ -178,7 +170,23 @@ def _mark_breaches(ax, points, ms: float, legend: bool = False) -> None:
     for p in points:
         ax.plot(*p, marker="X", ms=ms, color=BREACH_COLOR, mec="white", mew=0.7, ls="none", zorder=5)
     if legend and len(points):
-        ax.plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
+        _breach_legend(ax)
+
+
+def _breach_legend(ax) -> None:
+    ax.plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
+
+
+def _draw_paths(ax, scenario, x_S, x_D, lw: float, ms: float, names: bool = False) -> None:
+    """Every body's path (K, N, 2 per kind) from its start (open circle) to its end (filled);
+    ``names``: each labelled at its end."""
+    for xs, color, bodies in ((x_S, SHEEP_COLOR, scenario.sheep), (x_D, DOG_COLOR, scenario.dogs)):
+        for j, body in enumerate(bodies):
+            ax.plot(xs[:, j, 0], xs[:, j, 1], color=color, lw=lw, alpha=0.85)
+            ax.plot(*xs[0, j], marker="o", mfc="white", mec=color, ms=ms, ls="none")
+            ax.plot(*xs[-1, j], marker="o", color=color, ms=ms, ls="none")
+            if names:
+                ax.annotate(body.name, xs[-1, j], textcoords="offset points", xytext=(5, 4), fontsize=8, color=color)
 
 
 def _finish_over_time(fig, ax, path: Path, ylabel: str, title: str) -> Path:
@@ -234,12 +242,8 @@ def plot_paths(path: Path, scenario, panels: list[tuple[str, object]], title: st
     fig, axes = plt.subplots(1, len(panels), figsize=(4.6 * len(panels), 4.4), dpi=120, squeeze=False)
     for ax, (name, run) in zip(axes[0], panels, strict=True):
         _draw_world(ax, scenario)
-        x_S, x_D = np.asarray(run.x_S), np.asarray(run.x_D)
-        for xs, color in ((x_S, SHEEP_COLOR), (x_D, DOG_COLOR)):
-            for j in range(xs.shape[1]):
-                ax.plot(xs[:, j, 0], xs[:, j, 1], color=color, lw=1.2, alpha=0.85)
-                ax.plot(*xs[0, j], marker="o", mfc="white", mec=color, ms=6, ls="none")
-                ax.plot(*xs[-1, j], marker="o", color=color, ms=6, ls="none")
+        x_S = np.asarray(run.x_S)
+        _draw_paths(ax, scenario, x_S, np.asarray(run.x_D), lw=1.2, ms=6)
         _mark_breaches(ax, [b["x_in"] for b in breaches(scenario, run.t, x_S)], ms=9)
         ax.set_xlim(lo[0], hi[0])
         ax.set_ylim(lo[1], hi[1])
@@ -248,7 +252,7 @@ def plot_paths(path: Path, scenario, panels: list[tuple[str, object]], title: st
     axes[0][0].set_ylabel("y (m)")
     axes[0][0].plot([], [], color=SHEEP_COLOR, label="sheep")
     axes[0][0].plot([], [], color=DOG_COLOR, label="dogs")
-    axes[0][0].plot([], [], marker="X", color=BREACH_COLOR, ls="none", label="first seen in a zone")
+    _breach_legend(axes[0][0])
     axes[0][0].legend(loc="lower left", fontsize=7, framealpha=0.8)
     if title:
         fig.suptitle(title, fontsize=10)
