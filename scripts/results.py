@@ -16,6 +16,7 @@ import shutil
 import sys
 import time
 import warnings
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -421,29 +422,65 @@ PREDICT_ARENA = [
     "arena_robust_dual_2v3_goal_in_zone",
 ]
 PREDICT_TITLE = "## The predictive guard, and what is winnable"
+# The modes of the predict section, each a scenario key `robust` on the robust mode: the guard nominal,
+# the predictive guard above it, and the guard turned towards the herd's side of the zone.
+PREDICT_MODES: dict[str, tuple[tuple[str, object], ...]] = {
+    "robust": (("predict", False),),
+    "predictive": (("predict", True),),
+    "turned": (("herd_turn", 45.0),),
+}
+
+
+def predict_ranges(n: int, m: int, v_D: float, v_S: float, mode: str):
+    """herd sweep's ranges of a predict configuration (n dogs v m sheep, top speeds) in ``mode``."""
+    from herding_sim.sweep import Ranges
+
+    return Ranges(n_dogs=n, n_sheep=m, max_speed=v_D, sheep_max_speed=v_S, mode="robust", robust=PREDICT_MODES[mode])
 
 
 def in_bin(v: float, lo: float, hi: float | None) -> bool:
     return lo <= v and (hi is None or v < hi)
 
 
-def predict_data(work: Path, jobs: int, runs: int) -> dict:
-    """Each configuration in robust and predictive mode on the same seeds; every breached start put
-    to the winnability bound (herding_control.winnable); the arena scenarios in both modes."""
+def predict_data(
+    work: Path, jobs: int, runs: int, modes: Sequence[str] = tuple(PREDICT_MODES), keep: dict | None = None
+) -> dict:
+    """Each configuration in every mode of PREDICT_MODES on the same seeds; every breached start put
+    to the winnability bound (herding_control.winnable); the arena scenarios in every mode.
+
+    Only ``modes`` are swept; the rows of the others are taken as they are from ``keep`` (an earlier
+    predict section), so that a mode can be added or measured again without the predictive mode's
+    hour of sweeps. The robust mode is always among ``modes``: the other modes' losses are taken
+    against its runs."""
     import csv
 
     from herding_control.scenario import parse_scenario
     from herding_control.winnable import dog_free_depths, race_bound
-    from herding_sim.sweep import Ranges, random_scenario, sweep
+    from herding_sim.sweep import random_scenario, sweep
 
+    unknown = [x for x in modes if x not in PREDICT_MODES]
+    if unknown or "robust" not in modes:
+        raise ValueError(
+            f"predict modes {list(modes)}: known {', '.join(PREDICT_MODES)}, and robust must be among them "
+            "(the other modes' losses are taken against it)"
+        )
+    kept = {(r["id"], r["mode"]): r for r in (keep or {}).get("rows", []) if r["mode"] not in modes}
+    missing = [
+        f"{label} {mode}"
+        for label, *_ in PREDICT_CONFIGS
+        for mode in PREDICT_MODES
+        if mode not in modes and (label, mode) not in kept
+    ]
+    if missing:
+        raise ValueError(
+            f"predict modes {list(modes)}: no earlier rows to keep for {', '.join(missing)}: measure them too"
+        )
     rows = []
     for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
         runs_here = max(runs, PREDICT_RUNS.get(label, 0))
         per_mode, clear = {}, {}
-        for mode, predict in (("robust", False), ("predictive", True)):
-            r = Ranges(
-                n_dogs=n, n_sheep=m, max_speed=v_D, sheep_max_speed=v_S, mode="robust", robust=(("predict", predict),)
-            )
+        for mode in modes:
+            r = predict_ranges(n, m, v_D, v_S, mode)
             out = work / "predict" / f"{label}_{mode}"
             t0 = time.perf_counter()
             summ = sweep(r, [controller], runs_here, 0, out, jobs, progress=sys.stderr.isatty())[0]
@@ -454,7 +491,7 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
             per_mode[mode] = (r, summ, breached, float(np.median(wall)), time.perf_counter() - t0)
         r0 = per_mode["robust"][0]
         verdicts = {}
-        for seed in sorted(set(per_mode["robust"][2]) | set(per_mode["predictive"][2])):
+        for seed in sorted(set().union(*(v[2] for v in per_mode.values()))):
             s = parse_scenario(random_scenario(r0, controller, seed))
             verdicts[seed] = race_bound(s).describe([b.name for b in s.sheep])
         lost = {seed for seed, text in verdicts.items() if text.startswith("lost")}
@@ -463,8 +500,13 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
             seed: float(dog_free_depths(parse_scenario(random_scenario(r0, controller, seed)), 0.02).sum())
             for seed in range(runs_here)
         }
-        held_by_robust = sorted(set(per_mode["predictive"][2]) - set(per_mode["robust"][2]))
-        for mode, (_, summ, breached, wall_median, _) in per_mode.items():
+        robust_breached = set(per_mode["robust"][2])
+        for mode in PREDICT_MODES:
+            if (label, mode) in kept:
+                rows.append(kept[(label, mode)])
+                continue
+            _, summ, breached, wall_median, _ = per_mode[mode]
+            held_by_robust = sorted(set(breached) - robust_breached)
             rows.append(
                 {
                     "id": label,
@@ -480,7 +522,7 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
                         "max_speed": v_D,
                         "sheep_max_speed": v_S,
                         "mode": "robust",
-                        "robust": [["predict", mode == "predictive"]],
+                        "robust": [list(x) for x in PREDICT_MODES[mode]],
                     },
                     "runs": summ["runs"],
                     "failed": summ["failed"],
@@ -501,18 +543,16 @@ def predict_data(work: Path, jobs: int, runs: int) -> dict:
                     ],
                     "held_max_depth": max((v for sd, v in depth.items() if sd not in breached), default=None),
                     "breached_min_depth": min((depth[sd] for sd in breached), default=None),
-                    # starts the robust mode holds and the predictive mode loses, with the bound's word on each
-                    "lost_by_prediction": [
+                    # starts the robust mode holds and this mode loses, with the bound's word on each
+                    "lost_against_robust": [
                         {
                             "seed": sd,
                             "bound": verdicts[sd],
                             "robust_min_clearance": clear["robust"][sd],
-                            "predictive_min_clearance": clear["predictive"][sd],
+                            "min_clearance": clear[mode][sd],
                         }
                         for sd in held_by_robust
-                    ]
-                    if mode == "predictive"
-                    else [],
+                    ],
                 }
             )
     arena, arena_bound = predict_arena_data()
@@ -554,7 +594,7 @@ def _arena_witness_job(name: str) -> dict:
 
 
 def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = None) -> dict:
-    """A witness searched for (herding_sim.witness) on every start that both modes of a
+    """A witness searched for (herding_sim.witness) on every start that every mode of a
     configuration breached, from the robust mode's run; the arena scenarios too. The starts of
     configurations that differ only in their controller are the same, and searched once. Each
     answer is kept in WORK/witness/ (delete it to redo). Needs the predict section's rows."""
@@ -566,11 +606,11 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
     folder = work / "witness"
     folder.mkdir(parents=True, exist_ok=True)
     rows = {(r["id"], r["mode"]): r for r in predict["rows"]}
-    configs_here = []  # (id, controller, the cache key of its starts, the starts both modes breached)
+    configs_here = []  # (id, controller, the cache key of its starts, the starts every mode breached)
     for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
         if (label, "robust") in rows:
-            both = set(rows[(label, "robust")]["breached_seeds"]) & set(rows[(label, "predictive")]["breached_seeds"])
-            configs_here.append((label, controller, f"{n}v{m}_{v_D:g}_{v_S:g}", sorted(both)))
+            every = set.intersection(*(set(r["breached_seeds"]) for (i, _), r in rows.items() if i == label))
+            configs_here.append((label, controller, f"{n}v{m}_{v_D:g}_{v_S:g}", sorted(every)))
     by_start: dict[str, dict[int, dict]] = {}
     for key in {c[2] for c in configs_here}:
         cache = folder / f"{key}.jsonl"
@@ -647,49 +687,50 @@ def witness_figure(config: dict, robust_row: dict, path: Path) -> dict:
 
 
 def predict_arena_data() -> tuple[list[dict], dict[str, str]]:
-    """The arena scenarios of the predict section in robust and predictive mode, and the bound's
-    word on each."""
-    from dataclasses import replace
-
-    from herding_control.scenario import PredictSettings, load_scenario
+    """The arena scenarios of the predict section in every mode of PREDICT_MODES, and the bound's
+    word on each. A mode the scenario refuses (herd_turn with the goal inside a zone) is a row
+    with the refusal's message."""
+    from herding_control.scenario import ScenarioError, load_scenario, parse_scenario, scenario_data
     from herding_control.winnable import race_bound
     from herding_sim.engine import simulate
 
     arena, arena_bound = [], {}
     for name in PREDICT_ARENA:
-        s = load_scenario(SCEN / f"{name}.yaml")
+        path = SCEN / f"{name}.yaml"
+        s = load_scenario(path)
         arena_bound[name] = race_bound(s).describe([b.name for b in s.sheep])
-        for mode, predict in (("robust", None), ("predictive", PredictSettings())):
-            summ = simulate(replace(s, robust=replace(s.robust, predict=predict))).summary()
-            arena.append(
-                {
-                    "scenario": name,
-                    "mode": mode,
-                    "dt": s.dt,
-                    "breached": summ["breached"],
-                    "min_zone_clearance": summ["min_zone_clearance"],
-                }
-            )
+        for mode, keys in PREDICT_MODES.items():
+            data = scenario_data(path)
+            data["robust"] = {**dict(data.get("robust") or {}), **dict(keys)}
+            row = {"scenario": name, "mode": mode, "dt": s.dt}
+            try:
+                summ = simulate(parse_scenario(data, str(path))).summary()
+            except ScenarioError as e:
+                if "robust.herd_turn" not in str(e):  # only the turn's own refusal is a row; the rest is a bug
+                    raise
+                arena.append({**row, "refused": str(e)})
+                continue
+            arena.append({**row, "breached": summ["breached"], "min_zone_clearance": summ["min_zone_clearance"]})
     return arena, arena_bound
 
 
 def predict_step_times() -> list[dict]:
-    """A dog's whole step (rows, plan, QP) as a dog node computes it, per controller: the p50 and
-    p99 over the frames of a 15 s predictive run, against the same step without the prediction."""
-    from dataclasses import replace
-
+    """A dog's whole step (rows, plan, QP) as a dog node computes it, per controller and mode: the
+    p50 and p99 over the frames of a 15 s predictive run, in every mode of PREDICT_MODES."""
     from herding_control.herding import HerdingController
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
-    from herding_sim.sweep import Ranges, random_scenario
+    from herding_sim.sweep import random_scenario
 
     out = []
     for label, controller, n, m, v_D, v_S in PREDICT_CONFIGS:
-        r = Ranges(n_dogs=n, n_sheep=m, max_speed=v_D, sheep_max_speed=v_S, mode="robust", robust=(("predict", True),))
-        s = parse_scenario(random_scenario(r, controller, 1))
-        run = simulate(s)
-        for mode, sc in (("predictive", s), ("robust", replace(s, robust=replace(s.robust, predict=None)))):
-            ctrl = HerdingController(sc, run.x_S[0], run.x_D[0])
+
+        def start(mode: str, config=(n, m, v_D, v_S), controller=controller):
+            return parse_scenario(random_scenario(predict_ranges(*config, mode), controller, 1))
+
+        run = simulate(start("predictive"))
+        for mode in PREDICT_MODES:
+            ctrl = HerdingController(start(mode), run.x_S[0], run.x_D[0])
             times = []
             for x_S, x_D in zip(run.x_S[:-1], run.x_D[:-1], strict=True):
                 t0 = time.perf_counter()
@@ -729,7 +770,11 @@ def render_predict(d: dict) -> list[str]:
         "same robust QP, so the barrier rows, their slack and the speed polygon keep the last word. "
         f"{d['runs']} seeded starts per configuration"
         + "".join(f" ({k}: {v})" for k, v in sorted(d.get("runs_for", {}).items()))
-        + " (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in both modes."
+        + " (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in every mode. A third mode, **turned** "
+        "(`robust.herd_turn: 45`, `herd sweep --herd-turn 45`), looks nowhere ahead: every dog's guard direction "
+        "is turned 45 degrees round its sheep towards the side of the zone the herd is on (`robust.herd_side`: "
+        "its centroid against the line from the nearest zone's centre to the goal), so that the dogs push the "
+        "herd as one round that side, as the witnesses below do."
         + (
             f" Rows {', '.join(sorted(d['measured_at']))} were measured at commit "
             f"{', '.join(sorted(set(d['measured_at'].values())))}, whose guard law took the distance to a zone with "
@@ -750,7 +795,7 @@ def render_predict(d: dict) -> list[str]:
         "neither met nor missed beyond what they can tell.",
         "",
         "| id | controller | dogs v sheep | dog / sheep top speed (m/s) | mode | runs | breached | breach rate | "
-        "95 % interval | lost (bound) | gap | of it held by the other mode | "
+        "95 % interval | lost (bound) | gap | of it held by another mode | "
         + ("of it held by a witness | undecided | " if witness else "")
         + "median wall per run (s) |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|" + ("---|---|" if witness else ""),
@@ -759,37 +804,37 @@ def render_predict(d: dict) -> list[str]:
     cmds, regress, either, with_witness = [], [], [], []
     for r in d["rows"]:
         low, high = breach_interval(r["breached"], r["runs"])
-        other = next((v for (i, m), v in breached_by.items() if i == r["id"] and m != r["mode"]), None)
+        others = [v for (i, m), v in breached_by.items() if i == r["id"] and m != r["mode"]]
         mine = breached_by[(r["id"], r["mode"])]
-        held_by_other = "-" if other is None else str(len(mine - other))
+        by_all = mine.intersection(*others) if others else None  # breached by every mode
+        held_by_other = "-" if by_all is None else str(len(mine - by_all))
         found = set(witness["configs"][r["id"]]["held"]) if r["id"] in witness.get("configs", {}) else None
         proof = ""
         if witness:
-            if found is None or other is None:
+            if found is None or by_all is None:
                 proof = "- | - | "
             else:
-                lost = r["breached"] - r["gap"]
-                proof = f"{len(found & mine)} | {len(mine) - lost - len(mine - other) - len(found & mine)} | "
+                lost = r["breached"] - r["gap"]  # a lost start is breached by every mode
+                proof = f"{len(found & by_all)} | {len(by_all) - lost - len(found & by_all)} | "
         lines.append(
             f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dog_speed']:g} / "
             f"{r['sheep_speed']:g} | {r['mode']} | {r['runs']} | {r['breached']} | **{r['breach_rate']:.1%}** | "
             f"{low:.1%}-{high:.1%} | {r['lost']} | {r['gap']} | {held_by_other} | {proof}"
             f"{r['run_wall_median_s']:.2f} |"
         )
-        if r["mode"] == "robust" and other is not None:
-            both = mine & other
+        if r["mode"] == "robust" and by_all is not None:
             either.append(
-                f"{r['id']} {r['runs'] - len(both)} of {r['runs']} ({1 - len(both) / r['runs']:.1%}), "
-                f"breached by both {len(both)}"
+                f"{r['id']} {r['runs'] - len(by_all)} of {r['runs']} ({1 - len(by_all) / r['runs']:.1%}), "
+                f"breached by every mode {len(by_all)}"
             )
             if found is not None:
                 with_witness.append(
                     {
                         "id": r["id"],
                         "runs": r["runs"],
-                        "winnable": r["runs"] - len(both) + len(found & both),
-                        "witnessed": len(found & both),
-                        "both": len(both),
+                        "winnable": r["runs"] - len(by_all) + len(found & by_all),
+                        "witnessed": len(found & by_all),
+                        "both": len(by_all),
                         "wall": witness["configs"][r["id"]].get("wall_median_s"),
                     }
                 )
@@ -797,25 +842,29 @@ def render_predict(d: dict) -> list[str]:
         cmds.append(
             f"- {r['id']} {r['mode']}: `{sweep_command(ranges, [r['controller']], r['runs'], 'runs/' + r['id'])}`"
         )
-        if r["lost_by_prediction"]:
+        if r["lost_against_robust"]:
             seeds = ", ".join(
-                f"{x['seed']} ({x.get('robust_min_clearance', float('nan')):+.2f} / "
-                f"{x.get('predictive_min_clearance', float('nan')):+.2f})"
-                for x in r["lost_by_prediction"]
+                f"{x['seed']} ({x['robust_min_clearance']:+.2f} / {x['min_clearance']:+.2f})"
+                for x in r["lost_against_robust"]
             )
-            winnable = sum(not x["bound"].startswith("lost") for x in r["lost_by_prediction"])
+            winnable = sum(not x["bound"].startswith("lost") for x in r["lost_against_robust"])
             robust_breached = next(x["breached"] for x in d["rows"] if x["id"] == r["id"] and x["mode"] == "robust")
-            won = len(r["lost_by_prediction"]) - (r["breached"] - robust_breached)
+            won = len(r["lost_against_robust"]) - (r["breached"] - robust_breached)
             regress.append(
-                f"- {r['id']} ({r['controller']}): {len(r['lost_by_prediction'])} starts lost ({winnable} of them "
-                f"winnable by the bound), against {won} won; seed (min clearance robust / predictive, m): {seeds}"
+                f"- {r['id']} ({r['controller']}) {r['mode']}: {len(r['lost_against_robust'])} starts lost ({winnable} "
+                f"of them winnable by the bound), against {won} won; seed (min clearance robust / {r['mode']}, m): "
+                f"{seeds}"
             )
     step = [
         f"| {x['id']} | {x['controller']} | {x['mode']} | {x['p50_ms']:.1f} | {x['p99_ms']:.1f} |" for x in d["step"]
     ]
     arena = [
-        f"| {a['scenario']} | {a['mode']} | {a['dt']:g} | {'breach' if a['breached'] else 'held'} | "
-        f"{a['min_zone_clearance']:.3f} |"
+        f"| {a['scenario']} | {a['mode']} | {a['dt']:g} | "
+        + (
+            f"refused: {a['refused'].split(': ', 2)[-1]} | - |"
+            if "refused" in a
+            else f"{'breach' if a['breached'] else 'held'} | {a['min_zone_clearance']:.3f} |"
+        )
         for a in d["arena"]
     ]
     bins = d["rows"][0].get("depth_bins") if d["rows"] else None
@@ -841,9 +890,9 @@ def render_predict(d: dict) -> list[str]:
     return [
         *lines,
         "",
-        "**Of it held by the other mode**: breached starts that the other mode held on the same seed. A policy "
+        "**Of it held by another mode**: breached starts that another mode held on the same seed. A policy "
         "within the speed limits held each of them, so each is certainly that mode's failure, not a lost start; "
-        "the rest of the gap (breached by both) is undecided between the two. Held by at least one mode "
+        "the rest of the gap (breached by every mode) is undecided between them. Held by at least one mode "
         "(winnable, by construction): " + "; ".join(either) + ".",
         *(render_witness(witness, with_witness) if witness else []),
         *depth_table,
@@ -899,25 +948,7 @@ def render_predict(d: dict) -> list[str]:
             "whether the 40 % goal is within reach of any policy."
         ),
         "",
-        "A common side for the herd (`robust.herd_turn`, measured on 2026-12-21 with `herd sweep` on the same "
-        "seeds; not in the table above, whose sweeps would all have to run again): every dog's guard direction "
-        "turned 45 degrees round its sheep towards the side of the zone the herd is on (`robust.herd_side`: its "
-        "centroid against the line from the zone's centre to the goal), so that the dogs push the herd as one "
-        "round that side, as the witnesses do. P2 (centralized) breached 169 of 300 (56.3 %, 50.7-61.8 %) "
-        "against the robust mode's 205 (68.3 %, 62.9-73.3 %): 37 starts won, 1 lost (seed 299). P3 (approach 2) "
-        "breached 173 (57.7 %, 52.0-63.1 %) against 204: 34 won, 3 lost (seeds 145, 271, 299). P1 (3 v 3, "
-        "approach 1, sheep 0.4 m/s) breached 62 (20.7 %, 16.5-25.6 %) against 67: 10 won, 5 lost (seeds 19, 24, "
-        "151, 186, 247). P4 (3 v 3, sheep 0.2 m/s) breached none of 1000. Of the arena twins it holds "
-        "arena_robust_centralized_3v5 (+0.09 m, against -0.36 m), and breaches arena_robust_centralized_2v4 "
-        "by 0.47 m (0.37) and arena_robust_dual_2v4 by 0.37 m (0.47); arena_robust_dual_2v3_goal_in_zone has "
-        "its goal inside the zone, where the side is not defined (the scenario is refused with herd_turn). "
-        "On the first 40 2 v 4 starts "
-        "15, 30, 45 and 60 degrees breached 21, 21, 18 and 21 (unturned 24; turned the other way, 30 degrees: "
-        "34). It is off by default and does not combine with the predictive guard (whose rollouts take the "
-        "guard nominal unturned). Reproduce P2's: `scripts/herd sweep --out runs/P2_turn --runs 300 "
-        "--controllers centralized --n-dogs 2 --n-sheep 4 --max-speed 0.8 --sheep-max-speed 0.2 --mode robust "
-        "--ranges turn.yaml`, turn.yaml holding `robust: {herd_turn: 45}`.",
-        "",
+        *render_turned(d),
         "The paper's robot experiments (robust twins of the library's arena scenarios, unicycles, dogs 0.5 m/s):",
         "",
         "| scenario | mode | dt (s) | outcome | min clearance (m) |",
@@ -948,12 +979,62 @@ def render_predict(d: dict) -> list[str]:
     ]
 
 
+def render_turned(d: dict) -> list[str]:
+    """The turned mode (robust.herd_turn) against the robust mode, start by start, and on the arena twins."""
+    from herding_sim.sweep import breach_interval
+
+    by = {(r["id"], r["mode"]): r for r in d["rows"]}
+    parts = []
+    for label, *_ in PREDICT_CONFIGS:
+        turned, robust = by.get((label, "turned")), by.get((label, "robust"))
+        if turned is None or robust is None:
+            continue
+        mine, theirs = set(turned["breached_seeds"]), set(robust["breached_seeds"])
+        low, high = breach_interval(turned["breached"], turned["runs"])
+        lost = sorted(mine - theirs)
+        parts.append(
+            f"{label} ({turned['controller']}, {turned['n_dogs']} v {turned['n_sheep']}, sheep "
+            f"{turned['sheep_speed']:g} m/s) {turned['breached']} of {turned['runs']} ({turned['breach_rate']:.1%}, "
+            f"{low:.1%}-{high:.1%}) against {robust['breached']}: {len(theirs - mine)} won, {len(lost)} lost"
+            + (f" (seed {', '.join(map(str, lost))})" if lost else "")
+        )
+    if not parts:
+        return []
+    arena = {(a["scenario"], a["mode"]): a for a in d["arena"]}
+    twins = []
+    for name in PREDICT_ARENA:
+        a, r = arena.get((name, "turned")), arena.get((name, "robust"))
+        if a is None or r is None:
+            continue
+        if "refused" in a:
+            twins.append(f"{name} is refused (its goal is inside the zone, where the herd's side is not defined)")
+        else:
+            twins.append(
+                f"{name} {'breached' if a['breached'] else 'held'} ({a['min_zone_clearance']:+.2f} m, robust "
+                f"{r['min_zone_clearance']:+.2f} m)"
+            )
+    return [
+        "**Turned** against the robust mode on the same seeds: "
+        + "; ".join(parts)
+        + "."
+        + (f" The arena twins: {'; '.join(twins)}." if twins else "")
+        + " On the first 40 2 v 4 starts (centralized, measured on 2026-12-21 with `herd sweep --herd-turn`) "
+        "15, 30, 45 and 60 degrees breached 21, 21, 18 and 21 (unturned 24; turned the other way, 30 degrees: "
+        "34); every side held constant over the run did no better (the better of the two sides, start by start: "
+        "18), and neither did a side and angle chosen each step by rolling the turned guard nominals 4 s "
+        "ahead (21), guard distances of 0.12, 0.3 and 0.4 m (28, 22, 24), a guard gain of 4 (22), or targets "
+        "kept until another sheep is 0.1 m nearer its zone (20). The turn is off by default and does not "
+        "combine with the predictive guard (whose rollouts take the guard nominal unturned).",
+        "",
+    ]
+
+
 def render_witness(witness: dict, counts: list[dict]) -> list[str]:
     """The witness columns' explanation and the winnable counts (witness_data's numbers)."""
     st = witness["searches"][0]
     winnable = "; ".join(
         f"{c['id']} {c['winnable']} of {c['runs']} ({c['winnable'] / c['runs']:.1%}), a witness for {c['witnessed']} "
-        f"of the {c['both']} breached by both" + (f" (median {c['wall']:.0f} s a start)" if c["wall"] else "")
+        f"of the {c['both']} breached by every mode" + (f" (median {c['wall']:.0f} s a start)" if c["wall"] else "")
         for c in counts
     )
     at_most = ", ".join(f"{c['id']} {(c['runs'] - c['winnable']) / c['runs']:.1%}" for c in counts)
@@ -1088,8 +1169,11 @@ def sweep_command(ranges: dict, controllers: list[str], runs: int, out: str) -> 
         else:
             text = f"{v:g}" if isinstance(v, float) else str(v)
         flags.append(f"--{key.replace('_', '-')} {text}")
-    if dict(ranges.get("robust") or ()).get("predict"):
+    robust = dict(ranges.get("robust") or ())
+    if robust.get("predict"):
         flags.append("--predict")
+    if robust.get("herd_turn"):
+        flags.append(f"--herd-turn {robust['herd_turn']:g}")
     head = f"scripts/herd sweep --out {out} --runs {runs} --controllers {','.join(controllers)}"
     return " ".join([head, *flags])
 
@@ -1721,9 +1805,10 @@ def _replace_section(doc: str, title: str, text: str) -> str:
     return head + text.rstrip("\n") + ("\n\n" + rest[nxt + 1 :] if nxt >= 0 else "\n")
 
 
-def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) -> int:
+def update_section(out: Path, section: str, work: Path, jobs: int, runs: int, modes: Sequence[str] = ()) -> int:
     """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
-    section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is."""
+    section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is.
+    ``modes``: the predict section's modes to sweep (default all); the others' rows are kept."""
     data_path, doc_path = out / "results.json", out / "RESULTS.md"
     data = json.loads(data_path.read_text()) if data_path.exists() else {}
     if section == "library":
@@ -1741,8 +1826,9 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int) ->
         section, render_one, title = "predict", render_predict, PREDICT_TITLE
     else:
         witness = (data.get("predict") or {}).get("witness")
-        data[section], render_one, title = predict_data(work, jobs, runs), render_predict, PREDICT_TITLE
-        if witness is not None:  # kept, and searched again for the starts now breached by both modes
+        data[section] = predict_data(work, jobs, runs, modes or tuple(PREDICT_MODES), data.get("predict"))
+        render_one, title = render_predict, PREDICT_TITLE
+        if witness is not None:  # kept, and searched again for the starts now breached by every mode
             data[section]["witness"] = witness_data(data[section], work, jobs, out / "figures")
     if section == "library" and "predict" in data:  # the predict section's arena rows are library runs
         data["predict"]["arena"], data["predict"]["arena_bound"] = predict_arena_data()
@@ -1780,15 +1866,29 @@ def main() -> int:
         choices=("library", "sparse", "predict", "witness", "graph"),
         help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md "
         "(library: the scenario library's runs, and the reading of them at the end; witness: a witness searched "
-        "for on every start both modes of a predict configuration breached, into the predict section; "
+        "for on every start every mode of a predict configuration breached, into the predict section; "
         "graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals)",
+    )
+    p.add_argument(
+        "--modes",
+        help="predict section: the modes to sweep, comma-separated (default: all of "
+        + ", ".join(PREDICT_MODES)
+        + "); the other modes' rows are kept from OUT/results.json; robust is always swept",
     )
     a = p.parse_args()
     warnings.filterwarnings("ignore")
+    modes = tuple(x.strip() for x in (a.modes or "").split(",") if x.strip())
+    if modes and a.section != "predict":
+        p.error("--modes is a setting of --section predict")
+    bad = [x for x in modes if x not in PREDICT_MODES]
+    if bad:
+        p.error(f"--modes: unknown {', '.join(bad)} (known: {', '.join(PREDICT_MODES)})")
+    if modes and "robust" not in modes:
+        modes = ("robust", *modes)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.section:
-        return update_section(out, a.section, Path(a.work), a.jobs, a.predict_runs)
+        return update_section(out, a.section, Path(a.work), a.jobs, a.predict_runs, modes)
     if a.render_only:
         data = json.loads((out / "results.json").read_text())
     else:

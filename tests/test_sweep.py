@@ -142,6 +142,33 @@ def test_herd_sweep_predict_runs_the_predictive_guard_and_needs_the_robust_mode(
     assert _rows(tmp_path)[0]["status"] == "ok"
 
 
+def test_herd_sweep_herd_turn_is_the_rows_robust_herd_turn_and_needs_the_robust_mode(tmp_path, capsys):
+    """`--herd-turn DEG` is the row's `robust.herd_turn: DEG` (RESULTS' turned rows): the sweep's run is the
+    scenario run with that key, and its dogs move otherwise than unturned; without `--mode robust` it is
+    refused by name."""
+    import json
+
+    from herding_sim.cli import main
+    from herding_sim.engine import simulate
+
+    argv = ["sweep", "--out", str(tmp_path), "--runs", "1", "--jobs", "1", "--controllers", "centralized"]
+    argv += ["--n-dogs", "2", "--n-sheep", "4", "--duration", "1", "--max-speed", "0.8", "--sheep-max-speed", "0.2"]
+    argv += ["--herd-turn", "45"]
+    assert main(argv) == 2
+    assert "--herd-turn is a setting of the robust mode" in capsys.readouterr().err
+    assert main([*argv, "--mode", "robust"]) == 0
+    ranges = json.loads((tmp_path / "ranges.json").read_text())
+    assert ["herd_turn", 45.0] in ranges["robust"]
+    row = _rows(tmp_path)[0]
+    r = sw.Ranges(n_dogs=2, n_sheep=4, duration=1.0, max_speed=0.8, sheep_max_speed=0.2, mode="robust")
+    turned = simulate(
+        parse_scenario(sw.random_scenario(sw.Ranges(**{**vars(r), "robust": (("herd_turn", 45.0),)}), "centralized", 0))
+    ).summary()
+    plain = simulate(parse_scenario(sw.random_scenario(r, "centralized", 0))).summary()
+    assert float(row["dog_path_length"]) == pytest.approx(turned["dog_path_length"], abs=1e-9)
+    assert abs(turned["dog_path_length"] - plain["dog_path_length"]) > 1e-3
+
+
 @pytest.mark.parametrize("runs", [7, 1000])
 def test_a_sweep_with_no_breach_and_one_all_breached_plots_its_intervals(tmp_path, runs):
     """At 0 of N (and N of N) the interval starts (ends) exactly at the rate: its error bar is not

@@ -221,6 +221,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             print("herd: --predict is a layer of the robust mode: give --mode robust too", file=sys.stderr)
             return 2
         data["robust"] = {**dict(data.get("robust") or {}), "predict": True}
+    if args.herd_turn is not None:
+        if data.get("mode") != "robust":
+            print("herd: --herd-turn is a setting of the robust mode: give --mode robust too", file=sys.stderr)
+            return 2
+        data["robust"] = {**dict(data.get("robust") or {}), "herd_turn": args.herd_turn}
     if isinstance(data.get("robust"), dict):
         data["robust"] = tuple(data["robust"].items())
     try:
@@ -424,6 +429,13 @@ def main(argv: list[str] | None = None) -> int:
             sw.add_argument(flag, dest=key, type=kind, help=help_text)
     sw.add_argument(
         "--predict", action="store_true", help="robust mode with the predictive guard (robust.predict: true)"
+    )
+    sw.add_argument(
+        "--herd-turn",
+        type=float,
+        metavar="DEG",
+        help="robust mode with every guard direction turned DEG degrees towards the herd's side of the zone "
+        "(robust.herd_turn)",
     )
     sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
