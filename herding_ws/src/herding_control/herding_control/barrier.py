@@ -42,8 +42,11 @@ def hdef(x_S: np.ndarray, zones: Zones, r: float) -> np.ndarray:
 
 
 def clearance(x_S: np.ndarray, zones: Zones) -> np.ndarray:
-    """Distance of each sheep to each zone's edge, negative inside (m, Z): Problem 1's measure."""
-    return np.linalg.norm(x_S[:, None, :] - zones.x_P[None, :, :], axis=-1) - zones.R_p
+    """Distance of each sheep to each zone's edge, negative inside: Problem 1's measure. (..., m, Z)
+    from positions (..., m, 2): a herd, or a batch of them (the predictive guard's and the witness
+    search's rollouts)."""
+    rel = x_S[..., None, :] - zones.x_P
+    return np.hypot(rel[..., 0], rel[..., 1]) - zones.R_p
 
 
 def hd(x_S: np.ndarray, f: np.ndarray, zones: Zones) -> np.ndarray:

@@ -37,7 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from herding_control.barrier import Zones
+from herding_control.barrier import Zones, clearance
 from herding_control.dynamics import SheepModel
 from herding_control.robust import guard_law
 from herding_control.scenario import PredictSettings, RobustSettings
@@ -150,7 +150,5 @@ class Predictor:
                 u_first = u
             Xs = Xs + h * f
             Xd = Xd + h * u
-            rel = Xs[:, :, None, :] - zones.x_P
-            c = np.min(np.hypot(rel[..., 0], rel[..., 1]) - zones.R_p, axis=-1)  # (B, m)
-            np.minimum(min_c, c, out=min_c)
+            np.minimum(min_c, clearance(Xs, zones).min(axis=-1), out=min_c)  # (B, m)
         return min_c, u_first

@@ -99,7 +99,7 @@ def dog_free_path(scenario: Scenario, step: float = 0.01) -> tuple[np.ndarray, n
 def _depth(x: np.ndarray, zones: Zones) -> np.ndarray:
     """How deep each sheep is inside its nearest zone along a path (T, m), from positions (T, m, 2);
     negative outside."""
-    return -clearance(x.reshape(-1, 2), zones).min(axis=1).reshape(x.shape[0], -1)
+    return -clearance(x, zones).min(axis=-1)
 
 
 def dog_free_depths(scenario: Scenario, step: float = 0.01) -> np.ndarray:
@@ -232,7 +232,6 @@ def predicted_clearance(s: Scenario, U: np.ndarray, substeps: int = 2, model=Non
     theta = np.repeat(np.array([d.heading for d in s.dogs], float)[None], B, axis=0)
     robot = Khepera()
     h = s.dt / substeps
-    x_P, R_p = s.zones.x_P, s.zones.R_p
     low = np.full(x_S.shape[:2], np.inf)
     for k in range(U.shape[1]):
         if unicycle:  # as a bridge turns the setpoint: the near-identity map at the period's heading, the wheel limit
@@ -245,6 +244,5 @@ def predicted_clearance(s: Scenario, U: np.ndarray, substeps: int = 2, model=Non
                 theta = theta + h * w
             else:
                 x_D = x_D + h * U[:, k]
-            rel = x_S[:, :, None, :] - x_P
-            np.minimum(low, np.min(np.hypot(rel[..., 0], rel[..., 1]) - R_p, axis=-1), out=low)
+            np.minimum(low, clearance(x_S, s.zones).min(axis=-1), out=low)
     return low
