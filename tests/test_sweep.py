@@ -43,6 +43,49 @@ def test_sweep_writes_rows_summary_and_figure_and_resumes(tmp_path):
     assert rows2[:6] == rows
 
 
+def test_a_row_says_who_got_in_first_and_when(tmp_path):
+    """runs.csv's breaches, first_t_in and first_sheep_in are the run's summary.json breaches."""
+    from herding_sim.engine import simulate
+
+    r = sw.Ranges(n_dogs=1, n_sheep=2, duration=3.0, goal=(0.0, 0.0), sheep_radius=(0.7, 0.8), dog_radius=(3.0, 3.2))
+    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, jobs=1, progress=False)
+    for row in _rows(tmp_path):
+        got = simulate(parse_scenario(sw.random_scenario(r, "centralized", int(row["seed"])))).summary()["breaches"]
+        assert got, "the start walks its sheep into the zone"
+        assert int(row["breaches"]) == len(got) and row["first_sheep_in"] == got[0]["sheep"]
+        assert float(row["first_t_in"]) == pytest.approx(got[0]["t_in"])
+
+
+def test_an_earlier_sweeps_rows_are_kept_and_a_foreign_file_is_refused(tmp_path):
+    """A runs.csv of an earlier herd sweep (fewer columns) is rewritten with today's, its rows kept
+    and resumed from; one with columns this sweep does not write is refused by name, and nothing
+    is written."""
+    import csv
+
+    r = sw.Ranges(n_dogs=2, n_sheep=2, duration=0.5)
+    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, jobs=1, progress=False)
+    rows = _rows(tmp_path)
+    old = [f for f in sw.FIELDS if f not in ("breaches", "first_t_in", "first_sheep_in")]
+    with (tmp_path / "runs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=old)
+        w.writeheader()
+        w.writerows({k: x[k] for k in old} for x in rows[:1])
+    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, jobs=1, progress=False)
+    again = _rows(tmp_path)
+    assert [x["seed"] for x in again] == ["0", "1"]
+    assert {k: again[0][k] for k in old} == {k: rows[0][k] for k in old} and again[0]["breaches"] == ""
+    timing = ("wall_time", "solve_time_median_us")
+    assert {k: v for k, v in again[1].items() if k not in timing} == {
+        k: v for k, v in rows[1].items() if k not in timing
+    }  # the seed the old file lacked, run again: the same row but its timings
+    foreign = tmp_path / "foreign"
+    foreign.mkdir()
+    (foreign / "runs.csv").write_text("seed,controller,colour\n0,centralized,red\n")
+    with pytest.raises(ValueError, match="colour"):
+        sw.sweep(r, ["centralized"], runs=1, seed=0, out=foreign, jobs=1, progress=False)
+    assert sorted(x.name for x in foreign.iterdir()) == ["runs.csv"]
+
+
 def test_a_breach_rate_comes_with_its_95_percent_interval():
     """summary.csv's breach_rate_low / high: the Wilson score interval, which holds the rate, stays
     inside [0, 1] at 0 and at every run breached, and narrows as the runs grow."""

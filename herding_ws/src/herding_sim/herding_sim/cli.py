@@ -239,7 +239,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         f"{ranges.n_sheep} sheep, {args.engine}, {args.jobs} jobs) -> {out}",
         file=sys.stderr,
     )
-    summ = sweep(ranges, controllers, args.runs, args.seed, out, args.jobs, args.engine, sys.stderr.isatty())
+    try:
+        summ = sweep(ranges, controllers, args.runs, args.seed, out, args.jobs, args.engine, sys.stderr.isatty())
+    except ValueError as e:  # an out folder whose runs.csv this sweep cannot append to
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
     print_table(summ)
     return 0
 

@@ -31,6 +31,9 @@ FIELDS = [
     "status",
     "reason",
     "breached",
+    "breaches",  # sheep that got in (summary.json's breaches)
+    "first_t_in",  # s: when the first of them was first seen inside
+    "first_sheep_in",
     "min_zone_clearance",
     "min_h",
     "dog_path_length",
@@ -141,6 +144,9 @@ def run_one(job: tuple[Ranges, str, int, str]) -> dict:
             status="ok" if ended == "completed" else ended,
             reason="" if ended == "completed" else "; ".join(summary.get("notes") or summary.get("events") or [])[:300],
             breached=summary["breached"],
+            breaches=len(summary["breaches"]),
+            first_t_in=summary["breaches"][0]["t_in"] if summary["breaches"] else "",
+            first_sheep_in=summary["breaches"][0]["sheep"] if summary["breaches"] else "",
             min_zone_clearance=summary["min_zone_clearance"],
             min_h=summary["min_h"],
             dog_path_length=summary["dog_path_length"],
@@ -162,10 +168,33 @@ def run_one(job: tuple[Ranges, str, int, str]) -> dict:
 
 
 def _done(path: Path) -> set[tuple[int, str]]:
+    """The (seed, controller) rows ``path`` holds. A file of an earlier herd sweep, with fewer
+    columns, is rewritten with today's (its rows kept, the new columns empty); one with columns
+    this sweep does not write is refused, named, rather than appended to out of line."""
     if not path.exists():
         return set()
     with path.open() as fh:
-        return {(int(r["seed"]), r["controller"]) for r in csv.DictReader(fh)}
+        reader = csv.DictReader(fh)
+        header, rows = list(reader.fieldnames or []), list(reader)
+    if header != FIELDS:
+        extra = [f for f in header if f not in FIELDS]
+        if extra:
+            raise ValueError(
+                f"{path}: columns {', '.join(extra)} are not written by this herd sweep (another version's?): "
+                "sweep into another --out, or move the file away"
+            )
+        tmp = path.with_suffix(".csv.tmp")
+        with tmp.open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=FIELDS)
+            w.writeheader()
+            w.writerows({**dict.fromkeys(FIELDS, ""), **r} for r in rows)
+        tmp.replace(path)
+        print(
+            f"herd sweep: {path}: rewritten with the columns {', '.join(f for f in FIELDS if f not in header)}, "
+            f"empty for its {len(rows)} earlier rows",
+            file=sys.stderr,
+        )
+    return {(int(r["seed"]), r["controller"]) for r in rows}
 
 
 def _num(v) -> float:
@@ -294,9 +323,9 @@ def sweep(
     progress: bool = True,
 ) -> list[dict]:
     out.mkdir(parents=True, exist_ok=True)
-    (out / "ranges.json").write_text(json.dumps(asdict(ranges), indent=2) + "\n")
     rows_path = out / "runs.csv"
     done = _done(rows_path)
+    (out / "ranges.json").write_text(json.dumps(asdict(ranges), indent=2) + "\n")
     todo = [(ranges, c, seed + i, engine) for i in range(runs) for c in controllers if (seed + i, c) not in done]
     new_file = not rows_path.exists()
     total = len(todo)
