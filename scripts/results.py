@@ -574,14 +574,18 @@ def _row_ranges(ranges: dict):
     return Ranges(**{**ranges, "robust": tuple(tuple(x) for x in ranges["robust"])})
 
 
-def _witness_job(job: tuple[dict, int, str]) -> dict:
-    """One start's witness search (herding_sim.witness), for a pool."""
+def _witness_job(job: tuple[dict, int, str, Path]) -> dict:
+    """One start's witness search (herding_sim.witness), for a pool. A witness that holds keeps its
+    velocities in FOLDER/SEED.npy (the figure replays them instead of searching again)."""
     from herding_control.scenario import parse_scenario
     from herding_sim.sweep import random_scenario
-    from herding_sim.witness import find_witness
+    from herding_sim.witness import find_witness, start_trajectory
 
-    ranges, seed, controller = job
+    ranges, seed, controller, folder = job
     w = find_witness(parse_scenario(random_scenario(_row_ranges(ranges), controller, seed), f"seed {seed}"))
+    if w.held and w.by == "search":
+        folder.mkdir(parents=True, exist_ok=True)
+        np.save(folder / f"{seed}.npy", start_trajectory(w.run))
     return {"seed": seed, "from": controller, **w.record()}
 
 
@@ -627,7 +631,8 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
         ctx = mp.get_context("fork")
         with ctx.Pool(max(1, jobs)) as pool:
             keys = {(j[1], j[2]): j[3] for j in todo}
-            for k, rec in enumerate(pool.imap_unordered(_witness_job, [j[:3] for j in todo]), 1):
+            jobs_ = [(*j[:3], folder / j[3]) for j in todo]
+            for k, rec in enumerate(pool.imap_unordered(_witness_job, jobs_), 1):
                 key = keys[(rec["seed"], rec["from"])]
                 by_start[key][rec["seed"]] = rec
                 with (folder / f"{key}.jsonl").open("a") as fh:
@@ -644,7 +649,8 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
         }
     shown = None
     if figures is not None and configs.get("P2", {}).get("held"):
-        shown = witness_figure(configs["P2"], rows[("P2", "robust")], figures / "witness_2v4.png")
+        key = next(c[2] for c in configs_here if c[0] == "P2")
+        shown = witness_figure(configs["P2"], rows[("P2", "robust")], figures / "witness_2v4.png", folder / key)
     cache = folder / "arena.jsonl"
     arena = {x["scenario"]: x for x in map(json.loads, cache.read_text().splitlines())} if cache.exists() else {}
     missing = [name for name in PREDICT_ARENA if name not in arena]
@@ -659,9 +665,10 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
     return {"configs": configs, "arena": arena, "searches": [asdict(x) for x in SEARCHES], "figure": shown}
 
 
-def witness_figure(config: dict, robust_row: dict, path: Path) -> dict:
+def witness_figure(config: dict, robust_row: dict, path: Path, saved: Path) -> dict:
     """The robust mode's run and its witness side by side, on the witnessed start the witness
-    holds by the widest margin."""
+    holds by the widest margin: its velocities replayed from ``saved``/SEED.npy where the search
+    kept them (``_witness_job``), else searched for again."""
     from herding_control.scenario import parse_scenario
     from herding_sim.engine import simulate
     from herding_sim.outputs import plot_paths
@@ -672,18 +679,19 @@ def witness_figure(config: dict, robust_row: dict, path: Path) -> dict:
     r = _row_ranges(robust_row["ranges"])
     s = parse_scenario(random_scenario(r, robust_row["controller"], seed), f"seed {seed}")
     robust = simulate(s)
-    w = find_witness(s, start=robust)
+    kept = saved / f"{seed}.npy"
+    witness = simulate(s, replay=np.load(kept)) if kept.exists() else find_witness(s, start=robust).run
     plot_paths(
         path,
         s,
         [
             (f"robust mode ({robust_row['controller']}): min clearance {robust.min_clearance:+.2f} m", robust),
-            (f"a witness: min clearance {w.min_clearance:+.2f} m", w.run),
+            (f"a witness: min clearance {witness.min_clearance:+.2f} m", witness),
         ],
         f"{robust_row['n_dogs']} dogs v {robust_row['n_sheep']} sheep, dogs {robust_row['dog_speed']:g} m/s, sheep "
         f"{robust_row['sheep_speed']:g} m/s, seed {seed}: the same start, {s.duration:g} s",
     )
-    return {"seed": seed, "file": path.name, "robust": robust.min_clearance, "witness": w.min_clearance}
+    return {"seed": seed, "file": path.name, "robust": robust.min_clearance, "witness": witness.min_clearance}
 
 
 def predict_arena_data() -> tuple[list[dict], dict[str, str]]:
@@ -901,8 +909,8 @@ def render_predict(d: dict) -> list[str]:
         "",
         *cmds,
         "",
-        "Starts the robust mode holds and the predictive mode loses, with the reason. The plans of the dogs "
-        "are best responses each made alone, every other dog assumed on its guard nominal. With one sheep per "
+        "Starts the robust mode holds and another mode loses, with the reason. The predictive mode: the plans of "
+        "the dogs are best responses each made alone, every other dog assumed on its guard nominal. With one sheep per "
         "dog (3 v 3, approach 1) that assumption nearly holds and the look-ahead pays. With two dogs for four "
         "sheep the other dog has planned too, and two plans made for the same threat collide: the herd comes "
         "closer than under the guard nominals, and more starts are lost than won. A sequential best "
@@ -911,7 +919,17 @@ def render_predict(d: dict) -> list[str]:
         "on 2026-12-21 on the first 40 (a prototype in which every dog plans on the chosen plans of the dogs "
         "of lower index, which each dog of the graph can compute from the frame alone), it breached 23, "
         "against 24 for the robust mode and 24 for this mode. Not adopted: one start in 40, for twice a "
-        "dog's planning.",
+        "dog's planning. The turned mode (looked at start by start on 2026-12-21: the turned and the "
+        "unturned run side by side): in 5 of its 9 losses here (2 v 4 seeds 299 in both controllers and 271 "
+        "with approach 2; 3 v 3 seeds 19 and 151) the herd started split across the line from the zone's "
+        "centre to the goal, and the first sheep in started on the other side of it from the herd's centroid: "
+        "its dog's guard direction, turned towards the herd's side, pushes it across the face of the zone, "
+        "and it gets in there. The other 4 (2 v 4 approach 2 seed 145 at 10.6 s; 3 v 3 seeds 24, 186 and 247 "
+        "at 2.2-2.5 s, their sheep at 0.4 m/s) are shallow, 0.03-0.09 m, by a sheep on the herd's own side: "
+        "its dog's guard point, turned off the sheep's line to the zone, blocks it less squarely. Not turning "
+        "a sheep on the other side of the line (prototype) saved 1 of the 9 (3 v 3 seed 151); fading the turn "
+        "with the sheep's clearance (full beyond 0.3 m) or with the centroid's distance from the line (full "
+        "beyond 0.3 m) saved none.",
         "",
         *(regress or ["- none."]),
         "",
@@ -1024,7 +1042,10 @@ def render_turned(d: dict) -> list[str]:
         "18), and neither did a side and angle chosen each step by rolling the turned guard nominals 4 s "
         "ahead (21), guard distances of 0.12, 0.3 and 0.4 m (28, 22, 24), a guard gain of 4 (22), or targets "
         "kept until another sheep is 0.1 m nearer its zone (20). The turn is off by default and does not "
-        "combine with the predictive guard (whose rollouts take the guard nominal unturned).",
+        "combine with the predictive guard (whose rollouts take the guard nominal unturned): a prototype "
+        "that turned those rollouts too, so that the two would combine, breached 24 of the first 40 2 v 4 "
+        "starts (against 18 turned alone) and 17 of the first 100 3 v 3 ones at 0.4 m/s (against the "
+        "predictive mode's 12), worse than either alone.",
         "",
     ]
 
@@ -1061,6 +1082,14 @@ def render_witness(witness: dict, counts: list[dict]) -> list[str]:
             if (fig := witness.get("figure"))
             else []
         ),
+        "",
+        "A witness is replayed: its velocities go to the world as they are. Given instead to the robust QP as "
+        "its nominal, so that the barrier rows have the last word as in every mode (a prototype, 2026-12-21, "
+        "on the 8 witnessed 2 v 4 centralized starts among the first 40), 3 still hold (seeds 8, 15 and 19, "
+        "whose witnesses held by 0.13-0.25 m) and 5 breach, by 0.15-0.55 m (seeds 1, 4, 11, 20 and 21, whose "
+        "witnesses held by 0.01-0.05 m). Where the rows cannot all hold the QP's answer is its slack's, "
+        "whatever the nominal, and that undoes a thin plan: a controller that found every witness within a "
+        "control period would still not reach the witnesses' count with the barrier's last word.",
     ]
 
 

@@ -54,7 +54,8 @@ def wheel_units(speed: np.ndarray, robot: Khepera = Khepera()) -> np.ndarray:
 
 
 def saturate(u: np.ndarray, max_speed: float | None) -> tuple[np.ndarray, np.ndarray]:
-    """Scale each row of u (n, 2) down to |u| <= max_speed, keeping its direction."""
+    """Scale each velocity of u (..., 2) down to |u| <= max_speed, keeping its direction (a dog's command,
+    or a batch of trajectories: the witness search)."""
     if max_speed is None:
         return u, np.zeros(u.shape[0], dtype=bool)
     speed = np.sqrt((u * u).sum(axis=-1))  # |u|, as np.linalg.norm computes it, without its checks

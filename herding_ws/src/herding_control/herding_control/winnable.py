@@ -45,7 +45,7 @@ import numpy as np
 from herding_control.barrier import Zones, clearance
 from herding_control.dynamics import Boids
 from herding_control.scenario import Scenario
-from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
+from herding_control.unicycle import Khepera, saturate, si_to_unicycle, unicycle_to_wheels
 
 __all__ = [
     "Verdict",
@@ -194,14 +194,14 @@ def search_witness(scenario: Scenario, U0: np.ndarray, st: WitnessSearch = Witne
     per_knot = max(1, round(st.knot / s.dt))
     knots = -(-K // per_knot)
     at = np.arange(K) // per_knot  # the knot of each control step
-    U0 = _within(U0, v_D)
+    U0 = saturate(U0, v_D)[0]
     best, best_J, best_c = U0, np.inf, -np.inf
     mean = np.zeros((knots, n, 2))
     spread = np.full((knots, n, 2), st.sigma)
     for _ in range(st.iterations):
         E = mean + spread * rng.standard_normal((st.samples, knots, n, 2))
         E[0] = mean
-        U = _within(U0[None] + E[:, at], v_D)
+        U = saturate(U0[None] + E[:, at], v_D)[0]
         U[1] = best
         c = predicted_clearance(s, U, st.substeps, model)  # (B, m)
         J = np.sum(np.maximum(st.margin - c, 0.0) ** 2, axis=1) - 1e-3 * c.min(axis=1)
@@ -212,12 +212,6 @@ def search_witness(scenario: Scenario, U0: np.ndarray, st: WitnessSearch = Witne
         mean = 0.7 * elite.mean(axis=0) + 0.3 * mean
         spread = np.maximum(0.7 * elite.std(axis=0) + 0.3 * spread, 0.03)
     return best, best_c
-
-
-def _within(U: np.ndarray, v_max: float) -> np.ndarray:
-    """U with every velocity longer than v_max scaled back onto it."""
-    speed = np.hypot(U[..., 0], U[..., 1])
-    return U * np.minimum(1.0, v_max / np.maximum(speed, 1e-12))[..., None]
 
 
 def predicted_clearance(s: Scenario, U: np.ndarray, substeps: int = 2, model=None) -> np.ndarray:
