@@ -645,6 +645,12 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
             "searched": both,
             "held": [sd for sd in both if found[sd]["held"]],
             "min_clearance": {str(sd): found[sd]["min_clearance"] for sd in both},
+            # each held witness as the robust QP's nominal (the barrier with the last word): its min clearance
+            "through_barrier": {
+                str(sd): found[sd]["through_barrier"]
+                for sd in both
+                if found[sd]["held"] and "through_barrier" in found[sd]
+            },
             "wall_median_s": float(np.median([found[sd]["wall_time"] for sd in both])) if both else None,
         }
     shown = None
@@ -1083,13 +1089,38 @@ def render_witness(witness: dict, counts: list[dict]) -> list[str]:
             else []
         ),
         "",
+        *render_through_barrier(witness),
+    ]
+
+
+def render_through_barrier(witness: dict) -> list[str]:
+    """What the held witnesses do as the robust QP's nominal (witness_data's through_barrier). The
+    configurations that share their starts share their witnesses (searched once, from the first
+    one's controller), and are given together."""
+    groups: dict[str, list] = {}
+    for label, c in witness.get("configs", {}).items():
+        through = c.get("through_barrier") or {}
+        if through:
+            groups.setdefault(json.dumps(through, sort_keys=True), [[], through, c])[0].append(label)
+    parts = []
+    for labels, through, c in groups.values():
+        kept = [c["min_clearance"][sd] for sd, v in through.items() if v > 0]
+        lost = [c["min_clearance"][sd] for sd, v in through.items() if v <= 0]
+        parts.append(
+            f"{' and '.join(labels)} {len(kept)} of {len(through)}"
+            + (f" (the witnesses that still hold had held by a median of {np.median(kept):+.2f} m" if kept else " (")
+            + (f"{', ' if kept else ''}those that breach by {np.median(lost):+.2f} m)" if lost else ")")
+        )
+    if not parts:
+        return []
+    return [
+        "",
         "A witness is replayed: its velocities go to the world as they are. Given instead to the robust QP as "
-        "its nominal, so that the barrier rows have the last word as in every mode (a prototype, 2026-12-21, "
-        "on the 8 witnessed 2 v 4 centralized starts among the first 40), 3 still hold (seeds 8, 15 and 19, "
-        "whose witnesses held by 0.13-0.25 m) and 5 breach, by 0.15-0.55 m (seeds 1, 4, 11, 20 and 21, whose "
-        "witnesses held by 0.01-0.05 m). Where the rows cannot all hold the QP's answer is its slack's, "
-        "whatever the nominal, and that undoes a thin plan: a controller that found every witness within a "
-        "control period would still not reach the witnesses' count with the barrier's last word.",
+        "its nominal (`engine.simulate(nominal=...)`, witness.json's `through_barrier`; the QP of the controller "
+        "the search started from), so that the barrier rows have the last word as in every mode, the held "
+        "witnesses still hold: " + "; ".join(parts) + ". Where the rows cannot all hold, the QP's answer is its "
+        "slack's whatever the nominal, and that undoes a thin plan: a controller that found every witness "
+        "within a control period would, with the barrier's last word, hold only these.",
     ]
 
 

@@ -75,6 +75,41 @@ def test_a_replay_refuses_velocities_over_the_top_speed_or_of_the_wrong_shape():
         simulate(s, replay=np.zeros((19, 2, 2)))
 
 
+@pytest.mark.parametrize("name", ["arena_robust_dual_2v4", "sweep"])
+def test_a_nominal_from_outside_of_the_guards_own_nominals_is_the_robust_run(name):
+    """simulate(nominal=U) puts U in place of the guard nominal, into the same robust QP: given the
+    nominals the guard itself chose at the run's frames, it gives that run, bit for bit."""
+    from herding_control.herding import HerdingController
+
+    if name == "sweep":
+        s = parse_scenario(random_scenario(replace(P2, duration=3.0), "centralized", 15))
+    else:
+        s = load_scenario(resolve(name)).with_(duration=3.0)
+    run = simulate(s)
+    ctrl = HerdingController(s)
+    n = len(s.dogs)
+    U = np.array(
+        [ctrl.problem(x_S, x_D, np.zeros((n, 2))).u_nom for x_S, x_D in zip(run.x_S[:-1], run.x_D[:-1], strict=True)]
+    )
+    again = simulate(s, nominal=U)
+    for a, b in zip(run.x_S + run.x_D, again.x_S + again.x_D, strict=True):
+        np.testing.assert_array_equal(a, b)
+    other = simulate(s, nominal=np.zeros_like(U))  # a nominal that asks for nothing: the barrier's own answer
+    assert not np.array_equal(np.array(other.x_D), np.array(run.x_D))
+    assert np.hypot(*np.array(other.u_cmd).reshape(-1, 2).T).max() <= s.max_speed * (1 + 1e-9)
+
+
+def test_a_nominal_from_outside_is_robust_modes_and_is_checked():
+    s = parse_scenario(random_scenario(replace(P2, duration=1.0), "centralized", 15))
+    with pytest.raises(ValueError, match="a nominal is 20 finite velocities of 2 dogs"):
+        simulate(s, nominal=np.zeros((20, 3, 2)))
+    with pytest.raises(ValueError, match="give a replay or a nominal"):
+        simulate(s, nominal=np.zeros((20, 2, 2)), replay=np.zeros((20, 2, 2)))
+    faithful = parse_scenario(random_scenario(replace(P2, duration=1.0, mode="faithful"), "centralized", 15))
+    with pytest.raises(ValueError, match=r"the robust QP's \(mode: robust\)"):
+        simulate(faithful, nominal=np.zeros((20, 2, 2)))
+
+
 def test_a_witness_holds_a_start_the_robust_mode_breaches():
     s = parse_scenario(random_scenario(P2, "centralized", 15))
     robust = simulate(s)
@@ -86,6 +121,10 @@ def test_a_witness_holds_a_start_the_robust_mode_breaches():
     speeds = np.hypot(*np.array(w.run.u_cmd).reshape(-1, 2).T)
     assert speeds.max() <= s.max_speed + 1e-12  # within the speed limit, every period
     assert "winnable: a witness holds it" in w.describe()
+    # and the same velocities as the robust QP's nominal, the barrier with the last word
+    through = simulate(s, nominal=np.array(w.run.u_cmd)).min_clearance
+    assert w.through_barrier == through and w.record()["through_barrier"] == through
+    assert f"as the robust QP's nominal it {'still holds' if through > 0 else 'breaches'}" in w.describe()
 
 
 def test_no_witness_is_found_where_the_bound_calls_the_start_lost():

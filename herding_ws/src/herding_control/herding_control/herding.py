@@ -197,13 +197,25 @@ class HerdingController:
         return self.predictor.choose(x_S, x_D, targets, u, list(dogs))
 
     def problem(
-        self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray, dogs: Sequence[int] | None = None
+        self,
+        x_S: np.ndarray,
+        x_D: np.ndarray,
+        u_est: np.ndarray,
+        dogs: Sequence[int] | None = None,
+        u_nom: np.ndarray | None = None,
     ) -> Problem:
         """This frame's problem: the rows, the nominal (robust) and the live dogs.
-        ``dogs``: the dogs that will be asked for commands (the predictive guard plans for them)."""
+        ``dogs``: the dogs that will be asked for commands (the predictive guard plans for them).
+        ``u_nom`` (n, 2): robust mode's nominal from outside (a planner above the barrier, a
+        witness: ``engine.simulate(nominal=...)``) in place of the guard's; the barrier rows, their
+        slack and the speed polygons still have the last word."""
         frame = (x_S.tobytes(), x_D.tobytes())
         rows = _SHARED.get(self._config, frame, lambda: self.rows(x_S, x_D))
-        if self.robust is None:
+        if u_nom is not None:
+            if self.robust is None:
+                raise ValueError(f"{self.scenario.source}: a nominal from outside is robust mode's (mode: robust)")
+            plans = Plans(np.array(u_nom, float).reshape(self.n, 2), np.ones(self.n, dtype=bool))
+        elif self.robust is None:
             plans = None
         elif self.predictor is None:  # the guard nominal: the same for every dog of the frame
             who = (self.alive.tobytes(), None if self.dog_of is None else self.dog_of.tobytes())
@@ -225,9 +237,12 @@ class HerdingController:
         dogs = range(self.n) if dogs is None else dogs
         return self.controller.solve(problem, list(dogs))
 
-    def step(self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray) -> tuple[list[DogCommand], Problem]:
-        """Every dog's command at one frame. ``u_est`` are the dogs' estimated velocities."""
-        p = self.problem(x_S, x_D, u_est)
+    def step(
+        self, x_S: np.ndarray, x_D: np.ndarray, u_est: np.ndarray, u_nom: np.ndarray | None = None
+    ) -> tuple[list[DogCommand], Problem]:
+        """Every dog's command at one frame. ``u_est`` are the dogs' estimated velocities; ``u_nom``
+        a nominal from outside (robust mode, ``problem``)."""
+        p = self.problem(x_S, x_D, u_est, u_nom=u_nom)
         return self.command(p), p
 
 

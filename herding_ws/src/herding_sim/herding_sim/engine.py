@@ -71,15 +71,27 @@ class Run:
         ).to_dict()
 
 
-def simulate(scenario: Scenario, progress=None, replay: np.ndarray | None = None) -> Run:
+def simulate(
+    scenario: Scenario, progress=None, replay: np.ndarray | None = None, nominal: np.ndarray | None = None
+) -> Run:
     """Run a scenario in-process. ``progress(t)`` is called after every step, if given.
 
     ``replay`` (steps, n, 2): world velocities the dogs send, one per control period, in place
     of the controller's (a witness, herding_sim/witness.py); each within robot.max_speed. They
-    take the same path to the world as a controller's (a unicycle's map and wheel limits)."""
+    take the same path to the world as a controller's (a unicycle's map and wheel limits).
+
+    ``nominal`` (steps, n, 2), robust mode: the nominal of each control period's QP, in place of
+    the guard's (a plan made elsewhere, with the barrier rows, their slack and the speed polygons
+    keeping the last word)."""
     s = scenario
+    if replay is not None and nominal is not None:
+        raise ValueError(f"{s.source}: a replay sends its velocities as they are; give a replay or a nominal")
     if replay is not None:
         replay = _checked_replay(s, replay)
+    if nominal is not None:
+        if s.mode != "robust":
+            raise ValueError(f"{s.source}: a nominal is the robust QP's (mode: robust); got mode {s.mode}")
+        nominal = _checked_steps(s, nominal, "nominal")
     wall0 = time.perf_counter()
     run = Run(s)
     theta0 = np.array([d.heading for d in s.dogs], float)
@@ -119,7 +131,7 @@ def simulate(scenario: Scenario, progress=None, replay: np.ndarray | None = None
             commands = [DogCommand(u, u, False, QPStatus.SOLVED) for u in replay[k]]
         else:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                commands, _ = ctrl.step(st.x_S, st.x_D, u_est)
+                commands, _ = ctrl.step(st.x_S, st.x_D, u_est, None if nominal is None else nominal[k])
         if any(c.nonfinite for c in commands) and not any(c.nonfinite for step in run.commands for c in step):
             run.notes.append(f"t={t:.3f}: first non-finite command (replaced by zero; see nonfinite_command_steps)")
         run.commands.append(commands)
@@ -152,10 +164,16 @@ def simulate(scenario: Scenario, progress=None, replay: np.ndarray | None = None
     return run
 
 
-def _checked_replay(s: Scenario, replay: np.ndarray) -> np.ndarray:
-    U = np.asarray(replay, float)
+def _checked_steps(s: Scenario, U: np.ndarray, what: str) -> np.ndarray:
+    """``U`` as (steps, n, 2) finite velocities, or ValueError naming ``what`` it was to be."""
+    U = np.asarray(U, float)
     if U.shape != (s.steps, len(s.dogs), 2) or not np.all(np.isfinite(U)):
-        raise ValueError(f"{s.source}: a replay is {s.steps} finite velocities of {len(s.dogs)} dogs; got {U.shape}")
+        raise ValueError(f"{s.source}: a {what} is {s.steps} finite velocities of {len(s.dogs)} dogs; got {U.shape}")
+    return U
+
+
+def _checked_replay(s: Scenario, replay: np.ndarray) -> np.ndarray:
+    U = _checked_steps(s, replay, "replay")
     if s.max_speed is not None and np.hypot(U[..., 0], U[..., 1]).max() > s.max_speed * (1 + 1e-9):
         raise ValueError(f"{s.source}: a replayed velocity exceeds robot.max_speed ({s.max_speed} m/s)")
     return U

@@ -40,14 +40,21 @@ class Witness:
     searches: int = 0  # searches made
     tried: list[float] = field(default_factory=list)  # each search's min clearance on the world, m
     wall_time: float = 0.0  # s, the searches and their replays
+    # robust mode, a witness found: the min clearance (m) of the run whose robust QP takes the
+    # witness's velocities as its nominal (engine.simulate(nominal=...)), the barrier with the last word
+    through_barrier: float | None = None
 
     def describe(self) -> str:
         if self.held and self.by == "controller":
             return f"winnable: the controller's own run holds it (min clearance {self.min_clearance:+.3f} m)"
         if self.held:
+            through = ""
+            if self.through_barrier is not None:
+                verb = "still holds" if self.through_barrier > 0 else "breaches"
+                through = f"; as the robust QP's nominal it {verb} ({self.through_barrier:+.3f} m)"
             return (
                 f"winnable: a witness holds it (min clearance {self.min_clearance:+.3f} m); the "
-                f"controller's breach ({self.controller_min_clearance:+.3f} m) is its failure"
+                f"controller's breach ({self.controller_min_clearance:+.3f} m) is its failure{through}"
             )
         return (
             f"undecided: no witness found (best {self.min_clearance:+.3f} m, the controller "
@@ -64,6 +71,7 @@ class Witness:
             "searches": self.searches,
             "tried": self.tried,
             "wall_time": round(self.wall_time, 3),
+            "through_barrier": self.through_barrier,
             "verdict": self.describe(),
         }
 
@@ -80,7 +88,8 @@ def start_trajectory(run: Run) -> np.ndarray:
 
 def find_witness(scenario: Scenario, searches: Sequence[WitnessSearch] = SEARCHES, start: Run | None = None) -> Witness:
     """Look for a witness of ``scenario``: its controller's run (``start``, or run here) if that
-    holds; else each search in turn, from that run's velocities, until a replay holds."""
+    holds; else each search in turn, from that run's velocities, until a replay holds. A witness
+    found in robust mode is also given to the robust QP as its nominal (``through_barrier``)."""
     t0 = time.perf_counter()
     base = simulate(scenario) if start is None else start
     c0 = float(base.min_clearance)
@@ -97,4 +106,9 @@ def find_witness(scenario: Scenario, searches: Sequence[WitnessSearch] = SEARCHE
         if run.min_clearance > 0.0:
             break
     held = best.min_clearance > 0.0
-    return Witness(held, "search", float(best.min_clearance), c0, best, len(tried), tried, time.perf_counter() - t0)
+    through = None
+    if held and scenario.mode == "robust":
+        through = float(simulate(scenario, nominal=start_trajectory(best)).min_clearance)
+    return Witness(
+        held, "search", float(best.min_clearance), c0, best, len(tried), tried, time.perf_counter() - t0, through
+    )
