@@ -722,7 +722,7 @@ def predict_arena_data() -> tuple[list[dict], dict[str, str]]:
             except ScenarioError as e:
                 if "robust.herd_turn" not in str(e):  # only the turn's own refusal is a row; the rest is a bug
                     raise
-                arena.append({**row, "refused": str(e)})
+                arena.append({**row, "refused": "goal inside the zone", "message": str(e)})
                 continue
             arena.append({**row, "breached": summ["breached"], "min_zone_clearance": summ["min_zone_clearance"]})
     return arena, arena_bound
@@ -865,7 +865,8 @@ def render_predict(d: dict) -> list[str]:
             robust_breached = next(x["breached"] for x in d["rows"] if x["id"] == r["id"] and x["mode"] == "robust")
             won = len(r["lost_against_robust"]) - (r["breached"] - robust_breached)
             regress.append(
-                f"- {r['id']} ({r['controller']}) {r['mode']}: {len(r['lost_against_robust'])} starts lost ({winnable} "
+                f"- {r['id']} ({r['controller']}) {r['mode']}: {len(r['lost_against_robust'])} "
+                f"start{'s' if len(r['lost_against_robust']) != 1 else ''} lost ({winnable} "
                 f"of them winnable by the bound), against {won} won; seed (min clearance robust / {r['mode']}, m): "
                 f"{seeds}"
             )
@@ -875,7 +876,7 @@ def render_predict(d: dict) -> list[str]:
     arena = [
         f"| {a['scenario']} | {a['mode']} | {a['dt']:g} | "
         + (
-            f"refused: {a['refused'].split(': ', 2)[-1]} | - |"
+            f"refused ({a['refused']}) | - |"
             if "refused" in a
             else f"{'breach' if a['breached'] else 'held'} | {a['min_zone_clearance']:.3f} |"
         )
@@ -1042,7 +1043,8 @@ def render_turned(d: dict) -> list[str]:
         + "; ".join(parts)
         + "."
         + (f" The arena twins: {'; '.join(twins)}." if twins else "")
-        + " On the first 40 2 v 4 starts (centralized, measured on 2026-12-21 with `herd sweep --herd-turn`) "
+        + " On the first 40 2 v 4 starts (centralized, measured on 2026-12-21: the angles and the guard settings "
+        "with `herd sweep`, the rest as prototypes not in the repository) "
         "15, 30, 45 and 60 degrees breached 21, 21, 18 and 21 (unturned 24; turned the other way, 30 degrees: "
         "34); every side held constant over the run did no better (the better of the two sides, start by start: "
         "18), and neither did a side and angle chosen each step by rolling the turned guard nominals 4 s "
@@ -1073,7 +1075,7 @@ def render_witness(witness: dict, counts: list[dict]) -> list[str]:
         f"{st['iterations']} iterations of {st['samples']} trajectories rolled on the capped eq. (1), corrections "
         f"to the robust mode's velocities held {st['knot']:g} s. A witness proves its start winnable, so each "
         "of these breaches is that mode's failure; the search sees the whole run and is no controller. "
-        "**Undecided**: the rest, breached, neither lost by the bound nor held by a witness or the other mode "
+        "**Undecided**: the rest, breached, neither lost by the bound nor held by a witness or another mode "
         f"(no witness found proves nothing). Winnable, by either mode or a witness: {winnable}. So on these "
         f"seeds some policy within the speed limits breaches at most {at_most} of the starts.",
         *(
