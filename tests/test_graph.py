@@ -411,7 +411,13 @@ def test_each_controller_through_the_graph_matches_the_in_process_run(controller
         counts = {info.channels[cid].topic: n for cid, n in info.statistics.channel_message_counts.items()}
         # frame 0 is sent again while a dog has not answered it (RESEND_FIRST): one stamp per frame
         channel = next(c.id for c in info.channels.values() if c.topic == "/vrpn_mocap/dog_1/pose")
-        stamps = {m.publish_time for _s, c, m in reader.iter_messages() if c.id == channel}
+        bridge = {f"/{d}/{k}": [] for d in ("dog_0", "dog_1") for k in ("cmd_vel", "wheel_speeds")}
+        stamps = set()
+        for _s, c, m in reader.iter_messages():
+            if c.id == channel:
+                stamps.add(m.publish_time)
+            elif c.topic in bridge:
+                bridge[c.topic].append(m.publish_time)
     assert topics["/vrpn_mocap/sheep_0/pose"] == "geometry_msgs/msg/PoseStamped"
     assert topics["/herding/mocap_frames"] == "herding_msgs/msg/NamedPoseArray"
     assert topics["/dog_0/velocity_setpoint"] == "geometry_msgs/msg/TwistStamped"
@@ -430,8 +436,14 @@ def test_each_controller_through_the_graph_matches_the_in_process_run(controller
     for d in ("dog_0", "dog_1"):
         # every setpoint from frame 0 on: the monitor reads poses once the dogs' writers matched it
         assert counts[f"/{d}/velocity_setpoint"] >= s.steps, counts
-        # every bridge answered (a single integrator's bridge is not waited for frame by frame)
-        assert counts[f"/{d}/wheel_speeds"] == counts[f"/{d}/cmd_vel"] > 0, counts
+        # every bridge answer is a pair, cmd_vel and wheel speeds under the setpoint's (a frame's)
+        # stamp (a single integrator's bridge is not waited for frame by frame, so it may skip
+        # setpoints). Its stop commands (no setpoint for its timeout, and at shutdown) are stamped
+        # with its clock: one cut by the SIGINT that ends the run can lack its second half.
+        answers = {k: [x for x in v if x in frame_stamps] for k, v in bridge.items() if k.startswith(f"/{d}/")}
+        assert answers[f"/{d}/cmd_vel"] == answers[f"/{d}/wheel_speeds"] and answers[f"/{d}/cmd_vel"], counts
+        stops = {k: len(v) - len(answers[k]) for k, v in bridge.items() if k.startswith(f"/{d}/")}
+        assert stops[f"/{d}/wheel_speeds"] <= stops[f"/{d}/cmd_vel"] <= stops[f"/{d}/wheel_speeds"] + 1, stops
     # the bag decodes with the recorded schemas
     with (out / "run.mcap").open("rb") as fh:
         reader = make_reader(fh, decoder_factories=[DecoderFactory()])
