@@ -3,6 +3,7 @@ publisher (not sheep_sim): their outputs equal the core's answer for the publish
 
 import math
 import shutil
+import signal
 import time
 
 import numpy as np
@@ -174,6 +175,7 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, frame_t
     s = load_scenario(path)
     rng = np.random.default_rng(3)
     frames = _frames(s, rng, 4)
+    bridges = {}
     with ros_processes(tmp_path) as procs:
         for d in s.dogs:
             ros2_run(
@@ -186,7 +188,7 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, frame_t
                 *([f"frame_topic:={frame_topic}"] if frame_topic else []),
                 remap=f"__node:={d.name}_controller",
             )
-            ros2_run(
+            bridges[d.name] = ros2_run(
                 procs,
                 f"{d.name}_br",
                 "herding_control",
@@ -225,15 +227,29 @@ def test_dog_and_bridge_via_ros2_run_answer_as_the_core_does(controller, frame_t
             mocap.spin_until(lambda: all(stops().values()), 10, "the bridges' stop commands", stops)
             waited = time.monotonic() - quiet
             mocap.spin(0.6)  # and no second stop
+            by_timeout = stops()
+            # Ctrl-C on a bridge leaves its robot stopped: one more zero command, then it ends
+            before = {n: (len(mocap.cmd[n]), len(mocap.wheels[n])) for n in mocap.cmd}
+            for proc in bridges.values():
+                proc.send_signal(signal.SIGINT)
+            mocap.spin_until(
+                lambda: all(len(mocap.cmd[n]) > c and len(mocap.wheels[n]) > w for n, (c, w) in before.items()),
+                10,
+                "the bridges' stop commands at shutdown",
+                lambda: ({n: (len(mocap.cmd[n]), len(mocap.wheels[n])) for n in before}, before),
+            )
+            for proc in bridges.values():
+                assert proc.wait(timeout=10) == 0
         finally:
             mocap.close()
     assert waited >= 0.4, f"a bridge stopped its robot {waited:.2f} s after the last setpoint (timeout 0.5 s)"
-    for n, extra in stops().items():
+    for n, extra in by_timeout.items():
         assert len(extra) == 1, (n, extra)
-        c = mocap.cmd[n][extra[0]]
-        assert (c.twist.linear.x, c.twist.angular.z) == (0.0, 0.0)
-        w = mocap.wheels[n][extra[0]]
-        assert (w.left, w.right) == (0.0, 0.0)
+        at_shutdown = [k for k in stops()[n] if k not in extra]
+        assert len(at_shutdown) == 1, (n, at_shutdown)
+        for k in (*extra, *at_shutdown):
+            c, w = mocap.cmd[n][k], mocap.wheels[n][k]
+            assert (c.twist.linear.x, c.twist.angular.z) == (0.0, 0.0) and (w.left, w.right) == (0.0, 0.0)
     assert "no setpoint for 0.5 s: commanding zero" in procs.log("dog_0_br")
 
     m = len(s.sheep)

@@ -10,6 +10,7 @@ import json
 import os
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
@@ -35,6 +36,7 @@ from rclpy.qos import (
     ReliabilityPolicy,
     qos_profile_sensor_data,
 )
+from rclpy.signals import SignalHandlerOptions
 
 from herding_control.cdr import MocapPose, WholeFrame, parse_pose, pose_is_finite, read_frame
 from herding_control.executor import CallbackAccount, LeanExecutor, poll_only
@@ -447,6 +449,33 @@ def callback_account(executor: Executor, name: str):
 
 STACK_SIGNAL = signal.SIGUSR1  # a node process writes its threads' stacks to stderr on it
 TEARDOWN_TIMEOUT = 3.0  # s the DDS teardown may take at the end before the process leaves without it
+STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM}
+
+
+def stop_on_signals(node: Node) -> None:
+    """SIGINT and SIGTERM end the spin (KeyboardInterrupt, through a guard condition of ``node``)
+    with the ROS context still up, so that each node's close() can still publish: a bridge's stop
+    command, the monitor's last scene. rclpy's own handlers (off: ``run_node``) shut every context
+    down on the signal, before close() runs, and a bridge stopped by Ctrl-C left its robot on its
+    last wheel speeds. Python's handlers run only when the main thread runs Python, not while it
+    waits in rcl; the signal's byte on the wakeup fd wakes a thread that triggers the guard."""
+
+    def stop() -> None:
+        raise KeyboardInterrupt
+
+    wake = node.create_guard_condition(stop)
+    read_fd, write_fd = os.pipe()
+    os.set_blocking(write_fd, False)
+    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, lambda *_: None)  # the guard ends the spin; no KeyboardInterrupt mid-callback
+
+    def take() -> None:
+        while not set(os.read(read_fd, 64)) & {int(s) for s in STOP_SIGNALS}:
+            pass
+        wake.trigger()
+
+    threading.Thread(target=take, name="stop-signals", daemon=True).start()
 
 
 def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
@@ -460,7 +489,7 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
     """
     faulthandler.register(STACK_SIGNAL, all_threads=True)
     try:
-        rclpy.init(args=sys.argv)
+        rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as e:  # e.g. a params file rcl cannot parse
         print(f"[FATAL] could not start: {e}", file=sys.stderr, flush=True)
         sys.exit(2)
@@ -470,6 +499,7 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
         built = factory()
         nodes = built if isinstance(built, list) else [built]
         watch_parent(nodes[0])
+        stop_on_signals(nodes[0])
         executor = make_executor()
         if isinstance(executor, LeanExecutor):
             executor.min_wake_interval = max(n.min_wake_interval for n in nodes)

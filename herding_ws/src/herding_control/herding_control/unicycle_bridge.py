@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 from geometry_msgs.msg import TwistStamped
+from rclpy.duration import Duration
 from rclpy.qos import HistoryPolicy, QoSProfile
 
 from herding_control.cdr import MocapPose, PlanarTwist, parse_twist, pose_is_finite, serialize_twist, serialize_wheels
@@ -41,6 +42,7 @@ from herding_msgs.msg import WheelSpeeds
 # of the frames between two setpoints, at a mocap rate a few times the control rate, so that a
 # setpoint finds the heading of the frame it answers.
 POSE_QUEUE = 16
+STOP_ACK_TIMEOUT = 1.0  # s a stop command at shutdown may take to be acknowledged by every reader
 POSE_QUEUE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=POSE_QUEUE, reliability=POSE_QOS.reliability, durability=POSE_QOS.durability
 )
@@ -180,10 +182,12 @@ class UnicycleBridge(HerdingNode):
         """On shutdown, leave the robot stopped."""
         if self.cmd_pub is None:  # it never wrote a command
             return
-        try:
-            self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)
-        except Exception:  # the context may already be gone
-            pass
+        self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)
+        for pub in (self.cmd_pub, self.wheel_pub):  # delivered to every reader before the process ends
+            if not pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT)):
+                self.get_logger().warning(
+                    f"the stop command on {pub.topic_name} was not acknowledged within {STOP_ACK_TIMEOUT:g} s"
+                )
 
 
 def main() -> None:
