@@ -1091,12 +1091,13 @@ def render_witness(witness: dict, counts: list[dict]) -> list[str]:
             else []
         ),
         "",
-        *render_through_barrier(witness),
+        *render_through_barrier(witness, counts),
     ]
 
 
-def render_through_barrier(witness: dict) -> list[str]:
-    """What the held witnesses do as the robust QP's nominal (witness_data's through_barrier). The
+def render_through_barrier(witness: dict, counts: list[dict]) -> list[str]:
+    """What the held witnesses do as the robust QP's nominal (witness_data's through_barrier), and
+    so what is known to be held with the barrier's last word (``counts``: render_witness's). The
     configurations that share their starts share their witnesses (searched once, from the first
     one's controller), and are given together."""
     groups: dict[str, list] = {}
@@ -1115,6 +1116,15 @@ def render_through_barrier(witness: dict) -> list[str]:
         )
     if not parts:
         return []
+    known = []
+    for c in counts:
+        through = witness["configs"].get(c["id"], {}).get("through_barrier") or {}
+        if not through:
+            continue
+        held = c["runs"] - c["both"] + sum(v > 0 for v in through.values())
+        known.append(
+            f"{c['id']} {held} of {c['runs']} (a policy that held just these would breach {1 - held / c['runs']:.1%})"
+        )
     return [
         "",
         "A witness is replayed: its velocities go to the world as they are. Given instead to the robust QP as "
@@ -1122,7 +1132,8 @@ def render_through_barrier(witness: dict) -> list[str]:
         "the search started from), so that the barrier rows have the last word as in every mode, the held "
         "witnesses still hold: " + "; ".join(parts) + ". Where the rows cannot all hold, the QP's answer is its "
         "slack's whatever the nominal, and that undoes a thin plan: a controller that found every witness "
-        "within a control period would, with the barrier's last word, hold only these.",
+        "within a control period would, with the barrier's last word, hold only these. Known to be held with "
+        "the barrier's last word, by a mode or by a witness as the QP's nominal: " + "; ".join(known) + ".",
     ]
 
 
