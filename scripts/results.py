@@ -1016,7 +1016,7 @@ def render_turned(d: dict) -> list[str]:
             continue
         mine, theirs = set(turned["breached_seeds"]), set(robust["breached_seeds"])
         low, high = breach_interval(turned["breached"], turned["runs"])
-        lost = sorted(mine - theirs)
+        lost = [x["seed"] for x in turned["lost_against_robust"]]
         parts.append(
             f"{label} ({turned['controller']}, {turned['n_dogs']} v {turned['n_sheep']}, sheep "
             f"{turned['sheep_speed']:g} m/s) {turned['breached']} of {turned['runs']} ({turned['breach_rate']:.1%}, "

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from herding_control.barrier import Zones
+from herding_control.barrier import Zones, clearance
 from herding_control.dynamics import SHEEP_MODELS, SheepGains, SheepModel
 from herding_control.registry import CONTROLLERS
 
@@ -467,7 +467,7 @@ def _check_geometry(s: Scenario) -> None:
     if dup:
         raise ScenarioError(f"{src}: key 'sheep'/'dogs': duplicate body name {dup[0]!r}")
     zones = s.zones
-    if s.robust.herd_turn and np.any(np.linalg.norm(np.asarray(s.goal) - zones.x_P, axis=1) <= zones.R_p):
+    if s.robust.herd_turn and clearance(np.asarray(s.goal, float)[None], zones).min() <= 0.0:
         raise ScenarioError(
             f"{src}: key 'robust.herd_turn': the herd's side of a zone is taken against the line from the zone's "
             f"centre to the goal, and the goal {list(s.goal)} is inside a zone: leave herd_turn at 0"

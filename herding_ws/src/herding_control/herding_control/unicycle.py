@@ -57,7 +57,7 @@ def saturate(u: np.ndarray, max_speed: float | None) -> tuple[np.ndarray, np.nda
     """Scale each velocity of u (..., 2) down to |u| <= max_speed, keeping its direction (a dog's command,
     or a batch of trajectories: the witness search)."""
     if max_speed is None:
-        return u, np.zeros(u.shape[0], dtype=bool)
+        return u, np.zeros(u.shape[:-1], dtype=bool)
     speed = np.sqrt((u * u).sum(axis=-1))  # |u|, as np.linalg.norm computes it, without its checks
     over = speed > max_speed
     scale = np.where(over, max_speed / np.where(speed > 0, speed, 1.0), 1.0)

@@ -183,8 +183,10 @@ class UnicycleBridge(HerdingNode):
         if self.cmd_pub is None:  # it never wrote a command
             return
         self.send(self.get_clock().now().nanoseconds, 0.0, 0.0)
+        deadline = time.monotonic() + STOP_ACK_TIMEOUT  # one timeout for the pair
         for pub in (self.cmd_pub, self.wheel_pub):  # delivered to every reader before the process ends
-            if not pub.wait_for_all_acked(Duration(seconds=STOP_ACK_TIMEOUT)):
+            left = max(0.0, deadline - time.monotonic())
+            if not pub.wait_for_all_acked(Duration(seconds=left)):
                 self.get_logger().warning(
                     f"the stop command on {pub.topic_name} was not acknowledged within {STOP_ACK_TIMEOUT:g} s"
                 )
