@@ -994,6 +994,7 @@ def render_predict(d: dict) -> list[str]:
             if d.get("arena_bound")
             else []
         ),
+        *ARENA_HOLD,
         "A dog's whole step as its node computes it (rows, its plan, the QP; centralized: every dog's plan, "
         "since the joint QP needs every nominal), in-process on this machine, over a 15 s run:",
         "",
@@ -1002,6 +1003,31 @@ def render_predict(d: dict) -> list[str]:
         *step,
         "",
     ]
+
+
+# Measured by hand on 2026-12-21 (prototypes on the same core, not in the repository).
+ARENA_HOLD = [
+    "On arena_robust_dual_2v3_goal_in_zone the goal is the zone's centre, so the sheep never stop wanting in. "
+    "The robust mode holds the herd 0.3-0.45 m out for 17 s; then the rows cannot all hold, its dogs' commands "
+    "go to the speed polygon's vertices (the slack's answer), and the herd creeps in (-0.206 m by 30 s). A "
+    "prototype holds it with the barrier's last word: a linear-quadratic regulator about an equilibrium of "
+    "eq. (1), a place for every sheep 0.2 m beyond the barrier's margin and for every dog where each sheep's "
+    "drive is zero (of 60 seeded solutions on the herd's side, the least unstable: growth 0.61/s with the dogs "
+    "still), as the robust QP's nominal: +0.285 m (0.3 m beyond the margin: +0.395 m). So this start is "
+    "winnable with the barrier's last word. Not adopted, for it is a policy for this start only: on 20 random "
+    "2 v 3 goal-in-zone starts (`herd sweep --goal 0 0` ranges, dogs 0.8 / sheep 0.2 m/s, centralized) that "
+    "the robust mode holds every one of, the same regulator breached 17, and 9 of 12 at 0.5 / 0.15 m/s "
+    "(approach 2; the robust mode 0): away from its "
+    "equilibrium the linearization is wrong, and the regulator drives the dogs the wrong way. Switched on from "
+    "the robust mode, about the equilibrium nearest the state at the switch (growth 1.6-2.5/s), it held the twin "
+    "when switched at 10 or 14 s and not at 6 or 12 s; switched on only where its command is within the speed "
+    "limit, never in time (-0.180 m). On the two 2 v 4 twins an equilibrium that stops the herd in front of the "
+    "zone puts the dogs within 0.2 m of sheep driven at about 3 m/s, and grows at 62/s with the dogs still: "
+    "beyond a 20 Hz loop. Turning each sheep towards its own side of the line from the zone's centre to the goal "
+    "(the split these symmetric starts invite) in place of the herd's side: -0.320 m (centralized) and -0.479 m "
+    "(approach 2), and 27 of the first 40 P2 starts breached (turned: 18).",
+    "",
+]
 
 
 def render_turned(d: dict) -> list[str]:
