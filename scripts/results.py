@@ -1277,6 +1277,22 @@ def sweep_command(ranges: dict, controllers: list[str], runs: int, out: str) -> 
     return " ".join([head, *flags])
 
 
+def summary_interval(s: dict) -> str:
+    """A `herd sweep` summary row's 95 % breach interval (sweep.breach_interval), as text. Rows
+    stored before the summary carried it give it from their rate and completed runs."""
+    from herding_sim.sweep import breach_interval
+
+    ok = s["runs"] - s["failed"]
+    if "breach_rate_low" in s:
+        low, high = s["breach_rate_low"], s["breach_rate_high"]
+    else:
+        breached = round(s["breach_rate"] * ok)
+        if abs(breached - s["breach_rate"] * ok) > 1e-6:
+            raise ValueError(f"{s['controller']}: breach rate {s['breach_rate']} is no count of {ok} runs")
+        low, high = breach_interval(breached, ok)
+    return f"{low:.1%}-{high:.1%}"
+
+
 def render_sweep(d: dict) -> list[str]:
     r = d["ranges"]
     lines = [
@@ -1287,13 +1303,13 @@ def render_sweep(d: dict) -> list[str]:
         f"sheep {r['sheep_radius'][0]}-{r['sheep_radius'][1]} m from the zone, dogs "
         f"{r['dog_radius'][0]}-{r['dog_radius'][1]} m, goal {list(r['goal'])}.",
         "",
-        "| controller | runs | failed | breach rate | runs with an infeasible/failed step | median min clearance (m) "
-        "| worst (m) | median dog path (m) | median step (us) | first breached seeds |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "| controller | runs | failed | breach rate | 95 % interval | runs with an infeasible/failed step "
+        "| median min clearance (m) | worst (m) | median dog path (m) | median step (us) | first breached seeds |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for s in d["summary"]:
         lines.append(
-            f"| {s['controller']} | {s['runs']} | {s['failed']} | {s['breach_rate']:.1%} | "
+            f"| {s['controller']} | {s['runs']} | {s['failed']} | {s['breach_rate']:.1%} | {summary_interval(s)} | "
             f"{s['infeasible_rate']:.1%} | {s['min_clearance_median']:.3f} | {s['min_clearance_worst']:.3f} | "
             f"{s['dog_path_median']:.3g} | {s['step_time_median_us']:.0f} | "
             f"{' '.join(s['breached_seeds'].split()[:10])} |"
@@ -1328,12 +1344,13 @@ def render_robust(d: dict) -> list[str]:
         "for the point 0.2 m from its sheep on the side of the nearest zone, going round the sheep rather "
         "than through it (`robust.guard_distance`, 0 gives the paper's min-norm objective). The same "
         "seeds for both modes; in the faithful mode the dogs' commands are cut to the top speed after the "
-        "QP (what a robot would do), the sheep capped the same way.",
+        "QP (what a robot would do), the sheep capped the same way. The 95 % interval is the breach rate's, as in "
+        "the sweeps above.",
         "",
         "| id | controller | dogs v sheep | dt (s) | dog / sheep top speed (m/s) | mode | runs | breach rate | "
-        "runs using slack | median min clearance (m) | worst (m) | median dog path (m) | median / max peak "
-        "commanded speed (m/s) | median step (us) | breached starts lost at the start (race) |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "95 % interval | runs using slack | median min clearance (m) | worst (m) | median dog path (m) | median / "
+        "max peak commanded speed (m/s) | median step (us) | breached starts lost at the start (race) |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     cmds = []
     for r in d["rows"]:
@@ -1351,7 +1368,8 @@ def render_robust(d: dict) -> list[str]:
         lines.append(
             f"| {r['id']} | {r['controller']} | {r['n_dogs']} v {r['n_sheep']} | {r['dt']:g} | "
             f"{r['dog_speed']:g} / {r['sheep_speed']:g} | {r['mode']} | {s['runs']} | **{s['breach_rate']:.1%}** | "
-            f"{s['slack_rate']:.0%} | {s['min_clearance_median']:.3f} | {s['min_clearance_worst']:.3f} | "
+            f"{summary_interval(s)} | {s['slack_rate']:.0%} | {s['min_clearance_median']:.3f} | "
+            f"{s['min_clearance_worst']:.3f} | "
             f"{s['dog_path_median']:.3g} | {s['peak_speed_median']:.3g} / {s['peak_speed_max']:.3g} | "
             f"{s['step_time_median_us']:.0f} | {r['race_lost']} of {r['breached']} |"
         )
@@ -1878,7 +1896,14 @@ def render(data: dict) -> str:
         "",
     ]
     doc += render_library(data["library"], data.get("library_date"))
-    doc += ["## Seeded sweeps", ""]
+    doc += [
+        "## Seeded sweeps",
+        "",
+        "Every breach rate below is given with its 95 % interval (the Wilson score interval over the completed "
+        "runs, `herd sweep`'s `breach_interval`): two rates whose intervals overlap are not told apart by these "
+        "seeds.",
+        "",
+    ]
     for i, sw in enumerate(data["sweeps"]):
         doc += render_sweep(sw)
         if i == 0:
