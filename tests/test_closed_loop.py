@@ -131,6 +131,21 @@ def test_halving_the_integrator_tolerance_changes_no_reported_result(monkeypatch
     assert fine["dog_path_length"] == pytest.approx(base["dog_path_length"], rel=1e-4)
 
 
+def test_a_period_whose_last_step_lands_within_round_off_of_its_end_completes():
+    """Steps that add up to 1e-18 s short of the period are the period (they raised a collapsed
+    step size: 3 of 80 2 v 4 runs at dt 0.01 ended integration_failed so)."""
+    from herding_sim.integrate import dopri45
+
+    y, steps, _ = dopri45(lambda t, y: np.zeros_like(y), np.ones(1), 0.01, h0=0.0020218847516188564)
+    assert y[0] == 1.0 and steps == 2
+    from herding_control.scenario import parse_scenario
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=2, n_sheep=4, max_speed=0.8, sheep_max_speed=0.2, mode="robust", dt=0.01, duration=9.1)
+    run = simulate(parse_scenario(random_scenario(r, "centralized", 20), "seed 20"))
+    assert run.ended == "completed", run.notes
+
+
 def test_unicycle_dogs_with_a_speed_limit_run_and_stay_finite():
     s = _scenario("goal_in_zone_2v2").with_(kinematics="unicycle", max_speed=0.8)
     run = simulate(s)

@@ -50,7 +50,10 @@ def dopri45(
     k = np.empty((7, y.size))
     k[0] = fun(0.0, y)
     steps = 0
-    while t < T:
+    # A step that lands within round-off of T ends the period: what is left (1e-18 s, say) is no
+    # step to take, and a step that small would read as the step size collapsing.
+    end = T - 1e-14 * max(1.0, T)
+    while t < end:
         if t + h > T:
             h = T - t
         for s in range(1, 7):
