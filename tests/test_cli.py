@@ -76,6 +76,26 @@ def test_run_overrides_the_mode_and_refuses_robust_without_a_top_speed(tmp_path)
     assert summary["max_commanded_speed"] <= 0.8 + 1e-9
 
 
+def test_run_takes_a_planners_nominal_in_robust_mode_and_refuses_a_bad_file(tmp_path):
+    import numpy as np
+
+    short = tmp_path / "short.yaml"
+    short.write_text((SCENARIOS / "paper_2v2.yaml").read_text().replace("duration: 15.0", "duration: 1.0"))
+    np.save(tmp_path / "ok.npy", np.full((20, 2, 2), 0.1))
+    np.save(tmp_path / "short.npy", np.zeros((19, 2, 2)))
+    r = herd("run", str(short), "--nominal", str(tmp_path / "ok.npy"), "--engine", "in_process")
+    assert r.returncode == 2 and "a nominal is the robust QP's" in r.stderr and "--mode robust" in r.stderr
+    robust = ("--mode", "robust", "--max-speed", "0.8", "--engine", "in_process", "--no-plots")
+    r = herd("run", str(short), *robust, "--nominal", str(tmp_path / "short.npy"), "--out", str(tmp_path / "b"))
+    assert r.returncode == 2 and "short.npy: " in r.stderr and "got (19, 2, 2)" in r.stderr
+    assert not (tmp_path / "b").exists()  # refused before anything ran
+    r = herd("run", str(short), *robust, "--nominal", str(tmp_path / "none.npy"))
+    assert r.returncode == 2 and "none.npy: no such file" in r.stderr
+    r = herd("run", str(short), *robust, "--nominal", str(tmp_path / "ok.npy"), "--out", str(tmp_path / "o"))
+    assert r.returncode == 0, r.stderr
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["steps"] == 20
+
+
 def test_list_aligns_its_columns():
     lines = [ln for ln in herd("list").stdout.splitlines() if ln.strip()]
     starts = {len(ln) - len(ln.split(None, 1)[1]) for ln in lines if len(ln.split(None, 1)) == 2}

@@ -60,9 +60,12 @@ def assert_fault_free(summary: dict) -> None:
     assert 0 < lat["p50"] <= lat["p99"] <= lat["max"], lat
 
 
-def graph_and_in_process(tmp_path, data: dict, **kw) -> tuple[dict, np.ndarray, object, np.ndarray]:
+def graph_and_in_process(
+    tmp_path, data: dict, nominal: np.ndarray | None = None, **kw
+) -> tuple[dict, np.ndarray, object, np.ndarray]:
     """Run the scenario ``data`` through the graph and in-process: the summary, the graph's
-    positions per frame, the in-process run and its positions."""
+    positions per frame, the in-process run and its positions. ``nominal``: a planner's nominals,
+    played by nominal_player through the graph and given to ``simulate`` in-process."""
     import yaml
 
     from herding_control.scenario import parse_scenario
@@ -70,10 +73,13 @@ def graph_and_in_process(tmp_path, data: dict, **kw) -> tuple[dict, np.ndarray, 
     f = tmp_path / "scenario.yaml"
     f.write_text(yaml.safe_dump(data))
     s = parse_scenario(data, str(f))
+    if nominal is not None:
+        np.save(tmp_path / "nominal.npy", nominal)
+        kw["nominal"] = tmp_path / "nominal.npy"
     code, summary = run_graph(s, f, tmp_path / "out", timeout=300, **{"plots": False, **kw})
     assert code == 0, summary.get("events")
     _, x = read_trajectory(tmp_path / "out" / "trajectory.csv", [b.name for b in s.sheep + s.dogs])
-    ref = simulate(s)
+    ref = simulate(s, nominal=nominal)
     if kw.get("clock", "lockstep") == "lockstep":
         assert_csv_equals_in_process(tmp_path / "out" / "trajectory.csv", ref, tmp_path / "in_process.csv")
         assert_bag_equals_in_process(tmp_path / "out", ref)
@@ -699,3 +705,34 @@ def test_herd_turn_through_the_graph_equals_the_in_process_run(tmp_path, isolate
     np.testing.assert_allclose(x, x_ref, atol=1e-6)
     assert summary["breached"] is False and summary["max_commanded_speed"] <= 0.8 + 1e-9
     assert_fault_free(summary)
+
+
+@pytest.mark.parametrize(("controller", "poses"), [("centralized", "frame"), ("one_to_one", "per_body")])
+def test_a_planners_nominals_through_the_graph_equal_the_in_process_run(controller, poses, tmp_path, isolated):
+    """herd run --nominal: nominal_player sends each frame's row of the file on /<dog>/nominal_velocity
+    and every dog's robust QP takes it (centralized: every dog's, for the joint QP), each frame
+    waiting for them: the graph computes engine.simulate(nominal=...) at every frame, the barrier
+    and the speed limit with the last word; the bag keeps the nominals as they were sent."""
+    from herding_control.scenario import parse_scenario
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=2, n_sheep=2, max_speed=0.8, sheep_max_speed=0.2, mode="robust", duration=3.0)
+    data = random_scenario(r, controller, 3)
+    s = parse_scenario(data)
+    ang = np.linspace(0.0, 6.0, s.steps)[:, None] + np.array([0.0, 2.0])  # each dog on a circle of its own
+    U = 1.2 * np.stack([np.cos(ang), np.sin(ang)], axis=-1)  # 1.2 m/s asked: over the 0.8 limit
+    summary, x, ref, x_ref = graph_and_in_process(tmp_path, data, U, poses=poses)
+    assert summary["ended"] == "completed" and summary["frames"] == len(ref.t)
+    np.testing.assert_allclose(x, x_ref, atol=1e-6)
+    assert_fault_free(summary)
+    guard = simulate(s)
+    assert not np.allclose(np.array(ref.x_D), np.array(guard.x_D), atol=1e-3)  # the plan was taken
+    assert summary["max_commanded_speed"] <= 0.8 + 1e-9
+    sent = {}
+    for topic, m in _bag(tmp_path / "out"):
+        if topic.endswith("/nominal_velocity"):
+            k = round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) / s.dt)
+            sent[(topic.split("/")[1], k)] = (m.twist.linear.x, m.twist.linear.y)
+    assert len(sent) == s.steps * len(s.dogs)
+    for (dog, k), v in sent.items():
+        np.testing.assert_array_equal(v, U[k, [d.name for d in s.dogs].index(dog)])

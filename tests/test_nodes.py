@@ -347,6 +347,49 @@ def test_a_bad_parameter_stops_the_node_naming_it(tmp_path):
         assert r.returncode == 2 and "parameter 'scenario': required" in procs.log("no_scenario")
 
 
+def test_a_nominal_from_outside_is_refused_by_name_where_it_cannot_be_taken(tmp_path):
+    """A faithful scenario's dog takes no nominal; the player takes only a file of the run's shape."""
+    faithful = SCENARIOS / "goal_in_zone_2v2.yaml"
+    robust = SCENARIOS / "arena_robust_centralized_2v4.yaml"
+    np.save(tmp_path / "short.npy", np.zeros((10, 2, 2)))
+    with ros_processes(tmp_path) as procs:
+        runs = {
+            "faithful_dog": ros2_run(
+                procs,
+                "faithful_dog",
+                "herding_control",
+                "dog_node",
+                f"scenario:={faithful}",
+                "name:=dog_0",
+                "nominal.external:=true",
+            ),
+            "short_file": ros2_run(
+                procs,
+                "short_file",
+                "herding_sim",
+                "nominal_player",
+                f"scenario:={robust}",
+                f"nominal:={tmp_path / 'short.npy'}",
+            ),
+            "no_file": ros2_run(
+                procs,
+                "no_file",
+                "herding_sim",
+                "nominal_player",
+                f"scenario:={robust}",
+                f"nominal:={tmp_path / 'none.npy'}",
+            ),
+        }
+        for proc in runs.values():
+            proc.wait(timeout=30)
+        assert all(proc.returncode == 2 for proc in runs.values()), {k: p.returncode for k, p in runs.items()}
+        assert "parameter 'nominal.external'" in procs.log("faithful_dog") and "faithful" in procs.log("faithful_dog")
+        assert "parameter 'nominal'" in procs.log(
+            "short_file"
+        ) and "600 finite velocities of 2 dogs; got (10, 2, 2)" in (procs.log("short_file"))
+        assert "none.npy: no such file" in procs.log("no_file")
+
+
 def test_a_bridge_turns_each_setpoint_with_the_heading_of_the_frame_it_answers(tmp_path):
     """A bridge takes its pose when a setpoint comes: with the mocap faster than control
     (poses of three frames, then a setpoint of the second) it steers by the second frame's

@@ -99,6 +99,23 @@ def test_a_nominal_from_outside_of_the_guards_own_nominals_is_the_robust_run(nam
     assert np.hypot(*np.array(other.u_cmd).reshape(-1, 2).T).max() <= s.max_speed * (1 + 1e-9)
 
 
+def test_a_row_of_nan_in_a_nominal_from_outside_is_that_dogs_own_nominal():
+    """What a dog node gives its QP when a dog's nominal is late (/<dog>/nominal_velocity): the
+    guard's for that dog, the planner's for the others; a non-finite nominal is refused."""
+    from herding_control.herding import HerdingController
+
+    s = parse_scenario(random_scenario(replace(P2, duration=1.0), "centralized", 15))
+    ctrl = HerdingController(s)
+    u_est = np.zeros((2, 2))
+    own = ctrl.problem(s.x_S0, s.x_D0, u_est).u_nom
+    planned = np.array([[0.3, -0.2], [np.nan, np.nan]])
+    got = ctrl.problem(s.x_S0, s.x_D0, u_est, u_nom=planned).u_nom
+    np.testing.assert_array_equal(got, [planned[0], own[1]])
+    np.testing.assert_array_equal(ctrl.problem(s.x_S0, s.x_D0, u_est, u_nom=np.full((2, 2), np.nan)).u_nom, own)
+    with pytest.raises(ValueError, match="a nominal from outside is finite"):
+        ctrl.problem(s.x_S0, s.x_D0, u_est, u_nom=np.array([[np.inf, 0.0], [0.0, 0.0]]))
+
+
 def test_a_nominal_from_outside_is_robust_modes_and_is_checked():
     s = parse_scenario(random_scenario(replace(P2, duration=1.0), "centralized", 15))
     with pytest.raises(ValueError, match="a nominal is 20 finite velocities of 2 dogs"):
@@ -164,5 +181,6 @@ def test_herd_winnable_prints_the_bound_and_writes_the_search(tmp_path, capsys):
     record = json.loads((out / "witness.json").read_text())
     assert record["held"] is False and record["bound"].startswith("lost") and record["searches"] == 1
     assert json.loads((out / "summary.json").read_text())["breached"] is True
+    assert np.load(out / "velocities.npy").shape == (30, 1, 2)  # what herd run --nominal takes
     assert herd(["winnable", "paper_2v2"]) == 2  # faithful: no top speed to reason on
     assert "needs robot.max_speed" in capsys.readouterr().err

@@ -25,6 +25,7 @@ setup(
             "sheep_sim = herding_sim.sheep_sim:main",
             "sheep_node = herding_sim.sheep_node:main",
             "monitor = herding_sim.monitor:main",
+            "nominal_player = herding_sim.nominal_player:main",
             "herd = herding_sim.cli:main",
         ],
     },

@@ -20,10 +20,12 @@ from std_msgs.msg import Empty
 
 from herding_control.cdr import (
     MocapPose,
+    PlanarTwist,
     StatusFields,
     WholeFrame,
     header_and_name,
     parse_dual,
+    parse_twist,
     sender_prefix,
     serialize_dual,
     serialize_status,
@@ -34,11 +36,14 @@ from herding_control.dual import DualMessage
 from herding_control.estimation import VelocityEstimator
 from herding_control.graph import graph_event
 from herding_control.herding import HerdingController, Liveness, Pacer, predict_sheep
+from herding_control.registry import controller_class
 from herding_control.ros_common import (
     COMMAND_PUB_QOS,
+    COMMAND_QOS,
     DUAL_TOPIC,
     LIVENESS_LEASE,
     QUIET_PUB,
+    QUIET_SUB,
     STATUS_QOS,
     STATUS_TOPIC,
     WORLD_FRAME,
@@ -52,6 +57,7 @@ from herding_control.ros_common import (
     declare,
     dual_qos,
     liveliness_qos,
+    nominal_topic,
     run_node,
     setpoint_topic,
     subscribe_mocap,
@@ -138,6 +144,36 @@ class DogNode(HerdingNode):
         self.drop_rng = np.random.default_rng(
             declare(self, "seed", 0, "Seed of the injected message loss.", lo=0, hi=2**31 - 1, integer=True)
         )
+        self.nominal_external = declare(
+            self,
+            "nominal.external",
+            False,
+            "Robust mode: the QP's nominal from /<dog>/nominal_velocity (a planner above the barrier) in "
+            "place of the guard's; the barrier rows, their slack and the speed limit keep the last word.",
+            read_only=True,
+        )
+        self.nominal_timeout = declare(
+            self,
+            "nominal.timeout",
+            0.25,
+            "A nominal stamped further than this (s, mocap time) from the frame is not used: the dog's own "
+            "nominal stands.",
+            lo=0.0,
+            hi=60.0,
+        )
+        self.nominal_wait = declare(
+            self,
+            "nominal.wait",
+            0.0,
+            "Seconds a frame waits for the nominals stamped with its own time (0: the freshest at hand).",
+            lo=0.0,
+            hi=10.0,
+        )
+        if self.nominal_external and self.scenario.mode != "robust":
+            raise ParameterError(
+                "parameter 'nominal.external': a nominal from outside is the robust QP's; the scenario's "
+                f"mode is {self.scenario.mode} (set mode: robust)"
+            )
         self.name = common.name
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
@@ -146,6 +182,11 @@ class DogNode(HerdingNode):
                 f"parameter 'name': {self.name!r} is not a dog of the scenario ({', '.join(self.dogs)})"
             )
         self.k = self.dogs.index(self.name)
+        # the nominals this dog's QP takes: every dog's where the controller solves them jointly
+        shared = controller_class(self.scenario.controller).shared_nominal
+        self.nominal_dogs = list(range(len(self.dogs))) if shared else [self.k]
+        self.nominals: dict[int, PlanarTwist] = {}  # the latest of each, by dog
+        self.nominal_frame: tuple[Frame, float] | None = None  # a frame waiting for them, since when
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
         self.ctrl: HerdingController | None = None  # built from the first frame (poles, assignment)
         self.estimator = VelocityEstimator(len(self.dogs))
@@ -180,6 +221,16 @@ class DogNode(HerdingNode):
                     self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
                 )
         subscribe_mocap(self, common, self.frames.names, self.on_pose, self.on_whole_frame)
+        if self.nominal_external:
+            for r in self.nominal_dogs:
+                self.create_subscription(
+                    TwistStamped,
+                    nominal_topic(self.dogs[r]),
+                    lambda raw, r=r: self.on_nominal(r, raw),
+                    COMMAND_QOS,
+                    raw=True,
+                    event_callbacks=QUIET_SUB,
+                )
         # A partial frame is completed within pose_wait / 2 of its due time. The timer runs only
         # while there is one, or a frame waits for the graph (arm_flush): every wake of a process
         # costs about as much as a message here, and whole sound frames leave nothing to flush.
@@ -246,9 +297,13 @@ class DogNode(HerdingNode):
             self.on_frame(frame)
         self.arm_flush()
 
+    def pending(self) -> bool:
+        """A partial frame, or a frame waiting for the graph or for its nominals."""
+        return self.waiting_frame is not None or self.nominal_frame is not None or self.frames.has_partial()
+
     def arm_flush(self) -> None:
-        """Start the flush timer if a partial frame or a frame waiting for the graph is pending."""
-        if self.flush_timer.is_canceled() and (self.waiting_frame is not None or self.frames.has_partial()):
+        """Start the flush timer if a frame is pending (``pending``)."""
+        if self.flush_timer.is_canceled() and self.pending():
             self.flush_timer.reset()
 
     def flush_partial_frame(self) -> None:
@@ -257,8 +312,49 @@ class DogNode(HerdingNode):
             frame, self.waiting_frame = self.waiting_frame, None
         if frame is not None:
             self.on_frame(frame)
-        if self.waiting_frame is None and not self.frames.has_partial():
+        waiting = self.nominal_frame
+        if waiting is not None and time.monotonic() - waiting[1] >= self.nominal_wait:
+            self.nominal_frame = None  # waited long enough: on with the nominals at hand
+            self.on_frame(waiting[0], nominals_waited=True)
+        if not self.pending():
             self.flush_timer.cancel()
+
+    # -- nominals from outside (nominal.external) ------------------------------------------
+    def on_nominal(self, r: int, raw: bytes) -> None:
+        msg = parse_twist(raw)
+        if msg is None or not (math.isfinite(msg.vx) and math.isfinite(msg.vy)):
+            self.get_logger().warning(
+                f"dropped a malformed or non-finite nominal of {self.dogs[r]}", throttle_duration_sec=1.0
+            )
+            return
+        self.nominals[r] = msg
+        waiting = self.nominal_frame
+        if waiting is not None and self.nominals_stamped(waiting[0]):
+            self.nominal_frame = None
+            self.on_frame(waiting[0], nominals_waited=True)
+
+    def nominals_stamped(self, frame: Frame) -> bool:
+        """Every nominal this dog's QP takes has come, stamped with this frame's time."""
+        return all(r in self.nominals and self.nominals[r].key == frame.key for r in self.nominal_dogs)
+
+    def external_nominal(self, frame: Frame) -> np.ndarray:
+        """(n, 2): the nominals at hand stamped within nominal.timeout of the frame; NaN rows (the
+        dog's own nominal, ``HerdingController.problem``) for the dogs without one."""
+        u = np.full((len(self.dogs), 2), np.nan)
+        late = []
+        for r in self.nominal_dogs:
+            msg = self.nominals.get(r)
+            if msg is not None and abs(frame.key - msg.key) <= self.nominal_timeout * 1e9 + 1.0:
+                u[r] = msg.vx, msg.vy
+            else:
+                late.append(self.dogs[r])
+        if late:
+            self.get_logger().warning(
+                f"no nominal within nominal.timeout ({self.nominal_timeout:g} s) of the frame at t = {frame.t:.2f} s "
+                f"from {', '.join(late)}: the own nominal stands",
+                throttle_duration_sec=1.0,
+            )
+        return u
 
     def on_liveliness(self, r: int, alive: bool) -> None:
         self.get_logger().info(f"DDS: {self.dogs[r]} {'alive' if alive else 'gone (its liveliness lapsed)'}")
@@ -304,11 +400,17 @@ class DogNode(HerdingNode):
             )
         return ok
 
-    def on_frame(self, frame: Frame) -> None:
+    def on_frame(self, frame: Frame, nominals_waited: bool = False) -> None:
         if not self.matched():  # the first frames wait (lockstep: the simulator waits too)
             self.waiting_frame = frame
             self.arm_flush()
             return
+        if self.nominal_external and self.nominal_wait > 0 and not nominals_waited:
+            if not self.nominals_stamped(frame):  # waits for them (a newer frame takes its place)
+                self.nominal_frame = (frame, time.monotonic())
+                self.arm_flush()
+                return
+            self.nominal_frame = None
         if not self.due(frame):
             return
         started = time.perf_counter()
@@ -335,7 +437,8 @@ class DogNode(HerdingNode):
             self.pending_events.append(event)
             self.get_logger().warning(event)
         u_est = self.estimator.update(frame.t, x_D)
-        problem = self.ctrl.problem(x_S, x_D, u_est, [self.k])
+        u_nom = self.external_nominal(frame) if self.nominal_external else None
+        problem = self.ctrl.problem(x_S, x_D, u_est, [self.k], u_nom=u_nom)
         rows = problem.rows
         if len(self.h_labels) != rows.h.size:  # the rows are the same pairs every frame (barrier.py)
             self.h_labels = [f"{self.sheep[i]}/zone_{z}" for i, z in zip(rows.sheep, rows.zone, strict=True)]

@@ -207,14 +207,26 @@ class HerdingController:
         """This frame's problem: the rows, the nominal (robust) and the live dogs.
         ``dogs``: the dogs that will be asked for commands (the predictive guard plans for them).
         ``u_nom`` (n, 2): robust mode's nominal from outside (a planner above the barrier, a
-        witness: ``engine.simulate(nominal=...)``) in place of the guard's; the barrier rows, their
-        slack and the speed polygons still have the last word."""
+        witness: ``engine.simulate(nominal=...)``, a dog node's /<dog>/nominal_velocity) in place of
+        the guard's; a row of NaN: that dog's own nominal (none came from outside). The barrier
+        rows, their slack and the speed polygons still have the last word."""
         frame = (x_S.tobytes(), x_D.tobytes())
         rows = _SHARED.get(self._config, frame, lambda: self.rows(x_S, x_D))
         if u_nom is not None:
             if self.robust is None:
                 raise ValueError(f"{self.scenario.source}: a nominal from outside is robust mode's (mode: robust)")
-            plans = Plans(np.array(u_nom, float).reshape(self.n, 2), np.ones(self.n, dtype=bool))
+            u = np.array(u_nom, float).reshape(self.n, 2)
+            given = ~np.isnan(u).all(axis=1)
+            if not np.isfinite(u[given]).all():
+                raise ValueError(f"{self.scenario.source}: a nominal from outside is finite (or a row of NaN: none)")
+            chosen = given.copy()
+            if not given.all():  # those dogs' own nominal, as the mode would choose it
+                own = self.problem(x_S, x_D, u_est, dogs)
+                assert own.u_nom is not None  # robust mode has a nominal
+                u[~given] = own.u_nom[~given]
+                if own.predicted is not None:
+                    chosen |= own.predicted
+            plans = Plans(u, chosen)
         elif self.robust is None:
             plans = None
         elif self.predictor is None:  # the guard nominal: the same for every dog of the frame

@@ -136,6 +136,11 @@ def setpoint_topic(robot: str) -> str:
     return f"/{robot}/velocity_setpoint"
 
 
+def nominal_topic(robot: str) -> str:
+    """A planner's nominal velocity for this dog's robust QP (``nominal.external``)."""
+    return f"/{robot}/nominal_velocity"
+
+
 def cmd_vel_topic(robot: str) -> str:
     return f"/{robot}/cmd_vel"
 

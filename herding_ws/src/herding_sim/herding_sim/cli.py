@@ -110,6 +110,22 @@ def cmd_run(args: argparse.Namespace) -> int:
     if faults and args.engine != "ros":
         print("herd: fault options need the ROS graph (--engine ros)", file=sys.stderr)
         return 2
+    nominal = None
+    if args.nominal:
+        from herding_sim.engine import load_velocities
+
+        if scenario.mode != "robust":
+            print(
+                f"herd: --nominal: a nominal is the robust QP's; {scenario.name} is in {scenario.mode} mode "
+                "(add --mode robust)",
+                file=sys.stderr,
+            )
+            return 2
+        try:
+            nominal = load_velocities(scenario, args.nominal)
+        except ValueError as e:
+            print(f"herd: --nominal: {e}", file=sys.stderr)
+            return 2
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
     print(
         f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
@@ -154,6 +170,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                 netem=args.netem,
                 poses=args.poses,
                 plots=args.plots,
+                nominal=Path(args.nominal) if nominal is not None else None,
             )
         except NetnsError as e:
             print(f"herd: --netns: {e}", file=sys.stderr)
@@ -162,7 +179,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         from herding_sim.engine import simulate
         from herding_sim.outputs import write_run
 
-        run = simulate(scenario, progress=_progress(scenario.duration))
+        run = simulate(scenario, progress=_progress(scenario.duration), nominal=nominal)
         summary = write_run(run, out, animate=args.animate, plots=args.plots)
         code = 0 if run.ended == "completed" else 1
     if summary.get("breached") is None:
@@ -265,9 +282,11 @@ def cmd_winnable(args: argparse.Namespace) -> int:
     print(f"herd: {s.name}: the bound: {bound.describe(names)}", file=sys.stderr)
     if not args.search:
         return 0
+    import numpy as np
+
     from herding_sim.engine import simulate
     from herding_sim.outputs import write_run
-    from herding_sim.witness import find_witness
+    from herding_sim.witness import find_witness, start_trajectory
 
     out = Path(args.out) if args.out else Path("runs") / f"{s.name}-witness-{time.strftime('%Y%m%d-%H%M%S')}"
     start = simulate(s)
@@ -282,10 +301,14 @@ def cmd_winnable(args: argparse.Namespace) -> int:
     w = find_witness(s, start=start)
     print(f"herd: {s.name}: {w.describe()}", file=sys.stderr)
     summary = write_run(w.run, out, plots=args.plots)
+    np.save(out / "velocities.npy", start_trajectory(w.run))  # herd run --nominal / replay takes it
     record = {"scenario": s.name, "bound": bound.describe(names), **w.record()}
     (out / "witness.json").write_text(json.dumps(record, indent=2) + "\n")
     what = "the controller's own run" if w.by == "controller" else "the witness" if w.held else "the best run found"
-    print(f"herd: {what} and witness.json in {out} ({len(summary['outputs'])} outputs)", file=sys.stderr)
+    print(
+        f"herd: {what}, its velocities.npy and witness.json in {out} ({len(summary['outputs'])} outputs)",
+        file=sys.stderr,
+    )
     return 0
 
 
@@ -407,6 +430,13 @@ def main(argv: list[str] | None = None) -> int:
         choices=("lockstep", "realtime"),
         default="lockstep",
         help="simulator clock of the ROS graph (default: %(default)s)",
+    )
+    r.add_argument(
+        "--nominal",
+        metavar="FILE",
+        help="robust mode: a planner's nominal velocities (.npy, (steps, dogs, 2), m/s; e.g. the velocities.npy "
+        "of `herd winnable --search`) in place of the guard's, the barrier with the last word; through the "
+        "graph, nominal_player plays them to the dogs",
     )
     f = r.add_argument_group("faults (ROS graph only; times in simulated seconds; see herding_sim/faults.py)")
     f.add_argument("--kill", action="append", metavar="NAME@T", help="SIGKILL a dog's controller (or a bridge) at T")

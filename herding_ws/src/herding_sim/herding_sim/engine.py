@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -170,6 +171,23 @@ def _checked_steps(s: Scenario, U: np.ndarray, what: str) -> np.ndarray:
     if U.shape != (s.steps, len(s.dogs), 2) or not np.all(np.isfinite(U)):
         raise ValueError(f"{s.source}: a {what} is {s.steps} finite velocities of {len(s.dogs)} dogs; got {U.shape}")
     return U
+
+
+def load_velocities(s: Scenario, path: str | Path, what: str = "nominal") -> np.ndarray:
+    """A file of the dogs' velocities, one per control period: a .npy of shape (steps, dogs, 2)
+    (m/s, the world frame; what ``herd winnable --search`` writes as velocities.npy), checked as
+    ``simulate`` checks its ``nominal``/``replay``. ValueError naming the file and the problem."""
+    path = Path(path)
+    try:
+        U = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: not a .npy array of velocities ({e})") from None
+    try:
+        return _checked_steps(s, U, what)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
 
 
 def _checked_replay(s: Scenario, replay: np.ndarray) -> np.ndarray:

@@ -37,6 +37,7 @@ WATCHDOG_MARK = re.compile(rb"Timeout \((\d+:\d\d:\d\d(?:\.\d+)?)\)!")
 # per frame instead of one per body (the per-body topics stay, for the bridges and the bag).
 FRAME_TOPIC = "/herding/mocap_frames"
 POSES = ("frame", "per_body")  # how the dogs read the mocap
+NOMINAL_WAIT = 2.0  # s a frame waits for nominal_player's nominals (dog_node's nominal.wait)
 
 
 def process_kind(name: str) -> str:
@@ -132,6 +133,7 @@ class Graph:
         netns: LabNetwork | None = None,
         poses: str = "frame",
         plots: bool = True,
+        nominal: Path | None = None,
     ):
         if poses not in POSES:
             raise ValueError(f"poses must be one of {', '.join(POSES)}; got {poses!r}")
@@ -141,6 +143,8 @@ class Graph:
         self.netns = netns  # each dog on a host (network namespace) of its own; None: all on this one
         self.compose = compose  # dogs (with their bridges) per process; 0: a process per dog and per bridge
         self.overrides = overrides or {}  # parameters every node takes (mode, max_speed)
+        # a planner's nominals (nominal_player) for every dog's robust QP; None: the guard's
+        self.nominal = None if nominal is None else Path(nominal).resolve()
         self.s, self.path, self.out, self.clock = scenario, scenario_path.resolve(), out, clock
         self.extra = extra_params or {}
         self.logs = out / "logs"
@@ -232,12 +236,18 @@ class Graph:
                 "animate": str(self.animate).lower(),
                 "plots": str(self.plots).lower(),
                 "wait_for_writers": 20.0,
+                **({"record_nominal": "true"} if self.nominal else {}),
             },
         )
         dogs = [d.name for d in s.dogs]
+        # With a planner's nominals, every frame waits for them (lockstep: the graph then equals
+        # engine.simulate(nominal=...)); the player listens once the dogs' readers have matched.
+        nominal = {"nominal.external": "true", "nominal.wait": NOMINAL_WAIT} if self.nominal else {}
+        if self.nominal:
+            self.start("nominal_player", "herding_sim", "nominal_player", {**base, **frames, "nominal": self.nominal})
         for i in range(0, len(dogs) if self.compose else 0, max(self.compose, 1)):
             group = dogs[i : i + self.compose]
-            params = {**base, **frames, "dogs": ",".join(group), "bridges": "true"}
+            params = {**base, **frames, **nominal, "dogs": ",".join(group), "bridges": "true"}
             self.start(
                 f"dogs_{i}_{i + len(group) - 1}", "herding_control", "compose", params, remap=False
             ).essential = False
@@ -247,8 +257,10 @@ class Graph:
                 ("controller", "herding_control", "dog_node"),
                 ("bridge", "herding_control", "unicycle_bridge"),
             ):
-                params = {**base, **(frames if suffix == "controller" else {}), "name": d.name}
+                own = {**frames, **nominal} if suffix == "controller" else {}
+                params = {**base, **own, "name": d.name}
                 self.start(f"{d.name}_{suffix}", package, exe, params, host=d.name).essential = False
+        player = 1 if self.nominal else 0
         self.sim = self.start(
             "sheep_sim",
             "herding_sim",
@@ -259,8 +271,9 @@ class Graph:
                 "out_dir": self.out,
                 **frames,
                 # the monitor on every pose topic, and the dogs there or (with the monitor) on the frames
-                "expected_subscribers": 1 if frames else len(s.dogs) + 1,
-                "expected_frame_subscribers": len(s.dogs) + 1 if frames else 0,
+                # (the nominal player too, on every pose topic or on the frames)
+                "expected_subscribers": (1 if frames else len(s.dogs) + 1 + player),
+                "expected_frame_subscribers": len(s.dogs) + 1 + player if frames else 0,
                 "expected_bridge_subscribers": 1,  # every dog has its bridge, single integrators too
             },
         )
@@ -315,6 +328,7 @@ def run_graph(
     netem: str | None = None,
     poses: str = "frame",
     plots: bool = True,
+    nominal: Path | None = None,
 ) -> tuple[int, dict]:
     """Run the whole graph to the end of the scenario. Returns (exit status, summary).
 
@@ -325,6 +339,8 @@ def run_graph(
     the namespaces are removed at the end, also on failure (NetnsError when they cannot be made).
     ``poses``: the dogs read whole frames from FRAME_TOPIC ("frame") or a topic per body ("per_body").
     ``plots``: the monitor draws the figures at the end (False: summary, trajectory and bag only).
+    ``nominal``: a file of nominal velocities (engine.load_velocities) that nominal_player plays
+    to the dogs' robust QPs (robust mode), each frame waiting for them.
     """
     if netns and compose:
         raise ValueError("--netns puts each dog on a host of its own: it does not combine with --compose")
@@ -346,6 +362,7 @@ def run_graph(
             lab,
             poses,
             plots,
+            nominal,
         )
     finally:
         if lab is not None:
@@ -367,6 +384,7 @@ def _run_graph(
     lab: LabNetwork | None,
     poses: str = "frame",
     plots: bool = True,
+    nominal: Path | None = None,
 ) -> tuple[int, dict]:
     out.mkdir(parents=True, exist_ok=True)
     for stale in ("summary.json", "sim_summary.json", "progress", "hold", "hold.done", "recorded"):
@@ -375,7 +393,7 @@ def _run_graph(
     if faults:
         for name, ps in faults.node_params(scenario).items():
             params.setdefault(name, {}).update(ps)
-    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab, poses, plots)
+    g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab, poses, plots, nominal)
     kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
     reported: set[str] = set()
     wall0 = time.monotonic()

@@ -46,6 +46,7 @@ from herding_control.ros_common import (
     cmd_vel_topic,
     common_parameters,
     declare,
+    nominal_topic,
     pose_topic,
     run_node,
     setpoint_topic,
@@ -136,6 +137,13 @@ class Monitor(HerdingNode):
         self.live_all = declare(
             self, "live_all_topics", False, "Serve every recorded topic live, not only the scene and the status."
         )
+        self.record_nominal = declare(
+            self,
+            "record_nominal",
+            False,
+            "Also record each dog's /<dog>/nominal_velocity (a planner's nominals; herd run --nominal).",
+            read_only=True,
+        )
         self.wait_for_writers = declare(
             self,
             "wait_for_writers",
@@ -221,6 +229,8 @@ class Monitor(HerdingNode):
             sub(TwistStamped, setpoint_topic(d), RECORD_RELIABLE, on_setpoint, parse_twist, writers=1)
             sub(TwistStamped, cmd_vel_topic(d), RECORD_RELIABLE, writers=1)
             sub(WheelSpeeds, wheel_topic(d), RECORD_RELIABLE, writers=1)
+            if self.record_nominal:
+                sub(TwistStamped, nominal_topic(d), RECORD_RELIABLE, writers=1)
         sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status, parse_status, writers=n)
         if s.controller == "dual_subgradient":
             qos = RECORD_RELIABLE if s.dual.reliability == "reliable" else RECORD_ROUNDS_BE
