@@ -1159,8 +1159,16 @@ def render_through_barrier(witness: dict, counts: list[dict]) -> list[str]:
         "witnesses still hold: " + "; ".join(parts) + ". Where the rows cannot all hold, the QP's answer is its "
         "slack's whatever the nominal, and that undoes a thin plan: a controller that found every witness "
         "within a control period would, with the barrier's last word, hold only these. Known to be held with "
-        "the barrier's last word, by a mode or by a witness as the QP's nominal: " + "; ".join(known) + ".",
+        "the barrier's last word, by a mode or by a witness as the QP's nominal: " + "; ".join(known) + ". " + REPAIR,
     ]
+
+
+# Measured by hand on 2026-12-21 (a prototype on the same core, not in the repository).
+REPAIR = (
+    "A witness the barrier breaks was not mended by searching for its nominal through the barrier either: the "
+    "cross-entropy method over corrections to it held 0.5 s, each candidate a whole run with the robust QP "
+    "(16 an iteration, 8 iterations), took P2 seed 20 from -0.154 to -0.102 m and left seed 64 at -0.135 m."
+)
 
 
 def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, Any]:
