@@ -736,3 +736,25 @@ def test_a_planners_nominals_through_the_graph_equal_the_in_process_run(controll
     assert len(sent) == s.steps * len(s.dogs)
     for (dog, k), v in sent.items():
         np.testing.assert_array_equal(v, U[k, [d.name for d in s.dogs].index(dog)])
+
+
+def test_a_dog_whose_planner_is_silent_keeps_its_own_nominal(tmp_path, isolated):
+    """nominal.external with no planner: no nominal is fresh at any frame, so each dog's QP takes its
+    own (the guard's), frame by frame: the run is the guard's run, and each dog says so in its log."""
+    import yaml
+
+    from herding_control.scenario import parse_scenario
+    from herding_sim.sweep import Ranges, random_scenario
+
+    r = Ranges(n_dogs=2, n_sheep=2, max_speed=0.8, sheep_max_speed=0.2, mode="robust", duration=2.0)
+    data = random_scenario(r, "centralized", 3)
+    f = tmp_path / "scenario.yaml"
+    f.write_text(yaml.safe_dump(data))
+    s = parse_scenario(data, str(f))
+    extra = {f"{d.name}_controller": {"nominal.external": "true"} for d in s.dogs}
+    code, summary = run_graph(s, f, tmp_path / "out", timeout=300, plots=False, extra_params=extra)
+    assert code == 0, summary.get("events")
+    assert_csv_equals_in_process(tmp_path / "out" / "trajectory.csv", simulate(s), tmp_path / "in_process.csv")
+    for d in s.dogs:
+        log = (tmp_path / "out" / "logs" / f"{d.name}_controller.log").read_text()
+        assert "no nominal within nominal.timeout (0.25 s)" in log and "the own nominal stands" in log
