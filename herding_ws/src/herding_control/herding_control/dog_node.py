@@ -333,16 +333,21 @@ class DogNode(HerdingNode):
             self.nominal_frame = None
             self.on_frame(waiting[0], nominals_waited=True)
 
+    def nominal_senders(self) -> list[int]:
+        """The dogs whose nominals this dog's QP takes, but the dead ones (they are commanded zero)."""
+        alive = self.ctrl.alive if self.ctrl is not None else None
+        return [r for r in self.nominal_dogs if alive is None or alive[r]]
+
     def nominals_stamped(self, frame: Frame) -> bool:
         """Every nominal this dog's QP takes has come, stamped with this frame's time."""
-        return all(r in self.nominals and self.nominals[r].key == frame.key for r in self.nominal_dogs)
+        return all(r in self.nominals and self.nominals[r].key == frame.key for r in self.nominal_senders())
 
     def external_nominal(self, frame: Frame) -> np.ndarray:
         """(n, 2): the nominals at hand stamped within nominal.timeout of the frame; NaN rows (the
         dog's own nominal, ``HerdingController.problem``) for the dogs without one."""
         u = np.full((len(self.dogs), 2), np.nan)
         late = []
-        for r in self.nominal_dogs:
+        for r in self.nominal_senders():
             msg = self.nominals.get(r)
             if msg is not None and abs(frame.key - msg.key) <= self.nominal_timeout * 1e9 + 1.0:
                 u[r] = msg.vx, msg.vy
