@@ -958,6 +958,9 @@ def render_predict(d: dict) -> list[str]:
         "8 of the starts the robust mode breaches: all 8 still breached, but shallow (deepest point -0.00 to "
         "-0.15 m, against -0.35 to -0.51 m for the robust mode) when it sends its own velocity where the rows "
         "cannot all hold; 7 of 8 breached, -0.27 to -0.53 m, when the QP has the last word there too.",
+        "- control at 100 Hz in place of 20 (dt 0.01, `herd sweep --dt 0.01`, measured on 2026-12-21): the "
+        "robust mode 23 and the turned mode 18 (at 20 Hz: 24 and 18); the control rate is not what these starts "
+        "lack.",
         "",
         "So on these starts the count of breaches does not move with the planner, while their depth does; the "
         "depth table above sorts the 2 v 4 outcomes by what each start asks of its dogs, in both modes. A dog "
