@@ -958,6 +958,10 @@ def render_predict(d: dict) -> list[str]:
         "8 of the starts the robust mode breaches: all 8 still breached, but shallow (deepest point -0.00 to "
         "-0.15 m, against -0.35 to -0.51 m for the robust mode) when it sends its own velocity where the rows "
         "cannot all hold; 7 of 8 breached, -0.27 to -0.53 m, when the QP has the last word there too.",
+        "- dogs waiting on the zone's rim, 0.15 m out, where their sheep's ray from the zone's centre crosses it "
+        "(as the witnesses' dogs seem to, figure above): 29 (31 with the dog at most 0.5 m from its sheep); the rim "
+        "point turned 15, 30 or 45 degrees towards the herd's side: 25, 24, 25; both dogs a wall along the rim "
+        "where the herd's straight path to the goal meets it: 32 to 38;",
         "- control at 100 Hz in place of 20 (dt 0.01, `herd sweep --dt 0.01`, measured on 2026-12-21): the "
         "robust mode 23 and the turned mode 18 (at 20 Hz: 24 and 18); the control rate is not what these starts "
         "lack.",
