@@ -728,14 +728,19 @@ def test_a_planners_nominals_through_the_graph_equal_the_in_process_run(controll
     guard = simulate(s)
     assert not np.allclose(np.array(ref.x_D), np.array(guard.x_D), atol=1e-3)  # the plan was taken
     assert summary["max_commanded_speed"] <= 0.8 + 1e-9
-    sent = {}
+    sent, taken = {}, {}
     for topic, m in _bag(tmp_path / "out"):
+        if topic == "/herding/status":
+            taken[(m.dog, m.header.stamp.sec * 1_000_000_000 + m.header.stamp.nanosec)] = list(m.external_nominals)
         if topic.endswith("/nominal_velocity"):
             k = round((m.header.stamp.sec + m.header.stamp.nanosec * 1e-9) / s.dt)
             sent[(topic.split("/")[1], k)] = (m.twist.linear.x, m.twist.linear.y)
     assert len(sent) == s.steps * len(s.dogs)
     for (dog, k), v in sent.items():
         np.testing.assert_array_equal(v, U[k, [d.name for d in s.dogs].index(dog)])
+    names = [d.name for d in s.dogs]  # each status says whose nominals its QP took from outside
+    assert len(taken) >= (s.steps - 1) * len(names)
+    assert all(v == (names if controller == "centralized" else [dog]) for (dog, _), v in taken.items()), taken
 
 
 def test_a_dog_whose_planner_is_silent_keeps_its_own_nominal(tmp_path, isolated):
@@ -758,3 +763,5 @@ def test_a_dog_whose_planner_is_silent_keeps_its_own_nominal(tmp_path, isolated)
     for d in s.dogs:
         log = (tmp_path / "out" / "logs" / f"{d.name}_controller.log").read_text()
         assert "no nominal within nominal.timeout (0.25 s)" in log and "the own nominal stands" in log
+    statuses = [m for topic, m in _bag(tmp_path / "out") if topic == "/herding/status"]
+    assert len(statuses) >= (s.steps - 1) * len(s.dogs) and all(list(m.external_nominals) == [] for m in statuses)

@@ -381,6 +381,7 @@ class StatusFields(NamedTuple):
     barrier_met: int
     neighbours: list[str]
     graph_pieces: int
+    external_nominals: list[str]
 
 
 def serialize_status(st: StatusFields) -> bytes:
@@ -410,6 +411,7 @@ def serialize_status(st: StatusFields) -> bytes:
     w.byte(st.barrier_met)
     w.strings(st.neighbours)
     w.u32(st.graph_pieces)
+    w.strings(st.external_nominals)
     return w.message()
 
 
@@ -429,7 +431,7 @@ def parse_status(raw: bytes) -> StatusFields | None:
         speed, saturated, mode, slack = r.f64(), r.byte() != 0, r.string(), r.f64()
         stale, stopped, alive, events = r.strings(), r.byte() != 0, r.strings(), r.strings()
         met = r.byte()
-        neighbours, pieces = r.strings(), r.u32()
+        neighbours, pieces, external = r.strings(), r.u32(), r.strings()
     except (struct.error, ValueError, IndexError):
         return None
     return StatusFields(
@@ -457,6 +459,7 @@ def parse_status(raw: bytes) -> StatusFields | None:
         met - 256 if met > 127 else met,  # int8
         neighbours,
         pieces,
+        external,
     )
 
 

@@ -79,6 +79,7 @@ class StepContext:
     h: list[float]
     stale_bodies: list[str] = field(default_factory=list)
     stopped_stale: bool = False
+    external_nominals: list[str] = field(default_factory=list)  # whose nominal came from outside
 
 
 class DogNode(HerdingNode):
@@ -448,6 +449,8 @@ class DogNode(HerdingNode):
         if len(self.h_labels) != rows.h.size:  # the rows are the same pairs every frame (barrier.py)
             self.h_labels = [f"{self.sheep[i]}/zone_{z}" for i, z in zip(rows.sheep, rows.zone, strict=True)]
         self.step = StepContext(frame, started, self.h_labels, rows.h.tolist(), sorted(stale), stopped)
+        if u_nom is not None:
+            self.step.external_nominals = [self.dogs[r] for r in np.flatnonzero(~np.isnan(u_nom[:, 0]))]
         if stopped:
             self.publish(self.ctrl.controller.command(np.zeros(2), QPStatus.FAILED, started))
         elif self.ctrl.distributed:
@@ -602,6 +605,7 @@ class DogNode(HerdingNode):
             barrier_met=DogStatus.BARRIER_UNKNOWN if cmd.barrier_met is None else int(cmd.barrier_met),
             neighbours=[self.dogs[r] for r in cmd.neighbours],
             graph_pieces=int(cmd.graph_pieces),
+            external_nominals=step.external_nominals,
         )
         self.pending_events = []
         self.status_pub.publish(serialize_status(st))  # a DogStatus, serialized here (about 60 us in rclpy)

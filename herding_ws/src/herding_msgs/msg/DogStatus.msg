@@ -66,3 +66,9 @@ int8 barrier_met
 # the coupling between pieces was lost). graph_pieces is 0 for the other controllers.
 string[] neighbours
 uint32 graph_pieces
+
+# nominal.external: the dogs whose nominal in this step's QP came from outside
+# (/<dog>/nominal_velocity, stamped within nominal.timeout of the frame); the others' was their
+# own (the guard's). This dog's, or every live dog's where the QP is joint (centralized); empty
+# without nominal.external.
+string[] external_nominals
