@@ -114,6 +114,14 @@ def test_a_row_of_nan_in_a_nominal_from_outside_is_that_dogs_own_nominal():
     np.testing.assert_array_equal(ctrl.problem(s.x_S0, s.x_D0, u_est, u_nom=np.full((2, 2), np.nan)).u_nom, own)
     with pytest.raises(ValueError, match="a nominal from outside is finite"):
         ctrl.problem(s.x_S0, s.x_D0, u_est, u_nom=np.array([[np.inf, 0.0], [0.0, 0.0]]))
+    # the predictive guard plans for the dog asked that has no nominal from outside, as without one
+    r = replace(P2, n_dogs=3, n_sheep=3, sheep_max_speed=0.4, duration=1.0, robust=(("predict", True),))
+    s = parse_scenario(random_scenario(r, "one_to_one", 0))  # dog 1 takes a plan here
+    ctrl, u_est = HerdingController(s), np.zeros((3, 2))
+    alone = ctrl.problem(s.x_S0, s.x_D0, u_est, [1])
+    mixed = ctrl.problem(s.x_S0, s.x_D0, u_est, [1], u_nom=np.array([[0.3, -0.2], [np.nan] * 2, [np.nan] * 2]))
+    np.testing.assert_array_equal(mixed.u_nom[:2], [[0.3, -0.2], alone.u_nom[1]])
+    assert alone.predicted[1] and mixed.predicted[1] and mixed.predicted[0]
 
 
 def test_a_nominal_from_outside_is_robust_modes_and_is_checked():

@@ -183,18 +183,31 @@ class HerdingController:
         targets[live] = guard_targets(x_S, x_D[live], self.zones, None)
         return targets
 
-    def nominal(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows, dogs: Sequence[int] | None = None) -> Plans:
+    def nominal(
+        self,
+        x_S: np.ndarray,
+        x_D: np.ndarray,
+        rows: HerdingRows,
+        dogs: Sequence[int] | None = None,
+        exactly: bool = False,
+    ) -> Plans:
         """Robust mode's nominal velocities: each live dog toward the guard point of its sheep, or,
         with ``robust.predict``, the first velocity of its predicted plan (predict.py) for the dogs
-        asked (``dogs``; every dog by default; all of them where the controller shares nominals)."""
+        asked (``dogs``; every dog by default; all of them where the controller shares nominals,
+        unless ``exactly``)."""
         assert self.robust is not None
         targets = self.guard_targets(x_S, x_D)
         u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust, np.asarray(self.scenario.goal))
         if self.predictor is None:
             return Plans(u, np.zeros(self.n, dtype=bool))
-        if dogs is None or self.controller.shared_nominal:
+        if dogs is None or (self.controller.shared_nominal and not exactly):
             dogs = range(self.n)
         return self.predictor.choose(x_S, x_D, targets, u, list(dogs))
+
+    def _guard_plans(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows, frame: tuple) -> Plans:
+        """The guard nominal, the same for every dog of the frame (worked out once a frame)."""
+        who = (self.alive.tobytes(), None if self.dog_of is None else self.dog_of.tobytes())
+        return _SHARED.get((*self._config, "nominal", who), frame, lambda: self.nominal(x_S, x_D, rows))
 
     def problem(
         self,
@@ -220,18 +233,21 @@ class HerdingController:
             if not np.isfinite(u[given]).all():
                 raise ValueError(f"{self.scenario.source}: a nominal from outside is finite (or a row of NaN: none)")
             chosen = given.copy()
-            if not given.all():  # those dogs' own nominal, as the mode would choose it
-                own = self.problem(x_S, x_D, u_est, dogs)
-                assert own.u_nom is not None  # robust mode has a nominal
-                u[~given] = own.u_nom[~given]
-                if own.predicted is not None:
-                    chosen |= own.predicted
+            if not given.all():  # those dogs' own nominal, as the mode would choose it; planned (predict)
+                # only for the dogs without one whose nominal is read (the asked, or all in a joint QP)
+                asked = range(self.n) if dogs is None or self.controller.shared_nominal else dogs
+                need = [r for r in asked if not given[r]]
+                if self.predictor is None or not need:
+                    own = self._guard_plans(x_S, x_D, rows, frame)
+                else:
+                    own = self.nominal(x_S, x_D, rows, need, exactly=True)
+                u[~given] = own.u[~given]
+                chosen |= own.chosen & ~given
             plans = Plans(u, chosen)
         elif self.robust is None:
             plans = None
         elif self.predictor is None:  # the guard nominal: the same for every dog of the frame
-            who = (self.alive.tobytes(), None if self.dog_of is None else self.dog_of.tobytes())
-            plans = _SHARED.get((*self._config, "nominal", who), frame, lambda: self.nominal(x_S, x_D, rows))
+            plans = self._guard_plans(x_S, x_D, rows, frame)
         else:
             plans = self.nominal(x_S, x_D, rows, dogs)
         return Problem(
