@@ -962,6 +962,9 @@ def render_predict(d: dict) -> list[str]:
         "(as the witnesses' dogs seem to, figure above): 29 (31 with the dog at most 0.5 m from its sheep); the rim "
         "point turned 15, 30 or 45 degrees towards the herd's side: 25, 24, 25; both dogs a wall along the rim "
         "where the herd's straight path to the goal meets it: 32 to 38;",
+        "- receding-horizon cross-entropy over corrections to the turned guard nominal of both dogs (8 s ahead, "
+        "32 samples and 2 iterations a step, warm-started from the last plan; about 60 ms a step in-process): "
+        "18, the turned mode's very starts;",
         "- control at 100 Hz in place of 20 (dt 0.01, `herd sweep --dt 0.01`, measured on 2026-12-21): the "
         "robust mode 23 and the turned mode 18 (at 20 Hz: 24 and 18); the control rate is not what these starts "
         "lack.",
