@@ -244,7 +244,8 @@ class Graph:
         # engine.simulate(nominal=...)); the player listens once the dogs' readers have matched.
         nominal = {"nominal.external": "true", "nominal.wait": NOMINAL_WAIT} if self.nominal else {}
         if self.nominal:
-            self.start("nominal_player", "herding_sim", "nominal_player", {**base, **frames, "nominal": self.nominal})
+            plays = {**base, **frames, "nominal": self.nominal, "other_readers": 1}  # the monitor records them
+            self.start("nominal_player", "herding_sim", "nominal_player", plays)
         for i in range(0, len(dogs) if self.compose else 0, max(self.compose, 1)):
             group = dogs[i : i + self.compose]
             params = {**base, **frames, **nominal, "dogs": ",".join(group), "bridges": "true"}

@@ -12,7 +12,8 @@ It stands in for a planner above the barrier, as sheep_sim stands in for the moc
     ros2 run herding_sim nominal_player --ros-args -p scenario:=arena.yaml -p nominal:=velocities.npy
 
 ``herd run SCENARIO --nominal FILE`` starts it with the graph. It listens for frames only once
-every dog that reads a nominal has matched its writer, so that none of them waits for the first.
+every dog that reads a nominal (and ``other_readers`` more, a recorder) has matched its writer,
+so that none of them misses the first.
 """
 
 from __future__ import annotations
@@ -61,7 +62,17 @@ class NominalPlayer(HerdingNode):
             for d in self.dogs
         ]
         # each dog's nominal is read by every dog where the controller's QP is joint, else by its own
-        self.readers = len(self.dogs) if controller_class(s.controller).shared_nominal else 1
+        dogs_reading = len(self.dogs) if controller_class(s.controller).shared_nominal else 1
+        self.readers = dogs_reading + declare(
+            self,
+            "other_readers",
+            0,
+            "Readers of each nominal topic besides the dogs (a recorder) to wait for before playing.",
+            lo=0,
+            hi=1000,
+            integer=True,
+            read_only=True,
+        )
         self.last_key = -1
         self.past_end = False
         self.created = time.monotonic()
