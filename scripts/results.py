@@ -965,6 +965,7 @@ def render_predict(d: dict) -> list[str]:
         "- receding-horizon cross-entropy over corrections to the turned guard nominal of both dogs (8 s ahead, "
         "32 samples and 2 iterations a step, warm-started from the last plan; about 60 ms a step in-process): "
         "18, the turned mode's very starts;",
+        "- the turned guard point led to where its sheep will be 0.5, 1 or 2 s on (its velocity now): 22, 29, 32;",
         "- control at 100 Hz in place of 20 (dt 0.01, `herd sweep --dt 0.01`, measured on 2026-12-21): the "
         "robust mode 23 and the turned mode 18 (at 20 Hz: 24 and 18); the control rate is not what these starts "
         "lack.",
