@@ -137,6 +137,12 @@ class Controller(ABC):
     # Every dog's answer uses every dog's nominal (one joint QP): a dog must compute them all.
     shared_nominal: ClassVar[bool] = False
 
+    @classmethod
+    def nominals_read(cls, dogs: Sequence[int], n: int) -> list[int]:
+        """The dogs (of ``n``) whose nominals the commands of ``dogs`` take: every dog's where the
+        QP is joint (``shared_nominal``), else their own."""
+        return list(range(n)) if cls.shared_nominal else list(dogs)
+
     def __init__(self, setup: Setup):
         self.setup = setup
         self.n = setup.n

@@ -184,8 +184,7 @@ class DogNode(HerdingNode):
             )
         self.k = self.dogs.index(self.name)
         # the nominals this dog's QP takes: every dog's where the controller solves them jointly
-        shared = controller_class(self.scenario.controller).shared_nominal
-        self.nominal_dogs = list(range(len(self.dogs))) if shared else [self.k]
+        self.nominal_dogs = controller_class(self.scenario.controller).nominals_read([self.k], len(self.dogs))
         self.nominals: dict[int, PlanarTwist] = {}  # the latest of each, by dog
         self.nominal_frame: tuple[Frame, float] | None = None  # a frame waiting for them, since when
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)

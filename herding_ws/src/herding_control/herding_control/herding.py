@@ -189,25 +189,26 @@ class HerdingController:
         x_D: np.ndarray,
         rows: HerdingRows,
         dogs: Sequence[int] | None = None,
-        exactly: bool = False,
     ) -> Plans:
         """Robust mode's nominal velocities: each live dog toward the guard point of its sheep, or,
         with ``robust.predict``, the first velocity of its predicted plan (predict.py) for the dogs
-        asked (``dogs``; every dog by default; all of them where the controller shares nominals,
-        unless ``exactly``)."""
+        planned for (``dogs``: every dog by default; none: the guard nominal alone)."""
         assert self.robust is not None
         targets = self.guard_targets(x_S, x_D)
         u = guard_velocity(x_S, x_D, rows.f, self.zones, targets, self.robust, np.asarray(self.scenario.goal))
-        if self.predictor is None:
+        dogs = range(self.n) if dogs is None else dogs
+        if self.predictor is None or not dogs:
             return Plans(u, np.zeros(self.n, dtype=bool))
-        if dogs is None or (self.controller.shared_nominal and not exactly):
-            dogs = range(self.n)
         return self.predictor.choose(x_S, x_D, targets, u, list(dogs))
+
+    def _nominals_read(self, dogs: Sequence[int] | None) -> list[int]:
+        """The dogs whose nominals the commands of ``dogs`` (None: every dog) take."""
+        return self.controller.nominals_read(range(self.n) if dogs is None else dogs, self.n)
 
     def _guard_plans(self, x_S: np.ndarray, x_D: np.ndarray, rows: HerdingRows, frame: tuple) -> Plans:
         """The guard nominal, the same for every dog of the frame (worked out once a frame)."""
         who = (self.alive.tobytes(), None if self.dog_of is None else self.dog_of.tobytes())
-        return _SHARED.get((*self._config, "nominal", who), frame, lambda: self.nominal(x_S, x_D, rows))
+        return _SHARED.get((*self._config, "nominal", who), frame, lambda: self.nominal(x_S, x_D, rows, []))
 
     def problem(
         self,
@@ -234,13 +235,12 @@ class HerdingController:
                 raise ValueError(f"{self.scenario.source}: a nominal from outside is finite (or a row of NaN: none)")
             chosen = given.copy()
             if not given.all():  # those dogs' own nominal, as the mode would choose it; planned (predict)
-                # only for the dogs without one whose nominal is read (the asked, or all in a joint QP)
-                asked = range(self.n) if dogs is None or self.controller.shared_nominal else dogs
-                need = [r for r in asked if not given[r]]
+                # only for the dogs without one whose nominal the commands asked for take
+                need = [r for r in self._nominals_read(dogs) if not given[r]]
                 if self.predictor is None or not need:
                     own = self._guard_plans(x_S, x_D, rows, frame)
                 else:
-                    own = self.nominal(x_S, x_D, rows, need, exactly=True)
+                    own = self.nominal(x_S, x_D, rows, need)
                 u[~given] = own.u[~given]
                 chosen |= own.chosen & ~given
             plans = Plans(u, chosen)
@@ -249,7 +249,7 @@ class HerdingController:
         elif self.predictor is None:  # the guard nominal: the same for every dog of the frame
             plans = self._guard_plans(x_S, x_D, rows, frame)
         else:
-            plans = self.nominal(x_S, x_D, rows, dogs)
+            plans = self.nominal(x_S, x_D, rows, self._nominals_read(dogs))
         return Problem(
             rows,
             np.asarray(u_est, float),

@@ -61,9 +61,10 @@ class NominalPlayer(HerdingNode):
             self.create_publisher(TwistStamped, nominal_topic(d), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB)
             for d in self.dogs
         ]
-        # each dog's nominal is read by every dog where the controller's QP is joint, else by its own
-        dogs_reading = len(self.dogs) if controller_class(s.controller).shared_nominal else 1
-        self.readers = dogs_reading + declare(
+        # each dog's nominal is read by the dogs whose QP takes it (every dog where the QP is joint)
+        takes = controller_class(s.controller).nominals_read
+        n = len(self.dogs)
+        others = declare(
             self,
             "other_readers",
             0,
@@ -73,6 +74,7 @@ class NominalPlayer(HerdingNode):
             integer=True,
             read_only=True,
         )
+        self.readers = [others + sum(r in takes([k], n) for k in range(n)) for r in range(n)]
         self.last_key = -1
         self.past_end = False
         self.created = time.monotonic()
@@ -84,7 +86,11 @@ class NominalPlayer(HerdingNode):
 
     def open(self) -> None:
         """Listen for frames once every reader has matched (or after READY_TIMEOUT, warning)."""
-        missing = [d for d, p in zip(self.dogs, self.pubs, strict=True) if p.get_subscription_count() < self.readers]
+        missing = [
+            d
+            for d, p, readers in zip(self.dogs, self.pubs, self.readers, strict=True)
+            if p.get_subscription_count() < readers
+        ]
         waited = time.monotonic() - self.created
         if missing and waited < READY_TIMEOUT:
             return
