@@ -968,7 +968,21 @@ def render_predict(d: dict) -> list[str]:
         "- the turned guard point led to where its sheep will be 0.5, 1 or 2 s on (its velocity now): 22, 29, 32;",
         "- control at 100 Hz in place of 20 (dt 0.01, `herd sweep --dt 0.01`, measured on 2026-12-21): the "
         "robust mode 23 and the turned mode 18 (at 20 Hz: 24 and 18); the control rate is not what these starts "
-        "lack.",
+        "lack;",
+        "- gradient in place of sampling (measured on 2026-12-21): the exact gradient of sum_t sum_i max(0, 0.15 "
+        "- c_i(t))^2 with respect to every dog velocity of the run, by the adjoint of the capped eq. (1) (its "
+        "analytic Jacobians, Euler at the control period), descended with backtracking steps projected on the "
+        "speed limit. Offline, from the turned mode's own run, at most 300 descent steps (1-17 s a start): of the"
+        " 18 starts among the 40 that the turned mode breaches, 14 came out shallower (median -0.24 m against "
+        "-0.36 m) but 1 held (seed 20, +0.027 m), and none through the barrier (median -0.38 m); each stops in a "
+        "local minimum, where the herd's split is already decided. On seed 231 (a thick witness) it went from "
+        "-0.456 to +0.024 m, +0.057 m through the barrier, in 10 s against the cross-entropy search's 34 s. As a "
+        "receding-horizon planner (8 s ahead, 3 steps a control period, warm-started from the last plan and re-"
+        "seeded by the turned guard's rollout where that costs less): it held the 9 of the first 13 starts that "
+        "the turned mode holds (three of them breached by the robust mode) and breached the 4 it breaches (seeds "
+        "1, 4, 6, 7: -0.46, -0.46, -0.45, -0.48 m), at 155-200 ms a step (p50), six to eight control periods. "
+        "Polishing the cross-entropy search's best on the two 2 v 4 arena twins the same way: -0.136 m and -0.116"
+        " m (from -0.137 and -0.112 m), still no witness.",
         "",
         "So on these starts the count of breaches does not move with the planner, while their depth does; the "
         "depth table above sorts the 2 v 4 outcomes by what each start asks of its dogs, in both modes. A dog "
