@@ -183,6 +183,7 @@ def test_statuses_are_read_and_written_as_rclpy_serializes_them(rng):
             neighbours=names(n[5]),
             graph_pieces=int(rng.integers(0, 2**32)),
             external_nominals=names(n[6]),
+            own_nominals=names(n[7]),
         )
         msg = DogStatus(**{k: v for k, v in fields._asdict().items() if k not in ("key", "frame_id")})
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(fields.key, 1_000_000_000)

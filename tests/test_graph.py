@@ -741,6 +741,9 @@ def test_a_planners_nominals_through_the_graph_equal_the_in_process_run(controll
     names = [d.name for d in s.dogs]  # each status says whose nominals its QP took from outside
     assert len(taken) >= (s.steps - 1) * len(names)
     assert all(v == (names if controller == "centralized" else [dog]) for (dog, _), v in taken.items()), taken
+    # the planner was in charge at every step, and the summaries say so
+    assert (summary["own_nominal_steps"], summary["own_nominal_commands"]) == (0, 0)
+    assert (ref.summary()["own_nominal_commands"], guard.summary()["own_nominal_commands"]) == (0, None)
 
 
 def test_a_dog_whose_planner_is_silent_keeps_its_own_nominal(tmp_path, isolated):
@@ -765,3 +768,9 @@ def test_a_dog_whose_planner_is_silent_keeps_its_own_nominal(tmp_path, isolated)
         assert "no nominal within nominal.timeout (0.25 s)" in log and "the own nominal stands" in log
     statuses = [m for topic, m in _bag(tmp_path / "out") if topic == "/herding/status"]
     assert len(statuses) >= (s.steps - 1) * len(s.dogs) and all(list(m.external_nominals) == [] for m in statuses)
+    names = [d.name for d in s.dogs]  # centralized: every live dog's nominal was due, and none came
+    assert all(list(m.own_nominals) == names for m in statuses)
+    # every command the monitor recorded stood on its own nominals, and summary.json counts them
+    assert (
+        summary["own_nominal_commands"] == len(statuses) and summary["own_nominal_steps"] == summary["commanded_steps"]
+    )

@@ -382,6 +382,7 @@ class StatusFields(NamedTuple):
     neighbours: list[str]
     graph_pieces: int
     external_nominals: list[str]
+    own_nominals: list[str]
 
 
 def serialize_status(st: StatusFields) -> bytes:
@@ -412,6 +413,7 @@ def serialize_status(st: StatusFields) -> bytes:
     w.strings(st.neighbours)
     w.u32(st.graph_pieces)
     w.strings(st.external_nominals)
+    w.strings(st.own_nominals)
     return w.message()
 
 
@@ -431,7 +433,7 @@ def parse_status(raw: bytes) -> StatusFields | None:
         speed, saturated, mode, slack = r.f64(), r.byte() != 0, r.string(), r.f64()
         stale, stopped, alive, events = r.strings(), r.byte() != 0, r.strings(), r.strings()
         met = r.byte()
-        neighbours, pieces, external = r.strings(), r.u32(), r.strings()
+        neighbours, pieces, external, own = r.strings(), r.u32(), r.strings(), r.strings()
     except (struct.error, ValueError, IndexError):
         return None
     return StatusFields(
@@ -460,6 +462,7 @@ def parse_status(raw: bytes) -> StatusFields | None:
         neighbours,
         pieces,
         external,
+        own,
     )
 
 

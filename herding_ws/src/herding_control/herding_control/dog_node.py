@@ -80,6 +80,7 @@ class StepContext:
     stale_bodies: list[str] = field(default_factory=list)
     stopped_stale: bool = False
     external_nominals: list[str] = field(default_factory=list)  # whose nominal came from outside
+    own_nominals: list[str] = field(default_factory=list)  # whose was to, had none fresh, took its own
 
 
 class DogNode(HerdingNode):
@@ -342,9 +343,10 @@ class DogNode(HerdingNode):
         """Every nominal this dog's QP takes has come, stamped with this frame's time."""
         return all(r in self.nominals and self.nominals[r].key == frame.key for r in self.nominal_senders())
 
-    def external_nominal(self, frame: Frame) -> np.ndarray:
+    def external_nominal(self, frame: Frame) -> tuple[np.ndarray, list[str]]:
         """(n, 2): the nominals at hand stamped within nominal.timeout of the frame; NaN rows (the
-        dog's own nominal, ``HerdingController.problem``) for the dogs without one."""
+        dog's own nominal, ``HerdingController.problem``) for the dogs without one. And the senders
+        whose nominal was late or missing (their own stands: DogStatus.own_nominals)."""
         u = np.full((len(self.dogs), 2), np.nan)
         late = []
         for r in self.nominal_senders():
@@ -359,7 +361,7 @@ class DogNode(HerdingNode):
                 f"from {', '.join(late)}: the own nominal stands",
                 throttle_duration_sec=1.0,
             )
-        return u
+        return u, late
 
     def on_liveliness(self, r: int, alive: bool) -> None:
         self.get_logger().info(f"DDS: {self.dogs[r]} {'alive' if alive else 'gone (its liveliness lapsed)'}")
@@ -442,7 +444,7 @@ class DogNode(HerdingNode):
             self.pending_events.append(event)
             self.get_logger().warning(event)
         u_est = self.estimator.update(frame.t, x_D)
-        u_nom = self.external_nominal(frame) if self.nominal_external else None
+        u_nom, own = self.external_nominal(frame) if self.nominal_external else (None, [])
         problem = self.ctrl.problem(x_S, x_D, u_est, [self.k], u_nom=u_nom)
         rows = problem.rows
         if len(self.h_labels) != rows.h.size:  # the rows are the same pairs every frame (barrier.py)
@@ -450,6 +452,7 @@ class DogNode(HerdingNode):
         self.step = StepContext(frame, started, self.h_labels, rows.h.tolist(), sorted(stale), stopped)
         if u_nom is not None:
             self.step.external_nominals = [self.dogs[r] for r in np.flatnonzero(~np.isnan(u_nom[:, 0]))]
+            self.step.own_nominals = own
         if stopped:
             self.publish(self.ctrl.controller.command(np.zeros(2), QPStatus.FAILED, started))
         elif self.ctrl.distributed:
@@ -605,6 +608,7 @@ class DogNode(HerdingNode):
             neighbours=[self.dogs[r] for r in cmd.neighbours],
             graph_pieces=int(cmd.graph_pieces),
             external_nominals=step.external_nominals,
+            own_nominals=step.own_nominals,
         )
         self.pending_events = []
         self.status_pub.publish(serialize_status(st))  # a DogStatus, serialized here (about 60 us in rclpy)

@@ -72,3 +72,7 @@ uint32 graph_pieces
 # own (the guard's). This dog's, or every live dog's where the QP is joint (centralized); empty
 # without nominal.external.
 string[] external_nominals
+# nominal.external: the dogs whose nominal this step's QP was to take from outside and had none
+# stamped within nominal.timeout of the frame, so took their own (the guard's) in its place: the
+# steps a planner above the barrier was not in charge of. Empty without nominal.external.
+string[] own_nominals

@@ -42,6 +42,7 @@ class Run:
     notes: list[str] = field(default_factory=list)
     poles: dict = field(default_factory=dict)
     assignment: dict = field(default_factory=dict)
+    nominal_from_outside: bool = False  # simulate(nominal=...): every step's nominal was given
 
     @property
     def u_cmd(self) -> list[np.ndarray]:
@@ -54,7 +55,8 @@ class Run:
         return [np.hypot(*velocities(c).T) for c in self.commands]
 
     def summary(self) -> dict:
-        records = [CommandRecord.of(k, j, c) for k, step in enumerate(self.commands) for j, c in enumerate(step)]
+        own = 0 if self.nominal_from_outside else None  # a given nominal is finite at every step
+        records = [CommandRecord.of(k, j, c, own) for k, step in enumerate(self.commands) for j, c in enumerate(step)]
         return summarize(
             self.scenario,
             "in_process",
@@ -94,7 +96,7 @@ def simulate(
             raise ValueError(f"{s.source}: a nominal is the robust QP's (mode: robust); got mode {s.mode}")
         nominal = _checked_steps(s, nominal, "nominal")
     wall0 = time.perf_counter()
-    run = Run(s)
+    run = Run(s, nominal_from_outside=nominal is not None)
     theta0 = np.array([d.heading for d in s.dogs], float)
     ctrl = HerdingController(s)
     world = World(s.x_S0, s.x_D0, theta0, ctrl.model, ctrl.zones, s.kinematics)

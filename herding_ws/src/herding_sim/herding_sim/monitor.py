@@ -382,6 +382,8 @@ class Monitor(HerdingNode):
                 solve_time=msg.solve_time,
                 iterations=msg.iterations,
                 graph_pieces=msg.graph_pieces,
+                # a dog with nominal.external names at least its own nominal in one of the two
+                own_nominals=len(msg.own_nominals) if msg.external_nominals or msg.own_nominals else None,
             )
         )
         self.status_t[msg.dog] = max(self.status_t.get(msg.dog, -1.0), round(key * 1e-9, 6))

@@ -54,9 +54,12 @@ class CommandRecord:
     solve_time: float = 0.0
     iterations: int = 0
     graph_pieces: int = 0  # approach 2: pieces of the communication graph (0: no graph)
+    # A nominal from outside (a planner's): how many of the nominals this command was to take from
+    # outside were missing, so that dog's own stood. None: the command takes none from outside.
+    own_nominals: int | None = None
 
     @classmethod
-    def of(cls, step: int, dog: int, c: DogCommand) -> CommandRecord:
+    def of(cls, step: int, dog: int, c: DogCommand, own_nominals: int | None = None) -> CommandRecord:
         return cls(
             step,
             dog,
@@ -71,6 +74,7 @@ class CommandRecord:
             c.solve_time,
             c.iterations,
             c.graph_pieces,
+            own_nominals,
         )
 
 
@@ -141,6 +145,10 @@ class RunSummary:
     dual_graph: str | None  # approach 2's communication graph (dual.graph, dual.comm_radius); None otherwise
     graph_pieces_max: int  # most pieces the graph fell into (1: always connected; 0: no graph)
     graph_split_steps: int  # steps in which some dog's graph was in more than one piece
+    # A nominal from outside (herd run --nominal, dog_node nominal.external): commands / steps in
+    # which some nominal was missing and a dog's own stood in its place; None: no nominal from outside
+    own_nominal_steps: int | None
+    own_nominal_commands: int | None
     extra: dict[str, Any] = field(default_factory=dict)  # engine-specific keys, merged into the top level
 
     def to_dict(self) -> dict[str, Any]:
@@ -237,6 +245,7 @@ def summarize(
     iters = [c.iterations for c in commands]
     asked = [c.speed_asked for c in commands]
     reported_fallback = any(c.fallback is not None for c in commands) or not commands
+    from_outside = any(c.own_nominals is not None for c in commands)
     status_counts = {st.name.lower(): 0 for st in QPStatus}
     for c in commands:  # a number outside QPStatus counts as failed
         status_counts[QPStatus(c.status).name.lower() if c.status in KNOWN_STATUS else "failed"] += 1
@@ -284,5 +293,7 @@ def summarize(
         dual_graph=describe_graph(s) if s.controller == "dual_subgradient" else None,
         graph_pieces_max=max((c.graph_pieces for c in commands), default=0),
         graph_split_steps=per_step(lambda c: c.graph_pieces > 1),
+        own_nominal_steps=per_step(lambda c: bool(c.own_nominals)) if from_outside else None,
+        own_nominal_commands=count(lambda c: bool(c.own_nominals)) if from_outside else None,
         extra={"commanded_steps": len(steps), **extra},
     )
