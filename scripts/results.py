@@ -1056,6 +1056,18 @@ ARENA_HOLD = [
     "(the split these symmetric starts invite) in place of the herd's side: -0.320 m (centralized) and -0.479 m "
     "(approach 2), and 27 of the first 40 P2 starts breached (turned: 18).",
     "",
+    "The two 2 v 4 twins against the sheep robots' top speed (measured on 2026-12-21, the twins as they are but "
+    "robot.sheep_max_speed, in-process; witness search as above, `herd winnable --search`'s): at 0.05, 0.075, "
+    "0.1, 0.125 and 0.15 m/s the robust mode breached the centralized twin by -0.28, -0.48, -0.47, -0.46 and "
+    "-0.37 m and the approach 2 twin by -0.31, -0.47, -0.48, -0.47 and -0.47 m; the turned mode by -0.20, -0.47, "
+    "-0.48, -0.48, -0.47 m and -0.08, -0.39, -0.35, -0.53, -0.37 m. So neither mode holds them even with sheep at"
+    " a tenth of the dogs' 0.5 m/s. At 0.05 m/s a witness holds both (+0.157 m and +0.012 m, and as the robust "
+    "QP's nominal +0.152 and +0.046 m): there the breach is the controllers' failure. At 0.075 and 0.1 m/s no "
+    "witness was found (best -0.083 / -0.177 m centralized, -0.126 / -0.091 m approach 2), nor at the twins' 0.15"
+    " m/s: on these starts the line between a winnable herd and an undecided one lies, for this search, between "
+    "0.05 and 0.075 m/s, and the twins' 0.15 m/s sheep are three times beyond it. The paper's own robots' speeds "
+    "are not given.",
+    "",
 ]
 
 
