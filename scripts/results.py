@@ -969,6 +969,12 @@ def render_predict(d: dict) -> list[str]:
         "- control at 100 Hz in place of 20 (dt 0.01, `herd sweep --dt 0.01`, measured on 2026-12-21): the "
         "robust mode 23 and the turned mode 18 (at 20 Hz: 24 and 18); the control rate is not what these starts "
         "lack;",
+        "- deflect until safe (measured on 2026-12-21): a sheep is threatened while its straight walk to the goal"
+        " passes within 0.15 m of the zone's edge, the dogs serve the threatened sheep that would reach that edge"
+        " first (matched on distance, a spare dog on the nearest sheep), each guard direction turned towards the "
+        "herd's side until its sheep's walk clears, so that a dog leaves a sheep once it is safe: 19 (turned 60 "
+        "or 30 degrees: 20; 0.3 m: 26; each sheep turned towards its own side: 27); 17 of its 19 are starts that"
+        " the robust and the turned mode breach too;"
         "- the predictive mode's nominals sent as they are, without the robust QP (measured on 2026-12-21, to see "
         "whether the issue's outside prototype, which cut 2 v 4 from 63 % to 42 % on its starts, owed that to "
         "leaving the barrier out): 31 of the 40 breached, against 24 with the QP; the 42 % was not reproduced "
