@@ -132,6 +132,19 @@ def test_the_run_summary_counts_the_frames_the_monitor_never_took_in(tmp_path):
     assert _merge(tmp_path, s, "completed", g, 1.0)["frames_not_recorded"] is None
 
 
+def test_herd_run_warns_of_what_its_summary_must_not_hide():
+    """`herd run` prints a warning for missed frames and for steps a planner's nominal was missing
+    (summary.json's own_nominal_*), and none for a run without either."""
+    from herding_sim.cli import run_warnings
+
+    clean = {"frames_not_recorded": 0, "own_nominal_commands": 0, "own_nominal_steps": 0, "steps": 60}
+    assert run_warnings(clean) == [] and run_warnings({"own_nominal_commands": None}) == []
+    w = run_warnings({**clean, "own_nominal_steps": 3, "own_nominal_commands": 5})
+    assert len(w) == 1 and "at 3 of 60 steps" in w[0] and "5 commands" in w[0] and "own_nominals" in w[0]
+    w = run_warnings({**clean, "frames_not_recorded": 7, "simulator": {"mocap_frames": 801}})
+    assert len(w) == 1 and "missed 7 of 801 mocap frames" in w[0]
+
+
 def test_a_file_the_launcher_polls_is_never_read_half_written(tmp_path):
     """progress, hold, recorded and the summaries are replaced whole (outputs.write_atomic): a
     reader polling while the writer rewrites sees a whole file every time. With Path.write_text

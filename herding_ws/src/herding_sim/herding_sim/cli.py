@@ -197,17 +197,31 @@ def cmd_run(args: argparse.Namespace) -> int:
         + f"; outputs in {out}",
         file=sys.stderr,
     )
-    if summary.get("frames_not_recorded"):
-        print(
-            f"herd: warning: the monitor missed {summary['frames_not_recorded']} of "
-            f"{summary['simulator']['mocap_frames']} mocap frames (trajectory.csv, the breach check and the "
-            "plots lack them; the simulator's own clearance check saw every one)",
-            file=sys.stderr,
-        )
+    for warning in run_warnings(summary):
+        print(f"herd: warning: {warning}", file=sys.stderr)
     if code != 0:
         events = summary.get("events") or summary.get("notes") or []
         print(f"herd: run ended {summary.get('ended')}: {'; '.join(events)}", file=sys.stderr)
     return code
+
+
+def run_warnings(summary: dict) -> list[str]:
+    """What a run's summary.json says that its user must not miss: frames the monitor did not record,
+    and steps a planner's nominal (--nominal) was missing, so that a dog's own stood in for it."""
+    out = []
+    if summary.get("frames_not_recorded"):
+        out.append(
+            f"the monitor missed {summary['frames_not_recorded']} of {summary['simulator']['mocap_frames']} "
+            "mocap frames (trajectory.csv, the breach check and the plots lack them; the simulator's own "
+            "clearance check saw every one)"
+        )
+    if summary.get("own_nominal_commands"):
+        out.append(
+            f"at {summary['own_nominal_steps']} of {summary['steps']} steps a nominal from the planner was missing "
+            f"and the dog's own stood in ({summary['own_nominal_commands']} commands; each step's "
+            "DogStatus.own_nominals in run.mcap says whose): the run is not the plan's alone"
+        )
+    return out
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
