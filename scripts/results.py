@@ -1213,8 +1213,14 @@ def render_through_barrier(witness: dict, counts: list[dict]) -> list[str]:
 # Measured by hand on 2026-12-21 (a prototype on the same core, not in the repository).
 REPAIR = (
     "A witness the barrier breaks was not mended by searching for its nominal through the barrier either: the "
-    "cross-entropy method over corrections to it held 0.5 s, each candidate a whole run with the robust QP "
-    "(16 an iteration, 8 iterations), took P2 seed 20 from -0.154 to -0.102 m and left seed 64 at -0.135 m."
+    "cross-entropy method over corrections to it held 0.5 s, each candidate a whole run with the robust QP (16 an"
+    " iteration, 8 iterations), took P2 seed 20 from -0.154 to -0.102 m and left seed 64 at -0.135 m. A search "
+    "aiming for 0.2 m in place of 0.08 m (beyond the barrier's own margin r = 0.1 m, so that a witness keeps out "
+    "of it; measured on 2026-12-21, a prototype), on the 140 P2 starts breached by every mode and held by no "
+    "witness through the barrier: 21 held (6 with no witness before; 16 that the 0.08 m search had held, it did "
+    "not), 7 of them through the barrier (seeds 21, 50, 104, 131, 136, 184, 186). With them, 167 of the 300 P2 "
+    "starts are known to be held with the barrier's last word (a policy that held just these would breach 44.3 "
+    "%), and 197 are winnable (some policy breaches at most 34.3 %)."
 )
 
 
