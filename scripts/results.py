@@ -975,14 +975,14 @@ def render_predict(d: dict) -> list[str]:
         "herd's side until its sheep's walk clears, so that a dog leaves a sheep once it is safe: 19 (turned 60 "
         "or 30 degrees: 20; 0.3 m: 26; each sheep turned towards its own side: 27); 17 of its 19 are starts that"
         " the robust and the turned mode breach too; at 0.05 m/s sheep it left the two 2 v 4 arena twins breached"
-        " (-0.07 and -0.09 m, against -0.28 and -0.31 m);"
+        " (-0.07 and -0.09 m, against -0.28 and -0.31 m);",
         "- a split of the sheep between the dogs, made at the first frame by their angle round the zone, each dog "
         "guarding the sheep of its own group nearest to the zone (approach 1's guard with that split): 28; the "
-        "arena twins as the robust mode;"
+        "arena twins as the robust mode;",
         "- the predictive mode's nominals sent as they are, without the robust QP (measured on 2026-12-21, to see "
         "whether the issue's outside prototype, which cut 2 v 4 from 63 % to 42 % on its starts, owed that to "
         "leaving the barrier out): 31 of the 40 breached, against 24 with the QP; the 42 % was not reproduced "
-        "here by any sampling best response, with the barrier or without it;"
+        "here by any sampling best response, with the barrier or without it;",
         "- gradient in place of sampling (measured on 2026-12-21): the exact gradient of sum_t sum_i max(0, 0.15 "
         "- c_i(t))^2 with respect to every dog velocity of the run, by the adjoint of the capped eq. (1) (its "
         "analytic Jacobians, Euler at the control period), descended with backtracking steps projected on the "
