@@ -162,3 +162,14 @@ def test_another_mode_needs_a_top_speed():
     assert r.mode == "robust" and r.max_speed == 0.8 and r.robust_settings().max_speed == 0.8
     with pytest.raises(ScenarioError, match="mode must be one of"):
         with_mode(s, "fast")
+
+
+def test_a_frames_control_period_is_on_one_grid_despite_round_off():
+    """Scenario.period, the grid every dog groups Algorithm 1's rounds by and nominal_player plays
+    a file's rows on: k for k dt <= t < (k + 1) dt, where t / dt falls a hair short of k
+    (0.15 / 0.05 = 2.9999999999999996) or over it."""
+    s = load_scenario(SCENARIOS / "paper_2v2.yaml")
+    assert s.dt == 0.05
+    assert [s.period(k * 0.05) for k in range(400)] == list(range(400))
+    assert s.period(0.15) == 3 and s.period(0.1) == 2 and s.period(0.0) == 0
+    assert s.period(0.149) == 2 and s.period(0.0999) == 1

@@ -387,18 +387,12 @@ class DogNode(HerdingNode):
         self.ready = ok
         return ok
 
-    def period(self, t: float) -> int:
-        """The control period of mocap time t: k for k dt <= t < (k + 1) dt, the same grid for
-        every dog. Algorithm 1's messages are grouped by it, so dogs that acted on different
-        frames of one period (the mocap faster than control) still run one step together."""
-        return math.floor(t / self.scenario.dt + 1e-6)
-
     def due(self, frame: Frame) -> bool:
         """Once per control period (``herding.Pacer``): approach 2's rounds are never cut short
         by a new frame, and a step that overran joins the neighbours on their later frame."""
         agent = self.ctrl.controller.agent(self.k) if self.ctrl is not None and self.ctrl.distributed else None
         given_up = self.pacer.abandoned
-        ok = self.pacer.due(self.period(frame.t), frame, agent)
+        ok = self.pacer.due(self.scenario.period(frame.t), frame, agent)
         if self.pacer.abandoned > given_up:
             self.get_logger().warning(
                 f"{self.pacer.abandoned} steps given up to join the neighbours on a later frame "
@@ -457,7 +451,7 @@ class DogNode(HerdingNode):
             self.publish(self.ctrl.controller.command(np.zeros(2), QPStatus.FAILED, started))
         elif self.ctrl.distributed:
             dual = self.ctrl.controller
-            self.send(dual.start(self.k, self.period(frame.t), problem))
+            self.send(dual.start(self.k, self.scenario.period(frame.t), problem))
             self.send(dual.agent(self.k).advance())
             self.finish_dual()
         else:
@@ -509,7 +503,7 @@ class DogNode(HerdingNode):
             return  # fault injection: this message is lost
         agent = self.ctrl.controller.agent(self.k)
         sec, nanosec = divmod(msg.key, 1_000_000_000)
-        key = self.period(sec + nanosec * 1e-9)  # stamp_to_sec of its header
+        key = self.scenario.period(sec + nanosec * 1e-9)  # stamp_to_sec of its header
         blocks = None
         if msg.block_dogs:
             flat = msg.blocks
@@ -556,7 +550,7 @@ class DogNode(HerdingNode):
             agent.done
             and agent.result is not None  # not a step given up
             and step is not None
-            and agent.key == self.period(step.frame.t)
+            and agent.key == self.scenario.period(step.frame.t)
             and self.published_key != agent.key
         ):
             self.published_key = agent.key

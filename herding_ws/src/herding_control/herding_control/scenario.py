@@ -147,6 +147,13 @@ class Scenario:
     def steps(self) -> int:
         return round(self.duration / self.dt)
 
+    def period(self, t: float) -> int:
+        """The control period of mocap time t (s): k for k dt <= t < (k + 1) dt, the one grid of
+        every dog and of a planner's nominals. Algorithm 1's messages are grouped by it, so dogs
+        that acted on different frames of one period (the mocap faster than control) still run
+        one step together; nominal_player sends the file's row k for every frame of period k."""
+        return math.floor(t / self.dt + 1e-6)
+
     def with_(self, **changes: Any) -> Scenario:
         return replace(self, **changes)
 

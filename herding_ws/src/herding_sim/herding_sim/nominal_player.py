@@ -18,7 +18,6 @@ so that none of them misses the first.
 
 from __future__ import annotations
 
-import math
 import time
 
 from geometry_msgs.msg import TwistStamped
@@ -113,7 +112,7 @@ class NominalPlayer(HerdingNode):
         if key == self.last_key:
             return
         self.last_key = key
-        k = math.floor(key * 1e-9 / self.scenario.dt + 1e-6)  # the dogs' period of it (dog_node.period)
+        k = self.scenario.period(key * 1e-9)  # the dogs' period of it
         if not 0 <= k < self.U.shape[0]:  # (the frame at the run's end, which no command follows: quietly)
             if k != self.U.shape[0] and not self.past_end:
                 self.get_logger().warning(f"a frame at t = {key * 1e-9:.2f} s is beyond the file: nothing sent")
