@@ -7,14 +7,26 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from herding_control.barrier import HerdingRows, Zones
-from herding_control.controllers import Controller, DogCommand, Problem, Setup
-from herding_control.dynamics import SheepGains
-from herding_control.registry import controller_class
-from herding_control.scenario import DualSettings, RobustSettings, Scenario, parse_scenario
+from herding_core.barrier import HerdingRows, Zones
+from herding_core.controllers import Controller, DogCommand, Problem, Setup
+from herding_core.dynamics import SheepGains
+from herding_core.registry import controller_class
+from herding_core.scenario import DualSettings, RobustSettings, Scenario, parse_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
-SCENARIOS = ROOT / "herding_ws" / "src" / "herding_sim" / "scenarios"
+
+
+def pytest_collection_modifyitems(config, items):
+    """A `stress` test runs only when -m names it (scripts/stress): it takes minutes."""
+    if "stress" in (config.getoption("-m") or ""):
+        return
+    skip = pytest.mark.skip(reason="a stress test: scripts/stress (or -m stress) runs it")
+    for item in items:
+        if "stress" in item.keywords:
+            item.add_marker(skip)
+
+
+SCENARIOS = ROOT / "herding_ws" / "src" / "herding_core" / "herding_core" / "scenarios"
 PAPER_GAINS = SheepGains(k_S=0.5, k_G=1.0, k_D=0.1, R_S=0.4)
 
 

@@ -3,7 +3,7 @@
 <package format="3">
   <name>herding_control</name>
   <version>0.1.0</version>
-  <description>Dog controllers for non-cooperative herding (Mohanty, Grover, Liu, Sycara): the ROS-free core (sheep dynamics, barrier constraints, centralized QP, one-dog-per-sheep and distributed dual subgradient) and the dog and unicycle bridge nodes.</description>
+  <description>The dog side of non-cooperative herding (Mohanty, Grover, Liu, Sycara): the dog node (each dog's controller, approach 2's multipliers over /herding/dual), the unicycle bridge (Khepera IV wheel commands), compose (several in one process), and their wire code (QoS, topics, parameters, CDR, the executor). The mathematics is herding_core's.</description>
   <maintainer email="herding@example.org">Herding stack maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -11,10 +11,8 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>herding_msgs</exec_depend>
+  <exec_depend>herding_core</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
-  <!-- proxsuite: `pip install proxsuite` (rosdep key python3-proxsuite-pip where defined). -->
-  <exec_depend>python3-proxsuite-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,7 +14,7 @@ setup(
     zip_safe=True,
     maintainer="Herding stack maintainers",
     maintainer_email="herding@example.org",
-    description="Dog controllers for non-cooperative herding: ROS-free core and rclpy nodes.",
+    description="Dog side of non-cooperative herding: the dog node, the unicycle bridge, compose, their wire code.",
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [

@@ -3,7 +3,7 @@
 <package format="3">
   <name>herding_sim</name>
   <version>0.1.0</version>
-  <description>The herding world: a sheep simulator that stands in for Vicon, sheep behaviour for real sheep robots, the monitor (breach check, metrics, markers, recording), the in-process simulator and the scenario library.</description>
+  <description>The sim side of the herding stack: a sheep simulator that stands in for Vicon, sheep behaviour for real sheep robots, the monitor (breach check, metrics, markers, recording, live view), the nominal player, and the launcher and `herd` command. The world and the in-process engine are herding_core's.</description>
   <maintainer email="herding@example.org">Herding stack maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -12,8 +12,11 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>herding_msgs</exec_depend>
+  <exec_depend>herding_core</exec_depend>
   <exec_depend>herding_control</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
+  <!-- bag.py reads .msg files with rosidl's parser (rosidl_adapter.parser). -->
+  <exec_depend>rosidl_adapter</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>

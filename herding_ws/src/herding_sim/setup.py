@@ -11,14 +11,13 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
-        ("share/" + package_name + "/scenarios", glob("scenarios/*.yaml")),
         ("share/" + package_name + "/config", glob("config/*.yaml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
     maintainer="Herding stack maintainers",
     maintainer_email="herding@example.org",
-    description="Herding world: sheep simulator, sheep behaviour, monitor, in-process simulator, scenarios.",
+    description="Sim side of the herding stack: sheep simulator and behaviour, monitor, nominal player, launcher.",
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [

@@ -1,5 +1,7 @@
-"""Dog controllers for non-cooperative herding.
+"""The dog side of the herding stack: rclpy nodes and their wire code.
 
-The modules other than the ``*_node``/``*_bridge`` ones are the ROS-free core: plain numpy
-(and proxsuite), importable and testable without rclpy or DDS.
+``dog_node``, ``unicycle_bridge`` and ``compose`` are the nodes; ``params`` and ``param_table``
+declare their parameters, ``qos``, ``topics``, ``wiring`` and ``lifecycle`` are the rclpy layer,
+and ``cdr``, ``frames`` and ``process`` are wire code without rclpy. The mathematics is
+herding_core's.
 """

@@ -18,8 +18,10 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from herding_control.estimation import stamp_ns
-from herding_control.scenario import MAX_COORDINATE
+from herding_core.dual_agent import DualMessage
+from herding_core.estimation import stamp_ns
+from herding_core.pose import quaternion_yaw, yaw_quaternion
+from herding_core.scenario import MAX_COORDINATE
 
 
 def stamp_to_sec(stamp: Any) -> float:  # a builtin_interfaces/Time
@@ -40,24 +42,6 @@ def time_key(t: float) -> int:
 def stamp_key(stamp: Any) -> int:
     """An exact key for a stamp (nanoseconds), for matching answers to frames."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
-
-
-def quaternion_yaw(qx: float, qy: float, qz: float, qw: float) -> float:
-    """The yaw of a quaternion (q.y * q.y, not q.y**2: C's pow differs from the product in the
-    last bit at times)."""
-    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-
-
-def yaw_quaternion(yaw: float) -> tuple[float, float]:
-    """(qz, qw) of a planar heading ``yaw`` (qx = qy = 0): what every pose this stack sends holds."""
-    return math.sin(0.5 * yaw), math.cos(0.5 * yaw)
-
-
-def heading_read_back(yaw: float) -> float:
-    """The heading a mocap reader gets back from a planar pose of heading ``yaw`` (its quaternion,
-    read as MocapPose.yaw reads it): ``yaw`` up to the last bits. The in-process engine steers
-    its unicycles by it, as a bridge does, so both engines compute the same numbers."""
-    return quaternion_yaw(0.0, 0.0, *yaw_quaternion(yaw))
 
 
 def yaw_of(q: Any) -> float:  # a geometry_msgs/Quaternion
@@ -682,3 +666,43 @@ def pose_is_finite(p: MocapPose) -> bool:
     if max(abs(p.x), abs(p.y), abs(p.z)) > MAX_COORDINATE:
         return False
     return abs(p.qx * p.qx + p.qy * p.qy + p.qz * p.qz + p.qw * p.qw - 1.0) < 0.1
+
+
+# --------------------------------------------------------------------------------------
+# A dog's multipliers (approach 2's DualMessage) and its status, as the dog node sends them
+# --------------------------------------------------------------------------------------
+
+BARRIER_UNKNOWN = -1  # herding_msgs/DogStatus.BARRIER_UNKNOWN (tests/nodes/test_msgs.py checks it)
+
+
+def serialize_dual_message(key: int, frame_id: str, dogs: Sequence[str], d: DualMessage) -> bytes:
+    """One agent message (``DualMessage``, dogs by index) as the herding_msgs/DualMultipliers of
+    the frame ``key`` (dogs by name); the relay's blocks flattened in the order of block_dogs."""
+    relay = d.blocks is not None
+    return serialize_dual(
+        key,
+        frame_id,
+        dogs[d.dog],
+        d.round,
+        d.mu.tolist(),
+        float(d.residual),
+        [dogs[k] for k in d.blocks] if d.blocks is not None else (),
+        np.concatenate(list(d.blocks.values())).tolist() if d.blocks is not None else (),
+        d.complete,
+        [dogs[k] for k in d.stand_ins] if relay else (),
+        d.resent,
+    )
+
+
+def dual_message(msg: DualFields, r: int, period: int, dog_index: dict[str, int]) -> DualMessage | None:
+    """The agent message of a multiplier message from dog r, for the control period ``period``;
+    None for a relay message whose blocks do not split among its dogs, or that names a stranger."""
+    blocks = None
+    if msg.block_dogs:
+        flat = msg.blocks
+        if flat.size % len(msg.block_dogs) or any(d not in dog_index for d in msg.block_dogs):
+            return None
+        parts = np.split(flat, len(msg.block_dogs))
+        blocks = {dog_index[d]: p for d, p in zip(msg.block_dogs, parts, strict=True)}
+    later = tuple(dog_index[d] for d in msg.stand_in_dogs if d in dog_index)
+    return DualMessage(r, period, msg.round, msg.mu, msg.residual, blocks, msg.complete, later, msg.resent)

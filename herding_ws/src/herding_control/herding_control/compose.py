@@ -15,7 +15,9 @@ from __future__ import annotations
 from rclpy.parameter import Parameter
 
 from herding_control.dog_node import DogNode
-from herding_control.ros_common import HerdingNode, ParameterError, declare, run_node
+from herding_control.lifecycle import HerdingNode, run_node
+from herding_control.param_table import COMPOSE
+from herding_control.params import ParameterError, declare_table
 from herding_control.unicycle_bridge import UnicycleBridge
 
 
@@ -23,11 +25,11 @@ def build() -> list[HerdingNode]:
     """The process's nodes: the host (its parameters ``dogs`` and ``bridges``), a controller per
     dog of ``dogs``, and its bridge."""
     host = HerdingNode("compose")
-    dogs = [d.strip() for d in declare(host, "dogs", "", "Dogs of this process, e.g. dog_0,dog_1.").split(",")]
-    dogs = [d for d in dogs if d]
+    p = declare_table(host, COMPOSE)
+    dogs = [d.strip() for d in p["dogs"].split(",") if d.strip()]
     if not dogs:
         raise ParameterError("parameter 'dogs': required (e.g. -p dogs:=dog_0,dog_1)")
-    bridges = declare(host, "bridges", True, "Also run each dog's unicycle bridge here.")
+    bridges = p["bridges"]
     nodes: list[HerdingNode] = [host]
     for d in dogs:  # the process's -p parameters reach every node; each has its own name
         own = [Parameter("name", value=d), Parameter("colocated_dogs", value=dogs)]

@@ -21,21 +21,13 @@ from rclpy.qos import HistoryPolicy, QoSProfile
 
 from herding_control.cdr import MocapPose, PlanarTwist, parse_twist, pose_is_finite, serialize_twist, serialize_wheels
 from herding_control.executor import on_demand, take_queued
-from herding_control.ros_common import (
-    COMMAND_PUB_QOS,
-    COMMAND_QOS,
-    POSE_QOS,
-    QUIET_PUB,
-    HerdingNode,
-    cmd_vel_topic,
-    common_parameters,
-    declare,
-    run_node,
-    setpoint_topic,
-    subscribe_mocap,
-    wheel_topic,
-)
-from herding_control.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
+from herding_control.lifecycle import HerdingNode, run_node
+from herding_control.param_table import BRIDGE
+from herding_control.params import common_parameters, declare_table
+from herding_control.qos import COMMAND_PUB_QOS, COMMAND_QOS, POSE_QOS, QUIET_PUB
+from herding_control.subscriptions import subscribe_mocap
+from herding_control.topics import cmd_vel_topic, setpoint_topic, wheel_topic
+from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import WheelSpeeds
 
 # The bridge's pose reader keeps this many poses (best effort, as every pose reader): the poses
@@ -54,23 +46,11 @@ class UnicycleBridge(HerdingNode):
         common = common_parameters(self)
         s = common.scenario
         self.name = common.name
-        self.d = declare(self, "lookahead", s.lookahead, "Near-identity map distance d, m.", lo=1e-3, hi=1.0)
-        self.timeout = declare(
-            self, "timeout", 0.5, "Seconds without a setpoint before commanding zero.", lo=0.01, hi=60.0
-        )
-        default = Khepera()
+        p = declare_table(self, BRIDGE, s)
+        self.d, self.timeout = p["lookahead"], p["timeout"]
         self.robot = Khepera(
-            wheel_base=declare(
-                self, "wheel_base", default.wheel_base, "Distance between the wheels, m.", lo=0.01, hi=1.0
-            ),
-            wheel_radius=default.wheel_radius,
-            speed_unit=declare(
-                self, "speed_unit", default.speed_unit, "m/s of rim speed per Khepera speed unit.", lo=1e-6, hi=1.0
-            ),
-            max_wheel_speed=declare(
-                self, "max_wheel_speed", default.max_wheel_speed, "Rim speed limit, m/s.", lo=0.01, hi=5.0
-            ),
-        )
+            wheel_base=p["wheel_base"], speed_unit=p["speed_unit"], max_wheel_speed=p["max_wheel_speed"]
+        )  # the wheel radius: Khepera's
         self.yaw: float | None = None
         self.frame_sync = common.frame_sync
         self.yaw_at: OrderedDict[int, float] = OrderedDict()  # heading by pose stamp

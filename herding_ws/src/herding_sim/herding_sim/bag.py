@@ -2,16 +2,18 @@
 
 ``ros2 bag info run.mcap`` and Foxglove read the result. Messages arrive already serialized
 (raw subscriptions), so recording costs no deserialization. Chunks are small and the file is
-flushed after each, so a run that ends abruptly keeps everything up to its last chunk.
+flushed after each, so a run that ends abruptly keeps everything up to its last chunk. A schema
+is the .msg text of its type and of every type it names, each found through the ament index and
+read by rosidl's own .msg parser (rosidl_adapter), as rosbag2 writes it.
 """
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
 from mcap.writer import CompressionType, Writer
+from rosidl_adapter.parser import parse_message_string
 
 _SEP = "=" * 80
 
@@ -21,21 +23,12 @@ def _msg_file(type_name: str) -> Path:
     return Path(get_package_share_directory(pkg)) / "msg" / f"{name}.msg"
 
 
-def _dependencies(text: str, own_pkg: str) -> list[str]:
-    deps = []
-    for line in text.splitlines():
-        line = line.split("#", 1)[0].strip()
-        if not line or "=" in line.split()[0]:
-            continue
-        field_type = re.sub(r"(\[.*\]|<=\d+)$", "", line.split()[0])
-        field_type = re.sub(r"<=\d+", "", field_type)
-        if "/" in field_type:
-            deps.append(field_type if "/msg/" in field_type else field_type.replace("/", "/msg/"))
-        elif field_type[0].isupper() and field_type not in ("Header",):
-            deps.append(f"{own_pkg}/msg/{field_type}")
-        elif field_type == "Header":
-            deps.append("std_msgs/msg/Header")
-    return deps
+def _dependencies(text: str, type_name: str) -> list[str]:
+    """The message types the fields of ``type_name`` (its .msg ``text``) name, in field order, as
+    rosidl's own parser reads them (``Header`` is std_msgs', a bare type the package's own)."""
+    pkg, _, name = type_name.partition("/msg/")
+    spec = parse_message_string(pkg, name, text)
+    return [f"{f.type.pkg_name}/msg/{f.type.type}" for f in spec.fields if not f.type.is_primitive_type()]
 
 
 def message_definition(type_name: str) -> str:
@@ -43,7 +36,7 @@ def message_definition(type_name: str) -> str:
     main = _msg_file(type_name).read_text()
     out = [main.rstrip("\n")]
     seen = {type_name}
-    queue = _dependencies(main, type_name.split("/")[0])
+    queue = _dependencies(main, type_name)
     while queue:
         dep = queue.pop(0)
         if dep in seen:
@@ -51,7 +44,7 @@ def message_definition(type_name: str) -> str:
         seen.add(dep)
         text = _msg_file(dep).read_text()
         out.append(f"{_SEP}\nMSG: {dep.replace('/msg/', '/')}\n{text.rstrip(chr(10))}")
-        queue.extend(_dependencies(text, dep.split("/")[0]))
+        queue.extend(_dependencies(text, dep))
     return "\n".join(out) + "\n"
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from herding_control.scenario import Scenario
+from herding_core.scenario import Scenario
 
 DROPPABLE = ("/herding/dual",)
 

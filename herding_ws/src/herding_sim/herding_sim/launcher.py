@@ -22,16 +22,15 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from herding_control.scenario import Scenario
+from herding_control.process import PARENT_ENV, STACK_SIGNAL
+from herding_core.scenario import Scenario
 from herding_sim.bag import bag_is_complete, recover_bag
 from herding_sim.netns import LabNetwork
 from herding_sim.outputs import write_atomic
 
-PARENT_ENV = "HERDING_PARENT_PID"  # = ros_common.PARENT_ENV (not imported: the launcher needs no rclpy)
-STACK_SIGNAL = signal.SIGUSR1  # = ros_common.STACK_SIGNAL: a node writes its threads' stacks to its log
 STACK_WAIT = 0.5  # s a stuck process is given to write them before it is killed
 # What faulthandler's watchdog writes as it ends a process (run_node arms it for the DDS teardown,
-# ros_common.TEARDOWN_TIMEOUT, after close() has written everything the node owes).
+# process.TEARDOWN_TIMEOUT, after close() has written everything the node owes).
 WATCHDOG_MARK = re.compile(rb"Timeout \((\d+:\d\d:\d\d(?:\.\d+)?)\)!")
 # Whole mocap frames (herding_msgs/NamedPoseArray) from the simulator to the dogs: one message
 # per frame instead of one per body (the per-body topics stay, for the bridges and the bag).

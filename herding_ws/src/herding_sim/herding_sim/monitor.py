@@ -21,7 +21,6 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 
-from herding_control.barrier import hdef
 from herding_control.cdr import (
     MocapPose,
     PlanarTwist,
@@ -32,32 +31,29 @@ from herding_control.cdr import (
     parse_twist,
     read_frame,
 )
-from herding_control.ros_common import (
+from herding_control.frames import FrameAssembler
+from herding_control.lifecycle import HerdingNode, run_node
+from herding_control.params import ParameterError, common_parameters, declare_table
+from herding_control.qos import FRAME_HISTORY, LATCHED_QOS, QUIET_SUB
+from herding_control.topics import (
     DUAL_TOPIC,
-    FRAME_HISTORY,
-    LATCHED_QOS,
     MARKERS_TOPIC,
-    QUIET_SUB,
     STATUS_TOPIC,
     WORLD_FRAME,
-    FrameAssembler,
-    HerdingNode,
-    ParameterError,
     cmd_vel_topic,
-    common_parameters,
-    declare,
     nominal_topic,
     pose_topic,
-    run_node,
     setpoint_topic,
     wheel_topic,
 )
+from herding_core.barrier import hdef
+from herding_core.summary import BreachLog, CommandRecord, summarize
 from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
 from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
 from herding_sim.markers import ARROW, CYLINDER, LINE_LIST, LINE_STRIP, SPHERE, Mark, serialize_marker_array
 from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_atomic, write_summary
-from herding_sim.summary import BreachLog, CommandRecord, summarize
+from herding_sim.param_table import MONITOR
 
 # Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
 # reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
@@ -108,52 +104,15 @@ class Monitor(HerdingNode):
         super().__init__("monitor")
         common = common_parameters(self, need_name=False)
         s = self.scenario = common.scenario
-        out = declare(self, "out_dir", "", "Folder for run.mcap, trajectory.csv, summary.json and plots.")
-        if not out:
+        p = declare_table(self, MONITOR, s)
+        if not p["out_dir"]:
             raise ParameterError("parameter 'out_dir': required")
-        self.out = Path(out)
+        self.out = Path(p["out_dir"])
         self.out.mkdir(parents=True, exist_ok=True)
-        self.record = declare(self, "record", True, "Record every topic to run.mcap.")
-        self.plots = declare(self, "plots", True, "Draw the run's figures at the end (trajectories, h, speeds).")
-        self.animate = declare(self, "animate", False, "Also write run.gif at the end.")
-        self.marker_period = declare(
-            self,
-            "marker_period",
-            0.1,
-            "Wall seconds between marker updates (at least five times what building one costs).",
-            lo=0.0,
-            hi=60.0,
-        )
-        live_port = declare(
-            self,
-            "live_port",
-            0,
-            "Serve the run over the Foxglove WebSocket protocol on this port (0: off).",
-            lo=0,
-            hi=65535,
-            integer=True,
-        )
-        live_host = declare(self, "live_host", "127.0.0.1", "Address the live view listens on.")
-        self.live_all = declare(
-            self, "live_all_topics", False, "Serve every recorded topic live, not only the scene and the status."
-        )
-        self.record_nominal = declare(
-            self,
-            "record_nominal",
-            False,
-            "Also record each dog's /<dog>/nominal_velocity (a planner's nominals; herd run --nominal).",
-            read_only=True,
-        )
-        self.wait_for_writers = declare(
-            self,
-            "wait_for_writers",
-            0.0,
-            "Seconds to wait, before reading any pose, for every command, status and multiplier "
-            "writer to match (a simulator starts on the monitor's pose readers, so nothing the "
-            "nodes send is missed); 0: read poses at once (a mocap driver that does not wait).",
-            lo=0.0,
-            hi=3600.0,
-        )
+        self.record, self.plots, self.animate = p["record"], p["plots"], p["animate"]
+        self.marker_period, live_port, live_host = p["marker_period"], p["live_port"], p["live_host"]
+        self.live_all, self.record_nominal = p["live_all_topics"], p["record_nominal"]
+        self.wait_for_writers = p["wait_for_writers"]
         self.live: LiveView | None = None
         live_channels = [(MARKERS_TOPIC, MARKERS_TYPE)]  # what the live view will serve: (topic, type)
         self.sheep = [b.name for b in s.sheep]

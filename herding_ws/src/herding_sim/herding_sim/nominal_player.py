@@ -23,20 +23,14 @@ import time
 from geometry_msgs.msg import TwistStamped
 
 from herding_control.cdr import MocapPose, WholeFrame, serialize_twist
-from herding_control.registry import controller_class
-from herding_control.ros_common import (
-    COMMAND_PUB_QOS,
-    QUIET_PUB,
-    WORLD_FRAME,
-    HerdingNode,
-    ParameterError,
-    common_parameters,
-    declare,
-    nominal_topic,
-    run_node,
-    subscribe_mocap,
-)
-from herding_sim.engine import load_velocities
+from herding_control.lifecycle import HerdingNode, run_node
+from herding_control.params import ParameterError, common_parameters, declare_table
+from herding_control.qos import COMMAND_PUB_QOS, QUIET_PUB
+from herding_control.subscriptions import subscribe_mocap
+from herding_control.topics import WORLD_FRAME, nominal_topic
+from herding_core.engine import load_velocities
+from herding_core.registry import controller_class
+from herding_sim.param_table import NOMINAL_PLAYER
 
 READY_TIMEOUT = 10.0  # s to wait for the dogs' readers before playing anyway
 
@@ -46,9 +40,8 @@ class NominalPlayer(HerdingNode):
         super().__init__("nominal_player")
         self.common = common_parameters(self, need_name=False)
         s = self.scenario = self.common.scenario
-        path = declare(
-            self, "nominal", "", "File of nominal velocities: .npy of (steps, dogs, 2), m/s.", read_only=True
-        )
+        p = declare_table(self, NOMINAL_PLAYER, s)
+        path = p["nominal"]
         if not path:
             raise ParameterError("parameter 'nominal': required (e.g. -p nominal:=velocities.npy)")
         try:
@@ -63,16 +56,7 @@ class NominalPlayer(HerdingNode):
         # each dog's nominal is read by the dogs whose QP takes it (every dog where the QP is joint)
         takes = controller_class(s.controller).nominals_read
         n = len(self.dogs)
-        others = declare(
-            self,
-            "other_readers",
-            0,
-            "Readers of each nominal topic besides the dogs (a recorder) to wait for before playing.",
-            lo=0,
-            hi=1000,
-            integer=True,
-            read_only=True,
-        )
+        others = p["other_readers"]
         self.readers = [others + sum(r in takes([k], n) for k in range(n)) for r in range(n)]
         self.last_key = -1
         self.past_end = False

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from herding_control.barrier import clearance
-from herding_sim.summary import breaches
-from herding_sim.world import body_yaws
+from herding_core.barrier import clearance
+from herding_core.summary import breaches
+from herding_core.world import body_yaws
 
 DOG_COLOR = "tab:blue"
 SHEEP_COLOR = "tab:red"

@@ -11,17 +11,12 @@ import numpy as np
 from geometry_msgs.msg import TwistStamped
 
 from herding_control.cdr import MocapPose
-from herding_control.ros_common import (
-    COMMAND_PUB_QOS,
-    WORLD_FRAME,
-    FrameAssembler,
-    HerdingNode,
-    ParameterError,
-    common_parameters,
-    run_node,
-    setpoint_topic,
-    subscribe_mocap,
-)
+from herding_control.frames import FrameAssembler
+from herding_control.lifecycle import HerdingNode, run_node
+from herding_control.params import ParameterError, common_parameters
+from herding_control.qos import COMMAND_PUB_QOS
+from herding_control.subscriptions import subscribe_mocap
+from herding_control.topics import WORLD_FRAME, setpoint_topic
 
 
 class SheepNode(HerdingNode):

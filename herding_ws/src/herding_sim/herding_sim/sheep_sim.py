@@ -31,31 +31,18 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Empty
 
 from herding_control.cdr import PlanarTwist, parse_twist, serialize_frame, serialize_pose, time_key
-from herding_control.ros_common import (
-    DUAL_TOPIC,
-    FRAME_PUB_QOS,
-    POSE_QOS,
-    QUIET_PUB,
-    WORLD_FRAME,
-    HerdingNode,
-    ParameterError,
-    alive_topic,
-    cmd_vel_topic,
-    common_parameters,
-    declare,
-    liveliness_qos,
-    pose_topic,
-    run_node,
-    setpoint_topic,
-    watch_liveliness,
-)
+from herding_control.lifecycle import HerdingNode, run_node
+from herding_control.params import ParameterError, common_parameters, declare_table
+from herding_control.qos import FRAME_PUB_QOS, POSE_QOS, QUIET_PUB, liveliness_qos
+from herding_control.subscriptions import watch_liveliness
+from herding_control.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
+from herding_core.integrate import IntegrationError
+from herding_core.world import World, body_yaws
 from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
-from herding_sim.integrate import IntegrationError
 from herding_sim.outputs import write_atomic
-from herding_sim.world import World, body_yaws
+from herding_sim.param_table import SHEEP_SIM
 
-CLOCKS = ("lockstep", "realtime")
 HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
 FRAME_ACK_WAIT = 10.0  # s the simulator waits at the end for its frames' reliable readers
 RESEND_FIRST = 0.5  # s between re-sends of frame 0 until every live dog has answered it
@@ -76,30 +63,9 @@ class SheepSim(HerdingNode):
         super().__init__("sheep_sim")
         common = common_parameters(self, need_name=False)
         s = self.scenario = common.scenario
-        self.clock_mode = declare(self, "clock", "lockstep", f"Simulation clock ({' | '.join(CLOCKS)}).")
-        if self.clock_mode not in CLOCKS:
-            raise ParameterError(f"parameter 'clock': must be one of {', '.join(CLOCKS)}; got {self.clock_mode!r}")
-        self.command_timeout = declare(
-            self,
-            "command_timeout",
-            30.0 if self.clock_mode == "lockstep" else 0.5,
-            "Seconds to wait for a live dog's command (lockstep: a last resort) or to hold one (realtime).",
-            lo=1e-3,
-            hi=600.0,
-        )
-        self.noise = declare(
-            self, "pose_noise", 0.0, "Std of Gaussian noise on published positions, m.", lo=0.0, hi=1.0
-        )
-        self.latency = declare(self, "latency", 0.0, "Delay before a frame is published, s.", lo=0.0, hi=5.0)
-        rate = declare(
-            self,
-            "mocap_rate",
-            0.0,
-            "Pose frames per second (a Vicon's 100 Hz); 0: one per control period (1/dt). A whole "
-            "number of frames per period: the dogs answer every one that starts a period.",
-            lo=0.0,
-            hi=1000.0,
-        )
+        p = declare_table(self, SHEEP_SIM, s)
+        self.clock_mode, self.command_timeout = p["clock"], p["command_timeout"]
+        self.noise, self.latency, rate = p["pose_noise"], p["latency"], p["mocap_rate"]
         self.sub = max(1, round(rate * s.dt)) if rate > 0 else 1
         if rate > 0 and abs(self.sub - rate * s.dt) > 1e-6:
             raise ParameterError(
@@ -107,49 +73,15 @@ class SheepSim(HerdingNode):
                 f"(dt = {s.dt:g} s)"
             )
         self.j = 0  # mocap frames since the last control frame
-        self.expected = declare(
-            self,
-            "expected_subscribers",
-            len(s.dogs),
-            "Subscribers each sheep pose topic must have before frame 0 (dogs + monitor).",
-            lo=0,
-            hi=10000,
-            integer=True,
-        )
-        self.expected_frame = declare(
-            self,
-            "expected_frame_subscribers",
-            0,
-            "Subscribers frame_topic must have before frame 0 (the dogs that read whole frames).",
-            lo=0,
-            hi=10000,
-            integer=True,
-        )
-        self.expected_bridge = declare(
-            self,
-            "expected_bridge_subscribers",
-            1 if s.kinematics == "unicycle" else 0,
-            "Subscribers each dog's pose topic must have before frame 0 besides expected_subscribers "
-            "(its bridge; unicycles need one to move).",
-            lo=0,
-            hi=10000,
-            integer=True,
-        )
-        self.discovery_timeout = declare(
-            self, "discovery_timeout", 30.0, "Seconds to wait for the graph.", lo=0.0, hi=3600.0
-        )
-        self.out_dir = declare(self, "out_dir", "", "Folder for sim_summary.json and progress (optional).")
-        seed = declare(self, "seed", 0, "Seed of the pose noise.", lo=0, hi=2**31 - 1, integer=True)
+        self.expected, self.expected_frame = p["expected_subscribers"], p["expected_frame_subscribers"]
+        self.expected_bridge, self.discovery_timeout = p["expected_bridge_subscribers"], p["discovery_timeout"]
+        self.out_dir, seed = p["out_dir"], p["seed"]
         bodies = [b.name for b in s.sheep + s.dogs]
         try:
-            self.freeze = parse_windows(
-                declare(self, "fault_freeze", "", "Fault: 'body@t:d,...' poses not published in [t, t+d)."), True
-            )
-            self.nan = parse_windows(declare(self, "fault_nan", "", "Fault: 'body@t,...' a NaN pose at t."), False)
-            kills = declare(
-                self, "fault_kill", "", "Fault: 'process@t,...' the launcher kills at t; the frame is held for it."
-            )
-            self.kills = sorted(((name, t) for name, t, _ in parse_windows(kills, False)), key=lambda x: x[1])
+            self.freeze = parse_windows(p["fault_freeze"], True)
+            self.nan = parse_windows(p["fault_nan"], False)
+            kills = parse_windows(p["fault_kill"], False)
+            self.kills = sorted(((name, t) for name, t, _ in kills), key=lambda x: x[1])
         except ValueError:
             raise ParameterError(
                 "parameters 'fault_freeze'/'fault_nan': expected 'body@t:d,...' / 'body@t,...'"

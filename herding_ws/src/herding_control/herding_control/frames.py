@@ -1,0 +1,186 @@
+"""Mocap poses into frames: the poses of one instant, each body's newest, and what is stale.
+
+Plain Python and numpy: testable without DDS.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from herding_control.cdr import MocapPose, WholeFrame, pose_is_finite
+
+
+@dataclass
+class Frame:
+    """One complete mocap frame: every body's latest pose, all newer than the previous frame."""
+
+    key: int  # stamp in ns (the newest body stamp)
+    t: float
+    x: np.ndarray  # (N, 2) in the order of the assembler's names
+    yaw: np.ndarray  # (N,)
+    stale: dict[str, float] = field(default_factory=dict)  # body -> age (s) of the pose used for it
+
+
+FRAME_SYNC = ("exact", "latest")
+
+
+class FrameAssembler:
+    """Collects poses per body (``MocapPose``, or PoseStamped) and yields complete frames.
+
+    - ``exact`` (the simulator, or a driver that stamps a whole mocap frame once): a frame is
+      the set of poses that carry the same stamp, yielded once every body has one, in stamp
+      order, even when callbacks arrive interleaved across frames.
+    - ``latest`` (a driver whose bodies' stamps differ): a frame is every body's latest pose,
+      yielded once every body has a pose newer than the previous frame; the newest stamp names it.
+
+    Non-finite poses and poses not newer than the body's last one are dropped and counted.
+    """
+
+    MAX_PENDING = 64
+
+    def __init__(self, names: list[str], sync: str = "exact"):
+        if sync not in FRAME_SYNC:
+            raise ValueError(f"frame sync must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
+        self.names = list(names)
+        self.sync = sync
+        self._latest: dict[str, MocapPose] = {}
+        self._latest_whole: tuple[WholeFrame, np.ndarray] | None = None  # poses not yet in _latest
+        self._key = {n: -1 for n in self.names}
+        self._pending: dict[int, dict[str, MocapPose]] = {}
+        self._since: dict[int, float] = {}  # wall time the first pose of each stamp arrived
+        self.last_frame_key = -1
+        self.dropped_nonfinite = 0
+        self.dropped_old = 0
+        self._named = set(self.names)
+        self._index: dict[tuple[str, ...], np.ndarray] = {}  # a frame's names -> where each of ours is in it
+
+    @property
+    def latest(self) -> dict[str, MocapPose]:
+        """Each body's latest pose. Those of a whole frame go in when first asked for: a frame
+        complete and sound needs none of them (``add_frame``)."""
+        if self._latest_whole is not None:
+            whole, idx = self._latest_whole
+            self._latest_whole = None
+            poses = whole.poses
+            self._latest.update(zip(self.names, [poses[i] for i in idx], strict=True))
+        return self._latest
+
+    def add(self, name: str, msg: MocapPose | Any | None) -> Frame | None:
+        """A body's pose, a ``MocapPose`` or what ``MocapPose.of`` reads (a PoseStamped); None: a
+        message that could not be read, counted as garbage."""
+        if msg is not None and not isinstance(msg, MocapPose):
+            msg = MocapPose.of(msg)
+        if msg is None or not pose_is_finite(msg):
+            self.dropped_nonfinite += 1
+            return None
+        key = msg.key
+        if key == self._key[name]:
+            return None  # the same pose again (a simulator re-sends frame 0 until everyone has it)
+        if key < self._key[name]:
+            self.dropped_old += 1
+            return None
+        self._key[name] = key
+        self.latest[name] = msg
+        self._since.setdefault(key, time.monotonic())
+        if len(self._since) > self.MAX_PENDING:
+            self._since.pop(min(self._since))
+        if self.sync == "exact":
+            if key <= self.last_frame_key:
+                return None
+            bucket = self._pending.setdefault(key, {})
+            bucket[name] = msg
+            if len(bucket) < len(self.names):
+                if len(self._pending) > self.MAX_PENDING:
+                    self._pending.pop(min(self._pending))
+                return None
+            self._forget_through(key)
+            return self._frame(key, [bucket[n] for n in self.names])
+        if len(self.latest) < len(self.names) or min(self._key.values()) <= self.last_frame_key:
+            return None
+        newest = max(self.names, key=lambda n: self._key[n])
+        return self._frame(self._key[newest], [self.latest[n] for n in self.names])
+
+    def add_frame(self, whole: WholeFrame) -> list[Frame]:
+        """A whole mocap frame (NamedPoseArray) at once: the frames that ``add`` would yield for
+        its bodies in turn. Where it holds every body, each sound and newer than the last frame,
+        in ``exact`` sync (the simulator's), that takes no Python call per body."""
+        idx = self._index.get(whole.names)
+        if idx is None:
+            where = {n: i for i, n in enumerate(whole.names)}
+            idx = self._index[whole.names] = np.array([where.get(n, -1) for n in self.names], dtype=int)
+        key = whole.key
+        if (
+            self.sync == "exact"
+            and key > self.last_frame_key
+            and key not in self._pending
+            and idx.min() >= 0
+            and bool(whole.ok[idx].all())
+            and max(self._key.values()) < key
+        ):
+            self._key.update(dict.fromkeys(self.names, key))
+            self._latest_whole = (whole, idx)
+            if self._pending or self._since:
+                self._forget_through(key)
+            self.last_frame_key = key
+            return [Frame(key, key * 1e-9, whole.xy[idx], whole.yaw[idx])]
+        out = []
+        for body, pose in zip(whole.names, whole.poses, strict=True):
+            if body in self._named:
+                frame = self.add(body, pose)
+                if frame is not None:
+                    out.append(frame)
+        return out
+
+    def has_partial(self) -> bool:
+        """Some body's pose of a frame not yet yielded is here, and the frame is not complete: what
+        ``flush_partial`` may complete later (a whole sound frame leaves nothing partial)."""
+        if self.sync == "exact":
+            return any(k > self.last_frame_key for k in self._pending)
+        fresh = sum(self._key[n] > self.last_frame_key for n in self.names)
+        return 0 < fresh < len(self.names)
+
+    def flush_partial(self, wait: float) -> Frame | None:
+        """The oldest pending frame, once it has waited ``wait`` s (wall) for bodies that have not
+        come (a frozen or dropped marker): completed with those bodies' last poses, which the
+        frame lists in ``stale`` with their age. None when nothing is due, or a body was never seen."""
+        if self.sync == "exact":
+            now = time.monotonic()
+            due = [k for k in self._pending if k > self.last_frame_key and now - self._since.get(k, -np.inf) >= wait]
+            if not due:
+                return None
+            key = min(due)
+            bucket = self._pending[key]
+            missing = [n for n in self.names if n not in bucket]
+            if any(n not in self.latest for n in missing):
+                return None
+            poses = [bucket.get(n) or self.latest[n] for n in self.names]
+            self._forget_through(key)
+        else:
+            if len(self.latest) < len(self.names):
+                return None
+            fresh = [n for n in self.names if self._key[n] > self.last_frame_key]
+            if not fresh or len(fresh) == len(self.names):
+                return None
+            key = max(self._key[n] for n in fresh)
+            if time.monotonic() - self._since.get(key, time.monotonic()) < wait:
+                return None
+            poses = [self.latest[n] for n in self.names]
+        frame = self._frame(key, poses)
+        frame.stale = {n: (key - p.key) * 1e-9 for n, p in zip(self.names, poses, strict=True) if p.key != key}
+        return frame
+
+    def _forget_through(self, key: int) -> None:
+        """Pending frames up to ``key`` are done (yielded, or overtaken by it)."""
+        self._pending = {k: v for k, v in self._pending.items() if k > key}
+        self._since = {k: v for k, v in self._since.items() if k > key}
+
+    def _frame(self, key: int, poses: list[MocapPose]) -> Frame:
+        self.last_frame_key = key
+        x = np.array([[p.x, p.y] for p in poses])
+        yaw = np.array([p.yaw for p in poses])
+        newest = max(p.key for p in poses)
+        return Frame(newest, newest * 1e-9, x, yaw)

@@ -1,0 +1,117 @@
+"""Declaring a node's parameter table (``param_table``): descriptors with ranges, refusal by
+name, and the parameters every node takes."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from typing import Any
+
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.node import Node
+
+from herding_control.param_table import COMMON, DOG, Param
+from herding_core.registry import scenario_controller
+from herding_core.scenario import Scenario, ScenarioError, load_scenario, with_mode
+
+
+def descriptor(
+    description: str,
+    *,
+    read_only: bool = False,
+    lo: float | None = None,
+    hi: float | None = None,
+    integer: bool = False,
+) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    if lo is not None or hi is not None:
+        if integer:
+            d.integer_range = [IntegerRange(from_value=int(lo), to_value=int(hi), step=1)]
+        else:
+            d.floating_point_range = [FloatingPointRange(from_value=float(lo), to_value=float(hi), step=0.0)]
+    return d
+
+
+class ParameterError(ValueError):
+    """A parameter the node cannot start with; the message names it."""
+
+
+def declare(node: Node, p: Param, scenario: Scenario | None = None, values: dict[str, Any] | None = None) -> Any:
+    """Declare one parameter of a table with its descriptor (and range); a value out of its range
+    or its choices is refused by name."""
+    default = p.default_for(scenario, values or {})
+    d = descriptor(p.description, read_only=p.read_only, lo=p.lo, hi=p.hi, integer=p.integer)
+    try:
+        value = node.declare_parameter(p.name, default, d).value
+    except Exception as e:  # rclpy raises InvalidParameterValueException and friends
+        raise ParameterError(f"parameter '{p.name}': {e}") from None
+    why = p.refusal(value)
+    if why:
+        raise ParameterError(f"parameter '{p.name}': {why}")
+    return value
+
+
+def declare_table(node: Node, table: Sequence[Param], scenario: Scenario | None = None) -> dict[str, Any]:
+    """Declare every parameter of ``table`` in order (a default may read the scenario and the values
+    before it); their values by name."""
+    values: dict[str, Any] = {}
+    for p in table:
+        values[p.name] = declare(node, p, scenario, values)
+    return values
+
+
+@dataclass
+class Common:
+    scenario: Scenario
+    name: str
+    mocap_prefix: str
+    frame_sync: str
+    frame_topic: str = ""  # whole frames (NamedPoseArray) in place of the per-body topics; "": those
+
+
+def common_parameters(node: Node, need_name: bool = True) -> Common:
+    """The parameters every node takes (``param_table.COMMON``): ``scenario`` (file), ``name``
+    (body), how it reads the mocap, and the scenario's mode and top speed overridden."""
+    v = declare_table(node, COMMON)
+    path, name, prefix = v["scenario"], v["name"], v["mocap_prefix"]
+    if not path:
+        raise ParameterError("parameter 'scenario': required (e.g. -p scenario:=paper_2v2.yaml)")
+    try:
+        scenario = load_scenario(path)
+        scenario_controller(scenario)
+    except ScenarioError as e:
+        raise ParameterError(f"parameter 'scenario': {e}") from None
+    try:
+        scenario = with_mode(scenario, v["mode"], v["max_speed"] or None)
+    except ScenarioError as e:
+        raise ParameterError(f"parameters 'mode'/'max_speed': {e}") from None
+    if need_name:
+        bodies = [b.name for b in scenario.sheep + scenario.dogs]
+        if name not in bodies:
+            raise ParameterError(f"parameter 'name': {name!r} is not a body of {path} (bodies: {', '.join(bodies)})")
+    if not prefix.startswith("/"):
+        raise ParameterError(f"parameter 'mocap_prefix': must be an absolute topic prefix, got {prefix!r}")
+    frame_topic = v["frame_topic"]
+    if frame_topic and not frame_topic.startswith("/"):
+        raise ParameterError(f"parameter 'frame_topic': must be an absolute topic name, got {frame_topic!r}")
+    return Common(scenario, name, prefix, v["frame_sync"], frame_topic)
+
+
+def dog_parameters(node: Node) -> tuple[Common, Scenario, dict[str, Any]]:
+    """A dog node's parameters (``param_table.DOG`` on top of ``COMMON``): its common ones, the
+    scenario with the dog's overrides (the controller; Algorithm 1's settings, the graph and the QoS
+    staying the scenario's, which every dog and the recorder must share), and the values by name."""
+    common = common_parameters(node)
+    s = common.scenario
+    p = declare_table(node, DOG, s)
+    dual = replace(s.dual, **{k: p[f"dual.{k}"] for k in ("K_max", "tol", "step", "gamma0", "round_timeout")})
+    s = s.with_(controller=p["controller"] or s.controller, dual=dual)
+    if p["nominal.external"] and s.mode != "robust":
+        raise ParameterError(
+            "parameter 'nominal.external': a nominal from outside is the robust QP's; the scenario's "
+            f"mode is {s.mode} (set mode: robust)"
+        )
+    dogs = [b.name for b in s.dogs]
+    if common.name not in dogs:
+        raise ParameterError(f"parameter 'name': {common.name!r} is not a dog of the scenario ({', '.join(dogs)})")
+    return common, s, p

@@ -1,0 +1,216 @@
+"""The in-process closed loop: the same core as the ROS graph, with no transport.
+
+Every dt the controller sees the frame, its commands are held for the period, and the world
+is integrated accurately over it (``World``). The result is a ``Run``: every frame, command,
+barrier value and solver outcome, ready for ``outputs.write_run``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from herding_core.barrier import hdef
+from herding_core.controllers import DogCommand
+from herding_core.estimation import VelocityEstimator, stamp_time
+from herding_core.herding import HerdingController, velocities
+from herding_core.integrate import IntegrationError
+from herding_core.pose import heading_read_back
+from herding_core.qp import QPStatus
+from herding_core.scenario import Scenario
+from herding_core.summary import CommandRecord, summarize
+from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
+from herding_core.world import World, dog_yaws
+
+
+@dataclass
+class Run:
+    scenario: Scenario
+    t: list[float] = field(default_factory=list)
+    x_S: list[np.ndarray] = field(default_factory=list)
+    x_D: list[np.ndarray] = field(default_factory=list)
+    theta: list[np.ndarray] = field(default_factory=list)
+    h: list[np.ndarray] = field(default_factory=list)  # (m, Z) per frame
+    commands: list[list[DogCommand]] = field(default_factory=list)  # every dog's command, per step
+    min_clearance: float = np.inf  # over every accepted integrator step (between frames too)
+    substeps: int = 0
+    wall_time: float = 0.0
+    ended: str = "completed"
+    notes: list[str] = field(default_factory=list)
+    poles: dict = field(default_factory=dict)
+    assignment: dict = field(default_factory=dict)
+    nominal_from_outside: bool = False  # simulate(nominal=...): every step's nominal was given
+
+    @property
+    def u_cmd(self) -> list[np.ndarray]:
+        """(n, 2) world velocities sent (speed-limited), per step."""
+        return [velocities(c, sent=True) for c in self.commands]
+
+    @property
+    def speed_asked(self) -> list[np.ndarray]:
+        """(n,) |u| the controller asked for, per step."""
+        return [np.hypot(*velocities(c).T) for c in self.commands]
+
+    def summary(self) -> dict:
+        own = 0 if self.nominal_from_outside else None  # a given nominal is finite at every step
+        records = [CommandRecord.of(k, j, c, own) for k, step in enumerate(self.commands) for j, c in enumerate(step)]
+        return summarize(
+            self.scenario,
+            "in_process",
+            self.t,
+            self.x_S,
+            self.x_D,
+            records,
+            self.ended,
+            self.wall_time,
+            between_frames_clearance=self.min_clearance,
+            poles=self.poles,
+            assignment=self.assignment,
+            integrator_substeps=int(self.substeps),
+            notes=self.notes,
+        ).to_dict()
+
+
+def simulate(
+    scenario: Scenario,
+    progress: Callable[[float], None] | None = None,
+    replay: np.ndarray | None = None,
+    nominal: np.ndarray | None = None,
+) -> Run:
+    """Run a scenario in-process. ``progress(t)`` is called after every step, if given.
+
+    ``replay`` (steps, n, 2): world velocities the dogs send, one per control period, in place
+    of the controller's (a witness, herding_research/witness.py); each within robot.max_speed. They
+    take the same path to the world as a controller's (a unicycle's map and wheel limits).
+
+    ``nominal`` (steps, n, 2), robust mode: the nominal of each control period's QP, in place of
+    the guard's (a plan made elsewhere, with the barrier rows, their slack and the speed polygons
+    keeping the last word)."""
+    s = scenario
+    if replay is not None and nominal is not None:
+        raise ValueError(f"{s.source}: a replay sends its velocities as they are; give a replay or a nominal")
+    if replay is not None:
+        replay = _checked_replay(s, replay)
+    if nominal is not None:
+        if s.mode != "robust":
+            raise ValueError(f"{s.source}: a nominal is the robust QP's (mode: robust); got mode {s.mode}")
+        nominal = _checked_steps(s, nominal, "nominal")
+    wall0 = time.perf_counter()
+    run = Run(s, nominal_from_outside=nominal is not None)
+    theta0 = np.array([d.heading for d in s.dogs], float)
+    ctrl = HerdingController(s)
+    world = World(s.x_S0, s.x_D0, theta0, ctrl.model, ctrl.zones, s.kinematics)
+    run.poles = {
+        "p1": ctrl.poles.p1,
+        "p2": ctrl.poles.p2,
+        "alpha": ctrl.poles.alpha,
+        "beta": ctrl.poles.beta,
+        "p1_bound": ctrl.poles.p1_bound,
+        "p2_bound": ctrl.poles.p2_bound,
+        "problems": ctrl.poles.problems(),
+    }
+    if ctrl.dog_of is not None:
+        run.assignment = {s.sheep[i].name: s.dogs[k].name for i, k in enumerate(ctrl.dog_of)}
+    estimator = VelocityEstimator(len(s.dogs))
+    robot = Khepera()
+    zones = ctrl.zones
+
+    def record_frame(t: float) -> None:
+        st = world.state
+        run.t.append(t)
+        run.x_S.append(st.x_S.copy())
+        run.x_D.append(st.x_D.copy())
+        run.theta.append(st.theta.copy())
+        run.h.append(hdef(st.x_S, zones, s.r))
+
+    record_frame(0.0)
+    for k in range(s.steps):
+        t = k * s.dt
+        st = world.state
+        u_est = estimator.update(stamp_time(t), st.x_D)  # the frame's time as its stamp gives it
+        # The faithful controllers can ask for speeds near the float range (runaway feedback);
+        # overflow then shows up as a non-finite command, replaced by zero and recorded.
+        if replay is not None:
+            commands = [DogCommand(u, u, False, QPStatus.SOLVED) for u in replay[k]]
+        else:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                commands, _ = ctrl.step(st.x_S, st.x_D, u_est, None if nominal is None else nominal[k])
+        if any(c.nonfinite for c in commands) and not any(c.nonfinite for step in run.commands for c in step):
+            run.notes.append(f"t={t:.3f}: first non-finite command (replaced by zero; see nonfinite_command_steps)")
+        run.commands.append(commands)
+        u_sent = velocities(commands, sent=True)
+        if s.kinematics == "unicycle":
+            # each dog's heading as its bridge reads it from the mocap pose (yaw, as a quaternion)
+            theta_read = np.array([heading_read_back(float(a)) for a in dog_yaws(st.theta)])
+            v, w = si_to_unicycle(u_sent, theta_read, s.lookahead)
+            _, _, v, w, _ = unicycle_to_wheels(v, w, robot)
+            command = np.stack([v, w], axis=1)
+        else:
+            command = u_sent
+        try:
+            with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+                world.advance(s.dt, command)
+        except IntegrationError as e:
+            run.ended = "integration_failed"
+            run.notes.append(f"t={t:.3f}: integrator stopped: {e}")
+            break
+        if not (np.all(np.isfinite(world.state.x_S)) and np.all(np.isfinite(world.state.x_D))):
+            run.ended = "diverged"
+            run.notes.append(f"t={t:.3f}: state became non-finite")
+            break
+        record_frame((k + 1) * s.dt)
+        if progress is not None:
+            progress((k + 1) * s.dt)
+    run.min_clearance = float(world.min_clearance)
+    run.substeps = world.substeps
+    run.wall_time = time.perf_counter() - wall0
+    return run
+
+
+def _checked_steps(s: Scenario, U: np.ndarray, what: str) -> np.ndarray:
+    """``U`` as (steps, n, 2) finite velocities, or ValueError naming ``what`` it was to be."""
+    U = np.asarray(U, float)
+    if U.shape != (s.steps, len(s.dogs), 2) or not np.all(np.isfinite(U)):
+        raise ValueError(f"{s.source}: a {what} is {s.steps} finite velocities of {len(s.dogs)} dogs; got {U.shape}")
+    return U
+
+
+def load_velocities(s: Scenario, path: str | Path, what: str = "nominal") -> np.ndarray:
+    """A file of the dogs' velocities, one per control period: a .npy of shape (steps, dogs, 2)
+    (m/s, the world frame; what ``herd winnable --search`` writes as velocities.npy), checked as
+    ``simulate`` checks its ``nominal``/``replay``. ValueError naming the file and the problem."""
+    path = Path(path)
+    try:
+        U = np.load(path, allow_pickle=False)
+    except FileNotFoundError:
+        raise ValueError(f"{path}: no such file") from None
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: not a .npy array of velocities ({e})") from None
+    try:
+        return _checked_steps(s, U, what)
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
+def _checked_replay(s: Scenario, replay: np.ndarray) -> np.ndarray:
+    U = _checked_steps(s, replay, "replay")
+    if s.max_speed is not None and np.hypot(U[..., 0], U[..., 1]).max() > s.max_speed * (1 + 1e-9):
+        raise ValueError(f"{s.source}: a replayed velocity exceeds robot.max_speed ({s.max_speed} m/s)")
+    return U
+
+
+def clearance_without_dogs(scenario: Scenario, distance: float = 60.0) -> float:
+    """The smallest clearance the sheep reach with the dogs taken away: every dog parked
+    ``distance`` m off, standing still, the world integrated as in ``simulate``. Negative: the
+    sheep walk into a zone by themselves (every library scenario must be such a case)."""
+    s = scenario
+    far = np.array([[distance + 3.0 * i, distance] for i in range(len(s.dogs))])
+    world = World(s.x_S0, far, np.zeros(len(s.dogs)), s.make_sheep_model(), s.zones, s.kinematics)
+    command = np.zeros((len(s.dogs), 2))
+    for _ in range(s.steps):
+        world.advance(s.dt, command)
+    return float(world.min_clearance)

@@ -1,0 +1,79 @@
+"""Seeded random starts: where they are drawn from (``Ranges``), and the scenario of one seed.
+
+A start is a pure function of (ranges, controller, seed): `herd sweep`, the tests and the research
+tools draw the same start from the same seed, on any machine.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from herding_core.scenario import ScenarioError
+
+
+@dataclass(frozen=True)
+class Ranges:
+    """Where random starts are drawn from (metres, around zone 0 at the origin)."""
+
+    n_dogs: int = 3
+    n_sheep: int = 3
+    sheep_radius: tuple[float, float] = (1.2, 2.0)  # distance of a sheep from the zone's centre
+    sheep_angle: tuple[float, float] = (-60.0, 60.0)  # degrees, 0 = +x
+    dog_radius: tuple[float, float] = (0.9, 2.4)
+    dog_angle: tuple[float, float] = (-90.0, 90.0)
+    goal: tuple[float, float] = (-1.5, 0.0)
+    zone_radius: float = 0.6
+    min_separation: float = 0.25
+    duration: float = 15.0
+    dt: float = 0.05
+    kinematics: str = "single_integrator"
+    max_speed: float | None = None
+    sheep_max_speed: float | None = None
+    mode: str = "faithful"
+    robust: tuple[tuple[str, object], ...] = ()  # scenario key 'robust' as (key, value) pairs
+
+    @classmethod
+    def from_mapping(cls, data: dict, source: str = "ranges") -> Ranges:
+        known = set(cls.__dataclass_fields__)
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ScenarioError(f"{source}: key '{unknown[0]}': unknown key (known: {', '.join(sorted(known))})")
+        conv: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        return cls(**conv)
+
+
+def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
+    """A scenario mapping drawn from the ranges; checked like any scenario file."""
+    rng = np.random.default_rng(seed)
+
+    def draw(n: int, radius: tuple[float, float], angle: tuple[float, float]) -> np.ndarray:
+        rad = rng.uniform(radius[0], radius[1], n)
+        ang = np.radians(rng.uniform(angle[0], angle[1], n))
+        return np.c_[rad * np.cos(ang), rad * np.sin(ang)]
+
+    for _ in range(1000):
+        x_S = draw(r.n_sheep, r.sheep_radius, r.sheep_angle)
+        x_D = draw(r.n_dogs, r.dog_radius, r.dog_angle)
+        pts = np.vstack([x_S, x_D])
+        d = np.linalg.norm(pts[:, None] - pts[None], axis=-1) + np.eye(len(pts)) * 1e9
+        if d.min() >= r.min_separation:
+            break
+    else:
+        raise ValueError(f"seed {seed}: no start with bodies {r.min_separation} m apart in 1000 draws")
+    return {
+        "name": f"sweep_{controller}_{seed}",
+        "description": f"random start, seed {seed}",
+        "controller": controller,
+        "duration": r.duration,
+        "dt": r.dt,
+        "goal": list(r.goal),
+        "zones": [{"center": [0.0, 0.0], "radius": r.zone_radius}],
+        "sheep": [{"name": f"sheep_{i}", "position": [float(x), float(y)]} for i, (x, y) in enumerate(x_S)],
+        "dogs": [{"name": f"dog_{i}", "position": [float(x), float(y)]} for i, (x, y) in enumerate(x_D)],
+        "robot": {"kinematics": r.kinematics, "max_speed": r.max_speed, "sheep_max_speed": r.sheep_max_speed},
+        "mode": r.mode,
+        "robust": dict(r.robust),
+    }
