@@ -177,10 +177,10 @@ def test_a_long_lockstep_run_equals_the_in_process_run_at_every_frame(tmp_path, 
     ids=["path-best_effort", "star", "comm_radius"],
 )
 def test_approach_2_on_a_sparse_graph_through_the_graph_equals_the_in_process_run(dual, tmp_path, isolated):
-    """5 dogs that talk only to their path or star neighbours (the ring: tests/test_netns.py, over
+    """5 dogs that talk only to their path or star neighbours (the ring: tests/nodes/test_netns.py, over
     UDP), or only within 1 m (recomputed every
     frame from the poses), relaying blocks over /herding/dual: the in-process run at every
-    frame (whose commands are eq. (12)'s, tests/test_graphs.py), the graph in use reported, and
+    frame (whose commands are eq. (12)'s, tests/core/test_graphs.py), the graph in use reported, and
     a split of the graph reported as an event, never a fault. On the path (the most rounds a
     step), the rounds go best effort (``dual.reliability``): the same run, and every dog's rounds
     recorded by the monitor's best-effort reader."""
@@ -475,7 +475,7 @@ def _pids_with(words: list[str]) -> list[int]:
 
 def test_a_crashed_simulator_stops_the_run_and_every_output_is_still_written(tmp_path):
     """`herd run` as a user runs it; the simulator (an essential node) is killed mid-run. (A dead
-    dog is a fault the run survives: tests/test_faults.py.)"""
+    dog is a fault the run survives: tests/nodes/test_faults.py.)"""
     import os
     import signal
     import subprocess
@@ -655,7 +655,7 @@ def test_a_breach_through_the_graph_is_reported_as_in_process(tmp_path, isolated
 
 
 # Seeded starts (herd sweep's ranges) that the robust mode breaches and the predictive guard holds
-# for the whole 15 s in-process (tests/test_predict.py); here each runs long enough for the robust
+# for the whole 15 s in-process (tests/core/test_predict.py); here each runs long enough for the robust
 # mode's breach (t = 2.2 s and 6.95 s).
 PREDICT_CASES = [("one_to_one", 3, 3, 0.4, 7, 3.0), ("centralized", 2, 4, 0.2, 17, 7.5)]
 
@@ -693,7 +693,7 @@ def test_the_predictive_guard_through_the_graph_equals_the_in_process_run(
 def test_herd_turn_through_the_graph_equals_the_in_process_run(tmp_path, isolated):
     """robust.herd_turn takes the herd's side from the frame alone, so every centralized dog's
     process computes the in-process run: a 2 v 4 start the unturned guard loses by t = 5.1 s
-    (tests/test_robust.py: HELD_BY_HERD_TURN) is held through the graph too."""
+    (tests/core/test_robust.py: HELD_BY_HERD_TURN) is held through the graph too."""
     from herding_core.scenario import parse_scenario
     from herding_core.starts import Ranges, random_scenario
 

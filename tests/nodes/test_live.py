@@ -21,7 +21,7 @@ from herding_core.scenario import load_scenario
 from herding_sim.launcher import run_graph
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
 
-ROOT = Path(__file__).resolve().parent.parent
+ROOT = Path(__file__).resolve().parents[2]  # the repository
 SUBPROTOCOLS = ["foxglove.sdk.v1", "foxglove.websocket.v1"]
 
 

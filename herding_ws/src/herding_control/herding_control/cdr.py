@@ -2,8 +2,8 @@
 frames, setpoints and wheel speeds, the dogs' status and their multipliers.
 
 A raw subscription hands a node the bytes DDS received; reading the few fields a node needs from
-them is several times cheaper here than rclpy's deserializer, which builds every message object
-(tests/test_degraded.py checks the codecs against rclpy's). Plain Python and numpy: the
+them is cheaper than rclpy's deserializer, which builds every message object (docs/PERFORMANCE.md
+has the figures; tests/nodes/test_degraded.py checks the codecs against rclpy's). Plain Python and numpy: the
 in-process engine and the tests use it without DDS.
 """
 
@@ -371,7 +371,7 @@ class StatusFields(NamedTuple):
 
 def serialize_status(st: StatusFields) -> bytes:
     """A herding_msgs/DogStatus as the CDR bytes Publisher.publish would send for it (every dog
-    sends one a frame: built as a message and serialized by rclpy it took about 60 us here)."""
+    sends one a frame: built as a message and serialized by rclpy it cost more, docs/PERFORMANCE.md)."""
     w = CdrWriter()
     w.header(st.key, st.frame_id)
     w.string(st.dog)
@@ -453,7 +453,7 @@ def parse_status(raw: bytes) -> StatusFields | None:
 # geometry_msgs/TwistStamped and herding_msgs/WheelSpeeds, the commands: the header as above,
 # padding to 8, then linear and angular (six float64) / left, right (float64), left_units,
 # right_units (int32), saturated (bool). A setpoint is read by its bridge, the simulator and the
-# monitor every frame: rclpy's deserializer took 30 us a message here, building five objects.
+# monitor every frame: rclpy's deserializer builds five objects a message (docs/PERFORMANCE.md).
 _TWIST = struct.Struct("<6d")
 _WHEELS = struct.Struct("<2d2i?")
 

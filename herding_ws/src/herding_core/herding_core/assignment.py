@@ -16,10 +16,10 @@ def hungarian(cost: np.ndarray) -> np.ndarray:
 
     Returns ``col`` (n,) with ``col[r]`` the column given to row r. Shortest augmenting path
     with potentials (Jonker-Volgenant form), O(n^2 m), on Python floats: at the sizes of a herd
-    a scalar loop beats array operations (5 x 5: 16 us, 10 x 10: 70 us, 50 x 50: 1.5 ms, where
-    numpy's per-call cost made the vectorized scans of the same algorithm 190 us, 670 us and
-    5.5 ms; the guard nominal matches dogs to sheep every frame). scipy's linear_sum_assignment
-    takes 1-2 us but its import costs every node process 46 MB. Ties go to the lower index.
+    a scalar loop beats array operations, whose per-call cost dominates there (the guard nominal
+    matches dogs to sheep every frame); scipy's linear_sum_assignment is not imported because its
+    import costs every node process memory (docs/PERFORMANCE.md, "Figures behind the code's
+    choices"). Ties go to the lower index.
     """
     cost = np.asarray(cost, dtype=float)
     n, m = cost.shape

@@ -23,7 +23,7 @@ on their plans), so a dog computes only its own plan, and the graph equals the i
 All plans of all asked dogs are rolled as one batch (``SheepModel.raw`` takes batch dimensions).
 
 Why this method: it is what the barrier lacks (time), at a cost that fits a control period
-(a dog's whole step about 9 ms in plain numpy, 3 v 3; docs/RESULTS.md). Two richer variants
+(a dog's whole step: docs/RESULTS.md and docs/PERFORMANCE.md). Two richer variants
 were measured on the 26 robust
 breaches of the first 100 3 v 3 starts (0.8 / 0.4 m/s) and are not used: plans that switch to
 another sheep after the leg (16 of 26 still breached, against 11), and a second round of best

@@ -32,7 +32,7 @@ def _portable_proxsuite() -> Any:
     lie (Eigen peels a different number of leading scalars for each alignment), so the same
     step could end in different last bits in two processes, or after other work in the same
     one: on the robust centralized 3 v 5 arena twin, 7e-12 m apart after 8 s, and apart
-    further with time. The portable build gives the same bits every time, 1-4 % slower here.
+    further with time. The portable build gives the same bits every time, a little slower (docs/PERFORMANCE.md).
     If something imported proxsuite before this module, its choice stands, with a warning."""
     if "proxsuite" not in sys.modules:
         portable = types.ModuleType("proxsuite.instructionset")

@@ -24,6 +24,7 @@ import numpy as np
 
 from herding_core.catalog import LIBRARY as SCEN
 from herding_research.paths import FIGURES, ROOT
+from herding_research.prose import prose
 
 
 def reproduces(name: str, summary: dict) -> str:
@@ -774,38 +775,20 @@ def render_predict(d: dict) -> list[str]:
     lines = [
         PREDICT_TITLE,
         "",
-        "`robust.predict: true` (herding_core/predict.py) puts a look-ahead above the robust mode. Each dog "
-        "samples plans (a top-speed leg on one of 8 headings held 0.3, 0.8 or 1.5 s, then its guard nominal; the "
-        "guard nominal towards any other sheep, where it is or where it will be; the guard direction turned "
-        "30 or 60 degrees either way), rolls each 3 s forward on the capped eq. (1) with the other dogs on their "
-        "guard nominals, and takes the first velocity of the plan whose predicted herd comes least close to a "
-        "zone (squared deficit below 0.15 m) when it beats the guard nominal. That velocity is the nominal of the "
-        "same robust QP, so the barrier rows, their slack and the speed polygon keep the last word. "
-        f"{d['runs']} seeded starts per configuration"
+        prose("predict/1", d=d)
         + "".join(f" ({k}: {v})" for k, v in sorted(d.get("runs_for", {}).items()))
-        + " (`herd sweep` ranges, 15 s, 20 Hz), the same seeds in every mode. A third mode, **turned** "
-        "(`robust.herd_turn: 45`, `herd sweep --herd-turn 45`), looks nowhere ahead: every dog's guard direction "
-        "is turned 45 degrees round its sheep towards the side of the zone the herd is on (`robust.herd_side`: "
-        "its centroid against the line from the nearest zone's centre to the goal), so that the dogs push the "
-        "herd as one round that side, as the witnesses below do."
+        + prose("predict/2")
         + (
-            f" Rows {', '.join(sorted(d['measured_at']))} were measured at commit "
-            f"{', '.join(sorted(set(d['measured_at'].values())))}, whose guard law took the distance to a zone with "
-            "np.hypot where the landed code (and every other section) takes np.linalg.norm: the two differ in the last "
-            "bit, which chaotic runs can amplify, so a rerun may move those rows by a few starts."
+            prose(
+                "predict/3",
+                measured_rows=", ".join(sorted(d["measured_at"])),
+                measured_commits=", ".join(sorted(set(d["measured_at"].values()))),
+            )
             if d.get("measured_at")
             else ""
         ),
         "",
-        "**Lost** is the winnability bound's verdict (herding_research/winnable.py): a breached start is lost "
-        "when some sheep is in its zone before any dog could reach it, every dog driving straight at it at top "
-        "speed from the start and granted full authority on arrival, with the push of the dogs on their way "
-        "allowed for. It favours the dogs, so a start it calls lost is lost to any policy within the speed "
-        "limits (assumptions in the module: the herd's own flow does not amplify a deviation, the other sheep "
-        "walk their dog-free paths). **Gap** is the rest: starts a controller could have held. **95 % interval** "
-        "is the breach rate's Wilson score interval over these runs (`herd sweep`'s `breach_interval`): two "
-        "rates whose intervals overlap are not told apart by these seeds, and a goal inside the interval is "
-        "neither met nor missed beyond what they can tell.",
+        prose("predict/4"),
         "",
         "| id | controller | dogs v sheep | dog / sheep top speed (m/s) | mode | runs | breached | breach rate | "
         "95 % interval | lost (bound) | gap | of it held by another mode | "
@@ -837,8 +820,13 @@ def render_predict(d: dict) -> list[str]:
         )
         if r["mode"] == "robust" and by_all is not None:
             either.append(
-                f"{r['id']} {r['runs'] - len(by_all)} of {r['runs']} ({1 - len(by_all) / r['runs']:.1%}), "
-                f"breached by every mode {len(by_all)}"
+                prose(
+                    "predict/5",
+                    r=r,
+                    r_runs_len_by_all=r["runs"] - len(by_all),
+                    held_rate=1 - len(by_all) / r["runs"],
+                    len_by_all=len(by_all),
+                )
             )
             if found is not None:
                 with_witness.append(
@@ -864,10 +852,15 @@ def render_predict(d: dict) -> list[str]:
             robust_breached = next(x["breached"] for x in d["rows"] if x["id"] == r["id"] and x["mode"] == "robust")
             won = len(r["lost_against_robust"]) - (r["breached"] - robust_breached)
             regress.append(
-                f"- {r['id']} ({r['controller']}) {r['mode']}: {len(r['lost_against_robust'])} "
-                f"start{'s' if len(r['lost_against_robust']) != 1 else ''} lost ({winnable} "
-                f"of them winnable by the bound), against {won} won; seed (min clearance robust / {r['mode']}, m): "
-                f"{seeds}"
+                prose(
+                    "predict/6",
+                    r=r,
+                    winnable=winnable,
+                    won=won,
+                    seeds=seeds,
+                    lost_count=len(r["lost_against_robust"]),
+                    plural_s="s" if len(r["lost_against_robust"]) != 1 else "",
+                )
             )
     step = [
         f"| {x['id']} | {x['controller']} | {x['mode']} | {x['p50_ms']:.1f} | {x['p99_ms']:.1f} |" for x in d["step"]
@@ -886,9 +879,7 @@ def render_predict(d: dict) -> list[str]:
     if bins:
         depth_table = [
             "",
-            "What a start asks of its dogs: **depth** is how far its sheep's dog-free paths go into a zone within the "
-            "run, summed over the sheep (`winnable.dog_free_depths`; the dogs' starting places do not enter it). "
-            "Breached starts of all starts, by depth:",
+            prose("predict/7"),
             "",
             "| id | mode | "
             + " | ".join(f"{b['from']:g}-{b['to']:g} m" if b["to"] is not None else f">= {b['from']:g} m" for b in bins)
@@ -904,10 +895,7 @@ def render_predict(d: dict) -> list[str]:
     return [
         *lines,
         "",
-        "**Of it held by another mode**: breached starts that another mode held on the same seed. A policy "
-        "within the speed limits held each of them, so each is certainly that mode's failure, not a lost start; "
-        "the rest of the gap (breached by every mode) is undecided between them. Held by at least one mode "
-        "(winnable, by construction): " + "; ".join(either) + ".",
+        prose("predict/8") + "; ".join(either) + ".",
         *(render_witness(witness, with_witness) if witness else []),
         *depth_table,
         "",
@@ -915,104 +903,29 @@ def render_predict(d: dict) -> list[str]:
         "",
         *cmds,
         "",
-        "Starts the robust mode holds and another mode loses, with the reason. The predictive mode: the plans of "
-        "the dogs are best responses each made alone, every other dog assumed on its guard nominal. With one sheep per "
-        "dog (3 v 3, approach 1) that assumption nearly holds and the look-ahead pays. With two dogs for four "
-        "sheep the other dog has planned too, and two plans made for the same threat collide: the herd comes "
-        "closer than under the guard nominals, and more starts are lost than won. A sequential best "
-        "response (each dog planning on the plans of the dogs before it, which a centralized dog can afford) "
-        "breached 17 of the first 30 2 v 4 centralized starts against 19 for the robust mode; measured again "
-        "on 2026-12-21 on the first 40 (a prototype in which every dog plans on the chosen plans of the dogs "
-        "of lower index, which each dog of the graph can compute from the frame alone), it breached 23, "
-        "against 24 for the robust mode and 24 for this mode. Not adopted: one start in 40, for twice a "
-        "dog's planning. The turned mode (looked at start by start on 2026-12-21: the turned and the "
-        "unturned run side by side): in 5 of its 9 losses here (2 v 4 seeds 299 in both controllers and 271 "
-        "with approach 2; 3 v 3 seeds 19 and 151) the herd started split across the line from the zone's "
-        "centre to the goal, and the first sheep in started on the other side of it from the herd's centroid: "
-        "its dog's guard direction, turned towards the herd's side, pushes it across the face of the zone, "
-        "and it gets in there. The other 4 (2 v 4 approach 2 seed 145 at 10.6 s; 3 v 3 seeds 24, 186 and 247 "
-        "at 2.2-2.5 s, their sheep at 0.4 m/s) are shallow, 0.03-0.09 m, by a sheep on the herd's own side: "
-        "its dog's guard point, turned off the sheep's line to the zone, blocks it less squarely. Not turning "
-        "a sheep on the other side of the line (prototype) saved 1 of the 9 (3 v 3 seed 151); fading the turn "
-        "with the sheep's clearance (full beyond 0.3 m) or with the centroid's distance from the line (full "
-        "beyond 0.3 m) saved none.",
+        prose("predict/9"),
         "",
         *(regress or ["- none."]),
         "",
-        "Stronger planners for 2 v 4 (centralized, 0.8 / 0.2 m/s), each measured once on the first 40 starts "
-        "(prototypes on the same core, not in the repository, not adopted); the robust mode breached 24 of them. "
-        "In these runs the barrier rows cannot all hold (the hard problem is infeasible within the speed "
-        "polygons) at about half of the steps, and there the QP's answer is the slack's, whatever the nominal: "
-        "so each planner was also tried sending its own velocity at those steps.",
+        prose("predict/10"),
         "",
-        "- a joint planner over every split of the threatened sheep into ordered routes for the two dogs (a dog "
-        "guards the first sheep of its route whose straight walk to the goal still crosses a zone; about 25 ms "
-        "a step in-process): 24 breached with 6 s of look-ahead, 25 with 8 s and its own velocity sent where "
-        "the rows cannot all hold;",
-        "- residual MPPI over both dogs' velocities about their guard nominals (96 samples, 6 s, warm-started "
-        "from the last plan, about 14 ms a step in-process): 27;",
-        "- the guard nominal itself sent where the rows cannot all hold: 25, but with the median breach half as "
-        "deep (0.20 m into the zone against 0.42 m); this mode's sampled plans sent there: 30 (0.34 m);",
-        "- an offline MPPI far beyond a control period (384 samples, 5 iterations, 9 s, about 150 ms a step) on "
-        "8 of the starts the robust mode breaches: all 8 still breached, but shallow (deepest point -0.00 to "
-        "-0.15 m, against -0.35 to -0.51 m for the robust mode) when it sends its own velocity where the rows "
-        "cannot all hold; 7 of 8 breached, -0.27 to -0.53 m, when the QP has the last word there too.",
-        "- dogs waiting on the zone's rim, 0.15 m out, where their sheep's ray from the zone's centre crosses it "
-        "(as the witnesses' dogs seem to, figure above): 29 (31 with the dog at most 0.5 m from its sheep); the rim "
-        "point turned 15, 30 or 45 degrees towards the herd's side: 25, 24, 25; both dogs a wall along the rim "
-        "where the herd's straight path to the goal meets it: 32 to 38;",
-        "- receding-horizon cross-entropy over corrections to the turned guard nominal of both dogs (8 s ahead, "
-        "32 samples and 2 iterations a step, warm-started from the last plan; about 60 ms a step in-process): "
-        "18, the turned mode's very starts;",
-        "- the turned guard point led to where its sheep will be 0.5, 1 or 2 s on (its velocity now): 22, 29, 32;",
-        "- control at 100 Hz in place of 20 (dt 0.01, `herd sweep --dt 0.01`, measured on 2026-12-21): the "
-        "robust mode 23 and the turned mode 18 (at 20 Hz: 24 and 18); the control rate is not what these starts "
-        "lack;",
-        "- deflect until safe (measured on 2026-12-21): a sheep is threatened while its straight walk to the goal"
-        " passes within 0.15 m of the zone's edge, the dogs serve the threatened sheep that would reach that edge"
-        " first (matched on distance, a spare dog on the nearest sheep), each guard direction turned towards the "
-        "herd's side until its sheep's walk clears, so that a dog leaves a sheep once it is safe: 19 (turned 60 "
-        "or 30 degrees: 20; 0.3 m: 26; each sheep turned towards its own side: 27); 17 of its 19 are starts that"
-        " the robust and the turned mode breach too; at 0.05 m/s sheep it left the two 2 v 4 arena twins breached"
-        " (-0.07 and -0.09 m, against -0.28 and -0.31 m);",
-        "- a split of the sheep between the dogs, made at the first frame by their angle round the zone, each dog "
-        "guarding the sheep of its own group nearest to the zone (approach 1's guard with that split): 28; the "
-        "arena twins as the robust mode;",
-        "- the predictive mode's nominals sent as they are, without the robust QP (measured on 2026-12-21, to see "
-        "whether the issue's outside prototype, which cut 2 v 4 from 63 % to 42 % on its starts, owed that to "
-        "leaving the barrier out): 31 of the 40 breached, against 24 with the QP; the 42 % was not reproduced "
-        "here by any sampling best response, with the barrier or without it;",
-        "- gradient in place of sampling (measured on 2026-12-21): the exact gradient of sum_t sum_i max(0, 0.15 "
-        "- c_i(t))^2 with respect to every dog velocity of the run, by the adjoint of the capped eq. (1) (its "
-        "analytic Jacobians, Euler at the control period), descended with backtracking steps projected on the "
-        "speed limit. Offline, from the turned mode's own run, at most 300 descent steps (1-17 s a start): of the"
-        " 18 starts among the 40 that the turned mode breaches, 14 came out shallower (median -0.24 m against "
-        "-0.36 m), 1 held (seed 20, +0.027 m), and none through the barrier (median -0.38 m); each stops in a "
-        "local minimum, where the herd's split is already decided. On seed 231 (a thick witness) it went from "
-        "-0.456 to +0.024 m, +0.057 m through the barrier, in 10 s against the cross-entropy search's 34 s. As a "
-        "receding-horizon planner (8 s ahead, 3 steps a control period, warm-started from the last plan and re-"
-        "seeded by the turned guard's rollout where that costs less): it held the 9 of the first 13 starts that "
-        "the turned mode holds (three of them breached by the robust mode) and breached the 4 it breaches (seeds "
-        "1, 4, 6, 7: -0.46, -0.46, -0.45, -0.48 m), at 155-200 ms a step (p50), six to eight control periods. "
-        "Polishing the cross-entropy search's best on the two 2 v 4 arena twins the same way: -0.136 m and -0.116"
-        " m (from -0.137 and -0.112 m), still no witness.",
+        prose("predict/11"),
+        prose("predict/12"),
+        prose("predict/13"),
+        prose("predict/14"),
+        prose("predict/15"),
+        prose("predict/16"),
+        prose("predict/17"),
+        prose("predict/18"),
+        prose("predict/19"),
+        prose("predict/20"),
+        prose("predict/21"),
+        prose("predict/22"),
         "",
-        "So on these starts the count of breaches does not move with the planner, while their depth does; the "
-        "depth table above sorts the 2 v 4 outcomes by what each start asks of its dogs, in both modes. A dog "
-        "turns a sheep only from within about 0.2 m (k_D / d^2 against a goal pull of k_G |x_G - x|, about "
-        "2-3 m/s here, before the 0.2 m/s cap), so a dog holds or turns one sheep at a time; in 35 of the 40 "
-        "starts all four sheep walk into the zone without dogs. The winnability bound above does not capture "
-        "this (it lets each dog stop a sheep at once and for good), so it calls none of these starts lost; "
-        + (
-            "the witnesses answer the question from the other side: a start they hold is within reach of a "
-            "policy, a start they do not hold is still undecided."
-            if witness
-            else "a bound that charges each dog for the time it must spend on each sheep is what would tell "
-            "whether the 40 % goal is within reach of any policy."
-        ),
+        prose("predict/23") + (prose("predict/24") if witness else prose("predict/25")),
         "",
         *render_turned(d),
-        "The paper's robot experiments (robust twins of the library's arena scenarios, unicycles, dogs 0.5 m/s):",
+        prose("predict/26"),
         "",
         "| scenario | mode | dt (s) | outcome | min clearance (m) |",
         "|---|---|---|---|---|",
@@ -1033,8 +946,7 @@ def render_predict(d: dict) -> list[str]:
             else []
         ),
         *ARENA_HOLD,
-        "A dog's whole step as its node computes it (rows, its plan, the QP; centralized: every dog's plan, "
-        "since the joint QP needs every nominal), in-process on this machine, over a 15 s run:",
+        prose("predict/27"),
         "",
         "| id | controller | mode | step p50 (ms) | step p99 (ms) |",
         "|---|---|---|---|---|",
@@ -1045,37 +957,9 @@ def render_predict(d: dict) -> list[str]:
 
 # Measured by hand on 2026-12-21 (prototypes on the same core, not in the repository).
 ARENA_HOLD = [
-    "On arena_robust_dual_2v3_goal_in_zone the goal is the zone's centre, so the sheep never stop wanting in. "
-    "The robust mode holds the herd 0.3-0.45 m out for 17 s; then the rows cannot all hold, its dogs' commands "
-    "go to the speed polygon's vertices (the slack's answer), and the herd creeps in (-0.206 m by 30 s). A "
-    "prototype holds it with the barrier's last word: a linear-quadratic regulator about an equilibrium of "
-    "eq. (1), a place for every sheep 0.2 m beyond the barrier's margin and for every dog where each sheep's "
-    "drive is zero (of 60 seeded solutions on the herd's side, the least unstable: growth 0.61/s with the dogs "
-    "still), as the robust QP's nominal: +0.285 m (0.3 m beyond the margin: +0.395 m). So this start is "
-    "winnable with the barrier's last word. Not adopted, for it is a policy for this start only: on 20 random "
-    "2 v 3 goal-in-zone starts (`herd sweep --goal 0 0` ranges, dogs 0.8 / sheep 0.2 m/s, centralized) that "
-    "the robust mode holds every one of, the same regulator breached 17, and 9 of 12 at 0.5 / 0.15 m/s "
-    "(approach 2; the robust mode 0): away from its "
-    "equilibrium the linearization is wrong, and the regulator drives the dogs the wrong way. Switched on from "
-    "the robust mode, about the equilibrium nearest the state at the switch (growth 1.6-2.5/s), it held the twin "
-    "when switched at 10 or 14 s and not at 6 or 12 s; switched on only where its command is within the speed "
-    "limit, never in time (-0.180 m). On the two 2 v 4 twins an equilibrium that stops the herd in front of the "
-    "zone puts the dogs within 0.2 m of sheep driven at about 3 m/s, and grows at 62/s with the dogs still: "
-    "beyond a 20 Hz loop. Turning each sheep towards its own side of the line from the zone's centre to the goal "
-    "(the split these symmetric starts invite) in place of the herd's side: -0.320 m (centralized) and -0.479 m "
-    "(approach 2), and 27 of the first 40 P2 starts breached (turned: 18).",
+    prose("arena_hold/1"),
     "",
-    "The two 2 v 4 twins against the sheep robots' top speed (measured on 2026-12-21, the twins as they are but "
-    "robot.sheep_max_speed, in-process; witness search as above, `herd winnable --search`'s): at 0.05, 0.075, "
-    "0.1, 0.125 and 0.15 m/s the robust mode breached the centralized twin by -0.28, -0.48, -0.47, -0.46 and "
-    "-0.37 m and the approach 2 twin by -0.31, -0.47, -0.48, -0.47 and -0.47 m; the turned mode by -0.20, -0.47, "
-    "-0.48, -0.48, -0.47 m and -0.08, -0.39, -0.35, -0.53, -0.37 m. So neither mode holds them even with sheep at"
-    " a tenth of the dogs' 0.5 m/s. At 0.05 m/s a witness holds both (+0.157 m and +0.012 m, and as the robust "
-    "QP's nominal +0.152 and +0.046 m): there the breach is the controllers' failure. At 0.075 and 0.1 m/s no "
-    "witness was found (best -0.083 / -0.177 m centralized, -0.126 / -0.091 m approach 2), nor at the twins' 0.15"
-    " m/s: on these starts the line between a winnable herd and an undecided one lies, for this search, between "
-    "0.05 and 0.075 m/s, and the twins' 0.15 m/s sheep are three times beyond it. The paper's own robots' speeds "
-    "are not given.",
+    prose("arena_hold/2"),
     "",
 ]
 
@@ -1094,9 +978,16 @@ def render_turned(d: dict) -> list[str]:
         low, high = breach_interval(turned["breached"], turned["runs"])
         lost = [x["seed"] for x in turned["lost_against_robust"]]
         parts.append(
-            f"{label} ({turned['controller']}, {turned['n_dogs']} v {turned['n_sheep']}, sheep "
-            f"{turned['sheep_speed']:g} m/s) {turned['breached']} of {turned['runs']} ({turned['breach_rate']:.1%}, "
-            f"{low:.1%}-{high:.1%}) against {robust['breached']}: {len(theirs - mine)} won, {len(lost)} lost"
+            prose(
+                "turned/1",
+                label=label,
+                turned=turned,
+                low=low,
+                high=high,
+                robust=robust,
+                len_theirs_mine=len(theirs - mine),
+                len_lost=len(lost),
+            )
             + (f" (seed {', '.join(map(str, lost))})" if lost else "")
         )
     if not parts:
@@ -1108,28 +999,15 @@ def render_turned(d: dict) -> list[str]:
         if a is None or r is None:
             continue
         if "refused" in a:
-            twins.append(f"{name} is refused (its goal is inside the zone, where the herd's side is not defined)")
+            twins.append(prose("turned/2", name=name))
         else:
-            twins.append(
-                f"{name} {'breached' if a['breached'] else 'held'} ({a['min_zone_clearance']:+.2f} m, robust "
-                f"{r['min_zone_clearance']:+.2f} m)"
-            )
+            twins.append(prose("turned/3", name=name, a=a, r=r, verdict="breached" if a["breached"] else "held"))
     return [
         "**Turned** against the robust mode on the same seeds: "
         + "; ".join(parts)
         + "."
         + (f" The arena twins: {'; '.join(twins)}." if twins else "")
-        + " On the first 40 2 v 4 starts (centralized, measured on 2026-12-21: the angles and the guard settings "
-        "with `herd sweep`, the rest as prototypes not in the repository) "
-        "15, 30, 45 and 60 degrees breached 21, 21, 18 and 21 (unturned 24; turned the other way, 30 degrees: "
-        "34); every side held constant over the run did no better (the better of the two sides, start by start: "
-        "18), and neither did a side and angle chosen each step by rolling the turned guard nominals 4 s "
-        "ahead (21), guard distances of 0.12, 0.3 and 0.4 m (28, 22, 24), a guard gain of 4 (22), or targets "
-        "kept until another sheep is 0.1 m nearer its zone (20). The turn is off by default and does not "
-        "combine with the predictive guard (whose rollouts take the guard nominal unturned): a prototype "
-        "that turned those rollouts too, so that the two would combine, breached 24 of the first 40 2 v 4 "
-        "starts (against 18 turned alone) and 17 of the first 100 3 v 3 ones at 0.4 m/s (against the "
-        "predictive mode's 12), worse than either alone.",
+        + prose("turned/4"),
         "",
     ]
 
@@ -1138,30 +1016,20 @@ def render_witness(witness: dict, counts: list[dict]) -> list[str]:
     """The witness columns' explanation and the winnable counts (witness_data's numbers)."""
     st = witness["searches"][0]
     winnable = "; ".join(
-        f"{c['id']} {c['winnable']} of {c['runs']} ({c['winnable'] / c['runs']:.1%}), a witness for {c['witnessed']} "
-        f"of the {c['both']} breached by every mode" + (f" (median {c['wall']:.0f} s a start)" if c["wall"] else "")
+        prose("witness/1", c=c, c_winnable_c_runs=c["winnable"] / c["runs"])
+        + (f" (median {c['wall']:.0f} s a start)" if c["wall"] else "")
         for c in counts
     )
     at_most = ", ".join(f"{c['id']} {(c['runs'] - c['winnable']) / c['runs']:.1%}" for c in counts)
     return [
         "",
-        "**Of it held by a witness**: breached starts for which an offline search found a dog trajectory within "
-        "the speed limits under which no sheep gets in, checked by replaying it on the simulator's own world "
-        "(herding_research/witness.py, `herd winnable --search`): the cross-entropy method over the whole run, "
-        f"{st['iterations']} iterations of {st['samples']} trajectories rolled on the capped eq. (1), corrections "
-        f"to the robust mode's velocities held {st['knot']:g} s. A witness proves its start winnable, so each "
-        "of these breaches is that mode's failure; the search sees the whole run and is no controller. "
-        "**Undecided**: the rest, breached, neither lost by the bound nor held by a witness or another mode "
-        f"(no witness found proves nothing). Winnable, by either mode or a witness: {winnable}. So on these "
-        f"seeds some policy within the speed limits breaches at most {at_most} of the starts.",
+        prose("witness/2", st=st, winnable=winnable, at_most=at_most),
         *(
             [
                 "",
                 f"![the robust mode and a witness on 2 v 4 seed {fig['seed']}](figures/{fig['file']})",
                 "",
-                f"The robust mode and a witness on the same 2 v 4 start (seed {fig['seed']}, the start the witnesses "
-                "hold by the widest margin): the robust mode's dogs each guard a most threatened sheep, and the "
-                "herd splits round both sides of the zone; the witness's dogs push the herd as one round one side.",
+                prose("witness/3", fig=fig),
             ]
             if (fig := witness.get("figure"))
             else []
@@ -1203,28 +1071,12 @@ def render_through_barrier(witness: dict, counts: list[dict]) -> list[str]:
         )
     return [
         "",
-        "A witness is replayed: its velocities go to the world as they are. Given instead to the robust QP as "
-        "its nominal (`engine.simulate(nominal=...)`, witness.json's `through_barrier`; the QP of the controller "
-        "the search started from), so that the barrier rows have the last word as in every mode, the held "
-        "witnesses still hold: " + "; ".join(parts) + ". Where the rows cannot all hold, the QP's answer is its "
-        "slack's whatever the nominal, and that undoes a thin plan: a controller that found every witness "
-        "within a control period would, with the barrier's last word, hold only these. Known to be held with "
-        "the barrier's last word, by a mode or by a witness as the QP's nominal: " + "; ".join(known) + ". " + REPAIR,
+        prose("through_barrier/1") + "; ".join(parts) + prose("through_barrier/2") + "; ".join(known) + ". " + REPAIR,
     ]
 
 
 # Measured by hand on 2026-12-21 (a prototype on the same core, not in the repository).
-REPAIR = (
-    "A witness the barrier breaks was not mended by searching for its nominal through the barrier either: the "
-    "cross-entropy method over corrections to it held 0.5 s, each candidate a whole run with the robust QP (16 an"
-    " iteration, 8 iterations), took P2 seed 20 from -0.154 to -0.102 m and left seed 64 at -0.135 m. A search "
-    "aiming for 0.2 m in place of 0.08 m (beyond the barrier's own margin r = 0.1 m, so that a witness keeps out "
-    "of it; measured on 2026-12-21, a prototype), on the 140 P2 starts breached by every mode and held by no "
-    "witness through the barrier: 21 held (6 with no witness before; 16 that the 0.08 m search had held, it did "
-    "not), 7 of them through the barrier (seeds 21, 50, 104, 131, 136, 184, 186). With them, 167 of the 300 P2 "
-    "starts are known to be held with the barrier's last word (a policy that held just these would breach 44.3 "
-    "%), and 197 are winnable (some policy breaches at most 34.3 %)."
-)
+REPAIR = prose("repair")
 
 
 def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, Any]:
@@ -1294,9 +1146,7 @@ def render_library(rows: list[dict], when: str | None = None) -> list[str]:
     lines = [
         LIBRARY_TITLE,
         "",
-        "Each library scenario at its own dt and at dt = 0.01 s. 'without dogs' is the clearance the sheep "
-        "reach with the dogs removed (negative: they breach, which every library scenario must)."
-        + (f" Measured on {when} (`scripts/results --section library`)." if when else ""),
+        prose("library/1") + (f" Measured on {when} (`scripts/results --section library`)." if when else ""),
         "",
         "| scenario | stands for | controller | mode | dt (s) | without dogs | breached | reproduces the paper | "
         "min clearance (m) | peak commanded speed (m/s) | dog path (m) |",
@@ -1362,10 +1212,7 @@ def render_sweep(d: dict) -> list[str]:
     lines = [
         f"### {d['title']}",
         "",
-        f"{d['runs']} seeded starts (seeds 0..{d['runs'] - 1}), {r['n_dogs']} dogs v {r['n_sheep']} sheep, "
-        f"dt = {r['dt']} s, {r['duration']:g} s, {r['kinematics']}, max speed {r['max_speed']}; "
-        f"sheep {r['sheep_radius'][0]}-{r['sheep_radius'][1]} m from the zone, dogs "
-        f"{r['dog_radius'][0]}-{r['dog_radius'][1]} m, goal {list(r['goal'])}.",
+        prose("sweep/1", d=d, r=r, d_runs_1=d["runs"] - 1, list_r_goal=list(r["goal"])),
         "",
         "| controller | runs | failed | breach rate | 95 % interval | runs with an infeasible/failed step "
         "| median min clearance (m) | worst (m) | median dog path (m) | median step (us) | first breached seeds |",
@@ -1384,14 +1231,12 @@ def render_sweep(d: dict) -> list[str]:
 
 
 def render_budget(b: dict) -> list[str]:
-    lines = ["The paper's budget claim (centralized dogs move less than approach 1's):", ""]
+    lines = [prose("budget/1"), ""]
     if not b["pairs"]:
-        return [*lines, "No start where both held: the budget claim cannot be compared on these starts.", ""]
+        return [*lines, prose("budget/2"), ""]
     return [
         *lines,
-        f"On the {b['pairs']} starts where both held, the centralized dogs drove a median "
-        f"{b['centralized_median']:.2f} m against approach 1's {b['one_to_one_median']:.2f} m (median ratio "
-        f"{b['ratio_median']:.2f}; centralized shorter in {b['centralized_shorter']:.0%} of them).",
+        prose("budget/3", b=b),
         "",
     ]
 
@@ -1400,16 +1245,7 @@ def render_robust(d: dict) -> list[str]:
     lines = [
         "## Robust mode against the paper's (faithful) mode",
         "",
-        "`mode: robust` in a scenario (default `faithful`, the paper as printed) solves the same barrier rows "
-        "with, for every controller: each dog's velocity inside the 16-gon inscribed in its speed disc "
-        "(`robot.max_speed`), an exact L1 slack on every row (weight 1000: zero while the hard problem is "
-        "feasible within the limit), the rows built on the speed-capped sheep model the simulator runs "
-        "(`robot.sheep_max_speed`), and a guard nominal in place of the min-norm objective: each dog heads "
-        "for the point 0.2 m from its sheep on the side of the nearest zone, going round the sheep rather "
-        "than through it (`robust.guard_distance`, 0 gives the paper's min-norm objective). The same "
-        "seeds for both modes; in the faithful mode the dogs' commands are cut to the top speed after the "
-        "QP (what a robot would do), the sheep capped the same way. The 95 % interval is the breach rate's, as in "
-        "the sweeps above.",
+        prose("robust/1"),
         "",
         "| id | controller | dogs v sheep | dt (s) | dog / sheep top speed (m/s) | mode | runs | breach rate | "
         "95 % interval | runs using slack | median min clearance (m) | worst (m) | median dog path (m) | median / "
@@ -1437,14 +1273,7 @@ def render_robust(d: dict) -> list[str]:
             f"{s['dog_path_median']:.3g} | {s['peak_speed_median']:.3g} / {s['peak_speed_max']:.3g} | "
             f"{s['step_time_median_us']:.0f} | {r['race_lost']} of {r['breached']} |"
         )
-    why = [
-        f"- {a['id']} ({a['controller']}, {a['n_dogs']} v {a['n_sheep']}, dogs {a['dog_speed']:g} / sheep "
-        f"{a['sheep_speed']:g} m/s): in {a['runs']} breached starts re-run, the first sheep entered a zone at a "
-        f"median t = {a['t_median']:.1f} s; its nearest dog was then a median {a['nearest_dog_median']:.2f} m "
-        f"away, within 0.35 m in {a['nearest_within_0_35']} of them, and had been driving at its top speed over "
-        f"the second before in {a['at_top_speed']}."
-        for a in d["anatomy"]
-    ]
+    why = [prose("robust/2", a=a) for a in d["anatomy"]]
     return [
         *lines,
         "",
@@ -1454,13 +1283,11 @@ def render_robust(d: dict) -> list[str]:
         "",
         f"![faithful v robust](figures/{d['figure']})",
         "",
-        "Where the robust mode still breaches (from re-running up to 20 breached starts of each configuration):",
+        prose("robust/3"),
         "",
         *(why or ["- nowhere in these sweeps."]),
         "",
-        "'breached starts lost at the start (race)': starts where some sheep, walking straight at its zone "
-        "at top speed, reaches it before any dog driving straight at top speed could come within 0.2 m of "
-        "where that sheep started: a crude bound on starts no controller within these speeds could save.",
+        prose("robust/4"),
         "",
     ]
 
@@ -1469,13 +1296,7 @@ def render_faults(rows: list[dict]) -> list[str]:
     lines = [
         "## Faults through the ROS graph",
         "",
-        f"`scripts/herd run` with fault options (herding_sim/faults.py), robust mode, dogs 0.8 m/s, sheep 0.2 m/s, "
-        f"20 Hz, {FAULT_DURATION:g} s, seeds 100..{100 + FAULT_SEEDS - 1} of the sweep ranges, the multi-process "
-        "graph in lockstep. kill: SIGKILL to one dog's controller at a random time in 1..4 s (its robot then "
-        "stands still); dropN: every dog ignores each multiplier message with probability N %; delay: every "
-        "mocap frame 30 ms late. Command error (Algorithm 1): the commands the dogs sent against Algorithm 1 "
-        "converged in-process (tol 1e-6) on the same recorded frame; 'none' is the error of the rounds "
-        "themselves (tolerance, warm start), the drop rows add the loss.",
+        prose("faults/1", FAULT_DURATION=FAULT_DURATION, v_100_fault_seeds_1=100 + FAULT_SEEDS - 1),
         "",
         "| configuration | condition | runs | completed | breach rate | median / worst min clearance (m) | "
         "fault events | command error median / p95 (m/s) | commands off by > 0.1 m/s |",
@@ -1506,10 +1327,9 @@ def render_faults(rows: list[dict]) -> list[str]:
             + ", ".join(f"{r['commands_off_0_1']:.0%} ({r['condition']})" for r in drops)
             + " of commands are more than 0.1 m/s off"
             + (
-                ": a lost message lets the dogs' copies of the multipliers drift apart."
+                prose("faults/2")
                 if max(r["commands_off_0_1"] for r in drops) > 0.01 + lossless_off(rows, drops)
-                else ", the same as without loss (the rounds' own tolerance and warm start): a lost message is "
-                "sent again after the round timeout, never stood in for by a stale value."
+                else prose("faults/3")
             ),
         ]
     return [*lines, ""]
@@ -1525,11 +1345,7 @@ def render_dual_rounds(rounds: dict) -> list[str]:
     lines = [
         "## Approach 2 against the centralized command",
         "",
-        "Rounds of Algorithm 1 (complete graph, Metropolis weights) until its command is within 1e-2 / 1e-3 "
-        "(relative) of eq. (12)'s, median over states of a closed-loop n v n run where the command is not zero. "
-        "Cold: multipliers from zero; warm: from the previous control step's. 'diminishing' is the paper's rule "
-        "(gamma0 / t, running average); 'accelerated' projects after the consensus step and adds Nesterov "
-        "momentum with step 1/L.",
+        prose("dual_rounds/1"),
         "",
         "| n = m | step rule | tol | cold rounds | warm rounds |",
         "|---|---|---|---|---|",
@@ -1554,13 +1370,7 @@ def render_sparse(d: dict) -> list[str]:
     lines = [
         SPARSE_TITLE,
         "",
-        "`dual.step: relay` (the default on any graph but the complete one): each dog relays the blocks of "
-        "eq. (12) it holds (its columns of A^C and its nominal, 2 M + 2 numbers) to its neighbours and, once it "
-        "holds every block of its piece of the graph, solves eq. (12) itself: exact after at most diameter + 2 "
-        "message rounds (flooding, the simplest constraints-consensus scheme: Notarstefano and Bullo, IEEE TAC "
-        "56(10), 2011). 'diminishing' is the paper's Algorithm 1 (Metropolis weights, gamma0 / t). Rounds until "
-        "every dog's command is within 1e-3 (relative) of eq. (12)'s, on the states of a closed-loop n v n run "
-        "where eq. (12) is feasible and its answer is not zero; warm: from the step before.",
+        prose("sparse/1"),
         "",
         "| graph | method | states | warm median | warm p95 | cold median | largest relative error |",
         "|---|---|---|---|---|---|---|",
@@ -1575,9 +1385,7 @@ def render_sparse(d: dict) -> list[str]:
         )
     lines += [
         "",
-        "Message loss (each message lost with probability 0.3, in memory, one agent per dog, the same closed-loop "
-        "states): share of commands more than 0.1 m/s off eq. (12)'s. A lost relay message is sent again after "
-        "round_timeout; Algorithm 1 sends its last two rounds again instead of going on with a stale stand-in.",
+        prose("sparse/2"),
         "",
         "| graph | method | commands | > 0.1 m/s off | median off (m/s) | missed messages per step |",
         "|---|---|---|---|---|---|",
@@ -1590,9 +1398,7 @@ def render_sparse(d: dict) -> list[str]:
         )
     lines += [
         "",
-        "Range-limited graphs (`dual.comm_radius`, recomputed every frame), robust mode 0.8 / 0.2 m/s, 5 s "
-        "in-process: steps in which the graph was in pieces (each piece then shares b in proportion to its dogs), "
-        "and on the connected steps the largest difference from eq. (12)'s command.",
+        prose("sparse/3"),
         "",
         "| run | radius (m) | steps | split steps | most pieces | connected: max abs difference (m/s) |",
         "|---|---|---|---|---|---|",
@@ -1606,17 +1412,10 @@ def render_sparse(d: dict) -> list[str]:
     net = d["netns"]
     floor = d.get("floor", {})
     rtt50, rtt99 = floor.get("round_trip_p50_ms", float("nan")), floor.get("round_trip_p99_ms", float("nan"))
-    shaped = net.get("netem") or "none (this machine's kernel has no sch_netem: the links run unshaped)"
+    shaped = net.get("netem") or prose("sparse/4")
     lines += [
         "",
-        "Each dog (controller and bridge) on a Linux network namespace of its own, joined to the simulator's by "
-        "veth pairs and a bridge (`herd run --netns`): DDS over UDP, not shared memory. 5 dogs on a ring, the "
-        f"relay, robust mode, realtime 20 Hz, {net.get('duration', 60):g} s, `dual.round_timeout` 0.02 s as in "
-        f"the arena's parameters; tc netem: {shaped}. Message loss by "
-        "the dogs' fault injection (`--drop /herding/dual:P`). Late commands: frames at which a dog's latest "
-        "setpoint was older than the simulator's command_timeout (0.5 s). Setpoints against eq. (12) solved on "
-        "the frame each answers. For scale, a PoseStamped round trip between two rclpy processes: "
-        f"{rtt50:.2f} ms p50, {rtt99:.2f} ms p99.",
+        prose("sparse/5", shaped=shaped, rtt50=rtt50, rtt99=rtt99, net_get_duration_60=net.get("duration", 60)),
         "",
         "| drop | completed | late commands | latency p50 / p99 (ms) | step p99 (ms) | setpoint vs eq. (12), "
         "median / p95 (m/s) | exact steps |",
@@ -1700,11 +1499,7 @@ def render_callbacks(d: dict | None, when: str) -> list[str]:
     floor = d["floor"]["round_trip_p50_ms"]
     lines = [
         "",
-        f"Where a frame's CPU goes, per callback: {d['n']} v {d['n']} {d['controller']} (`scripts/bench callbacks`, "
-        f"measured {when}, with `HERDING_CALLBACK_CPU`; a PoseStamped round trip took {floor:.2f} ms p50 in the "
-        "same run). The executor thread's CPU per callback and per part of a wake-up, summed over the processes "
-        "of a kind, against those processes' whole CPU a frame from /proc: the rest is DDS's own threads. The "
-        f"{CALLBACKS_SHOWN} costliest callbacks of each kind:",
+        prose("callbacks/1", d=d, when=when, floor=floor, CALLBACKS_SHOWN=CALLBACKS_SHOWN),
         "",
         "| run | kind | CPU a frame (ms) | executor thread (ms) | callback | ms a frame | calls a frame, each process "
         "| us a call |",
@@ -1738,10 +1533,7 @@ def render_dual_qos(d: dict | None, when: str) -> list[str]:
     floor = d["floor"]["round_trip_p50_ms"]
     lines = [
         "",
-        f"Approach 2's rounds reliable (the default) or best effort (`dual.reliability: best_effort`), "
-        f"{d['n']} v {d['n']}, lockstep, faithful, {d['duration']:g} s (`scripts/bench dual_qos`, measured {when}; "
-        f"a PoseStamped round trip took {floor:.2f} ms p50 in the same run). Bare round: an all-to-all round of "
-        f"{d['n']} bare processes and a recorder with the same QoS. Each run, in the order run:",
+        prose("dual_qos/1", d=d, when=when, floor=floor),
         "",
         "| dual.reliability | bare round (ms) | frames/s (steady), each run | CPU a frame, all processes (ms) | "
         "fault-free |",
@@ -1780,17 +1572,16 @@ def render_graph(d: dict) -> list[str]:
     lines = [
         GRAPH_TITLE,
         "",
-        f"From `{d['source']}` (`scripts/bench graph realtime scale`, on {cores} cores: the graph figures measured "
-        f"{when('graph')}, the realtime ones {when('realtime')}, the composed ones {when('scale')}). Every figure is "
-        "beside a floor "
-        "measured in the same bench run, with the same executor and QoS: bare rclpy processes doing only a "
-        "frame's messaging (a hub sends a frame, n processes answer, a recorder reads both), or only an "
-        "all-to-all round of n processes on one reliable topic. The nodes' CPU is read from /proc while frames "
-        "flow (`summary.json: cpu_per_frame_ms`). A run whose processes spend about cores x frame time of CPU "
-        "a frame is CPU-bound: its frame rate moves only with the CPU a frame, so where a goal is missed the "
-        "last column says how little CPU a frame the goal needs at the same share of the cores.",
+        prose(
+            "graph/1",
+            d=d,
+            cores=cores,
+            when_graph=when("graph"),
+            when_realtime=when("realtime"),
+            when_scale=when("scale"),
+        ),
         "",
-        "Lockstep, steady (once frame 0 is answered), 10 s of simulated time:",
+        prose("graph/2"),
         "",
         "| n = m | controller | mode | frames/s | goal | met | frame (ms) | bare frame (ms) | x floor | "
         "CPU a frame, all processes (ms) | of cores x frame time | the goal needs |",
@@ -1821,12 +1612,9 @@ def render_graph(d: dict) -> list[str]:
         )
     lines += [
         "",
-        f"Approach 2's rounds at 5 dogs (goal: {GRAPH_ROUND_GOAL_MS:g} ms a round), against an all-to-all round of "
-        "5 bare processes and a recorder:",
+        prose("graph/3", GRAPH_ROUND_GOAL_MS=GRAPH_ROUND_GOAL_MS),
         "",
-        "A round's cost is the slope of a line through every dog's step time against its rounds (DogStatus "
-        "`solve_time` and `iterations` from the bag, `scripts/bench` `round_cost`); its intercept is what a step "
-        "costs besides its rounds (the rows, Algorithm 1's start, the command).",
+        prose("graph/4"),
         "",
         "| mode | steps | rounds a step, median / most | ms a round | met | ms a step besides its rounds | "
         "bare round (ms) | x floor |",
@@ -1844,8 +1632,7 @@ def render_graph(d: dict) -> list[str]:
         )
     lines += [
         "",
-        f"Graph over in-process wall time at 5 dogs (goal: at most {GRAPH_WALL_RATIO_GOAL:g}x; steady frames/s of "
-        "the in-process engine over the graph's, the same scenario):",
+        prose("graph/5", GRAPH_WALL_RATIO_GOAL=GRAPH_WALL_RATIO_GOAL),
         "",
         "| controller | mode | in-process frames/s | graph frames/s | ratio | met |",
         "|---|---|---|---|---|---|",
@@ -1863,12 +1650,12 @@ def render_graph(d: dict) -> list[str]:
     rtt50 = floor["round_trip_p50_ms"]
     lines += [
         "",
-        f"Realtime 20 Hz for 60 s, robust mode (goals: no missed command; setpoint latency p99 at most "
-        f"{REALTIME_SETPOINT_P99_GOAL_MS:g} ms; approach 2's step p99 at most {REALTIME_DUAL_STEP_P99_GOAL_MS:g} ms). "
-        "Setpoint latency: from the frame to its last setpoint, as the recorder received them; loop: from the "
-        "frame's sending to each dog's answer, at the simulator (`simulator.answer_latency_ms`). Every process "
-        "wakes on the same frame, so a frame's CPU spread over the cores is about the least the last answer "
-        f"waits. Floor: a PoseStamped round trip, {rtt50:.2f} ms p50.",
+        prose(
+            "graph/6",
+            REALTIME_SETPOINT_P99_GOAL_MS=REALTIME_SETPOINT_P99_GOAL_MS,
+            REALTIME_DUAL_STEP_P99_GOAL_MS=REALTIME_DUAL_STEP_P99_GOAL_MS,
+            rtt50=rtt50,
+        ),
         "",
         "| n = m | controller | missed | fault events | setpoint p50 / p99 (ms) | met | loop p50 / p99 (ms) | "
         "step p99 (ms) | met | CPU a frame, all processes (ms) | over the cores (ms) |",
@@ -1892,8 +1679,7 @@ def render_graph(d: dict) -> list[str]:
         )
     lines += [
         "",
-        f"Past 10 dogs: `herd run --compose 10` (ten dogs and their bridges a process), one_to_one, robust, "
-        f"lockstep (goal at 50 v 50: completes, at least {SCALE_FPS_GOAL:g} frames/s):",
+        prose("graph/7", SCALE_FPS_GOAL=SCALE_FPS_GOAL),
         "",
         "| n = m | completed | frames/s (steady) | met | processes | total memory (MB) | largest process (MB) |",
         "|---|---|---|---|---|---|---|",
@@ -1909,7 +1695,7 @@ def render_graph(d: dict) -> list[str]:
         )
     lines += [
         "",
-        "Where a lockstep frame's CPU goes (ms a frame, summed over the processes of each kind):",
+        prose("graph/8"),
         "",
         "| n = m | controller | mode | dogs | bridges | simulator | monitor | all | cores x frame time |",
         "|---|---|---|---|---|---|---|---|---|",
@@ -1936,12 +1722,14 @@ def render_reading(data: dict) -> list[str]:
     return [
         "## Reading these numbers",
         "",
-        "- A breach here is the controller's: the world is integrated to a tolerance between control steps.",
-        "- The paper's guarantees are continuous-time and assume the dogs can move as fast as the QP asks. At "
-        f"20 Hz, {len(runaway)} of the {len(own_dt)} library runs asked for more than 100 m/s at some step "
-        f"({', '.join(runaway) or 'none'}).",
-        "- The centralized QP has no feasibility guarantee when dogs are fewer than sheep (the paper's own "
-        "caveat): infeasible steps get the slack fallback and are counted.",
+        prose("reading/1"),
+        prose(
+            "reading/2",
+            len_runaway=len(runaway),
+            len_own_dt=len(own_dt),
+            join_runaway_or_none=", ".join(runaway) or "none",
+        ),
+        prose("reading/3"),
         f"- Arena scenarios held at 20 Hz: {', '.join(arena_held) or 'none'}.",
         "",
     ]
@@ -1951,21 +1739,14 @@ def render(data: dict) -> str:
     doc = [
         "# Results",
         "",
-        f"Generated by `scripts/results` on {data['date']} ({data['runs']} runs per controller in the faithful "
-        "sweeps); the numbers are in docs/results.json. Rerun it to regenerate (sweeps are cached in runs/results: "
-        "delete a folder to redo it). First the paper's controllers as printed (faithful mode: no speed limit in "
-        "the QP), then the robust mode against them on the same seeds, then faults through the ROS graph. Sweeps "
-        "use the in-process engine (the graph tests show it equals the multi-process graph), the world integrated "
-        "by adaptive Dormand-Prince between control steps.",
+        prose("render/1", data=data),
         "",
     ]
     doc += render_library(data["library"], data.get("library_date"))
     doc += [
         "## Seeded sweeps",
         "",
-        "Every breach rate below is given with its 95 % interval (the Wilson score interval over the completed "
-        "runs, `herd sweep`'s `breach_interval`): two rates whose intervals overlap are not told apart by these "
-        "seeds.",
+        prose("render/2"),
         "",
     ]
     for i, sw in enumerate(data["sweeps"]):

@@ -1,8 +1,8 @@
 """visualization_msgs/MarkerArray as CDR bytes, without rclpy's message classes.
 
 The monitor draws the scene (zones, bodies, trails, commands) about ten times a second for the
-bag and the live view. Built from rclpy's Marker objects and serialized by rclpy, a 5 v 5 scene
-took about 10 ms of CPU here: a fifth of the monitor's time in lockstep, two fifths at 20 Hz.
+bag and the live view; built from rclpy's Marker objects and serialized by rclpy, a scene was a
+large share of the monitor's CPU (docs/PERFORMANCE.md).
 A ``Mark`` holds only what a scene sets; every other field of the Marker is written empty.
 """
 

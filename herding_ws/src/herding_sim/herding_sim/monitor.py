@@ -95,9 +95,9 @@ MARKER_SHARE = 5.0  # the scene is rebuilt at most every MARKER_SHARE times its 
 
 
 class Monitor(HerdingNode):
-    # It only records: what arrives within 5 ms is taken in one wake-up (about 30 messages a
-    # frame at 5 v 5 came in 8-9 wake-ups, each costing about 0.3 ms of its own), and each
-    # message is logged at its reception time (the message info), not when it is taken.
+    # It only records: what arrives within 5 ms is taken in one wake-up (a frame's messages came
+    # in several wake-ups, each with a cost of its own: docs/PERFORMANCE.md), and each message is
+    # logged at its reception time (the message info), not when it is taken.
     min_wake_interval = 0.005
 
     def __init__(self) -> None:
@@ -277,8 +277,8 @@ class Monitor(HerdingNode):
     def write_recorded(self) -> None:
         """DIR/recorded: the newest frame and each dog's newest status this monitor has taken in
         (JSON, replaced whole), for the launcher to wait on at the end of a run: written once
-        frames have stopped for RECORDED_PERIOD (while they flow nobody reads it, and a write
-        cost about 0.5 ms here)."""
+        frames have stopped for RECORDED_PERIOD (while they flow nobody reads it, and a write costs
+        CPU)."""
         text = json.dumps({"frame": self.t[-1] if self.t else None, "status": self.status_t, "statuses": self.status_n})
         if text != self._recorded:
             self._recorded = text

@@ -2,7 +2,7 @@
 # Arena experiment of the paper, in an area the size of its 14 ft x 7 ft arena (4.27 m x 2.13 m,
 # centred on the origin), with Khepera IV unicycles (near-identity map, wheel limit 0.8 m/s).
 # The paper gives no coordinates. These were chosen before any result was seen, so that without
-# dogs the sheep breach (tests/test_closed_loop.py checks that); what the controllers then do is
+# dogs the sheep breach (tests/core/test_closed_loop.py checks that); what the controllers then do is
 # reported, not tuned for.
 name: arena_dual_2v3_goal_in_zone
 description: "Arena: approach 2, 2 dogs v 3 sheep, goal at the zone's centre"

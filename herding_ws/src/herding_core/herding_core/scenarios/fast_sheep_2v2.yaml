@@ -1,7 +1,7 @@
 # Sheep that start 5 m from their goal (5 m/s at k_G = 1) with the dogs a metre away: the faithful controllers ask for absurd speeds.
 # The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
-# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
+# goal; tests/core/test_closed_loop.py checks that, and reports what the controllers then do.
 name: fast_sheep_2v2
 description: "2 dogs v 2 fast sheep, approach 1: commanded speeds run away (expected to breach)"
 controller: one_to_one

@@ -1,7 +1,7 @@
 # Adversarial sheep: their goal is the centre of the zone. Two dogs v two sheep; run with each controller in the tests.
 # The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
-# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
+# goal; tests/core/test_closed_loop.py checks that, and reports what the controllers then do.
 name: goal_in_zone_2v2
 description: "2 dogs v 2 sheep whose goal is the zone's centre, centralized QP"
 controller: centralized

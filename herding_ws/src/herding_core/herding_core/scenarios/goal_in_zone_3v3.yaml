@@ -1,7 +1,7 @@
 # Adversarial sheep: their goal is the centre of the zone. Three dogs hold three sheep outside.
 # The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
-# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
+# goal; tests/core/test_closed_loop.py checks that, and reports what the controllers then do.
 name: goal_in_zone_3v3
 description: "3 dogs v 3 sheep whose goal is the zone's centre, approach 1"
 controller: one_to_one

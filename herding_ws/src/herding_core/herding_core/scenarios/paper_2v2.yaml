@@ -1,7 +1,7 @@
 # Fig. 1(a) of the paper: two dogs v two sheep, approach 1 (one dog per sheep, eq. 14).
 # The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
-# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
+# goal; tests/core/test_closed_loop.py checks that, and reports what the controllers then do.
 name: paper_2v2
 description: "Fig. 1(a): 2 dogs v 2 sheep, approach 1, goal beyond the zone (default)"
 controller: one_to_one

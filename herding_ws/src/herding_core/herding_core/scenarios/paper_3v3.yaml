@@ -1,7 +1,7 @@
 # Fig. 1(b) of the paper: three dogs v three sheep, approach 1.
 # The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
-# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
+# goal; tests/core/test_closed_loop.py checks that, and reports what the controllers then do.
 name: paper_3v3
 description: "Fig. 1(b): 3 dogs v 3 sheep, approach 1, goal beyond the zone "
 controller: one_to_one

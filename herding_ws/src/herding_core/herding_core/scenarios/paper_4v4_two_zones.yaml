@@ -1,7 +1,7 @@
 # Fig. 1(c) of the paper: four dogs defend two zones from four sheep, approach 1 (compositionality).
 # The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
-# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
+# goal; tests/core/test_closed_loop.py checks that, and reports what the controllers then do.
 name: paper_4v4_two_zones
 description: "Fig. 1(c): 4 dogs v 4 sheep, two zones, approach 1"
 controller: one_to_one

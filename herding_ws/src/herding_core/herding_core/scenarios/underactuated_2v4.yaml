@@ -1,7 +1,7 @@
 # Underactuated: two dogs v four sheep, centralized QP, goal beyond the zone (no feasibility guarantee: the paper's own caveat).
 # The paper gives no coordinates. These were chosen (at the scale of the paper's arena) before any
 # closed-loop test existed, so that without dogs the sheep walk into the zone on their way to the
-# goal; tests/test_closed_loop.py checks that, and reports what the controllers then do.
+# goal; tests/core/test_closed_loop.py checks that, and reports what the controllers then do.
 name: underactuated_2v4
 description: "2 dogs v 4 sheep, centralized QP, goal beyond the zone (expected to breach)"
 controller: centralized
