@@ -345,15 +345,35 @@ def test_a_node_stuck_in_its_shutdown_is_killed_and_its_log_says_where(tmp_path)
 
 def test_a_node_whose_dds_teardown_hangs_leaves_on_its_own_with_its_stacks(tmp_path):
     """Fast DDS 2.14 can deadlock as a participant is destroyed while others leave; the GIL is
-    held then. run_node's C watchdog ends the process TEARDOWN_TIMEOUT after close() with
-    status 1 and every thread's stack in its log, and the launcher's event says so."""
+    held then. run_node's watchdog writes every thread's stack into its log TEARDOWN_TIMEOUT after
+    close(), and a C timer then ends the process with the status it would have had (0: it closed
+    cleanly); the launcher's event says so."""
     from herding_control.process import TEARDOWN_TIMEOUT
 
     events, code, text, took = _stop_a_stuck_node(tmp_path, "teardown")
-    assert TEARDOWN_TIMEOUT <= took < TEARDOWN_TIMEOUT + 5
+    assert TEARDOWN_TIMEOUT <= took < TEARDOWN_TIMEOUT + 2
     assert events == [
-        "stuck stopped, then its DDS teardown hung: its watchdog ended it after 0:00:03 "
-        "(status 1; every thread's stack in logs/stuck.log)"
+        "stuck stopped, then its DDS teardown hung: its watchdog ended it after 0:00:01 "
+        "(status 0; every thread's stack in logs/stuck.log)"
     ]
-    assert code == 1
+    assert code == 0
     assert "Timeout" in text and "in destroy_node" in text, text[-2000:]
+
+
+def test_exit_later_ends_a_process_whose_main_thread_holds_the_gil_with_the_status_given():
+    """The C timer behind that watchdog: it fires while the main thread is in a regular expression
+    that never lets go of the GIL (no Python thread or signal handler could run), with the status
+    given, and it does nothing once cancelled."""
+    code = (
+        "import re, sys, time\n"
+        "from herding_control.process import exit_later\n"
+        "cancel = exit_later(0.3, 7)\n"
+        "if sys.argv[1] == 'cancel':\n"
+        "    cancel(); time.sleep(0.6); print('lived'); sys.exit(0)\n"
+        "re.match(r'(a+)+b', 'a' * 40)  # hours, in C, holding the GIL\n"
+    )
+    t0 = time.monotonic()
+    held = subprocess.run([sys.executable, "-c", code, "hold"], timeout=30)
+    assert held.returncode == 7 and time.monotonic() - t0 < 5
+    cancelled = subprocess.run([sys.executable, "-c", code, "cancel"], capture_output=True, text=True, timeout=30)
+    assert cancelled.returncode == 0 and cancelled.stdout == "lived\n"

@@ -13,7 +13,7 @@ from geometry_msgs.msg import PoseStamped, TwistStamped
 from rclpy.executors import SingleThreadedExecutor
 from rosgraph import ros_processes, wait_for
 
-from conftest import SCENARIOS
+from conftest import ROOT, SCENARIOS
 from herding_control.cdr import sec_to_stamp, set_yaw
 from herding_control.qos import COMMAND_QOS, POSE_QOS
 from herding_core.herding import HerdingController, velocities
@@ -464,7 +464,7 @@ def test_nodes_stop_cleanly_on_sigint_and_sigterm(tmp_path):
 
 
 def test_the_arena_parameters_file_is_read(tmp_path):
-    params = SCENARIOS.parent / "config" / "arena.params.yaml"
+    params = ROOT / "herding_ws" / "src" / "herding_sim" / "config" / "arena.params.yaml"
     path = SCENARIOS / "goal_in_zone_2v2.yaml"
     with ros_processes(tmp_path) as procs:
         ros2_run(

@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Callable
 from contextlib import contextmanager
+from typing import Any
 
 import rclpy
 from rclpy._rclpy_pybind11 import RCLError
@@ -31,6 +32,7 @@ from herding_control.process import (
     STACK_SIGNAL,
     STOP_SIGNALS,
     TEARDOWN_TIMEOUT,
+    exit_later,
 )
 
 
@@ -114,30 +116,44 @@ def callback_account(executor: Executor, name: str):
                 json.dump(data, fh, indent=1)
 
 
-def stop_on_signals(node: Node) -> None:
-    """SIGINT and SIGTERM end the spin (KeyboardInterrupt, through a guard condition of ``node``)
+class StopSignals:
+    """SIGINT and SIGTERM end the spin (KeyboardInterrupt, through a guard condition of the node)
     with the ROS context still up, so that each node's close() can still publish: a bridge's stop
     command, the monitor's last scene. rclpy's own handlers (off: ``run_node``) shut every context
     down on the signal, before close() runs, and a bridge stopped by Ctrl-C left its robot on its
     last wheel speeds. Python's handlers run only when the main thread runs Python, not while it
-    waits in rcl; the signal's byte on the wakeup fd wakes a thread that triggers the guard."""
+    waits in rcl; the signal's byte on the wakeup fd wakes a thread that triggers the guard.
 
-    def stop() -> None:
-        raise KeyboardInterrupt
+    Caught from the start of ``run_node``, before the node exists: a signal while the node is being
+    built ends the process as cleanly as one while it spins (``attach`` then stops at once), where
+    SIGTERM's default action would have killed it."""
 
-    wake = node.create_guard_condition(stop)
-    read_fd, write_fd = os.pipe()
-    os.set_blocking(write_fd, False)
-    signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
-    for sig in STOP_SIGNALS:
-        signal.signal(sig, lambda *_: None)  # the guard ends the spin; no KeyboardInterrupt mid-callback
+    def __init__(self) -> None:
+        self.received = threading.Event()
+        self.wake: Any = None  # the node's guard condition, once ``attach`` has made it
+        read_fd, write_fd = os.pipe()
+        os.set_blocking(write_fd, False)
+        signal.set_wakeup_fd(write_fd, warn_on_full_buffer=False)
+        for sig in STOP_SIGNALS:
+            signal.signal(sig, lambda *_: None)  # the guard ends the spin; no KeyboardInterrupt mid-callback
+        threading.Thread(target=self._take, args=(read_fd,), name="stop-signals", daemon=True).start()
 
-    def take() -> None:
-        while not set(os.read(read_fd, 64)) & {int(s) for s in STOP_SIGNALS}:
+    def _take(self, fd: int) -> None:
+        while not set(os.read(fd, 64)) & {int(s) for s in STOP_SIGNALS}:
             pass
-        wake.trigger()
+        self.received.set()
+        if self.wake is not None:
+            self.wake.trigger()
 
-    threading.Thread(target=take, name="stop-signals", daemon=True).start()
+    def attach(self, node: Node) -> None:
+        """From now on a signal ends ``node``'s spin; one that came already ends it now."""
+
+        def stop() -> None:
+            raise KeyboardInterrupt
+
+        self.wake = node.create_guard_condition(stop)
+        if self.received.is_set():
+            raise KeyboardInterrupt
 
 
 def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
@@ -150,18 +166,19 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
     that has not stopped within its grace, before killing it).
     """
     faulthandler.register(STACK_SIGNAL, all_threads=True)
+    stop_signals = StopSignals()
     try:
         rclpy.init(args=sys.argv, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as e:  # e.g. a params file rcl cannot parse
         print(f"[FATAL] could not start: {e}", file=sys.stderr, flush=True)
         sys.exit(2)
     nodes: list[HerdingNode] = []
-    code = 0
+    code = 1  # an exception that is none of those below: the status its traceback ends with
     try:
         built = factory()
         nodes = built if isinstance(built, list) else [built]
         watch_parent(nodes[0])
-        stop_on_signals(nodes[0])
+        stop_signals.attach(nodes[0])
         executor = make_executor()
         if isinstance(executor, LeanExecutor):
             executor.min_wake_interval = max(n.min_wake_interval for n in nodes)
@@ -169,27 +186,34 @@ def run_node(factory: Callable[[], HerdingNode | list[HerdingNode]]) -> None:
             executor.add_node(n)
         with cpu_profile(nodes[0].get_name()), callback_account(executor, nodes[0].get_name()):
             executor.spin()
+        code = 0
     except ParameterError as e:
         print(f"[FATAL] {e}", file=sys.stderr, flush=True)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException, LauncherGoneError):
-        pass
+        code = 0
     except RCLError:
         if rclpy.ok():
             raise
-        # SIGINT/SIGTERM shut the context down while the executor was building its wait set
+        code = 0  # SIGINT/SIGTERM shut the context down while the executor was building its wait set
     finally:
         for n in nodes:
             n.close()
         # Fast DDS 2.14 can deadlock while its threads process other participants leaving (a
         # receive thread that holds the participant's mutex waits for the event thread, whose
-        # liveliness assertion waits for that mutex; seen about 1 run in 10 at 10 v 10), and
-        # the destroy calls then block for ever, holding the GIL. Past TEARDOWN_TIMEOUT a C
-        # watchdog (faulthandler: no GIL needed) writes every thread's stack and exits with 1;
-        # close() has already written everything the node owes.
-        faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT, exit=True)
+        # liveliness assertion waits for that mutex; upstream eProsima/Fast-DDS#6502), and the
+        # destroy calls then block for ever, holding the GIL. close() has already delivered
+        # everything the node owes, so past TEARDOWN_TIMEOUT the process leaves without the rest
+        # of its teardown, with the status it would have had: faulthandler's watchdog (no GIL
+        # needed) first writes every thread's stack, then a C timer ends it (exit_later).
+        sys.stdout.flush()
+        sys.stderr.flush()
+        cancel = exit_later(TEARDOWN_TIMEOUT + 0.05, code)
+        faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT, exit=cancel is None)  # no C timer: status 1
         for n in nodes:
             n.destroy_node()
         rclpy.try_shutdown()
         faulthandler.cancel_dump_traceback_later()
+        if cancel is not None:
+            cancel()
     sys.exit(code)

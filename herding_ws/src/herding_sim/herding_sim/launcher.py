@@ -97,15 +97,16 @@ def stop_processes(procs: list[Proc], grace: float, logs: Path | None = None) ->
     for p in procs:
         try:
             p.popen.wait(max(0.0, deadline - time.monotonic()))
-            if p in running and p.popen.returncode != 0:
+            if p in running:
+                code = p.popen.returncode
                 hung = _teardown_watchdog(logs / f"{p.name}.log") if logs is not None else None
-                if p.popen.returncode == 1 and hung:  # run_node's watchdog: Fast DDS 2.14's teardown deadlock
+                if hung:  # run_node's watchdog: Fast DDS 2.14's teardown deadlock
                     events.append(
                         f"{p.name} stopped, then its DDS teardown hung: its watchdog ended it after {hung} "
-                        f"(status 1; every thread's stack in logs/{p.name}.log)"
+                        f"(status {code}; every thread's stack in logs/{p.name}.log)"
                     )
-                else:
-                    events.append(f"{p.name} exited with status {p.popen.returncode} as it stopped (logs/{p.name}.log)")
+                elif code != 0:
+                    events.append(f"{p.name} exited with status {code} as it stopped (logs/{p.name}.log)")
         except subprocess.TimeoutExpired:
             events.append(f"{p.name} did not stop in {grace:g} s: killed (where it was stuck: logs/{p.name}.log)")
             try:  # its threads' stacks into its log (run_node), then the kill

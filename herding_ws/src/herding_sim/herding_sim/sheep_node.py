@@ -47,7 +47,7 @@ class SheepNode(HerdingNode):
         if not np.all(np.isfinite(u)):
             return
         out = TwistStamped()
-        out.header.stamp = frame.stamp
+        out.header.stamp.sec, out.header.stamp.nanosec = divmod(frame.key, 1_000_000_000)  # the frame's stamp
         out.header.frame_id = WORLD_FRAME
         out.twist.linear.x, out.twist.linear.y = float(u[0, 0]), float(u[0, 1])
         self.pub.publish(out)
