@@ -171,3 +171,29 @@ def test_a_file_the_launcher_polls_is_never_read_half_written(tmp_path):
     t.join()
     assert reads > 0 and path.read_text() == f"{2999 * 0.05:.4f} 60.0000\n"
     assert not (tmp_path / "progress.tmp").exists()
+
+
+def test_a_world_from_the_command_line_is_checked_like_a_scenario_key(tmp_path):
+    """`--world-scale` and `--sheep-lag` are refused by name before anything starts; a good one is
+    said on the terminal and the run's herd is the world's."""
+    for args, words in [
+        (["--world-scale", "k_X=2"], "unknown gain 'k_X'"),
+        (["--world-scale", "k_S"], "'k_S' is not GAIN=FACTOR"),
+        (["--world-scale", "k_D=-1"], "k_D must be scaled by a number > 0"),
+        (["--sheep-lag", "-0.5"], "--sheep-lag: must be 0 to the run's 15 s"),
+    ]:
+        r = herd("run", "paper_2v2", "--engine", "in_process", "--out", str(tmp_path / "x"), *args)
+        assert r.returncode == 2 and words in r.stderr, (args, r.stderr)
+        assert not (tmp_path / "x").exists()
+    r = herd(
+        "run",
+        "paper_2v2",
+        "--engine",
+        "in_process",
+        "--no-plots",
+        "--out",
+        str(tmp_path / "w"),
+        "--world-scale",
+        "k_D=0.5",
+    )
+    assert r.returncode == 0 and "the world is not the model: k_D 0.05 (model 0.1)" in r.stderr, r.stderr

@@ -34,6 +34,7 @@ class Run:
     x_S: list[np.ndarray] = field(default_factory=list)
     x_D: list[np.ndarray] = field(default_factory=list)
     theta: list[np.ndarray] = field(default_factory=list)
+    yaw: list[np.ndarray] = field(default_factory=list)  # (m + n,) every body's yaw as reported, per frame
     h: list[np.ndarray] = field(default_factory=list)  # (m, Z) per frame
     commands: list[list[DogCommand]] = field(default_factory=list)  # every dog's command, per step
     min_clearance: float = np.inf  # over every accepted integrator step (between frames too)
@@ -103,7 +104,7 @@ def simulate(
     run = Run(s, nominal_from_outside=nominal is not None)
     theta0 = np.array([d.heading for d in s.dogs], float)
     ctrl = HerdingController(s)
-    world = World(s.x_S0, s.x_D0, theta0, ctrl.model, ctrl.zones, s.kinematics)
+    world = World(s.x_S0, s.x_D0, theta0, s.world_sheep_model(), ctrl.zones, s.kinematics, s.world.sheep_lag)
     run.poles = {
         "p1": ctrl.poles.p1,
         "p2": ctrl.poles.p2,
@@ -125,6 +126,7 @@ def simulate(
         run.x_S.append(st.x_S.copy())
         run.x_D.append(st.x_D.copy())
         run.theta.append(st.theta.copy())
+        run.yaw.append(world.yaws())
         run.h.append(hdef(st.x_S, zones, s.r))
 
     record_frame(0.0)
@@ -209,7 +211,7 @@ def clearance_without_dogs(scenario: Scenario, distance: float = 60.0) -> float:
     sheep walk into a zone by themselves (every library scenario must be such a case)."""
     s = scenario
     far = np.array([[distance + 3.0 * i, distance] for i in range(len(s.dogs))])
-    world = World(s.x_S0, far, np.zeros(len(s.dogs)), s.make_sheep_model(), s.zones, s.kinematics)
+    world = World(s.x_S0, far, np.zeros(len(s.dogs)), s.world_sheep_model(), s.zones, s.kinematics, s.world.sheep_lag)
     command = np.zeros((len(s.dogs), 2))
     for _ in range(s.steps):
         world.advance(s.dt, command)

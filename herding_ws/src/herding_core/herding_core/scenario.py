@@ -90,6 +90,23 @@ class RobustSettings:
 
 
 @dataclass(frozen=True)
+class WorldSettings:
+    """Scenario key ``world``: where the simulated world is not the controllers' model. Only the
+    simulator reads it (the in-process world and sheep_sim alike); the controllers never do, so
+    that a herd unlike the model can be tried against them. Each default is the model itself."""
+
+    gains: SheepGains | None = None  # the herd's true eq. (1) gains; None: the scenario's
+    goal: tuple[float, float] | None = None  # the herd's true goal x_G; None: the scenario's
+    sheep_max_speed: float | None = None  # the sheep robots' true top speed (m/s); None: robot.sheep_max_speed
+    sheep_lag: float = 0.0  # s: each sheep's velocity follows its eq. (1) velocity through a first-order lag
+
+    @property
+    def is_model(self) -> bool:
+        """The world is exactly the controllers' model."""
+        return self == WorldSettings()
+
+
+@dataclass(frozen=True)
 class Scenario:
     name: str
     controller: str
@@ -114,11 +131,37 @@ class Scenario:
     mode: str = "faithful"  # the paper's controllers as printed, or with the speed limit inside (robust.py)
     robust: RobustSettings = field(default_factory=RobustSettings)
     sheep_model: str = "boids"  # the herd model (dynamics.SHEEP_MODELS); eq. (1) by default
+    world: WorldSettings = field(default_factory=WorldSettings)  # the simulated herd, where not the model
     source: str = "<memory>"
 
     def make_sheep_model(self) -> SheepModel:
-        """The herd model of this scenario, with the sheep's top speed (robot.sheep_max_speed)."""
+        """The herd model of this scenario, with the sheep's top speed (robot.sheep_max_speed): what
+        the controllers know of the herd."""
         return SHEEP_MODELS[self.sheep_model](self.gains, self.x_G, self.sheep_max_speed)
+
+    def world_sheep_model(self) -> SheepModel:
+        """The herd the simulator moves: the model, with what ``world`` says differs."""
+        w = self.world
+        if w.gains is None and w.goal is None and w.sheep_max_speed is None:
+            return self.make_sheep_model()
+        return SHEEP_MODELS[self.sheep_model](
+            w.gains or self.gains,
+            np.array(w.goal if w.goal is not None else self.goal, dtype=float),
+            w.sheep_max_speed if w.sheep_max_speed is not None else self.sheep_max_speed,
+        )
+
+    def with_world_scale(self, scale: dict[str, float]) -> Scenario:
+        """The scenario whose world's herd has the model's gains times ``scale`` (gain name ->
+        factor; ``herd run --world-scale k_S=2,k_D=0.3``). ScenarioError names a bad gain or factor."""
+        base = self.world.gains or self.gains
+        known = ("k_S", "k_G", "k_D", "R_S")
+        for k, f in scale.items():
+            if k not in known:
+                raise ScenarioError(f"{self.source}: world scale: unknown gain {k!r} (known: {', '.join(known)})")
+            if not (math.isfinite(f) and f > 0):
+                raise ScenarioError(f"{self.source}: world scale: {k} must be scaled by a number > 0, got {f!r}")
+        gains = replace(base, **{k: getattr(base, k) * f for k, f in scale.items()})
+        return self.with_(world=replace(self.world, gains=gains))
 
     def robust_settings(self) -> RobustSettings:
         """The robust controllers' settings (mode: robust); the top speed is robot.max_speed."""
@@ -310,6 +353,8 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     sheep_max_speed = rb.optional_number("sheep_max_speed", positive=True)
     rb.done()
 
+    world = _world(_Reader(source, "world", top.raw("world", {})), gains, duration)
+
     dr = _Reader(source, "dual", top.raw("dual", {}))
     K_max = dr.number("K_max", 500, positive=True)
     if K_max != int(K_max):
@@ -367,10 +412,32 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         mode=mode,
         robust=robust,
         sheep_model=sheep_model,
+        world=world,
         source=source,
     )
     _check_geometry(scenario)
     return scenario
+
+
+def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSettings:
+    """Scenario key ``world``: the simulated herd where it is not the model (``WorldSettings``)."""
+    gains = None
+    if w.has("gains"):
+        g = _Reader(w.source, "world.gains", w.raw("gains"))
+        gains = SheepGains(
+            k_S=g.number("k_S", model_gains.k_S, nonneg=True),
+            k_G=g.number("k_G", model_gains.k_G, nonneg=True),
+            k_D=g.number("k_D", model_gains.k_D, positive=True),
+            R_S=g.number("R_S", model_gains.R_S, nonneg=True),
+        )
+        g.done()
+    goal = w.point("goal") if w.has("goal") else None
+    sheep_max_speed = w.optional_number("sheep_max_speed", positive=True)
+    lag = w.number("sheep_lag", 0.0, nonneg=True)
+    if lag > duration:
+        w.fail(f"{lag:g} s is longer than the run ({duration:g} s)", "world.sheep_lag")
+    w.done()
+    return WorldSettings(gains=gains, goal=goal, sheep_max_speed=sheep_max_speed, sheep_lag=lag)
 
 
 def _robust(r: _Reader) -> RobustSettings:
@@ -543,6 +610,37 @@ def scenario_data(path: str | Path, _seen: tuple[Path, ...] = ()) -> Any:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check a scenario file (an overlay on its ``base:`` file, if it names one)."""
     return parse_scenario(scenario_data(path), str(path))
+
+
+def parse_gain_scale(text: str, source: str = "--world-scale") -> dict[str, float]:
+    """``k_S=2,k_G=2,k_D=0.3`` (``herd run --world-scale``): gain name -> factor; ScenarioError
+    names a part that is not NAME=NUMBER (the names and factors are checked by ``with_world_scale``)."""
+    out: dict[str, float] = {}
+    for part in filter(None, (x.strip() for x in text.split(","))):
+        name, eq, value = part.partition("=")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError:
+            eq = ""
+        if not eq:
+            raise ScenarioError(f"{source}: {part!r} is not GAIN=FACTOR (e.g. k_S=2,k_D=0.3)")
+    return out
+
+
+def world_overlay(s: Scenario) -> dict[str, Any]:
+    """The scenario key ``world`` that gives ``s``'s world (an overlay on its file, for the nodes
+    of a graph run whose world was changed on the command line); {} where it is the model."""
+    w = s.world
+    out: dict[str, Any] = {}
+    if w.gains is not None:
+        out["gains"] = {k: getattr(w.gains, k) for k in ("k_S", "k_G", "k_D", "R_S")}
+    if w.goal is not None:
+        out["goal"] = list(w.goal)
+    if w.sheep_max_speed is not None:
+        out["sheep_max_speed"] = w.sheep_max_speed
+    if w.sheep_lag:
+        out["sheep_lag"] = w.sheep_lag
+    return out
 
 
 def with_mode(s: Scenario, mode: str | None, max_speed: float | None = None) -> Scenario:

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from herding_core.dynamics import SheepGains
 from herding_core.scenario import ScenarioError
 
 
@@ -34,6 +35,8 @@ class Ranges:
     sheep_max_speed: float | None = None
     mode: str = "faithful"
     robust: tuple[tuple[str, object], ...] = ()  # scenario key 'robust' as (key, value) pairs
+    world_scale: tuple[tuple[str, float], ...] = ()  # the world's herd: each gain of the model times a factor
+    sheep_lag: float = 0.0  # s: the world's sheep lag their eq. (1) velocity (scenario key world.sheep_lag)
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "ranges") -> Ranges:
@@ -41,7 +44,14 @@ class Ranges:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ScenarioError(f"{source}: key '{unknown[0]}': unknown key (known: {', '.join(sorted(known))})")
-        conv: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        conv: dict[str, Any] = {
+            k: tuple(v)
+            if isinstance(v, list)
+            else tuple(v.items())
+            if k == "world_scale" and isinstance(v, dict)
+            else v
+            for k, v in data.items()
+        }
         return cls(**conv)
 
 
@@ -76,4 +86,16 @@ def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
         "robot": {"kinematics": r.kinematics, "max_speed": r.max_speed, "sheep_max_speed": r.sheep_max_speed},
         "mode": r.mode,
         "robust": dict(r.robust),
+        **({"world": world} if (world := _world(r)) else {}),
     }
+
+
+def _world(r: Ranges) -> dict:
+    """The scenario key ``world`` of the ranges' starts; {} where the world is the model."""
+    out: dict = {}
+    if r.world_scale:
+        g = SheepGains()
+        out["gains"] = {k: getattr(g, k) * float(f) for k, f in r.world_scale}
+    if r.sheep_lag:
+        out["sheep_lag"] = r.sheep_lag
+    return out

@@ -36,6 +36,7 @@ class WorldState:
     x_S: np.ndarray  # (m, 2)
     x_D: np.ndarray  # (n, 2)
     theta: np.ndarray  # (n,) dog headings (unicycle); kept at their start for single integrators
+    v_S: np.ndarray | None = None  # (m, 2) the sheep's velocities, where they lag their eq. (1) velocity
 
 
 class World:
@@ -44,6 +45,10 @@ class World:
     For single integrators the command is a world velocity (n, 2); for unicycles it is
     (v, omega) per dog, body frame (what a bridge sends as cmd_vel). Tracks, over every accepted
     integrator step, the smallest distance of a sheep to a zone's edge (negative inside).
+
+    ``sheep_lag`` (s, scenario key ``world.sheep_lag``): each sheep's velocity follows its capped
+    eq. (1) velocity f through a first-order lag, v' = (f - v) / sheep_lag, as a robot's would; the
+    sheep start at rest. 0: the sheep move at f itself (the model).
     """
 
     def __init__(
@@ -54,10 +59,14 @@ class World:
         model: SheepModel,
         zones: Zones,
         kinematics: str = "single_integrator",
+        sheep_lag: float = 0.0,
     ) -> None:
         self.state = WorldState(
             np.array(x_S, float).reshape(-1, 2), np.array(x_D, float).reshape(-1, 2), np.array(theta, float).reshape(-1)
         )
+        self.sheep_lag = sheep_lag
+        if sheep_lag > 0:
+            self.state.v_S = np.zeros_like(self.state.x_S)
         self.model = model  # the sheep move as the model says, capped at their top speed
         self.zones = zones
         self.kinematics = kinematics
@@ -72,19 +81,25 @@ class World:
         command = np.asarray(command, float).reshape(n, 2)
         unicycle = self.kinematics == "unicycle"
 
+        lag, end = self.sheep_lag, 2 * m + 3 * n  # the sheep's velocities follow, past the headings
+
         def fun(_t: float, y: np.ndarray) -> np.ndarray:
             x_S = y[: 2 * m].reshape(m, 2)
             x_D = y[2 * m : 2 * m + 2 * n].reshape(n, 2)
             dy = np.empty_like(y)
-            dy[: 2 * m] = self.model.velocity(x_S, x_D).ravel()
+            if lag > 0:
+                dy[: 2 * m] = y[end:]
+                dy[end:] = (self.model.velocity(x_S, x_D).ravel() - y[end:]) / lag
+            else:
+                dy[: 2 * m] = self.model.velocity(x_S, x_D).ravel()
             if unicycle:
-                th = y[2 * m + 2 * n :]
+                th = y[2 * m + 2 * n : end]
                 v, w = command[:, 0], command[:, 1]
                 dy[2 * m : 2 * m + 2 * n] = np.stack([v * np.cos(th), v * np.sin(th)], axis=1).ravel()
-                dy[2 * m + 2 * n :] = w
+                dy[2 * m + 2 * n : end] = w
             else:
                 dy[2 * m : 2 * m + 2 * n] = command.ravel()
-                dy[2 * m + 2 * n :] = 0.0
+                dy[2 * m + 2 * n : end] = 0.0
             return dy
 
         def observe(y: np.ndarray) -> None:
@@ -92,9 +107,19 @@ class World:
             if c < self.min_clearance:
                 self.min_clearance = float(c)
 
-        y0 = np.concatenate([s.x_S.ravel(), s.x_D.ravel(), s.theta])
-        y, steps, self._h = dopri45(fun, y0, T, RTOL, ATOL, h0=self._h, observe=observe)
+        parts = [s.x_S.ravel(), s.x_D.ravel(), s.theta] + ([s.v_S.ravel()] if s.v_S is not None else [])
+        y, steps, self._h = dopri45(fun, np.concatenate(parts), T, RTOL, ATOL, h0=self._h, observe=observe)
         self.substeps += steps
         s.x_S = y[: 2 * m].reshape(m, 2).copy()
         s.x_D = y[2 * m : 2 * m + 2 * n].reshape(n, 2).copy()
-        s.theta = np.arctan2(np.sin(y[2 * m + 2 * n :]), np.cos(y[2 * m + 2 * n :]))
+        s.theta = np.arctan2(np.sin(y[2 * m + 2 * n : end]), np.cos(y[2 * m + 2 * n : end]))
+        if s.v_S is not None:
+            s.v_S = y[end:].reshape(m, 2).copy()
+
+    def yaws(self) -> np.ndarray:
+        """Every body's yaw as the simulator reports it (``body_yaws``): a lagging sheep faces where
+        it walks, its own velocity."""
+        s = self.state
+        if s.v_S is None:
+            return body_yaws(self.model, s.x_S, s.x_D, s.theta)
+        return np.concatenate([np.arctan2(s.v_S[:, 1], s.v_S[:, 0]), dog_yaws(s.theta)])

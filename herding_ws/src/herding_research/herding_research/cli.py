@@ -30,6 +30,8 @@ RANGE_FLAGS: dict[str, tuple[object, str]] = {
     "max_speed": (float, "dogs' top speed (m/s)"),
     "sheep_max_speed": (float, "sheep's top speed (m/s)"),
     "mode": ("faithful", "faithful (the paper) or robust"),
+    "world_scale": ("gains", "the world's herd: the model's gains times these factors, e.g. k_S=2,k_D=0.3"),
+    "sheep_lag": (float, "the world's sheep lag their eq. (1) velocity by this many seconds"),
 }
 
 
@@ -37,7 +39,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     import yaml
 
     from herding_core.registry import CONTROLLERS
-    from herding_core.scenario import ScenarioError
+    from herding_core.scenario import ScenarioError, parse_gain_scale
     from herding_core.starts import Ranges
     from herding_research.sweep import print_table, sweep
 
@@ -57,6 +59,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         v = getattr(args, key)
         if v is not None:
             data[key] = v
+    if isinstance(data.get("world_scale"), str):
+        try:
+            data["world_scale"] = tuple(parse_gain_scale(data["world_scale"]).items())
+        except ScenarioError as e:
+            print(f"herd: {e}", file=sys.stderr)
+            return 2
     if args.predict:
         if data.get("mode") != "robust":
             print("herd: --predict is a layer of the robust mode: give --mode robust too", file=sys.stderr)
@@ -152,6 +160,8 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
         elif kind in ("faithful", "single_integrator"):
             choices = ("faithful", "robust") if kind == "faithful" else ("single_integrator", "unicycle")
             sw.add_argument(flag, dest=key, choices=choices, help=help_text)
+        elif kind == "gains":
+            sw.add_argument(flag, dest=key, metavar="GAINS", help=help_text)
         else:
             sw.add_argument(flag, dest=key, type=kind, help=help_text)
     sw.add_argument(

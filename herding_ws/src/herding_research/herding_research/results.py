@@ -1177,7 +1177,9 @@ def sweep_command(ranges: dict, controllers: list[str], runs: int, out: str) -> 
         d = list(default[key]) if isinstance(default[key], (list, tuple)) else default[key]
         if v == d:
             continue
-        if isinstance(v, list):
+        if key == "world_scale":
+            text = ",".join(f"{k}={f:g}" for k, f in v)
+        elif isinstance(v, list):
             text = " ".join(f"{x:g}" for x in v)
         else:
             text = f"{v:g}" if isinstance(v, float) else str(v)

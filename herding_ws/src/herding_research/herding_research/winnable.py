@@ -80,7 +80,7 @@ class Verdict:
 def dog_free_path(scenario: Scenario, step: float = 0.01) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The herd with the dogs taken away: times (T,), positions (T, m, 2) and the dog-free drive
     |f| of eq. (1) uncapped (T, m), over the scenario's duration (RK4 on the capped model)."""
-    model = scenario.make_sheep_model()
+    model = scenario.world_sheep_model()
     none = np.zeros((0, 2))
     steps = int(np.ceil(scenario.duration / step))
     x = scenario.x_S0.copy()
@@ -112,7 +112,7 @@ def dog_free_depths(scenario: Scenario, step: float = 0.01) -> np.ndarray:
 def race_bound(scenario: Scenario, step: float = 0.01) -> Verdict:
     """Whether the start is lost to every policy within the speed limits (module docstring)."""
     s = scenario
-    model = s.make_sheep_model()
+    model = s.world_sheep_model()
     if not isinstance(model, Boids):
         raise ValueError(
             f"{s.source}: the winnability bound reasons on eq. (1)'s dog term; sheep_model is {s.sheep_model}"
@@ -188,7 +188,7 @@ def search_witness(scenario: Scenario, U0: np.ndarray, st: WitnessSearch = Witne
     K, n = s.steps, len(s.dogs)
     if U0.shape != (K, n, 2):
         raise ValueError(f"{s.source}: the start trajectory is {U0.shape}; the run needs ({K}, {n}, 2)")
-    model = s.make_sheep_model()
+    model = s.world_sheep_model()
     v_D = s.max_speed
     rng = np.random.default_rng(st.seed)
     per_knot = max(1, round(st.knot / s.dt))
@@ -218,7 +218,7 @@ def predicted_clearance(s: Scenario, U: np.ndarray, substeps: int = 2, model=Non
     """What the witness search predicts of trajectories: each one's smallest clearance per sheep
     (B, m), the sheep on the capped model, the dogs moving with ``U`` (B, steps, n, 2) as their
     kinematics say (unicycles through the bridge's map), Euler with ``substeps`` a period."""
-    model = s.make_sheep_model() if model is None else model
+    model = s.world_sheep_model() if model is None else model
     B = U.shape[0]
     x_S = np.repeat(s.x_S0[None], B, axis=0)
     x_D = np.repeat(s.x_D0[None], B, axis=0)

@@ -62,7 +62,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     try:
         path = resolve(args.scenario)
-        scenario = with_mode(load_scenario(path), args.mode, args.max_speed)
+        scenario = with_world(with_mode(load_scenario(path), args.mode, args.max_speed), args)
     except (FileNotFoundError, ScenarioError) as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2
@@ -127,6 +127,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         f"{scenario.duration:g} s, {scenario.mode}, {args.engine}) -> {out}",
         file=sys.stderr,
     )
+    if not scenario.world.is_model:
+        print(f"herd: the world is not the model: {describe_world(scenario)}", file=sys.stderr)
+        if args.engine == "ros":  # the nodes read the scenario from a file: the world as an overlay on it
+            path = write_world_overlay(scenario, path, out)
     if args.engine == "ros":
         from herding_sim.launcher import run_graph
         from herding_sim.netns import NetnsError
@@ -200,6 +204,57 @@ def cmd_run(args: argparse.Namespace) -> int:
     return code
 
 
+def with_world(scenario, args: argparse.Namespace):
+    """The scenario with the world of ``--world-scale`` and ``--sheep-lag`` (scenario key ``world``)."""
+    from herding_core.scenario import parse_gain_scale
+
+    if getattr(args, "world_scale", None):
+        scenario = scenario.with_world_scale(parse_gain_scale(args.world_scale))
+    if getattr(args, "sheep_lag", None) is not None:
+        from dataclasses import replace
+
+        from herding_core.scenario import ScenarioError
+
+        if not 0 <= args.sheep_lag <= scenario.duration:
+            raise ScenarioError(f"--sheep-lag: must be 0 to the run's {scenario.duration:g} s, got {args.sheep_lag:g}")
+        scenario = scenario.with_(world=replace(scenario.world, sheep_lag=args.sheep_lag))
+    return scenario
+
+
+def describe_world(s) -> str:
+    """The world's herd where it is not the model, in a few words."""
+    w, parts = s.world, []
+    if w.gains is not None:
+        parts.append(
+            ", ".join(
+                f"{k} {getattr(w.gains, k):g} (model {getattr(s.gains, k):g})"
+                for k in ("k_S", "k_G", "k_D", "R_S")
+                if getattr(w.gains, k) != getattr(s.gains, k)
+            )
+            or "the model's gains"
+        )
+    if w.goal is not None:
+        parts.append(f"goal {list(w.goal)} (model {list(s.goal)})")
+    if w.sheep_max_speed is not None:
+        parts.append(f"sheep top speed {w.sheep_max_speed:g} m/s")
+    if w.sheep_lag:
+        parts.append(f"sheep lag {w.sheep_lag:g} s")
+    return "; ".join(parts)
+
+
+def write_world_overlay(s, path: Path, out: Path) -> Path:
+    """OUT/scenario.yaml: the scenario file with the command line's world on top (``base:``), the
+    file every node of the graph reads."""
+    import yaml
+
+    from herding_core.scenario import world_overlay
+
+    out.mkdir(parents=True, exist_ok=True)
+    overlay = out / "scenario.yaml"
+    overlay.write_text(yaml.safe_dump({"base": str(Path(path).resolve()), "world": world_overlay(s)}, sort_keys=False))
+    return overlay
+
+
 def run_warnings(summary: dict) -> list[str]:
     """What a run's summary.json says that its user must not miss: frames the monitor did not record,
     and steps a planner's nominal (--nominal) was missing, so that a dog's own stood in for it."""
@@ -269,6 +324,22 @@ def cmd_list(_args: argparse.Namespace) -> int:
     return 0
 
 
+def add_world_flags(p: argparse.ArgumentParser) -> None:
+    """The flags of a world that is not the model (scenario key ``world``; the controllers keep the model)."""
+    p.add_argument(
+        "--world-scale",
+        metavar="GAINS",
+        help="the world's herd: the model's gains times these factors, e.g. k_S=2,k_G=2,k_D=0.3 "
+        "(the controllers keep the scenario's)",
+    )
+    p.add_argument(
+        "--sheep-lag",
+        type=float,
+        metavar="S",
+        help="the world's sheep follow their eq. (1) velocity through a first-order lag of S seconds",
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="herd", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -290,6 +361,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     r.add_argument("--mode", choices=("faithful", "robust"), help="override the scenario's mode")
     r.add_argument("--max-speed", dest="max_speed", type=float, metavar="M_S", help="override robot.max_speed (m/s)")
+    add_world_flags(r)
     r.add_argument(
         "--compose",
         type=int,

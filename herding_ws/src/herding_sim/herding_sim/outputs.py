@@ -12,7 +12,6 @@ import numpy as np
 
 from herding_core.barrier import clearance
 from herding_core.summary import breaches
-from herding_core.world import body_yaws
 
 DOG_COLOR = "tab:blue"
 SHEEP_COLOR = "tab:red"
@@ -345,9 +344,7 @@ def write_run_trajectory(run, path: Path) -> None:
     s = run.scenario
     names = [b.name for b in s.sheep] + [b.name for b in s.dogs]
     positions = [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D, strict=True)]
-    model = s.make_sheep_model()
-    yaws = [body_yaws(model, xs, xd, th) for xs, xd, th in zip(run.x_S, run.x_D, run.theta, strict=True)]
-    write_trajectory(path, run.t, names, positions, yaws)
+    write_trajectory(path, run.t, names, positions, run.yaw)
 
 
 def write_run(run, outdir: str | Path, animate: bool = False, plots: bool = True) -> dict:

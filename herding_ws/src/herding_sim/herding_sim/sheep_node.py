@@ -29,7 +29,7 @@ class SheepNode(HerdingNode):
         if common.name not in self.sheep:
             raise ParameterError(f"parameter 'name': {common.name!r} is not a sheep of the scenario")
         self.i = self.sheep.index(common.name)
-        self.model = s.make_sheep_model()
+        self.model = s.world_sheep_model()  # the herd the sheep robots play: the world's (scenario key world)
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
         self.pub = self.create_publisher(TwistStamped, setpoint_topic(common.name), COMMAND_PUB_QOS)
         subscribe_mocap(self, common, self.frames.names, self.on_pose)

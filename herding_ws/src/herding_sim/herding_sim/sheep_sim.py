@@ -37,7 +37,7 @@ from herding_control.qos import FRAME_PUB_QOS, POSE_QOS, QUIET_PUB, liveliness_q
 from herding_control.subscriptions import watch_liveliness
 from herding_control.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
 from herding_core.integrate import IntegrationError
-from herding_core.world import World, body_yaws
+from herding_core.world import World
 from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
 from herding_sim.outputs import write_atomic
@@ -93,7 +93,8 @@ class SheepSim(HerdingNode):
 
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
-        self.world = World(s.x_S0, s.x_D0, [d.heading for d in s.dogs], s.make_sheep_model(), s.zones, s.kinematics)
+        headings = [d.heading for d in s.dogs]  # the herd is the world's (scenario key world), not the model
+        self.world = World(s.x_S0, s.x_D0, headings, s.world_sheep_model(), s.zones, s.kinematics, s.world.sheep_lag)
         self.pubs = {
             b: self.create_publisher(
                 PoseStamped, pose_topic(common.mocap_prefix, b), POSE_QOS, event_callbacks=QUIET_PUB
@@ -404,7 +405,7 @@ class SheepSim(HerdingNode):
         x = np.vstack([st.x_S, st.x_D])
         if self.noise > 0:
             x = x + self.rng.normal(scale=self.noise, size=x.shape)
-        yaw = body_yaws(self.world.model, st.x_S, st.x_D, st.theta)
+        yaw = self.world.yaws()
         msgs = []
         key = time_key(t)
         seen = []  # the bodies of this frame

@@ -1,0 +1,88 @@
+"""A world that is not the model (scenario key ``world``): the herd the simulator moves may have
+other gains, another goal, another top speed, and sheep that lag their eq. (1) velocity, while the
+controllers keep the scenario's model. Only the simulator reads it."""
+
+import numpy as np
+import pytest
+
+from conftest import SCENARIOS
+from herding_core.engine import simulate
+from herding_core.scenario import ScenarioError, load_scenario, parse_gain_scale, parse_scenario, world_overlay
+from herding_core.starts import Ranges, random_scenario
+from herding_core.world import World
+
+RANGES = Ranges(n_dogs=3, n_sheep=3, max_speed=0.8, sheep_max_speed=0.2, mode="robust")
+MISMATCH = {"k_S": 2.0, "k_G": 2.0, "k_D": 0.3}  # the issue's fourth row: 78 of 100 breached with fixed gains
+
+
+def _start(seed: int, **world) -> dict:
+    data = random_scenario(RANGES, "one_to_one", seed)
+    if world:
+        data["world"] = world
+    return data
+
+
+def test_world_keys_are_read_and_bad_ones_refused_by_name():
+    s = parse_scenario(_start(0, gains={"k_D": 0.03}, goal=[-1.0, 0.5], sheep_max_speed=0.3, sheep_lag=0.2))
+    assert s.world.gains.k_D == 0.03 and s.world.gains.k_S == s.gains.k_S  # the rest: the model's
+    assert s.world.goal == (-1.0, 0.5) and s.world.sheep_max_speed == 0.3 and s.world.sheep_lag == 0.2
+    assert not s.world.is_model and parse_scenario(_start(0)).world.is_model
+    for world, key in [
+        ({"colour": 1}, "world.colour"),
+        ({"gains": {"k_Q": 1.0}}, "world.gains.k_Q"),
+        ({"gains": {"k_D": 0.0}}, "world.gains.k_D"),
+        ({"sheep_lag": -0.1}, "world.sheep_lag"),
+        ({"sheep_lag": 99.0}, "world.sheep_lag"),
+        ({"sheep_max_speed": 0}, "world.sheep_max_speed"),
+        ({"goal": [1.0]}, "world.goal"),
+    ]:
+        with pytest.raises(ScenarioError, match=rf"key '{key}'"):
+            parse_scenario(_start(0, **world), "bad.yaml")
+
+
+def test_a_world_scale_multiplies_the_models_gains_and_names_what_it_refuses():
+    s = parse_scenario(_start(0)).with_world_scale(parse_gain_scale("k_S=2, k_G=2,k_D=0.3"))
+    assert (s.world.gains.k_S, s.world.gains.k_G, s.world.gains.k_D) == pytest.approx((1.0, 2.0, 0.03))
+    assert s.gains == parse_scenario(_start(0)).gains  # the controllers' model is untouched
+    assert world_overlay(s) == {"gains": {"k_S": 1.0, "k_G": 2.0, "k_D": 0.1 * 0.3, "R_S": s.gains.R_S}}
+    with pytest.raises(ScenarioError, match="not GAIN=FACTOR"):
+        parse_gain_scale("k_S:2")
+    with pytest.raises(ScenarioError, match="unknown gain 'k_X'"):
+        s.with_world_scale({"k_X": 2.0})
+    with pytest.raises(ScenarioError, match="k_D must be scaled by a number > 0"):
+        s.with_world_scale({"k_D": 0.0})
+
+
+def test_the_model_as_world_is_the_run_without_one_bit_for_bit():
+    s = load_scenario(SCENARIOS / "arena_robust_one_to_one_5v5_goal_in_zone.yaml").with_(duration=3.0)
+    a, b = simulate(s), simulate(s.with_world_scale({"k_S": 1.0}))
+    assert np.array_equal(np.array(a.x_S), np.array(b.x_S)) and np.array_equal(np.array(a.x_D), np.array(b.x_D))
+    assert np.array_equal(np.array(a.yaw), np.array(b.yaw))
+
+
+def test_a_herd_unlike_the_model_breaches_a_start_the_same_controller_holds_when_it_knows_the_herd():
+    """The issue's measurement, on one start: the robust mode with the scenario's gains against a
+    herd with k_S x 2, k_G x 2, k_D x 0.3 breaches; given the world's gains as its model, it holds."""
+    fixed = parse_scenario(_start(0)).with_world_scale(MISMATCH)
+    oracle = fixed.with_(gains=fixed.world.gains)  # the controllers' model is the world's herd
+    assert simulate(fixed).summary()["breached"] is True
+    assert simulate(oracle).summary()["breached"] is False
+
+
+def test_lagging_sheep_start_at_rest_and_follow_their_eq_1_velocity():
+    s = parse_scenario(_start(1))
+    far = s.x_D0 + 40.0
+    lagged = World(s.x_S0, far, np.zeros(3), s.make_sheep_model(), s.zones, sheep_lag=0.2)
+    plain = World(s.x_S0, far, np.zeros(3), s.make_sheep_model(), s.zones)
+    assert np.all(lagged.state.v_S == 0.0)
+    lagged.advance(0.05, np.zeros((3, 2)))
+    plain.advance(0.05, np.zeros((3, 2)))
+    moved_lagged = np.linalg.norm(lagged.state.x_S - s.x_S0, axis=1)
+    moved_plain = np.linalg.norm(plain.state.x_S - s.x_S0, axis=1)
+    assert np.all(moved_lagged < 0.5 * moved_plain)  # a robot gets going, it does not jump to speed
+    for _ in range(40):  # 2 s: ten lag constants
+        lagged.advance(0.05, np.zeros((3, 2)))
+    f = s.make_sheep_model().velocity(lagged.state.x_S, far)
+    np.testing.assert_allclose(lagged.state.v_S, f, atol=5e-3)  # v = f - lag df/dt: close behind f
+    yaw = lagged.yaws()[:3]
+    np.testing.assert_allclose(yaw, np.arctan2(lagged.state.v_S[:, 1], lagged.state.v_S[:, 0]))
