@@ -15,8 +15,8 @@ RANGES = Ranges(n_dogs=3, n_sheep=3, max_speed=0.8, sheep_max_speed=0.2, mode="r
 MISMATCH = {"k_S": 2.0, "k_G": 2.0, "k_D": 0.3}  # the issue's fourth row: 78 of 100 breached with fixed gains
 
 
-def _start(seed: int, **world) -> dict:
-    data = random_scenario(RANGES, "one_to_one", seed)
+def _start(start: int, **world) -> dict:
+    data = random_scenario(RANGES, "one_to_one", start)
     if world:
         data["world"] = world
     return data
@@ -86,3 +86,31 @@ def test_lagging_sheep_start_at_rest_and_follow_their_eq_1_velocity():
     np.testing.assert_allclose(lagged.state.v_S, f, atol=5e-3)  # v = f - lag df/dt: close behind f
     yaw = lagged.yaws()[:3]
     np.testing.assert_allclose(yaw, np.arctan2(lagged.state.v_S[:, 1], lagged.state.v_S[:, 0]))
+
+
+def test_the_mocaps_noise_is_drawn_from_the_seed_and_the_frames_stamp():
+    from herding_core.world import mocap_noise
+
+    a, b = mocap_noise(3, 50_000_000, 6, 0.002, 0.01), mocap_noise(3, 50_000_000, 6, 0.002, 0.01)
+    assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])  # any engine, the same frame: the same noise
+    assert not np.array_equal(a[0], mocap_noise(3, 100_000_000, 6, 0.002, 0.01)[0])
+    assert not np.array_equal(a[0], mocap_noise(4, 50_000_000, 6, 0.002, 0.01)[0])
+    many = np.concatenate([mocap_noise(0, k, 6, 0.002, 0.01)[0].ravel() for k in range(2000)])
+    assert abs(many.std() - 0.002) < 1e-4 and abs(many.mean()) < 1e-4
+
+
+def test_with_pose_noise_the_dogs_act_on_the_noisy_poses_and_the_truth_is_recorded_apart():
+    data = _start(2, pose_noise={"position": 0.005, "yaw": 0.01}, seed=7)
+    noisy, exact = simulate(parse_scenario(data)), simulate(parse_scenario(_start(2)))
+    seen, truth = np.array(noisy.x_seen), np.concatenate([np.array(noisy.x_S), np.array(noisy.x_D)], axis=1)
+    err = (seen - truth).ravel()
+    assert seen.shape == truth.shape and 0.004 < err.std() < 0.006  # what the mocap published
+    assert not np.array_equal(np.array(noisy.u_cmd), np.array(exact.u_cmd))  # the dogs saw it
+    assert exact.x_seen == []  # a world without noise records no second copy
+    for world, key in [
+        ({"pose_noise": {"position": -0.001}}, "world.pose_noise.position"),
+        ({"pose_noise": {"colour": 1}}, "world.pose_noise.colour"),
+        ({"seed": 1.5}, "world.seed"),
+    ]:
+        with pytest.raises(ScenarioError, match=rf"key '{key}'"):
+            parse_scenario(_start(0, **world), "bad.yaml")

@@ -16,7 +16,7 @@ import numpy as np
 
 from herding_core.barrier import hdef
 from herding_core.controllers import DogCommand
-from herding_core.estimation import VelocityEstimator, stamp_time
+from herding_core.estimation import VelocityEstimator, stamp_ns, stamp_time
 from herding_core.herding import HerdingController, velocities
 from herding_core.integrate import IntegrationError
 from herding_core.pose import heading_read_back
@@ -24,7 +24,7 @@ from herding_core.qp import QPStatus
 from herding_core.scenario import Scenario
 from herding_core.summary import CommandRecord, summarize
 from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
-from herding_core.world import World, dog_yaws
+from herding_core.world import World, dog_yaws, mocap_noise
 
 
 @dataclass
@@ -35,6 +35,7 @@ class Run:
     x_D: list[np.ndarray] = field(default_factory=list)
     theta: list[np.ndarray] = field(default_factory=list)
     yaw: list[np.ndarray] = field(default_factory=list)  # (m + n,) every body's yaw as reported, per frame
+    x_seen: list[np.ndarray] = field(default_factory=list)  # (m + n, 2) the mocap's noisy poses (world.pose_noise)
     h: list[np.ndarray] = field(default_factory=list)  # (m, Z) per frame
     commands: list[list[DogCommand]] = field(default_factory=list)  # every dog's command, per step
     min_clearance: float = np.inf  # over every accepted integrator step (between frames too)
@@ -120,34 +121,54 @@ def simulate(
     robot = Khepera()
     zones = ctrl.zones
 
+    m = len(s.sheep)
+    noisy = any(s.world.pose_noise)
+
+    def seen(t: float) -> tuple[np.ndarray, np.ndarray]:
+        """Every body's pose as the mocap publishes it at t (world.pose_noise on the truth)."""
+        st = world.state
+        x, yaw = np.vstack([st.x_S, st.x_D]), world.yaws()
+        if noisy:
+            dx, dyaw = mocap_noise(s.world.seed, stamp_ns(t), len(x), *s.world.pose_noise)
+            x, yaw = x + dx, yaw + dyaw
+        return x, yaw
+
     def record_frame(t: float) -> None:
         st = world.state
         run.t.append(t)
         run.x_S.append(st.x_S.copy())
         run.x_D.append(st.x_D.copy())
         run.theta.append(st.theta.copy())
-        run.yaw.append(world.yaws())
+        x, yaw = seen(t)
+        run.yaw.append(yaw)
+        if noisy:
+            run.x_seen.append(x)
         run.h.append(hdef(st.x_S, zones, s.r))
 
     record_frame(0.0)
     for k in range(s.steps):
         t = k * s.dt
         st = world.state
-        u_est = estimator.update(stamp_time(t), st.x_D)  # the frame's time as its stamp gives it
+        x_S, x_D = st.x_S, st.x_D  # what the dogs see: the truth, or the mocap's noisy poses of it
+        if noisy:
+            x, yaw_seen = seen(t)
+            x_S, x_D = x[:m], x[m:]
+        u_est = estimator.update(stamp_time(t), x_D)  # the frame's time as its stamp gives it
         # The faithful controllers can ask for speeds near the float range (runaway feedback);
         # overflow then shows up as a non-finite command, replaced by zero and recorded.
         if replay is not None:
             commands = [DogCommand(u, u, False, QPStatus.SOLVED) for u in replay[k]]
         else:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
-                commands, _ = ctrl.step(st.x_S, st.x_D, u_est, None if nominal is None else nominal[k])
+                commands, _ = ctrl.step(x_S, x_D, u_est, None if nominal is None else nominal[k])
         if any(c.nonfinite for c in commands) and not any(c.nonfinite for step in run.commands for c in step):
             run.notes.append(f"t={t:.3f}: first non-finite command (replaced by zero; see nonfinite_command_steps)")
         run.commands.append(commands)
         u_sent = velocities(commands, sent=True)
         if s.kinematics == "unicycle":
             # each dog's heading as its bridge reads it from the mocap pose (yaw, as a quaternion)
-            theta_read = np.array([heading_read_back(float(a)) for a in dog_yaws(st.theta)])
+            yaws = yaw_seen[m:] if noisy else dog_yaws(st.theta)
+            theta_read = np.array([heading_read_back(float(a)) for a in yaws])
             v, w = si_to_unicycle(u_sent, theta_read, s.lookahead)
             _, _, v, w, _ = unicycle_to_wheels(v, w, robot)
             command = np.stack([v, w], axis=1)

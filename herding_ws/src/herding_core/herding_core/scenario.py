@@ -99,6 +99,8 @@ class WorldSettings:
     goal: tuple[float, float] | None = None  # the herd's true goal x_G; None: the scenario's
     sheep_max_speed: float | None = None  # the sheep robots' true top speed (m/s); None: robot.sheep_max_speed
     sheep_lag: float = 0.0  # s: each sheep's velocity follows its eq. (1) velocity through a first-order lag
+    pose_noise: tuple[float, float] = (0.0, 0.0)  # std of the mocap's Gaussian noise: position (m), yaw (rad)
+    seed: int = 0  # of the noise: a frame's noise is drawn from (seed, its stamp), the same in every engine
 
     @property
     def is_model(self) -> bool:
@@ -436,8 +438,14 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
     lag = w.number("sheep_lag", 0.0, nonneg=True)
     if lag > duration:
         w.fail(f"{lag:g} s is longer than the run ({duration:g} s)", "world.sheep_lag")
+    pn = _Reader(w.source, "world.pose_noise", w.raw("pose_noise", {}))
+    noise = (pn.number("position", 0.0, nonneg=True), pn.number("yaw", 0.0, nonneg=True))
+    pn.done()
+    seed = w.number("seed", 0, nonneg=True)
+    if seed != int(seed):
+        w.fail(f"must be a whole number, got {seed:g}", "world.seed")
     w.done()
-    return WorldSettings(gains=gains, goal=goal, sheep_max_speed=sheep_max_speed, sheep_lag=lag)
+    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed))
 
 
 def _robust(r: _Reader) -> RobustSettings:
@@ -640,6 +648,10 @@ def world_overlay(s: Scenario) -> dict[str, Any]:
         out["sheep_max_speed"] = w.sheep_max_speed
     if w.sheep_lag:
         out["sheep_lag"] = w.sheep_lag
+    if any(w.pose_noise):
+        out["pose_noise"] = {"position": w.pose_noise[0], "yaw": w.pose_noise[1]}
+    if w.seed:
+        out["seed"] = w.seed
     return out
 
 

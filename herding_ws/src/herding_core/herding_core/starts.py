@@ -37,6 +37,7 @@ class Ranges:
     robust: tuple[tuple[str, object], ...] = ()  # scenario key 'robust' as (key, value) pairs
     world_scale: tuple[tuple[str, float], ...] = ()  # the world's herd: each gain of the model times a factor
     sheep_lag: float = 0.0  # s: the world's sheep lag their eq. (1) velocity (scenario key world.sheep_lag)
+    pose_noise: float = 0.0  # m: std of the mocap's noise on positions (world.pose_noise.position; seeded per start)
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "ranges") -> Ranges:
@@ -86,11 +87,11 @@ def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
         "robot": {"kinematics": r.kinematics, "max_speed": r.max_speed, "sheep_max_speed": r.sheep_max_speed},
         "mode": r.mode,
         "robust": dict(r.robust),
-        **({"world": world} if (world := _world(r)) else {}),
+        **({"world": world} if (world := _world(r, seed)) else {}),
     }
 
 
-def _world(r: Ranges) -> dict:
+def _world(r: Ranges, seed: int) -> dict:
     """The scenario key ``world`` of the ranges' starts; {} where the world is the model."""
     out: dict = {}
     if r.world_scale:
@@ -98,4 +99,7 @@ def _world(r: Ranges) -> dict:
         out["gains"] = {k: getattr(g, k) * float(f) for k, f in r.world_scale}
     if r.sheep_lag:
         out["sheep_lag"] = r.sheep_lag
+    if r.pose_noise:
+        out["pose_noise"] = {"position": r.pose_noise}
+        out["seed"] = seed  # each start its own noise
     return out

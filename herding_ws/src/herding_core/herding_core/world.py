@@ -31,6 +31,14 @@ def dog_yaws(theta: np.ndarray) -> np.ndarray:
     return np.arctan2(np.sin(th), np.cos(th))
 
 
+def mocap_noise(seed: int, key: int, n: int, position: float, yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """The mocap's Gaussian noise on the frame stamped ``key`` (ns) for n bodies: (n, 2) on the
+    positions (std ``position``, m) and (n,) on the yaws (std ``yaw``, rad). Drawn from (seed, key),
+    so that the in-process engine and the simulator node add the same noise to the same frame."""
+    rng = np.random.default_rng([seed, key])
+    return rng.normal(scale=position, size=(n, 2)), rng.normal(scale=yaw, size=n)
+
+
 @dataclass
 class WorldState:
     x_S: np.ndarray  # (m, 2)

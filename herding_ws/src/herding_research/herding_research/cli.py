@@ -32,6 +32,7 @@ RANGE_FLAGS: dict[str, tuple[object, str]] = {
     "mode": ("faithful", "faithful (the paper) or robust"),
     "world_scale": ("gains", "the world's herd: the model's gains times these factors, e.g. k_S=2,k_D=0.3"),
     "sheep_lag": (float, "the world's sheep lag their eq. (1) velocity by this many seconds"),
+    "pose_noise": (float, "the mocap's noise on positions, std in metres (seeded by each start's seed)"),
 }
 
 

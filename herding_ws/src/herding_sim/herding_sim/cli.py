@@ -218,6 +218,16 @@ def with_world(scenario, args: argparse.Namespace):
         if not 0 <= args.sheep_lag <= scenario.duration:
             raise ScenarioError(f"--sheep-lag: must be 0 to the run's {scenario.duration:g} s, got {args.sheep_lag:g}")
         scenario = scenario.with_(world=replace(scenario.world, sheep_lag=args.sheep_lag))
+    if getattr(args, "pose_noise", None) is not None:
+        from dataclasses import replace
+
+        from herding_core.scenario import ScenarioError
+
+        if not 0 <= args.pose_noise <= 1.0:
+            raise ScenarioError(f"--pose-noise: a std of 0 to 1 m, got {args.pose_noise:g}")
+        scenario = scenario.with_(
+            world=replace(scenario.world, pose_noise=(args.pose_noise, scenario.world.pose_noise[1]))
+        )
     return scenario
 
 
@@ -239,6 +249,8 @@ def describe_world(s) -> str:
         parts.append(f"sheep top speed {w.sheep_max_speed:g} m/s")
     if w.sheep_lag:
         parts.append(f"sheep lag {w.sheep_lag:g} s")
+    if any(w.pose_noise):
+        parts.append(f"mocap noise {w.pose_noise[0]:g} m, {w.pose_noise[1]:g} rad (seed {w.seed})")
     return "; ".join(parts)
 
 
@@ -337,6 +349,12 @@ def add_world_flags(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="S",
         help="the world's sheep follow their eq. (1) velocity through a first-order lag of S seconds",
+    )
+    p.add_argument(
+        "--pose-noise",
+        type=float,
+        metavar="M",
+        help="the mocap's Gaussian noise on every position, std M metres (seeded: world.seed)",
     )
 
 

@@ -343,7 +343,8 @@ def write_run_trajectory(run, path: Path) -> None:
     """An in-process run's trajectory.csv: the rows the monitor writes for a graph run."""
     s = run.scenario
     names = [b.name for b in s.sheep] + [b.name for b in s.dogs]
-    positions = [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D, strict=True)]
+    # the poses as the mocap published them (world.pose_noise), as a graph run's monitor records them
+    positions = run.x_seen or [np.vstack([xs, xd]) for xs, xd in zip(run.x_S, run.x_D, strict=True)]
     write_trajectory(path, run.t, names, positions, run.yaw)
 
 

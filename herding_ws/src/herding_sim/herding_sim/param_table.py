@@ -3,7 +3,7 @@ docs/INTERFACES.md documents the same rows, and tests/nodes/test_contract.py hol
 
 from __future__ import annotations
 
-from herding_control.param_table import Param
+from herding_control.param_table import Param, scenario_value
 
 CLOCKS = ("lockstep", "realtime")
 
@@ -16,7 +16,13 @@ SHEEP_SIM = (
         lo=1e-3,
         hi=600.0,
     ),
-    Param("pose_noise", 0.0, "Std of Gaussian noise on published positions, m.", lo=0.0, hi=1.0),
+    Param(
+        "pose_noise",
+        0.0,
+        "Std of Gaussian noise on published positions, m (0: the scenario's world.pose_noise.position).",
+        lo=0.0,
+        hi=1.0,
+    ),
     Param("latency", 0.0, "Delay before a frame is published, s.", lo=0.0, hi=5.0),
     Param(
         "mocap_rate",
@@ -53,7 +59,14 @@ SHEEP_SIM = (
     ),
     Param("discovery_timeout", 30.0, "Seconds to wait for the graph.", lo=0.0, hi=3600.0),
     Param("out_dir", "", "Folder for sim_summary.json and progress (optional)."),
-    Param("seed", 0, "Seed of the pose noise.", lo=0, hi=2**31 - 1, integer=True),
+    Param(
+        "seed",
+        scenario_value("world.seed"),
+        "Seed of the pose noise (default: the scenario's world.seed).",
+        lo=0,
+        hi=2**31 - 1,
+        integer=True,
+    ),
     Param("fault_freeze", "", "Fault: 'body@t:d,...' poses not published in [t, t+d)."),
     Param("fault_nan", "", "Fault: 'body@t,...' a NaN pose at t."),
     Param("fault_kill", "", "Fault: 'process@t,...' the launcher kills at t; the frame is held for it."),

@@ -37,7 +37,7 @@ from herding_control.qos import FRAME_PUB_QOS, POSE_QOS, QUIET_PUB, liveliness_q
 from herding_control.subscriptions import watch_liveliness
 from herding_control.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
 from herding_core.integrate import IntegrationError
-from herding_core.world import World
+from herding_core.world import World, mocap_noise
 from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
 from herding_sim.outputs import write_atomic
@@ -65,7 +65,10 @@ class SheepSim(HerdingNode):
         s = self.scenario = common.scenario
         p = declare_table(self, SHEEP_SIM, s)
         self.clock_mode, self.command_timeout = p["clock"], p["command_timeout"]
-        self.noise, self.latency, rate = p["pose_noise"], p["latency"], p["mocap_rate"]
+        self.latency, rate = p["latency"], p["mocap_rate"]
+        # the world's mocap noise (scenario key world.pose_noise); the parameter pose_noise, where set,
+        # stands for its position part, and seed for its seed
+        self.noise = (p["pose_noise"] or s.world.pose_noise[0], s.world.pose_noise[1])
         self.sub = max(1, round(rate * s.dt)) if rate > 0 else 1
         if rate > 0 and abs(self.sub - rate * s.dt) > 1e-6:
             raise ParameterError(
@@ -75,7 +78,7 @@ class SheepSim(HerdingNode):
         self.j = 0  # mocap frames since the last control frame
         self.expected, self.expected_frame = p["expected_subscribers"], p["expected_frame_subscribers"]
         self.expected_bridge, self.discovery_timeout = p["expected_bridge_subscribers"], p["discovery_timeout"]
-        self.out_dir, seed = p["out_dir"], p["seed"]
+        self.out_dir, self.noise_seed = p["out_dir"], p["seed"]
         bodies = [b.name for b in s.sheep + s.dogs]
         try:
             self.freeze = parse_windows(p["fault_freeze"], True)
@@ -89,7 +92,6 @@ class SheepSim(HerdingNode):
         for body, *_ in self.freeze + self.nan:
             if body not in bodies:
                 raise ParameterError(f"parameters 'fault_freeze'/'fault_nan': no body {body!r} in the scenario")
-        self.rng = np.random.default_rng(seed)
 
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
@@ -403,11 +405,12 @@ class SheepSim(HerdingNode):
         """Every body's pose at time t, as a mocap driver publishes a frame."""
         st = self.world.state
         x = np.vstack([st.x_S, st.x_D])
-        if self.noise > 0:
-            x = x + self.rng.normal(scale=self.noise, size=x.shape)
         yaw = self.world.yaws()
-        msgs = []
         key = time_key(t)
+        if any(self.noise):  # the same noise for the same frame as the in-process engine (mocap_noise)
+            dx, dyaw = mocap_noise(self.noise_seed, key, len(x), *self.noise)
+            x, yaw = x + dx, yaw + dyaw
+        msgs = []
         seen = []  # the bodies of this frame
         for j, body in enumerate(self.sheep + self.dogs):
             if any(b == body and t0 - 1e-9 <= t < t0 + d - 1e-9 for b, t0, d in self.freeze):
