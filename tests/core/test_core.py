@@ -50,14 +50,6 @@ def test_a_run_ends_in_the_same_bits_whatever_the_process_did_before_it():
     assert len(digests) == 1, [r.stdout for r in runs]
 
 
-def test_qp_status_numbers_are_the_status_message_constants():
-    from herding_msgs.msg import DogStatus
-
-    for st in QPStatus:
-        assert getattr(DogStatus, f"STATUS_{st.name}") == int(st)
-    assert {k for k in dir(DogStatus) if k.startswith("STATUS_")} == {f"STATUS_{st.name}" for st in QPStatus}
-
-
 @pytest.mark.parametrize("name", sorted(SHEEP_MODELS))
 @pytest.mark.parametrize("capped", [False, True])
 def test_every_sheep_model_has_the_jacobians_of_its_velocity(rng, name, capped):

@@ -10,6 +10,8 @@ import subprocess
 import sys
 import xml.etree.ElementTree as ET
 
+import pytest
+
 from conftest import ROOT
 
 SRC = ROOT / "herding_ws" / "src"
@@ -118,7 +120,9 @@ def test_the_core_manifest_has_no_ros_dependency():
 def test_the_core_installs_with_pip_and_runs_with_ros_out_of_reach(tmp_path):
     """`pip install herding_ws/src/herding_core`, then every core module imported and a library
     scenario run, in an isolated interpreter (no PYTHONPATH, so no colcon workspace) in which an
-    import of rclpy, a message package or a herding package above the core fails."""
+    import of rclpy, a message package or a herding package above the core fails. (pip builds it
+    offline with the environment's setuptools and wheel: the project's requirements have both.)"""
+    pytest.importorskip("wheel", reason="pip builds herding_core offline with wheel (requirements.txt)")
     target, source = tmp_path / "site", tmp_path / "herding_core"
     shutil.copytree(SRC / "herding_core", source, ignore=shutil.ignore_patterns("__pycache__"))  # pip builds in it
     subprocess.run(

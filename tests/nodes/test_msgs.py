@@ -5,6 +5,8 @@ import json
 import pytest
 from rosgraph import ros_processes
 
+from herding_core.qp import QPStatus
+
 pytestmark = pytest.mark.ros  # starts DDS participants
 
 PUBLISHER = r"""
@@ -72,3 +74,14 @@ def test_each_message_crosses_between_two_processes(tmp_path):
     s = got["DogStatus"]
     assert s["dog"] == "dog_2" and s["assigned_sheep"] == ["sheep_1"] and s["h"] == [0.42]
     assert s["qp_status"] == 2 and s["saturated"] is True
+
+
+def test_qp_status_numbers_are_the_status_message_constants():
+    from herding_msgs.msg import DogStatus
+
+    for st in QPStatus:
+        assert getattr(DogStatus, f"STATUS_{st.name}") == int(st)
+    assert {k for k in dir(DogStatus) if k.startswith("STATUS_")} == {f"STATUS_{st.name}" for st in QPStatus}
+    from herding_control.cdr import BARRIER_UNKNOWN
+
+    assert DogStatus.BARRIER_UNKNOWN == BARRIER_UNKNOWN  # the dog node writes the status without the message class
