@@ -35,13 +35,15 @@ HELD = [
     ("goal_in_zone_2v2", "dual_subgradient", 0.05),
     ("goal_in_zone_3v3", "centralized", 0.05),
     ("goal_in_zone_3v3", "dual_subgradient", 0.05),
-    ("goal_in_zone_3v3", "one_to_one", 0.01),
+    pytest.param("goal_in_zone_3v3", "one_to_one", 0.01, marks=pytest.mark.slow),
     ("paper_2v2", "one_to_one", 0.05),
-    ("paper_4v4_two_zones", "one_to_one", 0.01),
+    pytest.param("paper_4v4_two_zones", "one_to_one", 0.01, marks=pytest.mark.slow),
 ]
 
 
-@pytest.mark.parametrize("name,controller,dt", HELD, ids=[f"{n}-{c}-{d}" for n, c, d in HELD])
+@pytest.mark.parametrize(
+    "name,controller,dt", HELD, ids=[f"{n}-{c}-{d}" for n, c, d in (getattr(h, "values", h) for h in HELD)]
+)
 def test_faithful_controllers_keep_every_sheep_out(name, controller, dt):
     run = simulate(_scenario(name, controller=controller, dt=dt))
     s = run.summary()

@@ -26,6 +26,7 @@ def test_reading_a_scenario_does_not_load_the_solver():
     assert out.stdout.strip() == "False"
 
 
+@pytest.mark.slow
 def test_a_run_ends_in_the_same_bits_whatever_the_process_did_before_it():
     """The same scenario in four processes whose heaps were first laid out differently ends in
     the same bits: the QPs are solved by proxsuite's portable build (its AVX builds' answers

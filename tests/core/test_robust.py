@@ -231,6 +231,7 @@ def test_scenario_mode_key_and_its_refusals():
             parse_scenario(data, "f.yaml")
 
 
+@pytest.mark.slow
 def test_arena_4v4_two_zones_robust_twin_holds_where_the_faithful_one_breaches():
     faithful = simulate(load_scenario(SCENARIOS / "arena_one_to_one_4v4_two_zones.yaml")).summary()
     run = simulate(load_scenario(SCENARIOS / "arena_robust_one_to_one_4v4_two_zones.yaml"))
@@ -240,6 +241,7 @@ def test_arena_4v4_two_zones_robust_twin_holds_where_the_faithful_one_breaches()
     assert robust["max_commanded_speed"] <= 0.5 + 1e-9
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["arena_robust_centralized_2v4", "arena_robust_dual_2v4"])
 def test_underactuated_arena_robust_runs_are_recorded_breaches_within_the_limits(name):
     """Two dogs v four sheep: the robust mode still breaches (docs/RESULTS.md says why); the run
