@@ -114,3 +114,20 @@ def test_with_pose_noise_the_dogs_act_on_the_noisy_poses_and_the_truth_is_record
     ]:
         with pytest.raises(ScenarioError, match=rf"key '{key}'"):
             parse_scenario(_start(0, **world), "bad.yaml")
+
+
+def test_a_world_scale_range_draws_each_starts_herd_from_its_seed_alone():
+    from herding_core.starts import draw_world_scale
+
+    ranged = Ranges(**{**RANGES.__dict__, "world_scale_range": (1 / 3, 3.0)})
+    a, b, c = (random_scenario(ranged, "one_to_one", k) for k in (5, 5, 6))
+    assert a == b and a["world"] != c["world"]  # the same seed, the same herd; another seed, another
+    assert a["sheep"] == random_scenario(RANGES, "one_to_one", 5)["sheep"]  # the start itself is unchanged
+    factors = [draw_world_scale(1 / 3, 3.0, k) for k in range(300)]
+    for gain in ("k_S", "k_G", "k_D"):
+        f = np.log([x[gain] for x in factors])
+        assert np.all(np.abs(f) <= np.log(3.0) + 1e-12) and abs(f.mean()) < 0.15  # log-uniform in [1/3, 3]
+    s = parse_scenario(a)
+    assert s.world.gains.k_D == pytest.approx(s.gains.k_D * draw_world_scale(1 / 3, 3.0, 5)["k_D"])
+    with pytest.raises(ScenarioError, match="0 < LO <= HI"):
+        draw_world_scale(3.0, 1.0, 0)

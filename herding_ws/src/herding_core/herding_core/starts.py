@@ -6,6 +6,7 @@ tools draw the same start from the same seed, on any machine.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -38,6 +39,7 @@ class Ranges:
     world_scale: tuple[tuple[str, float], ...] = ()  # the world's herd: each gain of the model times a factor
     sheep_lag: float = 0.0  # s: the world's sheep lag their eq. (1) velocity (scenario key world.sheep_lag)
     pose_noise: float = 0.0  # m: std of the mocap's noise on positions (world.pose_noise.position; seeded per start)
+    world_scale_range: tuple[float, float] | None = None  # each gain of the world's herd times a factor drawn per start
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "ranges") -> Ranges:
@@ -91,12 +93,27 @@ def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
     }
 
 
+SCALED_GAINS = ("k_S", "k_G", "k_D")  # the gains of eq. (1) a world scale range draws (R_S is a radius)
+
+
+def draw_world_scale(lo: float, hi: float, seed: int) -> dict[str, float]:
+    """A factor for each of k_S, k_G, k_D, log-uniform in [lo, hi], drawn from the seed alone (a
+    stream of its own: the start's positions are the same with and without it)."""
+    if not (0 < lo <= hi and math.isfinite(hi)):
+        raise ScenarioError(f"world scale range: must be 0 < LO <= HI, got {lo:g} {hi:g}")
+    rng = np.random.default_rng([seed, 35])
+    return {k: float(f) for k, f in zip(SCALED_GAINS, np.exp(rng.uniform(np.log(lo), np.log(hi), 3)), strict=True)}
+
+
 def _world(r: Ranges, seed: int) -> dict:
     """The scenario key ``world`` of the ranges' starts; {} where the world is the model."""
     out: dict = {}
-    if r.world_scale:
+    scale = dict(r.world_scale)
+    if r.world_scale_range is not None:
+        scale.update(draw_world_scale(*r.world_scale_range, seed))
+    if scale:
         g = SheepGains()
-        out["gains"] = {k: getattr(g, k) * float(f) for k, f in r.world_scale}
+        out["gains"] = {k: getattr(g, k) * float(f) for k, f in scale.items()}
     if r.sheep_lag:
         out["sheep_lag"] = r.sheep_lag
     if r.pose_noise:

@@ -33,6 +33,10 @@ RANGE_FLAGS: dict[str, tuple[object, str]] = {
     "world_scale": ("gains", "the world's herd: the model's gains times these factors, e.g. k_S=2,k_D=0.3"),
     "sheep_lag": (float, "the world's sheep lag their eq. (1) velocity by this many seconds"),
     "pose_noise": (float, "the mocap's noise on positions, std in metres (seeded by each start's seed)"),
+    "world_scale_range": (
+        "pair",
+        "each of k_S, k_G, k_D of the world's herd times a factor drawn log-uniformly per start",
+    ),
 }
 
 
@@ -41,7 +45,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     from herding_core.registry import CONTROLLERS
     from herding_core.scenario import ScenarioError, parse_gain_scale
-    from herding_core.starts import Ranges
+    from herding_core.starts import Ranges, draw_world_scale
     from herding_research.sweep import print_table, sweep
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -80,6 +84,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         data["robust"] = tuple(data["robust"].items())
     try:
         ranges = Ranges.from_mapping(data, args.ranges or "command line")
+        if ranges.world_scale_range is not None:
+            draw_world_scale(*ranges.world_scale_range, 0)  # a bad range is refused before any run
     except (ScenarioError, TypeError) as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2

@@ -210,6 +210,10 @@ def with_world(scenario, args: argparse.Namespace):
 
     if getattr(args, "world_scale", None):
         scenario = scenario.with_world_scale(parse_gain_scale(args.world_scale))
+    if getattr(args, "world_scale_range", None):
+        from herding_core.starts import draw_world_scale
+
+        scenario = scenario.with_world_scale(draw_world_scale(*args.world_scale_range, scenario.world.seed))
     if getattr(args, "sheep_lag", None) is not None:
         from dataclasses import replace
 
@@ -343,6 +347,13 @@ def add_world_flags(p: argparse.ArgumentParser) -> None:
         metavar="GAINS",
         help="the world's herd: the model's gains times these factors, e.g. k_S=2,k_G=2,k_D=0.3 "
         "(the controllers keep the scenario's)",
+    )
+    p.add_argument(
+        "--world-scale-range",
+        type=float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="the world's herd: each of k_S, k_G, k_D times a factor drawn log-uniformly in [LO, HI] from world.seed",
     )
     p.add_argument(
         "--sheep-lag",
