@@ -18,9 +18,12 @@ from herding_core.scenario import load_scenario
 
 
 def test_reading_a_scenario_does_not_load_the_solver():
+    """Nor does checking its controller's name, which every node does at start-up (the simulator,
+    the monitor and the bridges never solve a QP)."""
     code = (
         "import sys\nfrom herding_core.scenario import load_scenario\n"
-        f"load_scenario({str(SCENARIOS / 'paper_2v2.yaml')!r})\nprint('proxsuite' in sys.modules)\n"
+        "from herding_core.registry import check_controller\n"
+        f"check_controller(load_scenario({str(SCENARIOS / 'paper_2v2.yaml')!r}))\nprint('proxsuite' in sys.modules)\n"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"

@@ -197,3 +197,13 @@ def test_a_world_from_the_command_line_is_checked_like_a_scenario_key(tmp_path):
         "k_D=0.5",
     )
     assert r.returncode == 0 and "the world is not the model: k_D 0.05 (model 0.1)" in r.stderr, r.stderr
+
+
+def test_an_unknown_controller_is_refused_by_name_before_anything_starts(tmp_path):
+    bad = tmp_path / "magic.yaml"
+    bad.write_text(f"base: {SCENARIOS / 'paper_2v2.yaml'}\ncontroller: magic\n")
+    for engine in ("in_process", "ros"):
+        r = herd("run", str(bad), "--engine", engine, "--out", str(tmp_path / engine))
+        assert r.returncode == 2, r.stderr
+        assert f"{bad}: key 'controller': must be one of centralized" in r.stderr and "Traceback" not in r.stderr
+        assert not (tmp_path / engine).exists()

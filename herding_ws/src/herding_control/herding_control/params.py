@@ -11,7 +11,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.node import Node
 
 from herding_control.param_table import COMMON, DOG, Param
-from herding_core.registry import scenario_controller
+from herding_core.registry import check_controller
 from herding_core.scenario import Scenario, ScenarioError, load_scenario, with_mode
 
 
@@ -78,7 +78,7 @@ def common_parameters(node: Node, need_name: bool = True) -> Common:
         raise ParameterError("parameter 'scenario': required (e.g. -p scenario:=paper_2v2.yaml)")
     try:
         scenario = load_scenario(path)
-        scenario_controller(scenario)
+        check_controller(scenario)
     except ScenarioError as e:
         raise ParameterError(f"parameter 'scenario': {e}") from None
     try:

@@ -2,7 +2,7 @@
 
 Adding a controller is one class (a ``controllers.Controller``) and one line here. The classes
 are imported when first used, so reading a scenario does not load the solver. A scenario keeps
-its ``controller`` as a string; ``scenario_controller`` is where a name no class answers to is
+its ``controller`` as a string; ``check_controller`` is where a name no class answers to is
 refused, naming the file and the key.
 """
 
@@ -37,9 +37,15 @@ def controller_class(name: str) -> type[Controller]:
     return entry
 
 
-def scenario_controller(s: Scenario) -> type[Controller]:
-    """The class of the scenario's ``controller``; ScenarioError naming its file and the key otherwise."""
+def check_controller(s: Scenario) -> Scenario:
+    """``s``, if its ``controller`` is registered; ScenarioError naming its file and the key
+    otherwise. Loads no controller class (nor the solver): nodes that never solve check it too."""
     if s.controller not in CONTROLLERS:
         known = ", ".join(CONTROLLERS)
         raise ScenarioError(f"{s.source}: key 'controller': must be one of {known}; got {s.controller!r}")
-    return controller_class(s.controller)
+    return s
+
+
+def scenario_controller(s: Scenario) -> type[Controller]:
+    """The class of the scenario's ``controller`` (``check_controller`` first)."""
+    return controller_class(check_controller(s).controller)

@@ -300,7 +300,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     top = _Reader(source, "", data)
     top.used.add("base")  # an overlay's base file, merged underneath by scenario_data
     name = top.string("name")
-    controller = top.string("controller")  # a name of registry.CONTROLLERS: scenario_controller checks it
+    controller = top.string("controller")  # a name of registry.CONTROLLERS: registry.check_controller checks it
     mode = top.string("mode", "faithful", choices=MODES)
     sheep_model = top.string("sheep_model", "boids", choices=tuple(SHEEP_MODELS))
     duration = top.number("duration", positive=True)

@@ -108,11 +108,12 @@ def cmd_winnable(args: argparse.Namespace) -> int:
     import json
 
     from herding_core.catalog import resolve
+    from herding_core.registry import check_controller
     from herding_core.scenario import ScenarioError, load_scenario, with_mode
     from herding_research.winnable import race_bound
 
     try:
-        s = with_mode(load_scenario(resolve(args.scenario)), args.mode, args.max_speed)
+        s = with_mode(check_controller(load_scenario(resolve(args.scenario))), args.mode, args.max_speed)
         bound = race_bound(s)
     except (FileNotFoundError, ScenarioError, ValueError) as e:
         print(f"herd: {e}", file=sys.stderr)

@@ -58,11 +58,12 @@ def add_plugin_commands(sub: argparse._SubParsersAction) -> None:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from herding_core.catalog import resolve
+    from herding_core.registry import check_controller
     from herding_core.scenario import ScenarioError, load_scenario, with_mode
 
     try:
         path = resolve(args.scenario)
-        scenario = with_world(with_mode(load_scenario(path), args.mode, args.max_speed), args)
+        scenario = with_world(with_mode(check_controller(load_scenario(path)), args.mode, args.max_speed), args)
     except (FileNotFoundError, ScenarioError) as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2
