@@ -24,7 +24,7 @@ from herding_core.qp import QPStatus
 from herding_core.scenario import Scenario
 from herding_core.summary import CommandRecord, summarize
 from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
-from herding_core.world import World, dog_yaws, mocap_noise
+from herding_core.world import World, mocap_noise
 
 
 @dataclass
@@ -124,35 +124,28 @@ def simulate(
     m = len(s.sheep)
     noisy = any(s.world.pose_noise)
 
-    def seen(t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Every body's pose as the mocap publishes it at t (world.pose_noise on the truth)."""
-        st = world.state
-        x, yaw = np.vstack([st.x_S, st.x_D]), world.yaws()
-        if noisy:
-            dx, dyaw = mocap_noise(s.world.seed, stamp_ns(t), len(x), *s.world.pose_noise)
-            x, yaw = x + dx, yaw + dyaw
-        return x, yaw
-
     def record_frame(t: float) -> None:
+        """The frame at t: the truth, and every body's pose as the mocap publishes it (with
+        world.pose_noise), which the dogs act on at the step that starts at t."""
         st = world.state
         run.t.append(t)
         run.x_S.append(st.x_S.copy())
         run.x_D.append(st.x_D.copy())
         run.theta.append(st.theta.copy())
-        x, yaw = seen(t)
-        run.yaw.append(yaw)
+        yaw = world.yaws()
         if noisy:
-            run.x_seen.append(x)
+            dx, dyaw = mocap_noise(s.world.seed, stamp_ns(t), m + len(s.dogs), *s.world.pose_noise)
+            run.x_seen.append(np.vstack([st.x_S, st.x_D]) + dx)
+            yaw = yaw + dyaw
+        run.yaw.append(yaw)
         run.h.append(hdef(st.x_S, zones, s.r))
 
     record_frame(0.0)
     for k in range(s.steps):
         t = k * s.dt
         st = world.state
-        x_S, x_D = st.x_S, st.x_D  # what the dogs see: the truth, or the mocap's noisy poses of it
-        if noisy:
-            x, yaw_seen = seen(t)
-            x_S, x_D = x[:m], x[m:]
+        # what the dogs see of the frame just recorded: the truth, or the mocap's noisy poses of it
+        x_S, x_D = (run.x_seen[-1][:m], run.x_seen[-1][m:]) if noisy else (st.x_S, st.x_D)
         u_est = estimator.update(stamp_time(t), x_D)  # the frame's time as its stamp gives it
         # The faithful controllers can ask for speeds near the float range (runaway feedback);
         # overflow then shows up as a non-finite command, replaced by zero and recorded.
@@ -167,8 +160,7 @@ def simulate(
         u_sent = velocities(commands, sent=True)
         if s.kinematics == "unicycle":
             # each dog's heading as its bridge reads it from the mocap pose (yaw, as a quaternion)
-            yaws = yaw_seen[m:] if noisy else dog_yaws(st.theta)
-            theta_read = np.array([heading_read_back(float(a)) for a in yaws])
+            theta_read = np.array([heading_read_back(float(a)) for a in run.yaw[-1][m:]])
             v, w = si_to_unicycle(u_sent, theta_read, s.lookahead)
             _, _, v, w, _ = unicycle_to_wheels(v, w, robot)
             command = np.stack([v, w], axis=1)

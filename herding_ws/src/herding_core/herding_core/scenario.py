@@ -9,7 +9,7 @@ from __future__ import annotations
 import math
 import re
 from collections.abc import Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +24,7 @@ KINEMATICS = ("single_integrator", "unicycle")
 DUAL_STEPS = ("diminishing", "accelerated", "relay")
 DUAL_RELIABILITY = ("reliable", "best_effort")  # QoS of /herding/dual (herding_control.qos.dual_qos)
 GRAPH_KINDS = ("complete", "ring", "path", "star")
+GAINS = tuple(f.name for f in fields(SheepGains))  # eq. (1)'s: k_S, k_G, k_D, R_S
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 # Bodies closer than this at the start are "on top of each other" (1/d^3 couplings blow up).
 MIN_SEPARATION = 0.05
@@ -144,8 +145,6 @@ class Scenario:
     def world_sheep_model(self) -> SheepModel:
         """The herd the simulator moves: the model, with what ``world`` says differs."""
         w = self.world
-        if w.gains is None and w.goal is None and w.sheep_max_speed is None:
-            return self.make_sheep_model()
         return SHEEP_MODELS[self.sheep_model](
             w.gains or self.gains,
             np.array(w.goal if w.goal is not None else self.goal, dtype=float),
@@ -156,10 +155,9 @@ class Scenario:
         """The scenario whose world's herd has the model's gains times ``scale`` (gain name ->
         factor; ``herd run --world-scale k_S=2,k_D=0.3``). ScenarioError names a bad gain or factor."""
         base = self.world.gains or self.gains
-        known = ("k_S", "k_G", "k_D", "R_S")
         for k, f in scale.items():
-            if k not in known:
-                raise ScenarioError(f"{self.source}: world scale: unknown gain {k!r} (known: {', '.join(known)})")
+            if k not in GAINS:
+                raise ScenarioError(f"{self.source}: world scale: unknown gain {k!r} (known: {', '.join(GAINS)})")
             if not (math.isfinite(f) and f > 0):
                 raise ScenarioError(f"{self.source}: world scale: {k} must be scaled by a number > 0, got {f!r}")
         gains = replace(base, **{k: getattr(base, k) * f for k, f in scale.items()})
@@ -316,15 +314,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         if v > duration:
             top.fail(f"{v:g} s is after the end of the run ({duration:g} s)", f"snapshots[{i}]")
 
-    g = _Reader(source, "gains", top.raw("gains", {}))
-    defaults = SheepGains()
-    gains = SheepGains(
-        k_S=g.number("k_S", defaults.k_S, nonneg=True),
-        k_G=g.number("k_G", defaults.k_G, nonneg=True),
-        k_D=g.number("k_D", defaults.k_D, positive=True),
-        R_S=g.number("R_S", defaults.R_S, nonneg=True),
-    )
-    g.done()
+    gains = _gains(_Reader(source, "gains", top.raw("gains", {})), SheepGains())
 
     b = _Reader(source, "barrier", top.raw("barrier", {}))
     r = b.number("r", 0.1, nonneg=True)
@@ -421,18 +411,22 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     return scenario
 
 
+def _gains(g: _Reader, defaults: SheepGains) -> SheepGains:
+    """Eq. (1)'s gains from a mapping (scenario key ``gains``, or ``world.gains``); the ones not
+    given are ``defaults``."""
+    gains = SheepGains(
+        k_S=g.number("k_S", defaults.k_S, nonneg=True),
+        k_G=g.number("k_G", defaults.k_G, nonneg=True),
+        k_D=g.number("k_D", defaults.k_D, positive=True),
+        R_S=g.number("R_S", defaults.R_S, nonneg=True),
+    )
+    g.done()
+    return gains
+
+
 def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSettings:
     """Scenario key ``world``: the simulated herd where it is not the model (``WorldSettings``)."""
-    gains = None
-    if w.has("gains"):
-        g = _Reader(w.source, "world.gains", w.raw("gains"))
-        gains = SheepGains(
-            k_S=g.number("k_S", model_gains.k_S, nonneg=True),
-            k_G=g.number("k_G", model_gains.k_G, nonneg=True),
-            k_D=g.number("k_D", model_gains.k_D, positive=True),
-            R_S=g.number("R_S", model_gains.R_S, nonneg=True),
-        )
-        g.done()
+    gains = _gains(_Reader(w.source, "world.gains", w.raw("gains")), model_gains) if w.has("gains") else None
     goal = w.point("goal") if w.has("goal") else None
     sheep_max_speed = w.optional_number("sheep_max_speed", positive=True)
     lag = w.number("sheep_lag", 0.0, nonneg=True)
@@ -641,7 +635,7 @@ def world_overlay(s: Scenario) -> dict[str, Any]:
     w = s.world
     out: dict[str, Any] = {}
     if w.gains is not None:
-        out["gains"] = {k: getattr(w.gains, k) for k in ("k_S", "k_G", "k_D", "R_S")}
+        out["gains"] = {k: getattr(w.gains, k) for k in GAINS}
     if w.goal is not None:
         out["goal"] = list(w.goal)
     if w.sheep_max_speed is not None:

@@ -47,14 +47,9 @@ class Ranges:
         unknown = sorted(set(data) - known)
         if unknown:
             raise ScenarioError(f"{source}: key '{unknown[0]}': unknown key (known: {', '.join(sorted(known))})")
-        conv: dict[str, Any] = {
-            k: tuple(v)
-            if isinstance(v, list)
-            else tuple(v.items())
-            if k == "world_scale" and isinstance(v, dict)
-            else v
-            for k, v in data.items()
-        }
+        conv: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
+        if isinstance(conv.get("world_scale"), dict):  # {k_S: 2, k_D: 0.3} in a ranges file
+            conv["world_scale"] = tuple(conv["world_scale"].items())
         return cls(**conv)
 
 

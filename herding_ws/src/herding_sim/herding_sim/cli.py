@@ -206,28 +206,22 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def with_world(scenario, args: argparse.Namespace):
-    """The scenario with the world of ``--world-scale`` and ``--sheep-lag`` (scenario key ``world``)."""
-    from herding_core.scenario import parse_gain_scale
+    """The scenario with the world of ``--world-scale``, ``--world-scale-range``, ``--sheep-lag`` and
+    ``--pose-noise`` (scenario key ``world``)."""
+    from dataclasses import replace
 
-    if getattr(args, "world_scale", None):
+    from herding_core.scenario import ScenarioError, parse_gain_scale
+    from herding_core.starts import draw_world_scale
+
+    if args.world_scale:
         scenario = scenario.with_world_scale(parse_gain_scale(args.world_scale))
-    if getattr(args, "world_scale_range", None):
-        from herding_core.starts import draw_world_scale
-
+    if args.world_scale_range:
         scenario = scenario.with_world_scale(draw_world_scale(*args.world_scale_range, scenario.world.seed))
-    if getattr(args, "sheep_lag", None) is not None:
-        from dataclasses import replace
-
-        from herding_core.scenario import ScenarioError
-
+    if args.sheep_lag is not None:
         if not 0 <= args.sheep_lag <= scenario.duration:
             raise ScenarioError(f"--sheep-lag: must be 0 to the run's {scenario.duration:g} s, got {args.sheep_lag:g}")
         scenario = scenario.with_(world=replace(scenario.world, sheep_lag=args.sheep_lag))
-    if getattr(args, "pose_noise", None) is not None:
-        from dataclasses import replace
-
-        from herding_core.scenario import ScenarioError
-
+    if args.pose_noise is not None:
         if not 0 <= args.pose_noise <= 1.0:
             raise ScenarioError(f"--pose-noise: a std of 0 to 1 m, got {args.pose_noise:g}")
         scenario = scenario.with_(
@@ -238,12 +232,14 @@ def with_world(scenario, args: argparse.Namespace):
 
 def describe_world(s) -> str:
     """The world's herd where it is not the model, in a few words."""
+    from herding_core.scenario import GAINS
+
     w, parts = s.world, []
     if w.gains is not None:
         parts.append(
             ", ".join(
                 f"{k} {getattr(w.gains, k):g} (model {getattr(s.gains, k):g})"
-                for k in ("k_S", "k_G", "k_D", "R_S")
+                for k in GAINS
                 if getattr(w.gains, k) != getattr(s.gains, k)
             )
             or "the model's gains"
