@@ -244,6 +244,7 @@ class DogNode(HerdingNode):
             )
         self.event(self.liveness.update(self.ctrl, x_S, x_D))
         u_est = self.estimator.update(frame.t, x_D)
+        self.ctrl.observe(frame.t, x_S, x_D, np.array([b not in frame.stale for b in self.sheep]))
         u_nom, own = self.external_nominal(frame) if self.nominal_external else (None, [])
         problem = self.ctrl.problem(x_S, x_D, u_est, [self.k], u_nom=u_nom)
         rows = problem.rows

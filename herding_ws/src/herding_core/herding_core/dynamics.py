@@ -92,6 +92,32 @@ def sheep_dynamics(
     return cohesion + goal + repulsion
 
 
+# Eq. (1) is linear in these six numbers, given the positions: f_i = Phi_i(x) theta.
+THETA = ("k_S", "k_S R_S^3", "k_G", "k_G x_G", "k_G y_G", "k_D")
+
+
+def boids_theta(gains: SheepGains, x_G: np.ndarray) -> np.ndarray:
+    """theta of eq. (1) (``THETA``) for these gains and goal. (6,)."""
+    g = gains
+    return np.array([g.k_S, g.k_S * g.R_S**3, g.k_G, g.k_G * x_G[0], g.k_G * x_G[1], g.k_D], float)
+
+
+def boids_regressor(x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
+    """Phi (m, 2, 6) with f_i = Phi_i theta, eq. (1) written linear in ``THETA``:
+    f_i = k_S sum_j d_ij - k_S R_S^3 sum_j d_ij / |d_ij|^3 + k_G (x_G - x_Si) + k_D sum_l e_il / |e_il|^3,
+    d_ij = x_Sj - x_Si, e_il = x_Si - x_Dl. What the herd estimator (learn.py) fits."""
+    d, _, _, r, dist3, e_hat = _geometry(x_S, x_D)
+    m = x_S.shape[0]
+    Phi = np.zeros((m, 2, 6))
+    Phi[:, :, 0] = d.sum(axis=1)
+    Phi[:, :, 1] = -np.einsum("ij,ijk->ik", 1.0 / dist3, d)
+    Phi[:, :, 2] = -x_S
+    Phi[:, 0, 3] = 1.0
+    Phi[:, 1, 4] = 1.0
+    Phi[:, :, 5] = np.einsum("il,ilk->ik", (1.0 / r) ** 2, e_hat)
+    return Phi
+
+
 def _cohesion_jacobian(d: np.ndarray, dist: np.ndarray, dist3: np.ndarray, R_S: float) -> np.ndarray:
     """G(d) = d/dd [(1 - R^3/|d|^3) d] = (1 - R^3/|d|^3) I + 3 R^3 d d^T / |d|^5, per pair."""
     scale = 1.0 - R_S**3 / dist3

@@ -147,6 +147,7 @@ def simulate(
         # what the dogs see of the frame just recorded: the truth, or the mocap's noisy poses of it
         x_S, x_D = (run.x_seen[-1][:m], run.x_seen[-1][m:]) if noisy else (st.x_S, st.x_D)
         u_est = estimator.update(stamp_time(t), x_D)  # the frame's time as its stamp gives it
+        ctrl.observe(stamp_time(t), x_S, x_D)  # the herd learnt from the frame (estimation.herd: online)
         # The faithful controllers can ask for speeds near the float range (runaway feedback);
         # overflow then shows up as a non-finite command, replaced by zero and recorded.
         if replay is not None:

@@ -21,6 +21,7 @@ import numpy as np
 from herding_core.barrier import HerdingRows, PoleChoice, choose_poles, herding_rows
 from herding_core.controllers import Controller, DogCommand, Problem, Setup
 from herding_core.dynamics import SheepModel
+from herding_core.learn import HerdEstimator
 from herding_core.predict import Plans, Predictor
 from herding_core.registry import scenario_controller
 from herding_core.robust import guard_targets, guard_velocity
@@ -104,8 +105,11 @@ class HerdingController:
         self.predictor: Predictor | None = None
         if self.robust is not None and self.robust.predict is not None:
             self.predictor = Predictor(self.model, self.zones, self.robust, self.robust.predict)
-        # what the rows and the guard nominal depend on besides the frame (``_SHARED``)
-        self._config = (
+        # the herd learnt from the frames (scenario key estimation.herd: online), else None
+        est = s.estimation
+        self.learner = HerdEstimator(s.gains, s.x_G, s.sheep_max_speed, est) if est.online else None
+        # what the rows and the guard nominal depend on besides the frame and the estimate (``_SHARED``)
+        self._settings = (
             s.sheep_model,
             s.gains,
             tuple(np.ravel(s.x_G)),
@@ -116,7 +120,23 @@ class HerdingController:
             self.poles.alpha,
             self.poles.beta,
             self.robust,
+            est,
         )
+
+    @property
+    def _config(self) -> tuple:
+        return self._settings if self.learner is None else (*self._settings, self.learner.key())
+
+    def observe(self, t: float, x_S: np.ndarray, x_D: np.ndarray, seen: np.ndarray | None = None) -> bool:
+        """Learn the herd from the frame at t (estimation.herd: online; else nothing): call it once
+        per frame acted on, before ``problem``. ``seen`` (m,): the sheep whose pose the frame
+        carries. True when the model changed (the rows, guards and predictions use it from now)."""
+        if self.learner is None or not self.learner.observe(t, x_S, x_D, seen):
+            return False
+        self.model = self.learner.model()
+        if self.predictor is not None:
+            self.predictor.model = self.model
+        return True
 
     # -- what the controller holds --------------------------------------------------------
     @property
@@ -166,12 +186,39 @@ class HerdingController:
         return out + self.controller.set_alive(self.alive, x_S, x_D)
 
     # -- one frame ------------------------------------------------------------------------
-    def rows(self, x_S: np.ndarray, x_D: np.ndarray) -> HerdingRows:
-        """The barrier rows of eq. (11) at this frame (robust mode: on the speed-capped model)."""
+    def rows(self, x_S: np.ndarray, x_D: np.ndarray, u_D: np.ndarray | None = None) -> HerdingRows:
+        """The barrier rows of eq. (11) at this frame (robust mode: on the speed-capped model).
+        With the herd learnt online, in robust mode, each row is tightened by the estimate's
+        uncertainty (``tightened``) at the dogs' velocities ``u_D``."""
         s = self.scenario
-        return herding_rows(
+        rows = herding_rows(
             x_S, x_D, self.model, self.zones, s.r, self.poles.alpha, self.poles.beta, capped=self.robust is not None
         )
+        if self.learner is None or self.robust is None or s.estimation.tighten == 0:
+            return rows
+        return self.tightened(rows, x_S, x_D, np.zeros_like(x_D) if u_D is None else u_D)
+
+    def tightened(self, rows: HerdingRows, x_S: np.ndarray, x_D: np.ndarray, u_D: np.ndarray) -> HerdingRows:
+        """``rows`` with b lowered by kappa standard deviations of the barrier condition's left side
+        h'' + alpha h' + beta h = b - A u (eq. 8) over the estimate, kappa = estimation.tighten:
+        the spread of b - A u_D over the estimate's sigma points (theta +- kappa sqrt(lambda) v
+        along each principal axis of its covariance), at the dogs' current velocities u_D
+        (first order in u about them). A robust adaptive barrier in the spirit of Lopez, Slotine
+        and How (2020): a parameter the frames have pinned down costs nothing; one they have not
+        (k_D before a dog came near) costs what it could be wrong by."""
+        assert self.learner is not None
+        s = self.scenario
+        points = self.learner.sigma_points(s.estimation.tighten)
+        alpha, beta = self.poles.alpha, self.poles.beta
+        spread = np.zeros_like(rows.b)
+        for plus, minus in zip(points[::2], points[1::2], strict=True):
+            ends = [
+                herding_rows(x_S, x_D, self.learner.model_at(p), self.zones, s.r, alpha, beta, capped=True)
+                for p in (plus, minus)
+            ]
+            lhs = [e.b - np.einsum("rlk,lk->r", e.A, u_D) for e in ends]
+            spread += (0.5 * (lhs[0] - lhs[1])) ** 2
+        return HerdingRows(rows.A, rows.b - np.sqrt(spread), rows.h, rows.sheep, rows.zone, rows.f)
 
     def guard_targets(self, x_S: np.ndarray, x_D: np.ndarray) -> np.ndarray:
         """The sheep each dog guards (n,), -1 for none (a dead dog guards nothing)."""
@@ -224,8 +271,10 @@ class HerdingController:
         witness: ``engine.simulate(nominal=...)``, a dog node's /<dog>/nominal_velocity) in place of
         the guard's; a row of NaN: that dog's own nominal (none came from outside). The barrier
         rows, their slack and the speed polygons still have the last word."""
-        frame = (x_S.tobytes(), x_D.tobytes())
-        rows = _SHARED.get(self._config, frame, lambda: self.rows(x_S, x_D))
+        frame: tuple[bytes, ...] = (x_S.tobytes(), x_D.tobytes())
+        if self.learner is not None:  # the tightened rows depend on the dogs' velocities too
+            frame += (np.asarray(u_est, float).tobytes(),)
+        rows = _SHARED.get(self._config, frame, lambda: self.rows(x_S, x_D, np.asarray(u_est, float)))
         if u_nom is not None:
             if self.robust is None:
                 raise ValueError(f"{self.scenario.source}: a nominal from outside is robust mode's (mode: robust)")

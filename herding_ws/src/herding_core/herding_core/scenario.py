@@ -18,6 +18,7 @@ import yaml
 
 from herding_core.barrier import Zones, clearance
 from herding_core.dynamics import SHEEP_MODELS, SheepGains, SheepModel
+from herding_core.learn import HERD_MODES, EstimationSettings
 
 MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
@@ -135,6 +136,7 @@ class Scenario:
     robust: RobustSettings = field(default_factory=RobustSettings)
     sheep_model: str = "boids"  # the herd model (dynamics.SHEEP_MODELS); eq. (1) by default
     world: WorldSettings = field(default_factory=WorldSettings)  # the simulated herd, where not the model
+    estimation: EstimationSettings = field(default_factory=EstimationSettings)  # the herd learnt online (learn.py)
     source: str = "<memory>"
 
     def make_sheep_model(self) -> SheepModel:
@@ -346,6 +348,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
     rb.done()
 
     world = _world(_Reader(source, "world", top.raw("world", {})), gains, duration)
+    estimation = _estimation(_Reader(source, "estimation", top.raw("estimation", {})), duration)
 
     dr = _Reader(source, "dual", top.raw("dual", {}))
     K_max = dr.number("K_max", 500, positive=True)
@@ -405,6 +408,7 @@ def parse_scenario(data: Any, source: str = "<memory>") -> Scenario:
         robust=robust,
         sheep_model=sheep_model,
         world=world,
+        estimation=estimation,
         source=source,
     )
     _check_geometry(scenario)
@@ -440,6 +444,31 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
         w.fail(f"must be a whole number, got {seed:g}", "world.seed")
     w.done()
     return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed))
+
+
+def _estimation(e: _Reader, duration: float) -> EstimationSettings:
+    """Scenario key ``estimation``: how the dogs know the herd (``learn.EstimationSettings``)."""
+    d = EstimationSettings()
+    out = EstimationSettings(
+        herd=e.string("herd", d.herd, choices=HERD_MODES),
+        window=e.number("window", d.window, positive=True),
+        forget=e.number("forget", d.forget, positive=True),
+        prior=e.number("prior", d.prior, positive=True),
+        prior_R_S=e.number("prior_R_S", d.prior_R_S, positive=True),
+        prior_goal=e.number("prior_goal", d.prior_goal, positive=True),
+        pose_noise=e.number("pose_noise", d.pose_noise, positive=True),
+        model_error=e.number("model_error", d.model_error, positive=True),
+        cap_fraction=e.number("cap_fraction", d.cap_fraction, positive=True),
+        floor=e.number("floor", d.floor, positive=True),
+        tighten=e.number("tighten", d.tighten, nonneg=True),
+    )
+    if out.window > duration:
+        e.fail(f"{out.window:g} s is longer than the run ({duration:g} s)", "estimation.window")
+    for k in ("cap_fraction", "floor"):
+        if getattr(out, k) > 1:
+            e.fail(f"must be a fraction in (0, 1], got {getattr(out, k):g}", f"estimation.{k}")
+    e.done()
+    return out
 
 
 def _robust(r: _Reader) -> RobustSettings:

@@ -1,0 +1,250 @@
+"""Learning the herd online: eq. (1)'s parameters from the frames the dogs receive (issue 35).
+
+Given the positions, eq. (1) is linear in theta = (k_S, k_S R_S^3, k_G, k_G x_G, k_G y_G, k_D)
+(``dynamics.THETA``): f_i = Phi_i(x) theta. The estimator fits it **in integral form**, without
+differentiating the poses: over a window of frames t_0 .. t_w (``window`` s),
+
+    x_Si(t_w) - x_Si(t_0) = integral of Phi_i(x(t)) dt theta   (trapezoid over the frames)
+
+so a frame's pose noise enters a window's displacement once, not divided by dt (2 mm at 20 Hz is
++-0.06 m/s on a backward difference, against sheep at 0.2 m/s; over 0.25 s it is +-0.011 m/s).
+Consecutive windows share their end frame.
+
+**The estimator** is a Kalman filter on theta whose parameters drift as an Ornstein-Uhlenbeck
+process towards the prior: between windows, theta <- theta_0 + phi (theta - theta_0) and
+P <- phi^2 P + (1 - phi^2) P_0, phi = exp(-window / forget). That is recursive least squares
+with forgetting in which forgetting can never wind the covariance up past the prior's: with no
+information on a parameter (k_D, while no dog is near a sheep: its regressor column is ~ 0),
+its estimate stays at the prior and its variance at the prior's, and a gain that changes mid-run
+is re-learnt on the time scale ``forget``.
+
+**The speed cap** is a known nonlinearity: a sheep at its top speed moves at v_max along f, and
+its displacement says nothing of |f|. A sheep's window is left out when its mean speed over it
+reached ``cap_fraction`` of robot.sheep_max_speed, or when the current estimate puts it over the
+cap at a frame of the window.
+
+**The prior** is the scenario's gains and goal, with a stated confidence: relative standard
+deviations of k_S, k_G, k_D (``prior``), of R_S (``prior_R_S``), and of the goal in metres
+(``prior_goal``), carried to theta by the delta method.
+
+The model the controllers use (``model()``) is eq. (1) at the estimate, its gains held above
+``floor`` times the prior's (a Gaussian estimate can cross zero; a sheep that flees dogs does
+not). Every dog computes the same estimate from the same frames, in the same float operations,
+so that centralized dogs agree and the graph equals the in-process run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from herding_core.dynamics import THETA, Boids, SheepGains, SheepModel, boids_regressor, boids_theta
+
+# The parameters as a user reads them: the gains and the goal (DogStatus.herd_names, the plots).
+NAMES = ("k_S", "R_S", "k_G", "x_G", "y_G", "k_D")
+
+
+@dataclass(frozen=True)
+class EstimationSettings:
+    """Scenario key ``estimation``. ``herd``: ``fixed`` (the scenario's gains, today's runs) or
+    ``online`` (learnt from the frames, this module)."""
+
+    herd: str = "fixed"
+    window: float = 0.25  # s: each update fits the displacement over this long (integral form)
+    forget: float = 10.0  # s: the parameters drift back to the prior on this time scale
+    prior: float = 1.0  # relative std of k_S, k_G, k_D in the prior
+    prior_R_S: float = 0.25  # relative std of R_S
+    prior_goal: float = 1.0  # m: std of each coordinate of the goal
+    pose_noise: float = 0.002  # m: the mocap's position noise, as the dogs assume it
+    model_error: float = 0.01  # m/s: std of what eq. (1) does not explain (lag, integration)
+    cap_fraction: float = 0.9  # a window at this fraction of the sheep's top speed is left out
+    floor: float = 0.1  # the model's gains are held above this fraction of the prior's
+    # robust mode: the rows are tightened by this many std of the estimate (HerdingController.tightened);
+    # 0, the default: certainty equivalence, which measured better (docs/PAPER.md, "Learning the herd")
+    tighten: float = 0.0
+
+    @property
+    def online(self) -> bool:
+        return self.herd == "online"
+
+
+HERD_MODES = ("fixed", "online")
+
+
+def prior_covariance(gains: SheepGains, x_G: np.ndarray, st: EstimationSettings) -> np.ndarray:
+    """P_0 (6, 6) of theta: the gains' and goal's standard deviations carried through theta(gains)
+    by its Jacobian (the delta method)."""
+    g = gains
+    std = np.array(
+        [st.prior * g.k_S, st.prior_R_S * g.R_S, st.prior * g.k_G, st.prior_goal, st.prior_goal, st.prior * g.k_D]
+    )
+    J = np.zeros((6, 6))  # d theta / d (k_S, R_S, k_G, x_G, y_G, k_D)
+    J[0, 0] = 1.0
+    J[1, 0], J[1, 1] = g.R_S**3, 3.0 * g.k_S * g.R_S**2
+    J[2, 2] = 1.0
+    J[3, 2], J[3, 3] = x_G[0], g.k_G
+    J[4, 2], J[4, 4] = x_G[1], g.k_G
+    J[5, 5] = 1.0
+    return J @ np.diag(std**2) @ J.T
+
+
+def readable(theta: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The estimate as (k_S, R_S, k_G, x_G, y_G, k_D) (``NAMES``) and each one's std (delta method).
+    NaN where theta gives none (R_S with k_S R_S^3 / k_S <= 0, the goal with k_G <= 0)."""
+    a = theta
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = a[1] / a[0]
+        R_S = np.cbrt(ratio) if ratio > 0 and a[0] > 0 else math.nan
+        goal = a[3:5] / a[2] if a[2] > 0 else np.full(2, math.nan)
+        value = np.array([a[0], R_S, a[2], goal[0], goal[1], a[5]])
+        J = np.zeros((6, 6))  # d value / d theta
+        J[0, 0] = 1.0
+        J[1, 0] = -R_S / (3.0 * a[0])
+        J[1, 1] = R_S / (3.0 * a[1])
+        J[2, 2] = 1.0
+        J[3, 2], J[3, 3] = -a[3] / a[2] ** 2, 1.0 / a[2]
+        J[4, 2], J[4, 4] = -a[4] / a[2] ** 2, 1.0 / a[2]
+        J[5, 5] = 1.0
+        std = np.sqrt(np.maximum(np.einsum("ij,jk,ik->i", J, P, J), 0.0))
+    return value, np.where(np.isfinite(value), std, math.nan)
+
+
+class HerdEstimator:
+    """Eq. (1)'s parameters of one herd, from its frames (module docstring).
+
+    ``observe(t, x_S, x_D)`` at every frame the controller acts on; ``theta``/``P`` the estimate and
+    its covariance; ``model()`` the herd model at the estimate; ``information()`` how much the
+    frames have told of each parameter.
+    """
+
+    def __init__(self, gains: SheepGains, x_G: np.ndarray, sheep_max_speed: float | None, st: EstimationSettings):
+        self.settings = st
+        self.prior_gains = gains
+        self.prior_goal = np.asarray(x_G, float)
+        self.theta0 = boids_theta(gains, self.prior_goal)
+        self.P0 = prior_covariance(gains, self.prior_goal, st)
+        self.theta = self.theta0.copy()
+        self.P = self.P0.copy()
+        self.v_max = sheep_max_speed
+        self.r = 2.0 * st.pose_noise**2 + (st.model_error * st.window) ** 2  # variance of a displacement, m^2
+        self._window: list[tuple[float, np.ndarray, np.ndarray]] = []  # (t, x_S, Phi) since the window began
+        self.updates = 0  # windows fitted
+        self.left_out = 0  # sheep-windows left out (at the speed cap, or a sheep not seen)
+        self._model: SheepModel | None = None
+
+    def observe(self, t: float, x_S: np.ndarray, x_D: np.ndarray, seen: np.ndarray | None = None) -> bool:
+        """Take the frame at t (s). ``seen`` (m,) bool: the sheep whose pose this frame carries (a
+        predicted one is not evidence). True when the estimate changed (a window ended)."""
+        if self._window and t <= self._window[-1][0]:
+            return False  # not a newer frame
+        if self._window and t - self._window[-1][0] > 2.0 * self.settings.window:
+            self._window = []  # a gap: the trapezoid would not hold over it
+        Phi = boids_regressor(np.asarray(x_S, float), np.asarray(x_D, float))
+        if seen is not None and not np.all(seen):
+            Phi = np.where(np.asarray(seen)[:, None, None], Phi, np.nan)  # no window of that sheep uses it
+        self._window.append((t, np.array(x_S, float), Phi))
+        span = t - self._window[0][0]
+        if span < self.settings.window - 1e-9:
+            return False
+        self._update(self._window)
+        self._window = [self._window[-1]]
+        return True
+
+    def _update(self, frames: list[tuple[float, np.ndarray, np.ndarray]]) -> None:
+        st = self.settings
+        t = np.array([f[0] for f in frames])
+        Phi = np.stack([f[2] for f in frames])  # (w, m, 2, 6)
+        dt = np.diff(t)
+        H = np.einsum("w,wmab->mab", dt, 0.5 * (Phi[1:] + Phi[:-1]))  # trapezoid: (m, 2, 6)
+        y = frames[-1][1] - frames[0][1]  # (m, 2)
+        span = t[-1] - t[0]
+        seen = np.all(np.isfinite(H), axis=(1, 2))
+        H = np.where(seen[:, None, None], H, 0.0)
+        capped = np.zeros_like(seen)
+        if self.v_max is not None:
+            observed = np.hypot(y[:, 0], y[:, 1]) / span
+            f = np.einsum("wmab,b->wma", np.nan_to_num(Phi), self.theta)
+            predicted = np.hypot(f[..., 0], f[..., 1]).max(axis=0)
+            capped = observed >= st.cap_fraction * self.v_max
+            seen &= capped | (predicted <= self.v_max)  # partly at the cap: neither form holds
+        self.left_out += int((~seen).sum())
+        # the parameters' drift towards the prior over the window (Ornstein-Uhlenbeck)
+        phi = math.exp(-span / st.forget)
+        self.theta = self.theta0 + phi * (self.theta - self.theta0)
+        self.P = phi**2 * self.P + (1.0 - phi**2) * self.P0
+        rows, values, variances = [], [], []
+        for i in np.flatnonzero(seen):
+            if capped[i]:
+                # at the cap only the heading is evidence: psi(theta) = the heading of H theta
+                # against the displacement's, linearized at the estimate (its gradient is normal
+                # to theta: a heading says nothing of the gains' scale); the noise is the pose
+                # noise normal to the displacement, over its length
+                dist = float(np.hypot(*y[i]))
+                g = H[i] @ self.theta
+                size2 = float(g @ g)
+                if size2 <= 0.0:
+                    continue
+                normal = np.array([-g[1], g[0]])
+                rows.append(normal @ H[i] / size2)
+                values.append(math.atan2(g[0] * y[i, 1] - g[1] * y[i, 0], g @ y[i]))  # psi_obs - psi(theta)
+                variances.append(self.r / dist**2)
+            else:
+                rows.extend(H[i])
+                values.extend(y[i] - H[i] @ self.theta)  # the displacement's innovation
+                variances.extend((self.r, self.r))
+        if rows:
+            Hk, innovation, R = np.array(rows), np.array(values), np.diag(variances)
+            S = Hk @ self.P @ Hk.T + R
+            K = np.linalg.solve(S, Hk @ self.P).T  # P H^T S^-1 (S symmetric)
+            self.theta = self.theta + K @ innovation
+            IKH = np.eye(6) - K @ Hk
+            self.P = IKH @ self.P @ IKH.T + K @ R @ K.T  # Joseph form: stays symmetric, >= 0
+            self.P = 0.5 * (self.P + self.P.T)
+        self.updates += 1
+        self._model = None
+
+    # -- what the controllers read ------------------------------------------------------
+    def information(self) -> np.ndarray:
+        """Per parameter of ``THETA``, 1 - var / prior var: 0 when the frames have told nothing of
+        it, towards 1 as they pin it down."""
+        return 1.0 - np.diag(self.P) / np.diag(self.P0)
+
+    def gains_at(self, theta: np.ndarray) -> tuple[SheepGains, np.ndarray]:
+        """Eq. (1)'s gains and goal at ``theta``, each gain held above ``floor`` times the prior's
+        and R_S within [1/2, 2] times the prior's."""
+        g0, fl = self.prior_gains, self.settings.floor
+        k_S = max(theta[0], fl * g0.k_S)
+        k_G = max(theta[2], fl * g0.k_G)
+        ratio = theta[1] / k_S
+        R_S = float(np.clip(np.cbrt(ratio), 0.5 * g0.R_S, 2.0 * g0.R_S)) if ratio > 0 else 0.5 * g0.R_S
+        k_D = max(theta[5], fl * g0.k_D)
+        return SheepGains(k_S=float(k_S), k_G=float(k_G), k_D=float(k_D), R_S=R_S), theta[3:5] / k_G
+
+    def model_at(self, theta: np.ndarray) -> SheepModel:
+        gains, x_G = self.gains_at(theta)
+        return Boids(gains, x_G, self.v_max)
+
+    def model(self) -> SheepModel:
+        """The herd model at the current estimate."""
+        if self._model is None:
+            self._model = self.model_at(self.theta)
+        return self._model
+
+    def sigma_points(self, kappa: float) -> list[np.ndarray]:
+        """theta +- kappa sqrt(lambda_q) v_q along each principal axis of P (12 points)."""
+        lam, V = np.linalg.eigh(self.P)
+        steps = kappa * np.sqrt(np.maximum(lam, 0.0)) * V  # column q: the q-th axis, scaled
+        return [self.theta + sgn * steps[:, q] for q in range(6) for sgn in (1.0, -1.0)]
+
+    def key(self) -> bytes:
+        """What the estimate is, as bytes: rows and nominals computed at it may be shared."""
+        return self.theta.tobytes() + self.P.tobytes()
+
+    def readable(self) -> tuple[np.ndarray, np.ndarray]:
+        """(k_S, R_S, k_G, x_G, y_G, k_D) at the estimate and their std (``readable``)."""
+        return readable(self.theta, self.P)
+
+
+assert len(THETA) == len(NAMES) == 6

@@ -1,0 +1,146 @@
+"""Dogs that learn the herd (scenario key ``estimation``, herding_core/learn.py): eq. (1)'s parameters
+fitted online from the frames, and the controllers acting on the estimate."""
+
+import numpy as np
+import pytest
+
+from herding_core.barrier import Zones
+from herding_core.dynamics import Boids, SheepGains, boids_regressor, boids_theta, sheep_dynamics
+from herding_core.engine import simulate
+from herding_core.herding import HerdingController
+from herding_core.learn import EstimationSettings, HerdEstimator, readable
+from herding_core.scenario import ScenarioError, parse_scenario
+from herding_core.starts import Ranges, random_scenario
+from herding_core.world import World
+
+PRIOR = SheepGains()  # k_S 0.5, k_G 1, k_D 0.1, R_S 0.4: the scenarios' gains
+GOAL = np.array([-1.5, 0.0])
+RANGES = Ranges(n_dogs=3, n_sheep=3, max_speed=0.8, sheep_max_speed=0.2, mode="robust")
+MISMATCH = (("k_S", 2.0), ("k_G", 2.0), ("k_D", 0.3))
+
+
+def test_regressor_is_eq1_linear_in_theta():
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        x_S, x_D = rng.normal(size=(4, 2)) * 2, rng.normal(size=(3, 2)) * 3
+        g = SheepGains(*rng.uniform(0.05, 2.0, 4))
+        x_G = rng.normal(size=2)
+        f = boids_regressor(x_S, x_D) @ boids_theta(g, x_G)
+        np.testing.assert_allclose(f, sheep_dynamics(x_S, x_D, x_G, g), rtol=1e-12, atol=1e-12)
+
+
+def _frames(true: SheepGains, noise: float, seconds: float, dogs_far: bool = False, seed: int = 0):
+    """A herd of eq. (1) with gains ``true`` (uncapped), three dogs circling it (or parked 50 m off),
+    frames at 20 Hz with Gaussian pose noise: what a dog's estimator is fed."""
+    rng = np.random.default_rng(seed)
+    x_S = rng.uniform(-0.8, 0.8, (3, 2)) + np.array([3.0, 0.0])
+    x_D = np.array([[3.5, 0.8], [3.5, -0.8], [3.8, 0.0]]) + (50.0 if dogs_far else 0.0)
+    world = World(x_S, x_D, np.zeros(3), Boids(true, GOAL), Zones.of([[0.0, 0.0]], [0.6]))
+    dt = 0.05
+    for k in range(round(seconds / dt) + 1):
+        st = world.state
+        yield k * dt, st.x_S + rng.normal(scale=noise, size=(3, 2)), st.x_D + rng.normal(scale=noise, size=(3, 2))
+        rel = st.x_D - st.x_S.mean(axis=0)
+        d = np.hypot(*rel.T)[:, None]
+        u = 0.6 * np.c_[-rel[:, 1], rel[:, 0]] / d - (d - 0.7) * rel / d  # circle the herd at 0.7 m
+        world.advance(dt, np.zeros((3, 2)) if dogs_far else u)
+
+
+def _fit(true: SheepGains, noise: float = 0.001, seconds: float = 6.0, dogs_far: bool = False, **settings):
+    est = HerdEstimator(PRIOR, GOAL, None, EstimationSettings(pose_noise=max(noise, 1e-4), **settings))
+    for t, x_S, x_D in _frames(true, noise, seconds, dogs_far):
+        est.observe(t, x_S, x_D)
+    return est
+
+
+def test_estimator_recovers_known_gains_from_frames():
+    true = SheepGains(k_S=0.8, k_G=0.3, k_D=0.2)  # 60 %, 70 % and 100 % off the prior
+    est = _fit(true, forget=100.0)
+    value, std = est.readable()
+    truth = np.array([true.k_S, true.R_S, true.k_G, GOAL[0], GOAL[1], true.k_D])
+    err = np.abs(value - truth)
+    assert np.all(err[[0, 2, 5]] / truth[[0, 2, 5]] < 0.1), value  # k_S, k_G, k_D within 10 %
+    assert np.all(err < 3.0 * std + 1e-3), (value, std)  # and the variance says how far it may be
+    assert est.updates == 24 and est.left_out == 0
+
+
+def test_k_D_is_not_moved_without_a_dog_near():
+    """No dog within 50 m: k_D's column is ~ 0, so its estimate stays at the prior's and so does
+    its variance, while the other gains are learnt."""
+    est = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.03), dogs_far=True)
+    info = est.information()
+    assert info[5] < 1e-3 and abs(est.theta[5] - PRIOR.k_D) < 1e-4  # not identifiable: left alone
+    assert info[0] > 0.3 and info[2] > 0.3  # k_S and k_G are learnt
+    assert abs(est.theta[0] - 0.8) < 0.8 * abs(PRIOR.k_S - 0.8) and abs(est.theta[2] - 0.3) < 0.8 * abs(PRIOR.k_G - 0.3)
+
+
+def test_a_right_prior_stays_right():
+    est = _fit(PRIOR, noise=0.002)
+    value, _ = est.readable()
+    np.testing.assert_allclose(value[[0, 2, 5]], [PRIOR.k_S, PRIOR.k_G, PRIOR.k_D], rtol=0.1)
+
+
+def test_at_the_speed_cap_a_window_is_a_heading_and_says_nothing_of_scale():
+    """At the cap only f's direction is seen: the estimate moves, but never along theta itself
+    (a heading is the same for c theta), so a herd with every gain doubled looks like the prior."""
+    est = HerdEstimator(PRIOR, GOAL, 0.2, EstimationSettings())
+    true = SheepGains(k_S=2 * PRIOR.k_S, k_G=2 * PRIOR.k_G, k_D=2 * PRIOR.k_D)  # same headings as the prior
+    world = World(
+        [[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, GOAL, 0.2), Zones.of([[0, 0]], [0.6])
+    )
+    for k in range(61):
+        est.observe(k * 0.05, world.state.x_S, world.state.x_D)
+        world.advance(0.05, np.zeros((1, 2)))
+    assert est.updates == 12 and est.left_out == 0
+    np.testing.assert_allclose(est.theta, est.theta0, rtol=1e-3, atol=1e-5)  # not 2 theta_0: the headings agree
+
+
+def test_readable_is_the_gains_and_goal():
+    theta = boids_theta(SheepGains(0.7, 1.3, 0.2, 0.35), np.array([1.0, -2.0]))
+    value, std = readable(theta, np.zeros((6, 6)))
+    np.testing.assert_allclose(value, [0.7, 0.35, 1.3, 1.0, -2.0, 0.2])
+    assert np.all(std == 0)
+
+
+def _start(seed: int, learn: bool, **world) -> dict:
+    data = random_scenario(RANGES, "one_to_one", seed)
+    data["world"] = {"gains": {k: getattr(PRIOR, k) * f for k, f in MISMATCH}, **world}
+    if learn:
+        data["estimation"] = {"herd": "online"}
+    return data
+
+
+@pytest.mark.slow
+def test_a_start_lost_with_fixed_gains_is_held_when_the_dogs_learn():
+    """Seed 1001 (held out), the issue's fourth row's herd: the fixed-gains controller lets a sheep
+    in; the same controller learning the herd from the frames holds it."""
+    fixed = simulate(parse_scenario(_start(1001, learn=False)))
+    learnt = simulate(parse_scenario(_start(1001, learn=True)))
+    assert fixed.min_clearance < -0.2
+    assert learnt.min_clearance > 0.05
+
+
+def test_learning_is_off_by_default_and_the_model_follows_the_estimate():
+    s = parse_scenario(_start(1001, learn=False))
+    assert not s.estimation.online and HerdingController(s).learner is None
+    s = parse_scenario(_start(1001, learn=True))
+    ctrl = HerdingController(s)
+    before = ctrl.model
+    changed = [ctrl.observe(k * 0.05, s.x_S0 + 0.01 * k, s.x_D0) for k in range(6)]
+    assert changed == [False] * 5 + [True] and ctrl.model is not before  # a window of 0.25 s ended
+
+
+def test_estimation_keys_are_checked_by_name():
+    for est, key in [
+        ({"herd": "psychic"}, "estimation.herd"),
+        ({"colour": 1}, "estimation.colour"),
+        ({"window": 0}, "estimation.window"),
+        ({"window": 99.0}, "estimation.window"),
+        ({"prior": -1}, "estimation.prior"),
+        ({"tighten": -1}, "estimation.tighten"),
+        ({"floor": 2.0}, "estimation.floor"),
+    ]:
+        data = random_scenario(RANGES, "one_to_one", 0)
+        data["estimation"] = est
+        with pytest.raises(ScenarioError, match=rf"key '{key}'"):
+            parse_scenario(data, "bad.yaml")
