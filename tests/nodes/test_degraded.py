@@ -184,14 +184,18 @@ def test_statuses_are_read_and_written_as_rclpy_serializes_them(rng):
             graph_pieces=int(rng.integers(0, 2**32)),
             external_nominals=names(n[6]),
             own_nominals=names(n[7]),
+            herd_names=names(n[0]),
+            herd_estimate=rng.normal(size=n[0]).tolist(),
+            herd_std=rng.uniform(0, 1, n[0]).tolist(),
         )
         msg = DogStatus(**{k: v for k, v in fields._asdict().items() if k not in ("key", "frame_id")})
         msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(fields.key, 1_000_000_000)
         msg.header.frame_id = fields.frame_id
         mine = serialize_status(fields)
         theirs = serialize_message(msg)
-        # rclpy's sometimes ends 8 bytes later, after the last field (an empty h): read by no one
-        assert len(theirs) - 8 <= len(mine) <= len(theirs)
+        # rclpy's sometimes ends up to 16 bytes later, past the last field (the padding an empty
+        # float64[] would have, h's or the herd's two): read by no one
+        assert len(theirs) - 16 <= len(mine) <= len(theirs)
         assert deserialize_message(mine, DogStatus) == msg
         assert parse_status(theirs) == fields
     assert parse_status(theirs[:40]) is None  # cut short

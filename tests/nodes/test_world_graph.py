@@ -42,3 +42,30 @@ def test_the_graph_moves_the_worlds_herd_as_the_in_process_engine_does(tmp_path)
     assert summary["events"] == [] and summary["fault_events"] == []
     plain = _herd(str(scenario), "--engine", "in_process", "--out", str(tmp_path / "model"))
     assert plain.returncode == 0 and (tmp_path / "model" / "trajectory.csv").read_text() != b  # the world mattered
+
+
+def test_dogs_that_learn_the_herd_hold_a_start_lost_with_fixed_gains_and_the_graph_equals_in_process(tmp_path):
+    """Seed 1001 of the sweep's 3 v 3 ranges (approach 1, robust, 0.8 / 0.2 m/s), the world's herd
+    k_S x 2, k_G x 2, k_D x 0.3, 2 mm mocap noise: with --learn every dog fits the herd from the
+    frames it receives. The run holds the zone, and the graph's trajectory and learnt herd equal
+    the in-process run's to the byte (every dog computed the same estimate from the same frames)."""
+    import yaml
+
+    from herding_core.starts import Ranges, random_scenario
+
+    ranges = Ranges(max_speed=0.8, sheep_max_speed=0.2, mode="robust")
+    scenario = tmp_path / "seed1001.yaml"
+    scenario.write_text(yaml.safe_dump(random_scenario(ranges, "one_to_one", 1001)))
+    world = ["--world-scale", "k_S=2,k_G=2,k_D=0.3", "--pose-noise", "0.002", "--learn"]
+    graph = _herd(str(scenario), *world, "--out", str(tmp_path / "graph"))
+    assert graph.returncode == 0, graph.stderr[-3000:]
+    alone = _herd(str(scenario), *world, "--engine", "in_process", "--out", str(tmp_path / "alone"))
+    assert alone.returncode == 0, alone.stderr[-3000:]
+    assert "estimation:\n  herd: online" in (tmp_path / "graph" / "scenario.yaml").read_text()
+    for name in ("trajectory.csv", "herd.csv"):
+        a, b = (tmp_path / "graph" / name).read_text(), (tmp_path / "alone" / name).read_text()
+        assert a.count("\n") > 290 and a == b, name
+    summary = json.loads((tmp_path / "graph" / "summary.json").read_text())
+    assert not summary["breached"] and summary["events"] == [] and "herd.csv" in summary["outputs"]
+    fixed = _herd(str(scenario), *world[:-1], "--engine", "in_process", "--out", str(tmp_path / "fixed"))
+    assert fixed.returncode == 0 and json.loads((tmp_path / "fixed" / "summary.json").read_text())["breached"]

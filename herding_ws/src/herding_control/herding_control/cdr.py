@@ -367,6 +367,9 @@ class StatusFields(NamedTuple):
     graph_pieces: int
     external_nominals: list[str]
     own_nominals: list[str]
+    herd_names: list[str]
+    herd_estimate: list[float]
+    herd_std: list[float]
 
 
 def serialize_status(st: StatusFields) -> bytes:
@@ -398,6 +401,9 @@ def serialize_status(st: StatusFields) -> bytes:
     w.u32(st.graph_pieces)
     w.strings(st.external_nominals)
     w.strings(st.own_nominals)
+    w.strings(st.herd_names)
+    w.f64s(st.herd_estimate)
+    w.f64s(st.herd_std)
     return w.message()
 
 
@@ -418,6 +424,7 @@ def parse_status(raw: bytes) -> StatusFields | None:
         stale, stopped, alive, events = r.strings(), r.byte() != 0, r.strings(), r.strings()
         met = r.byte()
         neighbours, pieces, external, own = r.strings(), r.u32(), r.strings(), r.strings()
+        herd_names, herd_estimate, herd_std = r.strings(), r.f64s(), r.f64s()
     except (struct.error, ValueError, IndexError):
         return None
     return StatusFields(
@@ -447,6 +454,9 @@ def parse_status(raw: bytes) -> StatusFields | None:
         pieces,
         external,
         own,
+        herd_names,
+        herd_estimate,
+        herd_std,
     )
 
 

@@ -251,6 +251,9 @@ class DogNode(HerdingNode):
         if len(self.h_labels) != rows.h.size:  # the rows are the same pairs every frame (barrier.py)
             self.h_labels = [f"{self.sheep[i]}/zone_{z}" for i, z in zip(rows.sheep, rows.zone, strict=True)]
         self.step = StepContext(frame, started, self.h_labels, rows.h.tolist(), sorted(frame.stale), stopped)
+        if self.ctrl.learner is not None:
+            value, std = self.ctrl.learner.readable()
+            self.step.herd = (value.tolist(), std.tolist())
         if u_nom is not None:
             self.step.external_nominals = [self.dogs[r] for r in np.flatnonzero(~np.isnan(u_nom[:, 0]))]
             self.step.own_nominals = own

@@ -14,6 +14,7 @@ from herding_control.topics import WORLD_FRAME
 from herding_core.controllers import DogCommand
 from herding_core.dynamics import SheepModel
 from herding_core.herding import predict_sheep
+from herding_core.learn import NAMES
 from herding_core.scenario import Scenario
 
 
@@ -29,6 +30,7 @@ class StepContext:
     stopped_stale: bool = False
     external_nominals: list[str] = field(default_factory=list)  # whose nominal came from outside
     own_nominals: list[str] = field(default_factory=list)  # whose was to, had none fresh, took its own
+    herd: tuple[list[float], list[float]] = ([], [])  # the learnt herd after this frame, and its std (learn.NAMES)
 
     def status(
         self,
@@ -68,6 +70,9 @@ class StepContext:
             graph_pieces=int(cmd.graph_pieces),
             external_nominals=self.external_nominals,
             own_nominals=self.own_nominals,
+            herd_names=list(NAMES) if self.herd[0] else [],
+            herd_estimate=self.herd[0],
+            herd_std=self.herd[1],
         )
 
 

@@ -46,6 +46,8 @@ class Run:
     poles: dict = field(default_factory=dict)
     assignment: dict = field(default_factory=dict)
     nominal_from_outside: bool = False  # simulate(nominal=...): every step's nominal was given
+    # estimation.herd: online: (t, value, std) of the learnt herd (learn.NAMES) after each frame acted on
+    herd: list[tuple[float, np.ndarray, np.ndarray]] = field(default_factory=list)
 
     @property
     def u_cmd(self) -> list[np.ndarray]:
@@ -104,23 +106,8 @@ def simulate(
     wall0 = time.perf_counter()
     run = Run(s, nominal_from_outside=nominal is not None)
     theta0 = np.array([d.heading for d in s.dogs], float)
-    ctrl = HerdingController(s)
-    world = World(s.x_S0, s.x_D0, theta0, s.world_sheep_model(), ctrl.zones, s.kinematics, s.world.sheep_lag)
-    run.poles = {
-        "p1": ctrl.poles.p1,
-        "p2": ctrl.poles.p2,
-        "alpha": ctrl.poles.alpha,
-        "beta": ctrl.poles.beta,
-        "p1_bound": ctrl.poles.p1_bound,
-        "p2_bound": ctrl.poles.p2_bound,
-        "problems": ctrl.poles.problems(),
-    }
-    if ctrl.dog_of is not None:
-        run.assignment = {s.sheep[i].name: s.dogs[k].name for i, k in enumerate(ctrl.dog_of)}
-    estimator = VelocityEstimator(len(s.dogs))
-    robot = Khepera()
-    zones = ctrl.zones
-
+    world = World(s.x_S0, s.x_D0, theta0, s.world_sheep_model(), s.zones, s.kinematics, s.world.sheep_lag)
+    zones = s.zones
     m = len(s.sheep)
     noisy = any(s.world.pose_noise)
 
@@ -141,6 +128,22 @@ def simulate(
         run.h.append(hdef(st.x_S, zones, s.r))
 
     record_frame(0.0)
+    # the poles and approach 1's assignment are fixed from the first frame as the dogs see it (a dog
+    # node builds its controller from the first frame it receives: with world.pose_noise, a noisy one)
+    ctrl = HerdingController(s, run.x_seen[0][:m], run.x_seen[0][m:]) if noisy else HerdingController(s)
+    run.poles = {
+        "p1": ctrl.poles.p1,
+        "p2": ctrl.poles.p2,
+        "alpha": ctrl.poles.alpha,
+        "beta": ctrl.poles.beta,
+        "p1_bound": ctrl.poles.p1_bound,
+        "p2_bound": ctrl.poles.p2_bound,
+        "problems": ctrl.poles.problems(),
+    }
+    if ctrl.dog_of is not None:
+        run.assignment = {s.sheep[i].name: s.dogs[k].name for i, k in enumerate(ctrl.dog_of)}
+    estimator = VelocityEstimator(len(s.dogs))
+    robot = Khepera()
     for k in range(s.steps):
         t = k * s.dt
         st = world.state
@@ -148,6 +151,8 @@ def simulate(
         x_S, x_D = (run.x_seen[-1][:m], run.x_seen[-1][m:]) if noisy else (st.x_S, st.x_D)
         u_est = estimator.update(stamp_time(t), x_D)  # the frame's time as its stamp gives it
         ctrl.observe(stamp_time(t), x_S, x_D)  # the herd learnt from the frame (estimation.herd: online)
+        if ctrl.learner is not None:
+            run.herd.append((t, *ctrl.learner.readable()))
         # The faithful controllers can ask for speeds near the float range (runaway feedback);
         # overflow then shows up as a non-finite command, replaced by zero and recorded.
         if replay is not None:

@@ -111,6 +111,33 @@ def readable(theta: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return value, np.where(np.isfinite(value), std, math.nan)
 
 
+def _dot(a: list[float], b: list[float]) -> float:
+    out = 0.0
+    for x, y in zip(a, b, strict=True):
+        out += x * y
+    return out
+
+
+def _kalman_update(
+    theta: list[float], P: list[list[float]], rows: list[tuple[list[float], float, float]]
+) -> tuple[np.ndarray, np.ndarray]:
+    """The Kalman measurement update of (theta, P) by independent scalar measurements (h, z, var),
+    one at a time (the same as all at once, for a diagonal noise): z - h (theta - theta_before) is
+    a row's innovation; P <- P - s k k^T. In Python floats, in a fixed order, so that every dog
+    gets the same bits from the same frames whatever linear algebra library numpy was built with
+    (dogs that disagreed on the herd in the last bit would part, as the sheep amplify it)."""
+    before = list(theta)
+    n = len(theta)
+    for h, z, var in rows:
+        Ph = [_dot(P[a], h) for a in range(n)]
+        s = _dot(h, Ph) + var
+        e = z - _dot(h, [theta[a] - before[a] for a in range(n)])
+        k = [v / s for v in Ph]
+        theta = [theta[a] + k[a] * e for a in range(n)]
+        P = [[P[a][b] - s * k[a] * k[b] for b in range(n)] for a in range(n)]  # (I - k h^T) P, symmetric
+    return np.array(theta), np.array(P)
+
+
 class HerdEstimator:
     """Eq. (1)'s parameters of one herd, from its frames (module docstring).
 
@@ -174,34 +201,26 @@ class HerdEstimator:
         phi = math.exp(-span / st.forget)
         self.theta = self.theta0 + phi * (self.theta - self.theta0)
         self.P = phi**2 * self.P + (1.0 - phi**2) * self.P0
-        rows, values, variances = [], [], []
+        # scalar measurements (h, z, var): z - h (theta - theta_prior_to_update) is each one's innovation
+        theta, rows = self.theta.tolist(), []
         for i in np.flatnonzero(seen):
+            Hi, yi = H[i].tolist(), y[i].tolist()
+            g = [_dot(Hi[0], theta), _dot(Hi[1], theta)]
             if capped[i]:
                 # at the cap only the heading is evidence: psi(theta) = the heading of H theta
                 # against the displacement's, linearized at the estimate (its gradient is normal
                 # to theta: a heading says nothing of the gains' scale); the noise is the pose
                 # noise normal to the displacement, over its length
-                dist = float(np.hypot(*y[i]))
-                g = H[i] @ self.theta
-                size2 = float(g @ g)
+                size2 = g[0] * g[0] + g[1] * g[1]
                 if size2 <= 0.0:
                     continue
-                normal = np.array([-g[1], g[0]])
-                rows.append(normal @ H[i] / size2)
-                values.append(math.atan2(g[0] * y[i, 1] - g[1] * y[i, 0], g @ y[i]))  # psi_obs - psi(theta)
-                variances.append(self.r / dist**2)
+                h = [(-g[1] * a + g[0] * b) / size2 for a, b in zip(Hi[0], Hi[1], strict=True)]
+                z = math.atan2(g[0] * yi[1] - g[1] * yi[0], g[0] * yi[0] + g[1] * yi[1])  # psi_obs - psi(theta)
+                rows.append((h, z, self.r / (yi[0] * yi[0] + yi[1] * yi[1])))
             else:
-                rows.extend(H[i])
-                values.extend(y[i] - H[i] @ self.theta)  # the displacement's innovation
-                variances.extend((self.r, self.r))
+                rows += [(Hi[0], yi[0] - g[0], self.r), (Hi[1], yi[1] - g[1], self.r)]
         if rows:
-            Hk, innovation, R = np.array(rows), np.array(values), np.diag(variances)
-            S = Hk @ self.P @ Hk.T + R
-            K = np.linalg.solve(S, Hk @ self.P).T  # P H^T S^-1 (S symmetric)
-            self.theta = self.theta + K @ innovation
-            IKH = np.eye(6) - K @ Hk
-            self.P = IKH @ self.P @ IKH.T + K @ R @ K.T  # Joseph form: stays symmetric, >= 0
-            self.P = 0.5 * (self.P + self.P.T)
+            self.theta, self.P = _kalman_update(theta, self.P.tolist(), rows)
         self.updates += 1
         self._model = None
 

@@ -678,6 +678,17 @@ def world_overlay(s: Scenario) -> dict[str, Any]:
     return out
 
 
+def estimation_overlay(s: Scenario) -> dict[str, Any]:
+    """The scenario key ``estimation`` that gives ``s``'s (an overlay on its file): the settings
+    that differ from the defaults; {} where they are all the defaults."""
+    default = EstimationSettings()
+    return {
+        f.name: getattr(s.estimation, f.name)
+        for f in fields(EstimationSettings)
+        if getattr(s.estimation, f.name) != getattr(default, f.name)
+    }
+
+
 def with_mode(s: Scenario, mode: str | None, max_speed: float | None = None) -> Scenario:
     """The scenario in another mode (``herd run --mode``, the nodes' ``mode`` parameter), and with
     another dogs' top speed if given. ScenarioError names what is missing."""

@@ -15,6 +15,8 @@ import numpy as np
 from herding_core.dynamics import SheepGains
 from herding_core.scenario import ScenarioError
 
+HERDS = ("fixed", "online", "oracle")  # Ranges.herd
+
 
 @dataclass(frozen=True)
 class Ranges:
@@ -40,6 +42,9 @@ class Ranges:
     sheep_lag: float = 0.0  # s: the world's sheep lag their eq. (1) velocity (scenario key world.sheep_lag)
     pose_noise: float = 0.0  # m: std of the mocap's noise on positions (world.pose_noise.position; seeded per start)
     world_scale_range: tuple[float, float] | None = None  # each gain of the world's herd times a factor drawn per start
+    # what the controllers know of the herd: the scenario's gains (fixed), learnt from the frames
+    # (online: estimation.herd), or the world's own gains (oracle: the scenario's gains are the world's)
+    herd: str = "fixed"
 
     @classmethod
     def from_mapping(cls, data: dict, source: str = "ranges") -> Ranges:
@@ -50,6 +55,8 @@ class Ranges:
         conv: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in data.items()}
         if isinstance(conv.get("world_scale"), dict):  # {k_S: 2, k_D: 0.3} in a ranges file
             conv["world_scale"] = tuple(conv["world_scale"].items())
+        if conv.get("herd", "fixed") not in HERDS:
+            raise ScenarioError(f"{source}: key 'herd': must be one of {', '.join(HERDS)}; got {conv['herd']!r}")
         return cls(**conv)
 
 
@@ -71,6 +78,12 @@ def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
             break
     else:
         raise ValueError(f"seed {seed}: no start with bodies {r.min_separation} m apart in 1000 draws")
+    world = _world(r, seed)
+    known = {}
+    if r.herd == "online":
+        known["estimation"] = {"herd": "online"}
+    elif r.herd == "oracle" and "gains" in world:
+        known["gains"] = dict(world["gains"])
     return {
         "name": f"sweep_{controller}_{seed}",
         "description": f"random start, seed {seed}",
@@ -84,7 +97,8 @@ def random_scenario(r: Ranges, controller: str, seed: int) -> dict:
         "robot": {"kinematics": r.kinematics, "max_speed": r.max_speed, "sheep_max_speed": r.sheep_max_speed},
         "mode": r.mode,
         "robust": dict(r.robust),
-        **({"world": world} if (world := _world(r, seed)) else {}),
+        **({"world": world} if world else {}),
+        **known,
     }
 
 

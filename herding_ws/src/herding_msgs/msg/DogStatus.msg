@@ -76,3 +76,11 @@ string[] external_nominals
 # stamped within nominal.timeout of the frame, so took their own (the guard's) in its place: the
 # steps a planner above the barrier was not in charge of. Empty without nominal.external.
 string[] own_nominals
+
+# estimation.herd: online: the herd's eq. (1) as this dog has learnt it from the frames, after
+# this frame: herd_names (k_S, R_S, k_G, x_G, y_G, k_D), each one's estimate and its standard
+# deviation (NaN where the estimate gives none). Every dog computes the same estimate from the
+# same frames. Empty with estimation.herd: fixed (the scenario's gains).
+string[] herd_names
+float64[] herd_estimate
+float64[] herd_std

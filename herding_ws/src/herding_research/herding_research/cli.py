@@ -37,6 +37,11 @@ RANGE_FLAGS: dict[str, tuple[object, str]] = {
         "pair",
         "each of k_S, k_G, k_D of the world's herd times a factor drawn log-uniformly per start",
     ),
+    "herd": (
+        "fixed",
+        "what the controllers know of the herd: fixed (the scenario's gains), online (learnt from the frames, "
+        "estimation.herd), oracle (the world's gains)",
+    ),
 }
 
 
@@ -165,6 +170,8 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
         if kind == "pair":
             names = ("X", "Y") if key == "goal" else ("LO", "HI")
             sw.add_argument(flag, dest=key, type=float, nargs=2, metavar=names, help=help_text)
+        elif key == "herd":
+            sw.add_argument(flag, dest=key, metavar="{fixed,online,oracle}", help=help_text)  # Ranges checks it
         elif kind in ("faithful", "single_integrator"):
             choices = ("faithful", "robust") if kind == "faithful" else ("single_integrator", "unicycle")
             sw.add_argument(flag, dest=key, choices=choices, help=help_text)
@@ -182,6 +189,7 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
         help="robust mode with every guard direction turned DEG degrees towards the herd's side of the zone "
         "(robust.herd_turn)",
     )
+    sw.add_argument("--learn", dest="herd", action="store_const", const="online", help="the same as --herd online")
     sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
     sw.set_defaults(func=cmd_sweep)

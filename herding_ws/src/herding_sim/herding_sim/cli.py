@@ -130,8 +130,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     )
     if not scenario.world.is_model:
         print(f"herd: the world is not the model: {describe_world(scenario)}", file=sys.stderr)
-        if args.engine == "ros":  # the nodes read the scenario from a file: the world as an overlay on it
-            path = write_world_overlay(scenario, path, out)
+    if args.learn:
+        print("herd: the dogs learn the herd from the frames (estimation.herd: online)", file=sys.stderr)
+    if args.engine == "ros" and (not scenario.world.is_model or args.learn):
+        path = write_overlay(scenario, path, out)  # the nodes read the scenario from a file: an overlay on it
     if args.engine == "ros":
         from herding_sim.launcher import run_graph
         from herding_sim.netns import NetnsError
@@ -207,12 +209,15 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 def with_world(scenario, args: argparse.Namespace):
     """The scenario with the world of ``--world-scale``, ``--world-scale-range``, ``--sheep-lag`` and
-    ``--pose-noise`` (scenario key ``world``)."""
+    ``--pose-noise`` (scenario key ``world``), and with ``--learn`` the dogs learning the herd
+    (``estimation.herd: online``)."""
     from dataclasses import replace
 
     from herding_core.scenario import ScenarioError, parse_gain_scale
     from herding_core.starts import draw_world_scale
 
+    if getattr(args, "learn", False):
+        scenario = scenario.with_(estimation=replace(scenario.estimation, herd="online"))
     if args.world_scale:
         scenario = scenario.with_world_scale(parse_gain_scale(args.world_scale))
     if args.world_scale_range:
@@ -255,16 +260,17 @@ def describe_world(s) -> str:
     return "; ".join(parts)
 
 
-def write_world_overlay(s, path: Path, out: Path) -> Path:
-    """OUT/scenario.yaml: the scenario file with the command line's world on top (``base:``), the
-    file every node of the graph reads."""
+def write_overlay(s, path: Path, out: Path) -> Path:
+    """OUT/scenario.yaml: the scenario file with the command line's world and estimation on top
+    (``base:``), the file every node of the graph reads."""
     import yaml
 
-    from herding_core.scenario import world_overlay
+    from herding_core.scenario import estimation_overlay, world_overlay
 
     out.mkdir(parents=True, exist_ok=True)
     overlay = out / "scenario.yaml"
-    overlay.write_text(yaml.safe_dump({"base": str(Path(path).resolve()), "world": world_overlay(s)}, sort_keys=False))
+    data = {"base": str(Path(path).resolve()), "world": world_overlay(s), "estimation": estimation_overlay(s)}
+    overlay.write_text(yaml.safe_dump(data, sort_keys=False))
     return overlay
 
 
@@ -388,6 +394,11 @@ def main(argv: list[str] | None = None) -> int:
     r.add_argument("--mode", choices=("faithful", "robust"), help="override the scenario's mode")
     r.add_argument("--max-speed", dest="max_speed", type=float, metavar="M_S", help="override robot.max_speed (m/s)")
     add_world_flags(r)
+    r.add_argument(
+        "--learn",
+        action="store_true",
+        help="the dogs learn the herd from the frames (estimation.herd: online; default: the scenario's gains)",
+    )
     r.add_argument(
         "--compose",
         type=int,

@@ -52,7 +52,16 @@ from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSp
 from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
 from herding_sim.markers import ARROW, CYLINDER, LINE_LIST, LINE_STRIP, SPHERE, Mark, serialize_marker_array
-from herding_sim.outputs import animate_run, plot_run, plot_snapshots, write_atomic, write_summary
+from herding_sim.outputs import (
+    animate_run,
+    herd_truth,
+    plot_herd,
+    plot_run,
+    plot_snapshots,
+    write_atomic,
+    write_herd,
+    write_summary,
+)
 from herding_sim.param_table import MONITOR
 
 # Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
@@ -146,6 +155,7 @@ class Monitor(HerdingNode):
         self._live_status_at: dict[str, int] = {}  # dog -> when its status last went to the live view (ns)
         self.status_t: dict[str, float] = {}  # dog -> the frame (s) of its newest status
         self.status_n: dict[str, int] = {}  # dog -> statuses taken in
+        self.herd: dict[int, tuple[list[float], list[float]]] = {}  # frame key -> the learnt herd and its std
         self._recorded = ""
         self.marker_pub = self.create_publisher(MarkerArray, MARKERS_TOPIC, LATCHED_QOS)
         self.closed = False
@@ -345,6 +355,8 @@ class Monitor(HerdingNode):
                 own_nominals=len(msg.own_nominals) if msg.external_nominals or msg.own_nominals else None,
             )
         )
+        if msg.herd_estimate:  # the learnt herd: every dog's is the same, the first heard is kept
+            self.herd.setdefault(key, (msg.herd_estimate, msg.herd_std))
         self.status_t[msg.dog] = max(self.status_t.get(msg.dog, -1.0), round(key * 1e-9, 6))
         self.status_n[msg.dog] = self.status_n.get(msg.dog, 0) + 1
         speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
@@ -451,6 +463,13 @@ class Monitor(HerdingNode):
         self._csv_fh.close()
         summary = self.summary()
         outputs = ["summary.json", "trajectory.csv"] + (["run.mcap"] if self.bag is not None else [])
+        # the learnt herd after frames 0 .. K-1 (those commanded for), as an in-process run records it
+        acted = set(self.keys[:-1])
+        herd = sorted((key, v) for key, v in self.herd.items() if key in acted)
+        if herd:
+            t_herd = [key * 1e-9 for key, _ in herd]
+            write_herd(self.out / "herd.csv", t_herd, [v for _, (v, _) in herd], [sd for _, (_, sd) in herd])
+            outputs.append("herd.csv")
         if len(self.t) > 1 and self.plots:
             m = len(self.sheep)
             x = np.array(self.x)
@@ -472,6 +491,10 @@ class Monitor(HerdingNode):
                 plots.append(plot_snapshots(self.out, self.scenario, self.t, x[:, :m], x[:, m:], yaw))
                 if self.animate:
                     plots.append(animate_run(self.out, self.scenario, self.t, x[:, :m], x[:, m:]))
+                if herd:
+                    values = [v for _, (v, _) in herd]
+                    stds = [sd for _, (_, sd) in herd]
+                    plots.append(plot_herd(self.out, self.scenario, t_herd, values, stds, herd_truth(self.scenario)))
                 outputs += [p.name for p in plots]
             except Exception as e:  # a plot must never cost the recorded data
                 summary["plot_error"] = str(e)

@@ -63,6 +63,70 @@ def write_trajectory(path: Path, t, names, positions, yaws) -> None:
                 w.writerow([f"{tk:.4f}", name, f"{x:.6f}", f"{y:.6f}", f"{yaws[k][j]:.6f}"])
 
 
+def write_herd(path: Path, t, value, std) -> None:
+    """herd.csv (estimation.herd: online): the herd as the dogs learnt it, ``t`` then each of
+    learn.NAMES and its standard deviation, one row per frame acted on (after the frame).
+    ``value``, ``std``: (K, 6)."""
+    from herding_core.learn import NAMES
+
+    with path.open("w", newline="") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", *(c for n in NAMES for c in (n, f"{n}_std"))])
+        for tk, v, sd in zip(t, value, std, strict=True):
+            w.writerow([f"{tk:.4f}", *(f"{c:.9g}" for pair in zip(v, sd, strict=True) for c in pair)])
+
+
+def herd_truth(scenario) -> dict[str, float]:
+    """What the learnt parameters are in the simulated world (the world's herd, or the scenario's
+    gains where the world is the model): the truth the herd panel draws."""
+    g = scenario.world.gains or scenario.gains
+    goal = scenario.world.goal if scenario.world.goal is not None else scenario.goal
+    return {"k_S": g.k_S, "R_S": g.R_S, "k_G": g.k_G, "x_G": goal[0], "y_G": goal[1], "k_D": g.k_D}
+
+
+HERD_LABELS = {
+    "k_S": "$k_S$",
+    "R_S": "$R_S$ (m)",
+    "k_G": "$k_G$",
+    "x_G": "goal x (m)",
+    "y_G": "goal y (m)",
+    "k_D": "$k_D$",
+}
+
+
+def plot_herd(outdir: Path, scenario, t, value, std, truth: dict[str, float] | None = None) -> Path:
+    """herd.png: each learnt parameter against time, with its +-2 std band, the prior (the
+    scenario's gains, dotted) and, where the simulator knows it (``truth``), the truth (dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from herding_core.learn import NAMES
+
+    t, value, std = np.asarray(t, float), np.asarray(value, float), np.asarray(std, float)
+    g = scenario.gains
+    prior = {"k_S": g.k_S, "R_S": g.R_S, "k_G": g.k_G, "x_G": scenario.goal[0], "y_G": scenario.goal[1], "k_D": g.k_D}
+    fig, axes = plt.subplots(3, 2, figsize=(9, 7), dpi=120, sharex=True)
+    for j, (ax, name) in enumerate(zip(axes.ravel(), NAMES, strict=True)):
+        ax.plot(t, value[:, j], color=DOG_COLOR, lw=1.4, label="learnt")
+        ax.fill_between(t, value[:, j] - 2 * std[:, j], value[:, j] + 2 * std[:, j], color=DOG_COLOR, alpha=0.2, lw=0)
+        ax.axhline(prior[name], color="gray", ls=":", lw=1.2, label="prior (the scenario's)")
+        if truth is not None:
+            ax.axhline(truth[name], color=SHEEP_COLOR, ls="--", lw=1.2, label="the world's herd")
+        ax.set_ylabel(HERD_LABELS[name])
+        ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t (s)")
+    axes[0, 0].legend(fontsize=7, loc="best")
+    fig.suptitle(f"{scenario.name}: the herd's eq. (1) as the dogs learnt it (band: +-2 std)", fontsize=10)
+    fig.tight_layout()
+    p = outdir / "herd.png"
+    fig.savefig(p, bbox_inches="tight")
+    plt.close(fig)
+    return p
+
+
 # Commanded speeds are drawn up to this (m/s); the summary keeps the real peak.
 SPEED_PLOT_CAP = 1e100
 
@@ -357,12 +421,17 @@ def write_run(run, outdir: str | Path, animate: bool = False, plots: bool = True
     write_run_trajectory(run, outdir / "trajectory.csv")
     summary = run.summary()
     figures = []
+    learnt = ["herd.csv"] if run.herd else []
+    if run.herd:
+        write_herd(outdir / "herd.csv", *zip(*run.herd, strict=True))
     if plots:
         title = "  (BREACHED)" if summary["breached"] else ""
         figures = plot_run(outdir, s, run.t, run.x_S, run.x_D, run.h, run.speed_asked, title)
         figures.append(plot_snapshots(outdir, s, run.t, run.x_S, run.x_D, run.theta))
         if animate:
             figures.append(animate_run(outdir, s, run.t, run.x_S, run.x_D))
-    summary["outputs"] = ["summary.json", "trajectory.csv"] + [p.name for p in figures]
+        if run.herd:
+            figures.append(plot_herd(outdir, s, *zip(*run.herd, strict=True), herd_truth(s)))
+    summary["outputs"] = ["summary.json", "trajectory.csv", *learnt] + [p.name for p in figures]
     write_summary(outdir / "summary.json", summary)
     return summary
