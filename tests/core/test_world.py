@@ -131,3 +131,37 @@ def test_a_world_scale_range_draws_each_starts_herd_from_its_seed_alone():
     assert s.world.gains.k_D == pytest.approx(s.gains.k_D * draw_world_scale(1 / 3, 3.0, 5)["k_D"])
     with pytest.raises(ScenarioError, match="0 < LO <= HI"):
         draw_world_scale(3.0, 1.0, 0)
+
+
+def test_latency_a_frame_carries_the_poses_of_its_capture_time():
+    """world.latency: the frame stamped t holds the bodies where they were at t - L. A dog at a
+    constant 0.3 m/s shows it exactly (capture times inside a period, and a period back)."""
+    from herding_core.barrier import Zones
+    from herding_core.dynamics import Boids, SheepGains
+    from herding_core.world import Latency
+
+    u = np.array([[0.3, 0.0]])
+    for mean, jitter in [(0.02, 0.0), (0.05, 0.0), (0.08, 0.01)]:
+        latency = Latency(mean, jitter, seed=3)
+        w = World([[3.0, 3.0]], [[0.0, 0.0]], [0.0], Boids(SheepGains(), np.zeros(2)), Zones.of([[9, 9]], [0.5]),
+                  latency=latency, frame_period=0.05)  # fmt: skip
+        for k in range(40):
+            t = k * 0.05
+            age = latency.age(round(t * 1e9))
+            expected = max(t - age, 0.0) * 0.3
+            np.testing.assert_allclose(w.seen(t).x_D, [[expected, 0.0]], atol=1e-9)
+            w.advance(0.05, u)
+        np.testing.assert_allclose(w.state.x_D, [[40 * 0.05 * 0.3, 0.0]], atol=1e-9)  # the world itself: now
+
+
+def test_latency_keys_are_checked_and_the_run_differs():
+    for latency, key in [({"mean": -0.1}, "world.latency.mean"), ({"jitter": -1}, "world.latency.jitter"),
+                         ({"mean": 20.0}, "world.latency"), ({"colour": 1}, "world.latency.colour")]:  # fmt: skip
+        with pytest.raises(ScenarioError, match=rf"key '{key}'"):
+            parse_scenario(_start(0, latency=latency), "bad.yaml")
+    s = parse_scenario(_start(0, latency={"mean": 0.05, "jitter": 0.01}, seed=4))
+    assert s.world.latency == (0.05, 0.01) and world_overlay(s)["latency"] == {"mean": 0.05, "jitter": 0.01}
+    late, now = simulate(s), simulate(parse_scenario(_start(0)))
+    assert late.x_seen and not np.allclose(late.x_seen[20][:3], late.x_S[20])  # the dogs saw older poses
+    np.testing.assert_allclose(late.x_seen[0][:3], now.x_S[0])  # frame 0: the start
+    assert late.t == now.t and late.x_S[-1].tolist() != now.x_S[-1].tolist()

@@ -28,6 +28,7 @@ def test_the_graph_moves_the_worlds_herd_as_the_in_process_engine_does(tmp_path)
         f"base: {SCENARIOS / 'paper_3v3.yaml'}\nduration: 3.0\nmode: robust\nrobot: {{max_speed: 0.5}}\n"
     )
     world = ["--world-scale", "k_S=2,k_G=1.5,k_D=0.5", "--sheep-lag", "0.3", "--pose-noise", "0.002"]
+    world += ["--latency", "0.07", "--latency-jitter", "0.01"]
     graph = _herd(str(scenario), *world, "--out", str(tmp_path / "graph"))
     assert graph.returncode == 0, graph.stderr[-3000:]
     alone = _herd(str(scenario), *world, "--engine", "in_process", "--out", str(tmp_path / "alone"))
@@ -35,6 +36,7 @@ def test_the_graph_moves_the_worlds_herd_as_the_in_process_engine_does(tmp_path)
     assert "the world is not the model: k_S 1 (model 0.5), k_G 1.5 (model 1), k_D 0.05 (model 0.1)" in graph.stderr
     overlay = (tmp_path / "graph" / "scenario.yaml").read_text()  # what every node read
     assert "sheep_lag: 0.3" in overlay and "k_D: 0.05" in overlay and "position: 0.002" in overlay
+    assert "mean: 0.07" in overlay and "jitter: 0.01" in overlay
     a = (tmp_path / "graph" / "trajectory.csv").read_text()
     b = (tmp_path / "alone" / "trajectory.csv").read_text()
     assert a.count("\n") == b.count("\n") > 60 and a == b

@@ -24,7 +24,7 @@ from herding_core.qp import QPStatus
 from herding_core.scenario import Scenario
 from herding_core.summary import CommandRecord, summarize
 from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
-from herding_core.world import World, mocap_noise
+from herding_core.world import World, mocap_noise, scenario_world
 
 
 @dataclass
@@ -106,23 +106,24 @@ def simulate(
     wall0 = time.perf_counter()
     run = Run(s, nominal_from_outside=nominal is not None)
     theta0 = np.array([d.heading for d in s.dogs], float)
-    world = World(s.x_S0, s.x_D0, theta0, s.world_sheep_model(), s.zones, s.kinematics, s.world.sheep_lag)
+    world = scenario_world(s, theta0, s.dt)
     zones = s.zones
     m = len(s.sheep)
-    noisy = any(s.world.pose_noise)
+    noisy = any(s.world.pose_noise) or world.latency is not None  # the dogs do not see the truth
 
     def record_frame(t: float) -> None:
         """The frame at t: the truth, and every body's pose as the mocap publishes it (with
-        world.pose_noise), which the dogs act on at the step that starts at t."""
+        world.pose_noise and world.latency), which the dogs act on at the step that starts at t."""
         st = world.state
         run.t.append(t)
         run.x_S.append(st.x_S.copy())
         run.x_D.append(st.x_D.copy())
         run.theta.append(st.theta.copy())
-        yaw = world.yaws()
+        seen = world.seen(t)  # with world.latency, the state at the frame's capture time
+        yaw = world.yaws(seen)
         if noisy:
             dx, dyaw = mocap_noise(s.world.seed, stamp_ns(t), m + len(s.dogs), *s.world.pose_noise)
-            run.x_seen.append(np.vstack([st.x_S, st.x_D]) + dx)
+            run.x_seen.append(np.vstack([seen.x_S, seen.x_D]) + dx)
             yaw = yaw + dyaw
         run.yaw.append(yaw)
         run.h.append(hdef(st.x_S, zones, s.r))

@@ -102,7 +102,8 @@ class WorldSettings:
     sheep_max_speed: float | None = None  # the sheep robots' true top speed (m/s); None: robot.sheep_max_speed
     sheep_lag: float = 0.0  # s: each sheep's velocity follows its eq. (1) velocity through a first-order lag
     pose_noise: tuple[float, float] = (0.0, 0.0)  # std of the mocap's Gaussian noise: position (m), yaw (rad)
-    seed: int = 0  # of the noise: a frame's noise is drawn from (seed, its stamp), the same in every engine
+    seed: int = 0  # of the noise and latency: a frame's are drawn from (seed, its stamp), the same in every engine
+    latency: tuple[float, float] = (0.0, 0.0)  # s: how old a frame's poses are when the dogs get it: mean, jitter (std)
 
     @property
     def is_model(self) -> bool:
@@ -442,8 +443,16 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
     seed = w.number("seed", 0, nonneg=True)
     if seed != int(seed):
         w.fail(f"must be a whole number, got {seed:g}", "world.seed")
+    lt = _Reader(w.source, "world.latency", w.raw("latency", {}))
+    latency = (lt.number("mean", 0.0, nonneg=True), lt.number("jitter", 0.0, nonneg=True))
+    lt.done()
+    if latency[0] + 4.0 * latency[1] > duration:
+        w.fail(
+            f"mean + 4 jitter = {latency[0] + 4.0 * latency[1]:g} s is longer than the run ({duration:g} s)",
+            "world.latency",
+        )
     w.done()
-    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed))
+    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency)
 
 
 def _estimation(e: _Reader, duration: float) -> EstimationSettings:
@@ -673,6 +682,8 @@ def world_overlay(s: Scenario) -> dict[str, Any]:
         out["sheep_lag"] = w.sheep_lag
     if any(w.pose_noise):
         out["pose_noise"] = {"position": w.pose_noise[0], "yaw": w.pose_noise[1]}
+    if any(w.latency):
+        out["latency"] = {"mean": w.latency[0], "jitter": w.latency[1]}
     if w.seed:
         out["seed"] = w.seed
     return out

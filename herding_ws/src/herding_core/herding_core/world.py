@@ -3,14 +3,20 @@ unicycles, each dog's command held over a control period (zero-order hold)."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike
 
 from herding_core.barrier import Zones, clearance
 from herding_core.dynamics import SheepModel
+from herding_core.estimation import stamp_ns
 from herding_core.integrate import dopri45
+
+if TYPE_CHECKING:
+    from herding_core.scenario import Scenario
 
 RTOL = 1e-7
 ATOL = 1e-9
@@ -39,12 +45,40 @@ def mocap_noise(seed: int, key: int, n: int, position: float, yaw: float) -> tup
     return rng.normal(scale=position, size=(n, 2)), rng.normal(scale=yaw, size=n)
 
 
+@dataclass(frozen=True)
+class Latency:
+    """Scenario key ``world.latency``: how old a frame's poses are when the dogs get it. The frame
+    stamped t carries the bodies' poses of t - L (the dogs act on it as if it were current: the
+    delay an arena's mocap, network and driver add between capture and control). L is ``mean``
+    plus Gaussian ``jitter`` (std), held within [0, mean + 4 jitter], drawn from (seed, the stamp):
+    the same for the same frame in every engine."""
+
+    mean: float
+    jitter: float
+    seed: int
+
+    @property
+    def bound(self) -> float:
+        return self.mean + 4.0 * self.jitter
+
+    def age(self, key: int) -> float:
+        """L (s) of the frame stamped ``key`` (ns)."""
+        if self.jitter == 0:
+            return self.mean
+        z = float(np.random.default_rng([self.seed, key, 1]).normal())
+        return min(max(self.mean + self.jitter * z, 0.0), self.bound)
+
+
 @dataclass
 class WorldState:
     x_S: np.ndarray  # (m, 2)
     x_D: np.ndarray  # (n, 2)
     theta: np.ndarray  # (n,) dog headings (unicycle); kept at their start for single integrators
     v_S: np.ndarray | None = None  # (m, 2) the sheep's velocities, where they lag their eq. (1) velocity
+
+
+def _copy(s: WorldState) -> WorldState:
+    return WorldState(s.x_S.copy(), s.x_D.copy(), s.theta.copy(), None if s.v_S is None else s.v_S.copy())
 
 
 class World:
@@ -68,6 +102,8 @@ class World:
         zones: Zones,
         kinematics: str = "single_integrator",
         sheep_lag: float = 0.0,
+        latency: Latency | None = None,
+        frame_period: float | None = None,
     ) -> None:
         self.state = WorldState(
             np.array(x_S, float).reshape(-1, 2), np.array(x_D, float).reshape(-1, 2), np.array(theta, float).reshape(-1)
@@ -81,9 +117,65 @@ class World:
         self.min_clearance = float(clearance(self.state.x_S, zones).min())
         self.substeps = 0
         self._h: float | None = None
+        # world.latency: the state at each frame's capture time, kept until the frame is published
+        self.t = 0.0
+        self.latency = latency if latency is not None and latency.bound > 0 else None
+        self.frame_period = frame_period
+        if self.latency is not None and not (frame_period and frame_period > 0):
+            raise ValueError("a world with latency needs the period of its frames")
+        self._start = _copy(self.state)
+        self._captured: dict[int, WorldState] = {}
 
     def advance(self, T: float, command: np.ndarray) -> None:
-        """Integrate over T seconds. ``command``: (n, 2) velocities, or (n, 2) of (v, omega)."""
+        """Integrate over T seconds. ``command``: (n, 2) velocities, or (n, 2) of (v, omega).
+        With ``latency``, the integration stops at every capture time of a frame inside the
+        period and keeps the state there (``seen``)."""
+        if self.latency is None:
+            self._integrate(T, command)
+            self.t += T
+            return
+        t0, t1 = self.t, self.t + T
+        at = t0
+        inside = [(key, tau) for key, tau in self._captures(t0, t1) if tau > t0 + 1e-9]  # at t0: kept before
+        for key, tau in inside:
+            if tau >= t1 - 1e-9:
+                break
+            if tau > at:
+                self._integrate(tau - at, command)
+                at = tau
+            self._captured[key] = _copy(self.state)
+        self._integrate(t1 - at, command)
+        self.t = t1
+        for key, tau in inside:
+            if tau >= t1 - 1e-9:
+                self._captured[key] = _copy(self.state)
+
+    def _captures(self, t0: float, t1: float) -> list[tuple[int, float]]:
+        """(stamp, capture time) of the frames captured within [t0, t1], by capture time."""
+        assert self.latency is not None and self.frame_period is not None
+        p = self.frame_period
+        out = []
+        for j in range(max(math.ceil(t0 / p - 1e-6), 0), math.floor((t1 + self.latency.bound) / p + 1e-6) + 1):
+            key = stamp_ns(j * p)
+            tau = j * p - self.latency.age(key)
+            if t0 - 1e-9 <= tau <= t1 + 1e-9 and tau > 1e-9:
+                out.append((key, tau))
+        return sorted(out, key=lambda kt: kt[1])
+
+    def seen(self, t: float) -> WorldState:
+        """The state the frame stamped t carries: the state at t itself, or with ``latency`` at its
+        capture time t - L (the start, for a capture before it)."""
+        if self.latency is None:
+            return self.state
+        key = stamp_ns(t)
+        if t - self.latency.age(key) <= 1e-9:
+            return self._start
+        state = self._captured.pop(key, None)
+        if state is None:
+            raise RuntimeError(f"the world kept no state for the frame at t = {t:.6f} s (not a frame of its period)")
+        return state
+
+    def _integrate(self, T: float, command: np.ndarray) -> None:
         s = self.state
         m, n = s.x_S.shape[0], s.x_D.shape[0]
         command = np.asarray(command, float).reshape(n, 2)
@@ -124,10 +216,20 @@ class World:
         if s.v_S is not None:
             s.v_S = y[end:].reshape(m, 2).copy()
 
-    def yaws(self) -> np.ndarray:
-        """Every body's yaw as the simulator reports it (``body_yaws``): a lagging sheep faces where
-        it walks, its own velocity."""
-        s = self.state
+    def yaws(self, state: WorldState | None = None) -> np.ndarray:
+        """Every body's yaw as the simulator reports it (``body_yaws``) in ``state`` (default: now):
+        a lagging sheep faces where it walks, its own velocity."""
+        s = self.state if state is None else state
         if s.v_S is None:
             return body_yaws(self.model, s.x_S, s.x_D, s.theta)
         return np.concatenate([np.arctan2(s.v_S[:, 1], s.v_S[:, 0]), dog_yaws(s.theta)])
+
+
+def scenario_world(s: Scenario, theta0: ArrayLike, frame_period: float) -> World:
+    """The world of a scenario as the simulator moves it (its herd, lag and latency: scenario key
+    ``world``), from its start; ``frame_period`` (s): the spacing of the frames it publishes."""
+    w = s.world
+    latency = Latency(w.latency[0], w.latency[1], w.seed) if any(w.latency) else None
+    return World(
+        s.x_S0, s.x_D0, theta0, s.world_sheep_model(), s.zones, s.kinematics, w.sheep_lag, latency, frame_period
+    )

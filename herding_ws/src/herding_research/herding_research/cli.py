@@ -33,6 +33,8 @@ RANGE_FLAGS: dict[str, tuple[object, str]] = {
     "world_scale": ("gains", "the world's herd: the model's gains times these factors, e.g. k_S=2,k_D=0.3"),
     "sheep_lag": (float, "the world's sheep lag their eq. (1) velocity by this many seconds"),
     "pose_noise": (float, "the mocap's noise on positions, std in metres (seeded by each start's seed)"),
+    "latency": (float, "each frame's poses are this many seconds old when the dogs get it"),
+    "latency_jitter": (float, "the latency's Gaussian jitter, std in seconds (seeded by each start's seed)"),
     "world_scale_range": (
         "pair",
         "each of k_S, k_G, k_D of the world's herd times a factor drawn log-uniformly per start",

@@ -226,6 +226,15 @@ def with_world(scenario, args: argparse.Namespace):
         if not 0 <= args.sheep_lag <= scenario.duration:
             raise ScenarioError(f"--sheep-lag: must be 0 to the run's {scenario.duration:g} s, got {args.sheep_lag:g}")
         scenario = scenario.with_(world=replace(scenario.world, sheep_lag=args.sheep_lag))
+    if args.latency is not None or args.latency_jitter is not None:
+        mean = scenario.world.latency[0] if args.latency is None else args.latency
+        jitter = scenario.world.latency[1] if args.latency_jitter is None else args.latency_jitter
+        if not (0 <= mean and 0 <= jitter and mean + 4 * jitter <= scenario.duration):
+            raise ScenarioError(
+                f"--latency {mean:g} --latency-jitter {jitter:g}: must be >= 0, and mean + 4 jitter within the run's "
+                f"{scenario.duration:g} s"
+            )
+        scenario = scenario.with_(world=replace(scenario.world, latency=(mean, jitter)))
     if args.pose_noise is not None:
         if not 0 <= args.pose_noise <= 1.0:
             raise ScenarioError(f"--pose-noise: a std of 0 to 1 m, got {args.pose_noise:g}")
@@ -257,6 +266,8 @@ def describe_world(s) -> str:
         parts.append(f"sheep lag {w.sheep_lag:g} s")
     if any(w.pose_noise):
         parts.append(f"mocap noise {w.pose_noise[0]:g} m, {w.pose_noise[1]:g} rad (seed {w.seed})")
+    if any(w.latency):
+        parts.append(f"frames {w.latency[0]:g} s old (jitter {w.latency[1]:g} s, seed {w.seed})")
     return "; ".join(parts)
 
 
@@ -369,6 +380,18 @@ def add_world_flags(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="M",
         help="the mocap's Gaussian noise on every position, std M metres (seeded: world.seed)",
+    )
+    p.add_argument(
+        "--latency",
+        type=float,
+        metavar="S",
+        help="each frame's poses are S seconds old when the dogs get it (world.latency.mean)",
+    )
+    p.add_argument(
+        "--latency-jitter",
+        type=float,
+        metavar="S",
+        help="the latency's Gaussian jitter, std S seconds (world.latency.jitter; seeded: world.seed)",
     )
 
 

@@ -37,7 +37,7 @@ from herding_control.qos import FRAME_PUB_QOS, POSE_QOS, QUIET_PUB, liveliness_q
 from herding_control.subscriptions import watch_liveliness
 from herding_control.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
 from herding_core.integrate import IntegrationError
-from herding_core.world import World, mocap_noise
+from herding_core.world import mocap_noise, scenario_world
 from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
 from herding_sim.outputs import write_atomic
@@ -96,7 +96,7 @@ class SheepSim(HerdingNode):
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
         headings = [d.heading for d in s.dogs]  # the herd is the world's (scenario key world), not the model
-        self.world = World(s.x_S0, s.x_D0, headings, s.world_sheep_model(), s.zones, s.kinematics, s.world.sheep_lag)
+        self.world = scenario_world(s, headings, s.dt / self.sub)
         self.pubs = {
             b: self.create_publisher(
                 PoseStamped, pose_topic(common.mocap_prefix, b), POSE_QOS, event_callbacks=QUIET_PUB
@@ -403,9 +403,9 @@ class SheepSim(HerdingNode):
 
     def send_poses(self, t: float) -> None:
         """Every body's pose at time t, as a mocap driver publishes a frame."""
-        st = self.world.state
+        st = self.world.seen(t)  # with world.latency, the bodies at the frame's capture time
         x = np.vstack([st.x_S, st.x_D])
-        yaw = self.world.yaws()
+        yaw = self.world.yaws(st)
         key = time_key(t)
         if any(self.noise):  # the same noise for the same frame as the in-process engine (mocap_noise)
             dx, dyaw = mocap_noise(self.noise_seed, key, len(x), *self.noise)
