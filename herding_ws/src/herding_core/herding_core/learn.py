@@ -19,9 +19,14 @@ its estimate stays at the prior and its variance at the prior's, and a gain that
 is re-learnt on the time scale ``forget``.
 
 **The speed cap** is a known nonlinearity: a sheep at its top speed moves at v_max along f, and
-its displacement says nothing of |f|. A sheep's window is left out when its mean speed over it
-reached ``cap_fraction`` of robot.sheep_max_speed, or when the current estimate puts it over the
-cap at a frame of the window.
+its displacement says nothing of |f|, but its heading is still f's. So a sheep's window gives its
+whole displacement only while the sheep was below the cap (under ``cap_fraction`` of
+robot.sheep_max_speed from every frame to the next, and the estimate under the cap at every frame
+of it); otherwise only
+its heading, an angle measurement whose gradient is normal to theta (a heading is the same for
+c theta: it never moves the gains' scale, only their ratios and the goal); a window of a slow
+sheep that the estimate puts over the cap fits neither and is left out. A window partly at the
+cap taken whole would pull the scale down (a sheep slowed by the cap read as a weak pull).
 
 **The prior** is the scenario's gains and goal, with a stated confidence: relative standard
 deviations of k_S, k_G, k_D (``prior``), of R_S (``prior_R_S``), and of the goal in metres
@@ -36,7 +41,7 @@ so that centralized dogs agree and the graph equals the in-process run.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -59,7 +64,7 @@ class EstimationSettings:
     prior_goal: float = 1.0  # m: std of each coordinate of the goal
     pose_noise: float = 0.002  # m: the mocap's position noise, as the dogs assume it
     model_error: float = 0.01  # m/s: std of what eq. (1) does not explain (lag, integration)
-    cap_fraction: float = 0.9  # a window at this fraction of the sheep's top speed is left out
+    cap_fraction: float = 0.9  # a sheep-window at this fraction of the sheep's top speed gives only its heading
     floor: float = 0.1  # the model's gains are held above this fraction of the prior's
     # robust mode: the rows are tightened by this many std of the estimate (HerdingController.tightened);
     # 0, the default: certainty equivalence, which measured better (docs/PAPER.md, "Learning the herd")
@@ -160,6 +165,7 @@ class HerdEstimator:
         self.updates = 0  # windows fitted
         self.left_out = 0  # sheep-windows left out (at the speed cap, or a sheep not seen)
         self._model: SheepModel | None = None
+        self.kept: list | None = None  # every measurement and the estimate it was taken at (a fit's check)
 
     def observe(self, t: float, x_S: np.ndarray, x_D: np.ndarray, seen: np.ndarray | None = None) -> bool:
         """Take the frame at t (s). ``seen`` (m,) bool: the sheep whose pose this frame carries (a
@@ -185,6 +191,12 @@ class HerdEstimator:
         Phi = np.stack([f[2] for f in frames])  # (w, m, 2, 6)
         dt = np.diff(t)
         H = np.einsum("w,wmab->mab", dt, 0.5 * (Phi[1:] + Phi[:-1]))  # trapezoid: (m, 2, 6)
+        # the trapezoid's own error, from the same rule on every other frame (Richardson): where the
+        # herd is stiff (sheep packed close, a dog close) a window's integral is known less well
+        coarse = list(range(0, len(frames), 2)) + ([len(frames) - 1] if (len(frames) - 1) % 2 else [])
+        dc = np.diff(t[coarse])
+        Hc = np.einsum("w,wmab->mab", dc, 0.5 * (Phi[coarse][1:] + Phi[coarse][:-1]))
+        quad = np.nan_to_num(np.einsum("mab,b->ma", H - Hc, self.theta) / 3.0)  # (m, 2) m
         y = frames[-1][1] - frames[0][1]  # (m, 2)
         span = t[-1] - t[0]
         seen = np.all(np.isfinite(H), axis=(1, 2))
@@ -194,8 +206,12 @@ class HerdEstimator:
             observed = np.hypot(y[:, 0], y[:, 1]) / span
             f = np.einsum("wmab,b->wma", np.nan_to_num(Phi), self.theta)
             predicted = np.hypot(f[..., 0], f[..., 1]).max(axis=0)
-            capped = observed >= st.cap_fraction * self.v_max
-            seen &= capped | (predicted <= self.v_max)  # partly at the cap: neither form holds
+            # near the cap only the heading holds: a capped sheep's displacement still points along
+            # f, but its length is not |f|; a slow sheep the estimate puts over the cap: left out
+            X = np.stack([f[1] for f in frames])  # (w, m, 2): the sheep over the window
+            steps = np.hypot(*np.moveaxis(np.diff(X, axis=0), -1, 0)) / dt[:, None]  # (w - 1, m) frame to frame
+            capped = (np.maximum(observed, steps.max(axis=0)) >= st.cap_fraction * self.v_max)
+            seen &= capped | (predicted <= self.v_max)
         self.left_out += int((~seen).sum())
         # the parameters' drift towards the prior over the window (Ornstein-Uhlenbeck)
         phi = math.exp(-span / st.forget)
@@ -216,10 +232,14 @@ class HerdEstimator:
                     continue
                 h = [(-g[1] * a + g[0] * b) / size2 for a, b in zip(Hi[0], Hi[1], strict=True)]
                 z = math.atan2(g[0] * yi[1] - g[1] * yi[0], g[0] * yi[0] + g[1] * yi[1])  # psi_obs - psi(theta)
-                rows.append((h, z, self.r / (yi[0] * yi[0] + yi[1] * yi[1])))
+                extra = float(quad[i] @ quad[i])
+                rows.append((h, z, (self.r + extra) / (yi[0] * yi[0] + yi[1] * yi[1])))
             else:
-                rows += [(Hi[0], yi[0] - g[0], self.r), (Hi[1], yi[1] - g[1], self.r)]
+                var = self.r + float(quad[i] @ quad[i])
+                rows += [(Hi[0], yi[0] - g[0], var), (Hi[1], yi[1] - g[1], var)]
         if rows:
+            if self.kept is not None:
+                self.kept.extend((h, z, var, self.theta) for h, z, var in rows)
             self.theta, self.P = _kalman_update(theta, self.P.tolist(), rows)
         self.updates += 1
         self._model = None
@@ -267,3 +287,62 @@ class HerdEstimator:
 
 
 assert len(THETA) == len(NAMES) == 6
+
+
+@dataclass(frozen=True)
+class HerdFit:
+    """Eq. (1)'s parameters fitted to a recording (``fit_herd``), as ``NAMES``: each value, its
+    standard deviation, and how much the recording told of it (``information``: 1 - var / prior
+    var, in [0, 1]). A parameter below ``IDENTIFIED`` is not identifiable from the recording: its
+    value is the prior's, not a finding."""
+
+    value: np.ndarray
+    std: np.ndarray
+    information: np.ndarray
+    windows: int
+    left_out: int
+    frames: int
+    spread: float = 1.0  # the residuals' rms over the noise assumed (std and intervals are widened by it when > 1)
+
+    IDENTIFIED = 0.5
+
+    @property
+    def identified(self) -> np.ndarray:
+        return self.information >= self.IDENTIFIED
+
+    def interval(self, z: float = 1.959964) -> tuple[np.ndarray, np.ndarray]:
+        """The 95 % interval of each parameter (z std either side)."""
+        return self.value - z * self.std, self.value + z * self.std
+
+
+# what a fit assumes of the prior: wide, so that the recording speaks (the scenario's gains only
+# centre it), and no forgetting (the herd is taken as one herd over the recording)
+FIT_SETTINGS = EstimationSettings(herd="online", forget=1e9, prior=3.0, prior_R_S=0.5, prior_goal=5.0)
+
+
+def fit_herd(frames, gains: SheepGains, x_G: np.ndarray, sheep_max_speed: float | None,
+             pose_noise: float = 0.002) -> HerdFit:  # fmt: skip
+    """Fit eq. (1) to a recording: ``frames`` yields (t, x_S, x_D, seen) in time order (``seen``
+    (m,) bool: the sheep the frame has; None: all). The estimator of the dogs (``HerdEstimator``),
+    with a wide prior centred on ``gains`` and ``x_G`` and no forgetting."""
+    st = replace(FIT_SETTINGS, pose_noise=pose_noise)
+    est = HerdEstimator(gains, x_G, sheep_max_speed, st)
+    est.kept = []
+    count = 0
+    for t, x_S, x_D, seen in frames:
+        est.observe(t, x_S, x_D, seen)
+        count += 1
+    if est.updates == 0:
+        raise ValueError(f"{count} frames span less than one window ({st.window:g} s): nothing to fit")
+    value, std = est.readable()
+    # the measurements' residuals at the fit against the noise they were given: where the herd is
+    # not eq. (1) at the frames (lag, a stiff close encounter, another model), they are larger,
+    # and the intervals are widened by their rms (the reduced chi-square's root)
+    chi2 = sum((z - float(np.dot(h, est.theta - before))) ** 2 / var for h, z, var, before in est.kept)
+    dof = max(len(est.kept) - 6, 1)
+    spread = max(1.0, math.sqrt(chi2 / dof))
+    std = std * spread
+    _, std0 = readable(est.theta0, est.P0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        info = np.clip(1.0 - (std / std0) ** 2, 0.0, 1.0)
+    return HerdFit(value, std, np.nan_to_num(info), est.updates, est.left_out, count, spread)

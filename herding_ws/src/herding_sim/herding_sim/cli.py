@@ -207,6 +207,55 @@ def cmd_run(args: argparse.Namespace) -> int:
     return code
 
 
+def cmd_fit(args: argparse.Namespace) -> int:
+    import json
+
+    import yaml
+
+    from herding_core.catalog import resolve
+    from herding_core.learn import NAMES, fit_herd
+    from herding_core.scenario import ScenarioError, load_scenario
+    from herding_sim.fit import FitError, describe, frames_of, overlay, read_bag, read_trajectory, recording_scenario
+    from herding_sim.outputs import herd_truth
+
+    run = Path(args.run)
+    try:
+        path = resolve(args.scenario) if args.scenario else recording_scenario(run)
+        if path is None:
+            raise FitError(
+                f"{run}: the recording names no scenario (no scenario.yaml or summary.json): give --scenario"
+            )
+        s = load_scenario(path)
+        sheep, dogs = [b.name for b in s.sheep], [b.name for b in s.dogs]
+        if run.is_dir():
+            run = run / "trajectory.csv" if (run / "trajectory.csv").is_file() else run / "run.mcap"
+        if not run.is_file():
+            raise FitError(f"{run}: no such file (a run folder, a trajectory.csv or a run.mcap)")
+        recording = read_bag(run, sheep + dogs) if run.suffix == ".mcap" else read_trajectory(run)
+        if not (0 < args.pose_noise <= 1.0):
+            raise FitError(f"--pose-noise: the mocap's noise, > 0 and at most 1 m; got {args.pose_noise:g}")
+        fit = fit_herd(frames_of(recording, sheep, dogs), s.gains, s.x_G, s.sheep_max_speed, args.pose_noise)
+    except (FileNotFoundError, ScenarioError, ValueError) as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    prior = herd_truth(s.with_(world=type(s.world)()))  # the scenario's own gains and goal
+    print(f"herd: fit of {run} (scenario {path}):", file=sys.stderr)
+    for line in describe(fit, prior):
+        print(line)
+    out = Path(args.out) if args.out else run.parent / "fit.yaml"
+    out.write_text(yaml.safe_dump(overlay(fit, Path(path)), sort_keys=False))
+    lo, hi = fit.interval()
+    report = {
+        name: {"value": float(fit.value[j]), "std": float(fit.std[j]), "interval_95": [float(lo[j]), float(hi[j])],
+               "information": float(fit.information[j]), "identified": bool(fit.identified[j])}
+        for j, name in enumerate(NAMES)
+    }  # fmt: skip
+    report["frames"], report["windows"], report["left_out"] = fit.frames, fit.windows, fit.left_out
+    out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
+    print(f"herd: the fitted herd as a scenario overlay: {out} (and {out.with_suffix('.json').name})", file=sys.stderr)
+    return 0
+
+
 def with_world(scenario, args: argparse.Namespace):
     """The scenario with the world of ``--world-scale``, ``--world-scale-range``, ``--sheep-lag`` and
     ``--pose-noise`` (scenario key ``world``), and with ``--learn`` the dogs learning the herd
@@ -395,6 +444,22 @@ def add_world_flags(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_fit(sub: argparse._SubParsersAction) -> None:
+    """`herd fit`."""
+    f = sub.add_parser("fit", help="fit the herd's eq. (1) to a recording (a run folder, trajectory.csv or run.mcap)")
+    f.add_argument("run", help="a run folder, its trajectory.csv, or a run.mcap")
+    f.add_argument("--scenario", help="library name or path (default: the one the run folder names)")
+    f.add_argument(
+        "--pose-noise",
+        type=float,
+        default=0.002,
+        metavar="M",
+        help="the mocap's position noise, std in m (default 0.002)",
+    )
+    f.add_argument("--out", help="the overlay to write (default: fit.yaml beside the recording; fit.json beside it)")
+    f.set_defaults(func=cmd_fit)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="herd", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -488,6 +553,7 @@ def main(argv: list[str] | None = None) -> int:
     rc = sub.add_parser("recover", help="make an unclosed run.mcap (its recorder was killed) readable")
     rc.add_argument("run", help="a run folder, or the path of its run.mcap")
     rc.set_defaults(func=cmd_recover)
+    add_fit(sub)
     lo = sub.add_parser("layout", help="print a Foxglove layout for a scenario's live view and run.mcap")
     lo.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="library name or path (default: %(default)s)")
     lo.add_argument("--out", help="write it to this file instead")
