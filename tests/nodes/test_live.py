@@ -223,3 +223,21 @@ def test_the_live_view_advertises_its_channels_to_a_client_that_connects_before_
         live.close()
     assert client.error is None, client.error
     assert [t for _, t, _ in client.messages] == list(range(20))
+
+
+def test_the_layout_of_a_herd_learnt_online_plots_every_learnt_parameter():
+    from herding_core.learn import NAMES
+    from herding_msgs.msg import DogStatus
+
+    r = subprocess.run([sys.executable, "-m", "herding_sim.cli", "layout", "paper_3v3", "--learn"],
+                       capture_output=True, text=True, timeout=60)  # fmt: skip
+    assert r.returncode == 0, r.stderr
+    panels = json.loads(r.stdout)["configById"]
+    series = panels["Plot!herd"]["paths"] + panels["Plot!goal"]["paths"]
+    assert "herd_estimate" in DogStatus.get_fields_and_field_types()
+    for s in series:  # each label is the parameter at that index of DogStatus.herd_estimate (learn.NAMES)
+        assert s["value"].endswith(f".herd_estimate[{NAMES.index(s['label'])}]")
+    assert sorted(s["label"] for s in series) == sorted(NAMES)
+    plain = json.loads(subprocess.run([sys.executable, "-m", "herding_sim.cli", "layout", "paper_3v3"],
+                                      capture_output=True, text=True, timeout=60).stdout)  # fmt: skip
+    assert "Plot!herd" not in plain["configById"]

@@ -71,11 +71,14 @@ def test_dogs_that_learn_the_herd_hold_a_start_lost_with_fixed_gains_and_the_gra
     assert not summary["breached"] and summary["events"] == [] and "herd.csv" in summary["outputs"]
     fixed = _herd(str(scenario), *world[:-1], "--engine", "in_process", "--out", str(tmp_path / "fixed"))
     assert fixed.returncode == 0 and json.loads((tmp_path / "fixed" / "summary.json").read_text())["breached"]
+
     # herd fit reads the bag's mocap poses as it reads trajectory.csv (6 decimals there)
-    bag = subprocess.run([sys.executable, "-m", "herding_sim.cli", "fit", str(tmp_path / "graph" / "run.mcap"),
-                          "--out", str(tmp_path / "bag_fit.yaml")], capture_output=True, text=True, timeout=120)  # fmt: skip
-    csv = subprocess.run([sys.executable, "-m", "herding_sim.cli", "fit", str(tmp_path / "graph"),
-                          "--out", str(tmp_path / "csv_fit.yaml")], capture_output=True, text=True, timeout=120)  # fmt: skip
+    def fit(recording, out):
+        cmd = [sys.executable, "-m", "herding_sim.cli", "fit", str(recording), "--out", str(out)]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+
+    bag = fit(tmp_path / "graph" / "run.mcap", tmp_path / "bag_fit.yaml")
+    csv = fit(tmp_path / "graph", tmp_path / "csv_fit.yaml")
     assert bag.returncode == 0 and csv.returncode == 0, bag.stderr + csv.stderr
     a, b = (json.loads((tmp_path / f"{w}_fit.json").read_text()) for w in ("bag", "csv"))
     assert a["frames"] == b["frames"] == 301

@@ -210,7 +210,7 @@ class HerdEstimator:
             # f, but its length is not |f|; a slow sheep the estimate puts over the cap: left out
             X = np.stack([f[1] for f in frames])  # (w, m, 2): the sheep over the window
             steps = np.hypot(*np.moveaxis(np.diff(X, axis=0), -1, 0)) / dt[:, None]  # (w - 1, m) frame to frame
-            capped = (np.maximum(observed, steps.max(axis=0)) >= st.cap_fraction * self.v_max)
+            capped = np.maximum(observed, steps.max(axis=0)) >= st.cap_fraction * self.v_max
             seen &= capped | (predicted <= self.v_max)
         self.left_out += int((~seen).sum())
         # the parameters' drift towards the prior over the window (Ornstein-Uhlenbeck)

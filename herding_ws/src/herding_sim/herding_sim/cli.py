@@ -384,7 +384,7 @@ def cmd_layout(args: argparse.Namespace) -> int:
         print(f"herd: {e}", file=sys.stderr)
         return 2
     rows = [f"{b.name}/zone_{z}" for b in s.sheep for z in range(len(s.zone_radii))]
-    text = layout_text([d.name for d in s.dogs], rows)
+    text = layout_text([d.name for d in s.dogs], rows, herd=s.estimation.online or args.learn)
     if args.out:
         Path(args.out).write_text(text)
         print(f"herd: written {args.out}", file=sys.stderr)
@@ -557,6 +557,7 @@ def main(argv: list[str] | None = None) -> int:
     lo = sub.add_parser("layout", help="print a Foxglove layout for a scenario's live view and run.mcap")
     lo.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="library name or path (default: %(default)s)")
     lo.add_argument("--out", help="write it to this file instead")
+    lo.add_argument("--learn", action="store_true", help="with the panels of the learnt herd (herd run --learn)")
     lo.set_defaults(func=cmd_layout)
     ls = sub.add_parser("list", help="list the scenario library")
     ls.set_defaults(func=cmd_list)

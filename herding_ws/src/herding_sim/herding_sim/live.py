@@ -100,9 +100,11 @@ def _plot(title: str, series: list[dict]) -> dict:
     return {"title": title, "paths": series, "showLegend": True, "legendDisplay": "floating", "xAxisVal": "timestamp"}
 
 
-def layout(dogs: Sequence[str], rows: Sequence[str]) -> dict:
+def layout(dogs: Sequence[str], rows: Sequence[str], herd: bool = False) -> dict:
     """A Foxglove layout: the 3D scene (top view) beside plots of h per (sheep, zone), the dogs'
-    commanded speeds, their QP status, and approach 2's rounds and residuals."""
+    commanded speeds, their QP status, and approach 2's rounds and residuals; with ``herd``
+    (estimation.herd: online) also the learnt herd against time (DogStatus.herd_estimate: the
+    gains, and the goal)."""
     status = LAYOUT_TOPICS[1]
     first = dogs[0] if dogs else "dog_0"
     panels = {
@@ -129,6 +131,21 @@ def layout(dogs: Sequence[str], rows: Sequence[str]) -> dict:
         ),
         "Plot!residual": _plot("approach 2 residual", [_series(f'{status}{{dog=="{d}"}}.residual', d) for d in dogs]),
     }
+    statuses: str | dict = "Plot!status"
+    if herd:  # learn.NAMES: k_S, R_S, k_G, x_G, y_G, k_D
+        learnt = f'{status}{{dog=="{first}"}}.herd_estimate'
+        panels["Plot!herd"] = _plot(
+            f"the herd as {first} learnt it: eq. (1)'s gains (herd.png: with +-2 std and the truth)",
+            [_series(f"{learnt}[{j}]", name) for j, name in ((0, "k_S"), (1, "R_S"), (2, "k_G"), (5, "k_D"))],
+        )
+        panels["Plot!goal"] = _plot(
+            "the herd's goal as learnt (m)", [_series(f"{learnt}[{j}]", name) for j, name in ((3, "x_G"), (4, "y_G"))]
+        )
+        statuses = {
+            "direction": "row",
+            "first": "Plot!status",
+            "second": {"direction": "row", "first": "Plot!herd", "second": "Plot!goal"},
+        }
     return {
         "configById": panels,
         "globalVariables": {},
@@ -141,7 +158,7 @@ def layout(dogs: Sequence[str], rows: Sequence[str]) -> dict:
                 "first": {"direction": "column", "first": "Plot!h", "second": "Plot!speed"},
                 "second": {
                     "direction": "column",
-                    "first": "Plot!status",
+                    "first": statuses,
                     "second": {"direction": "row", "first": "Plot!rounds", "second": "Plot!residual"},
                 },
             },
@@ -150,5 +167,5 @@ def layout(dogs: Sequence[str], rows: Sequence[str]) -> dict:
     }
 
 
-def layout_text(dogs: Sequence[str], rows: Sequence[str]) -> str:
-    return json.dumps(layout(dogs, rows), indent=2) + "\n"
+def layout_text(dogs: Sequence[str], rows: Sequence[str], herd: bool = False) -> str:
+    return json.dumps(layout(dogs, rows, herd), indent=2) + "\n"
