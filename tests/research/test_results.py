@@ -23,8 +23,42 @@ def test_the_committed_results_render_from_the_committed_data_byte_for_byte(tmp_
 
 
 def test_every_block_of_prose_is_the_renderers_and_a_missing_one_is_named():
-    source = (ROOT / "herding_ws" / "src" / "herding_research" / "herding_research" / "results.py").read_text()
+    here = ROOT / "herding_ws" / "src" / "herding_research" / "herding_research"
+    source = "".join((here / f).read_text() for f in ("results.py", "realism.py"))
     used = set(re.findall(r'prose\(\s*"([^"]+)"', source))
     assert used == set(prose.blocks()), "blocks the renderer never reads, or reads and prose/results.md lacks"
     with pytest.raises(KeyError, match="no block 'nope/1'"):
         prose.prose("nope/1")
+
+
+def test_the_realism_section_reads_its_cells_where_they_stopped_and_checks_its_goals(tmp_path):
+    """Each cell of the realism section is a sweep folder, read as far as it was measured: a row of
+    fixed and learnt runs on the same seeds, and the goals computed from them (the exact world's
+    learning on against off counts the starts whose verdict differs)."""
+    import csv
+
+    from herding_research import realism
+    from herding_research.sweep import FIELDS
+
+    def cell(world: str, herd: str, breached: list[int], runs: int) -> None:
+        folder = realism.cell_path(tmp_path, realism.ROWS[0], world, herd)
+        folder.mkdir(parents=True)
+        with (folder / "runs.csv").open("w", newline="") as fh:
+            w = csv.DictWriter(fh, fieldnames=FIELDS)
+            w.writeheader()
+            for seed in range(realism.SEED, realism.SEED + runs):
+                w.writerow({"seed": seed, "controller": "one_to_one", "status": "ok", "breached": seed in breached,
+                            "min_zone_clearance": -0.1 if seed in breached else 0.2})  # fmt: skip
+
+    cell("exact", "fixed", [1001], 4)
+    cell("exact", "online", [1001, 1003], 4)
+    cell("herd", "fixed", [1000, 1001, 1002], 4)
+    cell("herd", "online", [], 3)  # stopped part way
+    d = realism.realism_data(tmp_path, 1, runs=4, measure=False)
+    r1 = d["rows"][0]
+    assert r1["cells"]["herd/online"] == {"runs": 3, "failed": 0, "breached": 0, "breached_seeds": [], "worst": 0.2}
+    text = "\n".join(realism.render_realism(d))
+    assert "| k_S x 2, k_G x 2, k_D x 0.3 | 3 (75.0 %) | 0 (0.0 %) (of 3 so far) | not measured |" in text
+    goals = {a: c for a, _, c in realism.goals(d)}
+    assert goals["R1, exact world, learning on against off"] == "1 starts differ of 4"
+    assert goals["R1, k_S x 2, k_G x 2, k_D x 0.3, learnt online"] == "0.0 % of 3"

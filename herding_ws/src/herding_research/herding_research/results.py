@@ -1764,6 +1764,10 @@ def render(data: dict) -> str:
         doc += render_predict(data["predict"])
     if "graph" in data:
         doc += render_graph(data["graph"])
+    if "realism" in data:
+        from herding_research.realism import render_realism
+
+        doc += render_realism(data["realism"])
     doc += render_reading(data)
     doc += [f"_Generated in {data['seconds']:.0f} s._", ""]
     return "\n".join(doc)
@@ -1776,7 +1780,16 @@ def _replace_section(doc: str, title: str, text: str) -> str:
     return head + text.rstrip("\n") + ("\n\n" + rest[nxt + 1 :] if nxt >= 0 else "\n")
 
 
-def update_section(out: Path, section: str, work: Path, jobs: int, runs: int, modes: Sequence[str] = ()) -> int:
+def update_section(
+    out: Path,
+    section: str,
+    work: Path,
+    jobs: int,
+    runs: int,
+    modes: Sequence[str] = (),
+    realism_runs: int = 300,
+    realism_rows: Sequence[str] | None = None,
+) -> int:
     """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
     section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is.
     ``modes``: the predict section's modes to sweep (default all); the others' rows are kept."""
@@ -1789,6 +1802,12 @@ def update_section(out: Path, section: str, work: Path, jobs: int, runs: int, mo
         data[section], render_one, title = sparse_data(), render_sparse, SPARSE_TITLE
     elif section == "graph":
         data[section], render_one, title = graph_data(ROOT / "bench" / "results.json"), render_graph, GRAPH_TITLE
+    elif section == "realism":
+        from herding_research import realism
+
+        rows = list(realism_rows) if realism_rows else None
+        data[section] = realism.realism_data(work, jobs, realism_runs, rows)
+        render_one, title = realism.render_realism, realism.TITLE
     elif section == "witness":  # a part of the predict section: it needs that section's rows
         if "predict" not in data:
             print(f"results: --section witness needs the predict section in {data_path}: run it first", file=sys.stderr)
@@ -1834,12 +1853,15 @@ def main() -> int:
     p.add_argument("--predict-runs", type=int, default=300, help="seeded starts per configuration, predict section")
     p.add_argument(
         "--section",
-        choices=("library", "sparse", "predict", "witness", "graph"),
+        choices=("library", "sparse", "predict", "witness", "graph", "realism"),
         help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md "
         "(library: the scenario library's runs, and the reading of them at the end; witness: a witness searched "
         "for on every start every mode of a predict configuration breached, into the predict section; "
-        "graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals)",
+        "graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals; "
+        "realism: worlds unlike the model, the herd fixed, learnt online or known, resumed from WORK/realism/)",
     )
+    p.add_argument("--realism-runs", type=int, default=300, help="realism section: starts per row (R2: a third)")
+    p.add_argument("--rows", help="realism section: the rows to sweep now, comma-separated (R1, R2, R3; default all)")
     p.add_argument(
         "--modes",
         help="predict section: the modes to sweep, comma-separated (default: all of "
@@ -1859,7 +1881,8 @@ def main() -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.section:
-        return update_section(out, a.section, Path(a.work), a.jobs, a.predict_runs, modes)
+        rows = [x.strip() for x in (a.rows or "").split(",") if x.strip()] or None
+        return update_section(out, a.section, Path(a.work), a.jobs, a.predict_runs, modes, a.realism_runs, rows)
     if a.render_only:
         data = json.loads((out / "results.json").read_text())
     else:
