@@ -165,3 +165,20 @@ def test_latency_keys_are_checked_and_the_run_differs():
     assert late.x_seen and not np.allclose(late.x_seen[20][:3], late.x_S[20])  # the dogs saw older poses
     np.testing.assert_allclose(late.x_seen[0][:3], now.x_S[0])  # frame 0: the start
     assert late.t == now.t and late.x_S[-1].tolist() != now.x_S[-1].tolist()
+
+
+def test_a_herd_whose_gains_change_mid_run():
+    """world.change: at t the world's herd's gains are multiplied by the factors. The run is the
+    same as without it up to t, and another after."""
+    s = parse_scenario(_start(0, gains={"k_D": 0.05}, change={"t": 1.0, "scale": {"k_D": 0.5}}))
+    assert s.world.change == (1.0, (("k_D", 0.5),)) and s.world_sheep_model(changed=True).gains.k_D == 0.025
+    assert world_overlay(s)["change"] == {"t": 1.0, "scale": {"k_D": 0.5}}
+    changed, steady = simulate(s), simulate(parse_scenario(_start(0, gains={"k_D": 0.05})))
+    k = changed.t.index(1.0)
+    assert all(np.array_equal(a, b) for a, b in zip(changed.x_S[: k + 1], steady.x_S[: k + 1], strict=True))
+    assert not np.allclose(changed.x_S[k + 10], steady.x_S[k + 10])
+    for change, key in [({"t": 99.0, "scale": {"k_D": 0.5}}, "world.change.t"), ({"t": 1.0}, "world.change.scale"),
+                        ({"t": 1.0, "scale": {"k_Q": 2}}, "world.change.scale.k_Q"),
+                        ({"t": 1.0, "scale": {"k_D": 0}}, "world.change.scale.k_D")]:  # fmt: skip
+        with pytest.raises(ScenarioError, match=rf"key '{key}'"):
+            parse_scenario(_start(0, change=change), "bad.yaml")

@@ -41,6 +41,7 @@ so that centralized dogs agree and the graph equals the in-process run.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -320,8 +321,12 @@ class HerdFit:
 FIT_SETTINGS = EstimationSettings(herd="online", forget=1e9, prior=3.0, prior_R_S=0.5, prior_goal=5.0)
 
 
-def fit_herd(frames, gains: SheepGains, x_G: np.ndarray, sheep_max_speed: float | None,
-             pose_noise: float = 0.002) -> HerdFit:  # fmt: skip
+Frames = Iterable[tuple[float, np.ndarray, np.ndarray, np.ndarray | None]]  # (t, x_S, x_D, seen)
+
+
+def fit_herd(
+    frames: Frames, gains: SheepGains, x_G: np.ndarray, sheep_max_speed: float | None, pose_noise: float = 0.002
+) -> HerdFit:
     """Fit eq. (1) to a recording: ``frames`` yields (t, x_S, x_D, seen) in time order (``seen``
     (m,) bool: the sheep the frame has; None: all). The estimator of the dogs (``HerdEstimator``),
     with a wide prior centred on ``gains`` and ``x_G`` and no forgetting."""

@@ -104,6 +104,8 @@ class WorldSettings:
     pose_noise: tuple[float, float] = (0.0, 0.0)  # std of the mocap's Gaussian noise: position (m), yaw (rad)
     seed: int = 0  # of the noise and latency: a frame's are drawn from (seed, its stamp), the same in every engine
     latency: tuple[float, float] = (0.0, 0.0)  # s: how old a frame's poses are when the dogs get it: mean, jitter (std)
+    # (t, ((gain, factor), ...)): at t (s) the herd's gains are multiplied by these factors
+    change: tuple[float, tuple[tuple[str, float], ...]] | None = None
 
     @property
     def is_model(self) -> bool:
@@ -145,11 +147,15 @@ class Scenario:
         the controllers know of the herd."""
         return SHEEP_MODELS[self.sheep_model](self.gains, self.x_G, self.sheep_max_speed)
 
-    def world_sheep_model(self) -> SheepModel:
-        """The herd the simulator moves: the model, with what ``world`` says differs."""
+    def world_sheep_model(self, changed: bool = False) -> SheepModel:
+        """The herd the simulator moves: the model, with what ``world`` says differs; with
+        ``changed``, after world.change."""
         w = self.world
+        gains = w.gains or self.gains
+        if changed and w.change is not None:
+            gains = replace(gains, **{k: getattr(gains, k) * f for k, f in w.change[1]})
         return SHEEP_MODELS[self.sheep_model](
-            w.gains or self.gains,
+            gains,
             np.array(w.goal if w.goal is not None else self.goal, dtype=float),
             w.sheep_max_speed if w.sheep_max_speed is not None else self.sheep_max_speed,
         )
@@ -443,6 +449,17 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
     seed = w.number("seed", 0, nonneg=True)
     if seed != int(seed):
         w.fail(f"must be a whole number, got {seed:g}", "world.seed")
+    change = None
+    if w.has("change"):
+        c = _Reader(w.source, "world.change", w.raw("change"))
+        at = c.number("t", positive=True)
+        if at >= duration:
+            c.fail(f"{at:g} s is not within the run ({duration:g} s)", "world.change.t")
+        sc = _Reader(w.source, "world.change.scale", c.raw("scale", required=True))
+        scale = tuple((k, sc.number(k, positive=True)) for k in GAINS if sc.has(k))
+        sc.done()
+        c.done()
+        change = (at, scale)
     lt = _Reader(w.source, "world.latency", w.raw("latency", {}))
     latency = (lt.number("mean", 0.0, nonneg=True), lt.number("jitter", 0.0, nonneg=True))
     lt.done()
@@ -452,7 +469,7 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
             "world.latency",
         )
     w.done()
-    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency)
+    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency, change)
 
 
 def _estimation(e: _Reader, duration: float) -> EstimationSettings:
@@ -684,6 +701,8 @@ def world_overlay(s: Scenario) -> dict[str, Any]:
         out["pose_noise"] = {"position": w.pose_noise[0], "yaw": w.pose_noise[1]}
     if any(w.latency):
         out["latency"] = {"mean": w.latency[0], "jitter": w.latency[1]}
+    if w.change is not None:
+        out["change"] = {"t": w.change[0], "scale": dict(w.change[1])}
     if w.seed:
         out["seed"] = w.seed
     return out
