@@ -159,3 +159,105 @@ def render_realism(d: dict) -> list[str]:
     lines += [prose("realism/2"), "", "| figure | goal | measured |", "| --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in goals(d)]
     return [*lines, ""]
+
+
+# -- the learnt parameters against the truth (`python -m herding_research.realism errors`) -----------
+def _errors_job(job: tuple[int, float | None, float | None]) -> dict:
+    """One start of R1's ranges (3 v 3 approach 1 robust, dogs 0.8 m/s), the world's herd k_S x 2,
+    k_G x 2, k_D x 0.3, 1 mm mocap noise, the dogs learning; ``change``: k_D x 0.5 at that time."""
+    import numpy as np
+
+    from herding_core.engine import simulate
+    from herding_core.learn import NAMES
+    from herding_core.scenario import parse_scenario
+    from herding_core.starts import Ranges, random_scenario
+
+    seed, sheep_max_speed, change = job
+    ranges = Ranges(
+        max_speed=0.8, sheep_max_speed=sheep_max_speed, mode="robust", world_scale=MISMATCH, pose_noise=0.001
+    )
+    data = random_scenario(replace(ranges, herd="online"), "one_to_one", seed)
+    data["estimation"] = {"herd": "online", "pose_noise": 0.001}
+    if change is not None:
+        data["world"]["change"] = {"t": change, "scale": {"k_D": 0.5}}
+    s = parse_scenario(data)
+    run = simulate(s)
+    truth = s.world_sheep_model().gains
+    t = np.array([h[0] for h in run.herd])
+    v = np.array([h[1] for h in run.herd])
+    j = {n: NAMES.index(n) for n in NAMES}
+
+    def rel(k: int, name: str, want: float) -> float:
+        return float(abs(v[k, j[name]] / want - 1.0))
+
+    def rel_ratio(k: int, name: str, want: float) -> float:  # a gain over k_G: what headings identify
+        return float(abs((v[k, j[name]] / v[k, j["k_G"]]) / want - 1.0))
+
+    k3 = int(np.searchsorted(t, 3.0 - 1e-9))
+    # the first time a dog has been within 0.5 m of a sheep for 1 s on end
+    near = np.array(
+        [
+            np.min(np.hypot(*(xs[:, None] - xd[None]).transpose(2, 0, 1))) < 0.5
+            for xs, xd in zip(run.x_S, run.x_D, strict=False)
+        ]
+    )
+    run_len, kD = 0, None
+    for k, n in enumerate(near[: len(t)]):
+        run_len = run_len + 1 if n else 0
+        if run_len * s.dt >= 1.0 - 1e-9:
+            kD = k
+            break
+    out = {
+        "seed": seed,
+        "k_S_3s": rel(k3, "k_S", truth.k_S),
+        "k_G_3s": rel(k3, "k_G", truth.k_G),
+        "k_S/k_G_3s": rel_ratio(k3, "k_S", truth.k_S / truth.k_G),
+        "goal_3s_m": float(np.hypot(v[k3, j["x_G"]] - s.goal[0], v[k3, j["y_G"]] - s.goal[1])),
+        "k_D_near": None if kD is None else rel(kD, "k_D", truth.k_D),
+        "k_D/k_G_near": None if kD is None else rel_ratio(kD, "k_D", truth.k_D / truth.k_G),
+    }
+    if change is not None:
+        after = s.world_sheep_model(changed=True).gains
+        k8 = int(np.searchsorted(t, change + 3.0 - 1e-9))
+        out["k_D/k_G_3s_after_change"] = rel_ratio(k8, "k_D", after.k_D / after.k_G)
+        out["k_D_3s_after_change"] = rel(k8, "k_D", after.k_D)
+    return out
+
+
+def parameter_errors(
+    runs: int = 100, jobs: int = 2, sheep_max_speed: float | None = 0.2, change: float | None = None
+) -> dict:
+    """The learnt parameters against the world's at 3 s (k_S, k_G, and k_S / k_G: at the cap only the
+    ratios are seen), k_D once a dog has been within 0.5 m of a sheep for 1 s, and with ``change`` the
+    time k_D / k_G takes to come within 5 % of its value after k_D x 0.5 at that time."""
+    import multiprocessing
+
+    import numpy as np
+
+    with multiprocessing.get_context("fork").Pool(jobs) as pool:
+        rows = pool.map(_errors_job, [(SEED + i, sheep_max_speed, change) for i in range(runs)])
+    out: dict[str, Any] = {"runs": runs, "sheep_max_speed": sheep_max_speed, "change": change}
+    for key in rows[0]:
+        if key == "seed":
+            continue
+        vals = [r[key] for r in rows if r[key] is not None]
+        out[key] = {
+            "measured": len(vals),
+            "within_5pct": float(np.mean([x <= 0.05 for x in vals])) if vals and key != "goal_3s_m" else None,
+            "median": float(np.median(vals)) if vals else None,
+            "p95": float(np.quantile(vals, 0.95)) if vals else None,
+        }
+    return out
+
+
+if __name__ == "__main__":
+    import argparse
+    import json
+
+    p = argparse.ArgumentParser(description="the learnt herd against the world's (issue 35's parameter goals)")
+    p.add_argument("--runs", type=int, default=100)
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--uncapped", action="store_true", help="sheep without a top speed (every gain observable)")
+    p.add_argument("--change", type=float, help="k_D x 0.5 at this time (s)")
+    a = p.parse_args()
+    print(json.dumps(parameter_errors(a.runs, a.jobs, None if a.uncapped else 0.2, a.change), indent=1))
