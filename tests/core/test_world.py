@@ -182,3 +182,20 @@ def test_a_herd_whose_gains_change_mid_run():
                         ({"t": 1.0, "scale": {"k_D": 0}}, "world.change.scale.k_D")]:  # fmt: skip
         with pytest.raises(ScenarioError, match=rf"key '{key}'"):
             parse_scenario(_start(0, change=change), "bad.yaml")
+
+
+def test_dropout_the_mocap_loses_bodies_and_the_dogs_act_on_their_last_poses():
+    """world.dropout: each body is missing from a frame with that probability (seeded; frame 0 is
+    whole). The dogs act on a lost body's last pose (a sheep's predicted over its age), as a dog
+    node does; the trajectory has no row for it."""
+    from herding_core.world import mocap_dropout
+
+    s = parse_scenario(_start(0, dropout=0.2, seed=7))
+    run = simulate(s)
+    lost = np.array([np.isnan(x[:, 0]) for x in run.x_seen])
+    assert not lost[0].any() and 0.15 < lost[1:].mean() < 0.25 and not lost.all(axis=1).any()
+    key = round(run.t[5] * 1e9)
+    np.testing.assert_array_equal(~lost[5], mocap_dropout(7, key, lost.shape[1], 0.2))  # the same draw as sheep_sim
+    assert run.x_S[-1].tolist() != simulate(parse_scenario(_start(0, seed=7))).x_S[-1].tolist()
+    with pytest.raises(ScenarioError, match=r"key 'world.dropout'"):
+        parse_scenario(_start(0, dropout=1.0), "bad.yaml")

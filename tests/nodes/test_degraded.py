@@ -115,6 +115,32 @@ def test_a_frame_missing_a_body_completes_after_the_wait_with_its_last_pose_mark
     assert fa.dropped_nonfinite == 2
 
 
+def test_a_recorder_keeps_the_partial_frames_a_newer_frame_overtook():
+    """world.dropout through the graph: the monitor (keep_overtaken) records every frame, a body's
+    missing pose as no row, even when the next frame is whole before the wait is over; a flushed
+    partial frame is named by its own stamp, not by a later pose of the body it lacked."""
+    fa = FrameAssembler(["a", "b"], "exact", keep_overtaken=True)
+    assert fa.add("a", _pose(0.0, 1.0, 0.0)) is None and fa.add("b", _pose(0.0, 2.0, 0.0)) is not None
+    assert fa.add("a", _pose(0.05, 1.1, 0.0)) is None  # b lost from 0.05
+    fa.add("a", _pose(0.10, 1.2, 0.0))
+    g = fa.add("b", _pose(0.10, 2.2, 0.0))  # 0.10 is whole: it overtakes 0.05
+    assert g is not None and g.t == pytest.approx(0.10)
+    (late,) = fa.take_overtaken(np.array([[1.0, 0.0], [2.0, 0.0]]))
+    assert late.t == pytest.approx(0.05) and late.stale.keys() == {"b"}
+    np.testing.assert_allclose(late.x, [[1.1, 0.0], [2.0, 0.0]])  # b where the last frame had it
+    assert fa.take_overtaken(None) == []  # once
+    dog = FrameAssembler(["a", "b"], "exact")  # a dog acts on the newest: nothing kept
+    dog.add("a", _pose(0.0, 1.0, 0.0)), dog.add("b", _pose(0.0, 2.0, 0.0)), dog.add("a", _pose(0.05, 1.1, 0.0))
+    dog.add("a", _pose(0.10, 1.2, 0.0)), dog.add("b", _pose(0.10, 2.2, 0.0))
+    assert dog.take_overtaken(np.zeros((2, 2))) == []
+    # a partial frame flushed after a later pose of its missing body came is still its own frame
+    fa.add("a", _pose(0.15, 1.3, 0.0))  # b lost from 0.15
+    fa.add("b", _pose(0.20, 2.4, 0.0))  # b's next pose, before a's
+    time.sleep(0.06)
+    f = fa.flush_partial(0.05)
+    assert f is not None and f.t == pytest.approx(0.15) and "b" in f.stale
+
+
 def test_poses_are_read_and_written_as_rclpy_serializes_them(rng):
     """The raw CDR reader/writer of PoseStamped (the nodes skip rclpy's (de)serializer for
     poses, the most frequent message) agree with rclpy (byte for byte but for the padding,

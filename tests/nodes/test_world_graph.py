@@ -28,7 +28,7 @@ def test_the_graph_moves_the_worlds_herd_as_the_in_process_engine_does(tmp_path)
         f"base: {SCENARIOS / 'paper_3v3.yaml'}\nduration: 3.0\nmode: robust\nrobot: {{max_speed: 0.5}}\n"
     )
     world = ["--world-scale", "k_S=2,k_G=1.5,k_D=0.5", "--sheep-lag", "0.3", "--pose-noise", "0.002"]
-    world += ["--latency", "0.07", "--latency-jitter", "0.01"]
+    world += ["--latency", "0.07", "--latency-jitter", "0.01", "--dropout", "0.05"]
     graph = _herd(str(scenario), *world, "--out", str(tmp_path / "graph"))
     assert graph.returncode == 0, graph.stderr[-3000:]
     alone = _herd(str(scenario), *world, "--engine", "in_process", "--out", str(tmp_path / "alone"))

@@ -5,6 +5,7 @@ Plain Python and numpy: testable without DDS.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -42,7 +43,7 @@ class FrameAssembler:
 
     MAX_PENDING = 64
 
-    def __init__(self, names: list[str], sync: str = "exact"):
+    def __init__(self, names: list[str], sync: str = "exact", keep_overtaken: bool = False):
         if sync not in FRAME_SYNC:
             raise ValueError(f"frame sync must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
         self.names = list(names)
@@ -57,6 +58,10 @@ class FrameAssembler:
         self.dropped_old = 0
         self._named = set(self.names)
         self._index: dict[tuple[str, ...], np.ndarray] = {}  # a frame's names -> where each of ours is in it
+        # exact sync, ``keep_overtaken`` (a recorder): the partial frames a newer whole one overtook,
+        # kept for ``take_overtaken`` (a dog acts on the newest frame; a recording loses none)
+        self.keep_overtaken = keep_overtaken
+        self._overtaken: list[tuple[int, dict[str, MocapPose]]] = []
 
     @property
     def latest(self) -> dict[str, MocapPose]:
@@ -159,6 +164,10 @@ class FrameAssembler:
                 return None
             poses = [bucket.get(n) or self.latest[n] for n in self.names]
             self._forget_through(key)
+            # named by its stamp: a missing body's latest pose may be of a later frame already
+            frame = self._frame(key, poses, named=key)
+            frame.stale = {n: (key - p.key) * 1e-9 for n, p in zip(self.names, poses, strict=True) if p.key != key}
+            return frame
         else:
             if len(self.latest) < len(self.names):
                 return None
@@ -173,14 +182,41 @@ class FrameAssembler:
         frame.stale = {n: (key - p.key) * 1e-9 for n, p in zip(self.names, poses, strict=True) if p.key != key}
         return frame
 
+    def take_overtaken(self, previous: np.ndarray | None) -> list[Frame]:
+        """The partial frames overtaken since last asked (``keep_overtaken``), oldest first: each
+        with the poses it had, the missing bodies at ``previous`` (N, 2) (the last frame taken)
+        and listed in ``stale``. Empty without ``keep_overtaken``, or before any frame."""
+        out = []
+        for key, bucket in sorted(self._overtaken):
+            if previous is None:
+                continue
+            x = np.array(previous, float)
+            yaw = np.zeros(len(self.names))
+            stale = {}
+            for j, n in enumerate(self.names):
+                p = bucket.get(n)
+                if p is None:
+                    stale[n] = math.inf
+                else:
+                    x[j], yaw[j] = (p.x, p.y), p.yaw
+            frame = Frame(key, key * 1e-9, x, yaw)
+            frame.stale = stale
+            out.append(frame)
+            previous = x
+        self._overtaken = []
+        return out
+
     def _forget_through(self, key: int) -> None:
         """Pending frames up to ``key`` are done (yielded, or overtaken by it)."""
+        if self.keep_overtaken:
+            self._overtaken += [(k, b) for k, b in self._pending.items() if self.last_frame_key < k < key]
         self._pending = {k: v for k, v in self._pending.items() if k > key}
         self._since = {k: v for k, v in self._since.items() if k > key}
 
-    def _frame(self, key: int, poses: list[MocapPose]) -> Frame:
+    def _frame(self, key: int, poses: list[MocapPose], named: int | None = None) -> Frame:
+        """The frame of these poses, named by the newest of them (or ``named``)."""
         self.last_frame_key = key
         x = np.array([[p.x, p.y] for p in poses])
         yaw = np.array([p.yaw for p in poses])
-        newest = max(p.key for p in poses)
+        newest = max(p.key for p in poses) if named is None else named
         return Frame(newest, newest * 1e-9, x, yaw)

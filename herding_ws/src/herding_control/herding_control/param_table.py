@@ -13,6 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from herding_control.frames import FRAME_SYNC
+from herding_core.estimation import STALE_TIMEOUT
 from herding_core.registry import CONTROLLERS
 from herding_core.scenario import DUAL_STEPS, Scenario
 from herding_core.unicycle import Khepera
@@ -124,7 +125,7 @@ DOG = (
         hi=600.0,
     ),
     Param("pose_wait", 0.1, "Seconds to wait for a body's pose before using its last one.", lo=0.001, hi=10.0),
-    Param("stale_timeout", 1.0, "Age (s) of a predicted pose beyond which the dog stops.", lo=0.0, hi=600.0),
+    Param("stale_timeout", STALE_TIMEOUT, "Age (s) of a predicted pose beyond which the dog stops.", lo=0.0, hi=600.0),
     Param(
         "fault_drop_dual",
         0.0,

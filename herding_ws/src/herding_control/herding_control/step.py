@@ -13,7 +13,7 @@ from herding_control.frames import Frame
 from herding_control.topics import WORLD_FRAME
 from herding_core.controllers import DogCommand
 from herding_core.dynamics import SheepModel
-from herding_core.herding import predict_sheep
+from herding_core.herding import positions_seen
 from herding_core.learn import NAMES
 from herding_core.scenario import Scenario
 
@@ -84,9 +84,9 @@ def frame_positions(
     age (``model`` None, before the first command: as it was seen), a stale dog is held."""
     m = len(sheep)
     x_S, x_D = frame.x[:m].copy(), frame.x[m:].copy()
-    stale = frame.stale
-    stopped = bool(stale) and max(stale.values()) > stale_timeout
-    if stale and not stopped and model is not None:
-        age_S = np.array([stale.get(n, 0.0) for n in sheep])
-        x_S = predict_sheep(x_S, x_D, age_S > 0, age_S, model)
-    return x_S, x_D, stopped
+    if not frame.stale:
+        return x_S, x_D, False
+    # the sheep's ages in order, then the stale dogs' (held: only their age counts, to stop)
+    dogs = [a for n, a in frame.stale.items() if n not in set(sheep)]
+    age = np.array([frame.stale.get(n, 0.0) for n in sheep] + dogs)
+    return positions_seen(x_S, x_D, age, stale_timeout, model)

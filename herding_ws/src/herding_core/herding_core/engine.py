@@ -16,15 +16,15 @@ import numpy as np
 
 from herding_core.barrier import hdef
 from herding_core.controllers import DogCommand
-from herding_core.estimation import VelocityEstimator, stamp_ns, stamp_time
-from herding_core.herding import HerdingController, velocities
+from herding_core.estimation import STALE_TIMEOUT, VelocityEstimator, stamp_ns, stamp_time
+from herding_core.herding import HerdingController, positions_seen, velocities
 from herding_core.integrate import IntegrationError
 from herding_core.pose import heading_read_back
 from herding_core.qp import QPStatus
 from herding_core.scenario import Scenario
 from herding_core.summary import CommandRecord, summarize
 from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels
-from herding_core.world import World, mocap_noise, scenario_world
+from herding_core.world import World, mocap_dropout, mocap_noise, scenario_world
 
 
 @dataclass
@@ -109,7 +109,10 @@ def simulate(
     world = scenario_world(s, theta0, s.dt)
     zones = s.zones
     m = len(s.sheep)
-    noisy = any(s.world.pose_noise) or world.latency is not None  # the dogs do not see the truth
+    # the dogs do not see the truth: the mocap's noise, its latency, or bodies it lost (world.dropout)
+    noisy = any(s.world.pose_noise) or world.latency is not None or s.world.dropout > 0
+    last = np.full((m + len(s.dogs), 2), np.nan)  # each body's last pose the mocap published, and its stamp
+    last_key = np.zeros(m + len(s.dogs), dtype=np.int64)
 
     def record_frame(t: float) -> None:
         """The frame at t: the truth, and every body's pose as the mocap publishes it (with
@@ -122,9 +125,13 @@ def simulate(
         seen = world.seen(t)  # with world.latency, the state at the frame's capture time
         yaw = world.yaws(seen)
         if noisy:
-            dx, dyaw = mocap_noise(s.world.seed, stamp_ns(t), m + len(s.dogs), *s.world.pose_noise)
-            run.x_seen.append(np.vstack([seen.x_S, seen.x_D]) + dx)
-            yaw = yaw + dyaw
+            key = stamp_ns(t)
+            dx, dyaw = mocap_noise(s.world.seed, key, m + len(s.dogs), *s.world.pose_noise)
+            x, yaw = np.vstack([seen.x_S, seen.x_D]) + dx, yaw + dyaw
+            present = mocap_dropout(s.world.seed, key, m + len(s.dogs), s.world.dropout)
+            last[present], last_key[present] = x[present], key
+            x[~present], yaw[~present] = np.nan, np.nan  # not in the frame (trajectory.csv has no row)
+            run.x_seen.append(x)
         run.yaw.append(yaw)
         run.h.append(hdef(st.x_S, zones, s.r))
 
@@ -145,13 +152,20 @@ def simulate(
         run.assignment = {s.sheep[i].name: s.dogs[k].name for i, k in enumerate(ctrl.dog_of)}
     estimator = VelocityEstimator(len(s.dogs))
     robot = Khepera()
+    theta_last = run.yaw[0][m:]
     for k in range(s.steps):
         t = k * s.dt
         st = world.state
-        # what the dogs see of the frame just recorded: the truth, or the mocap's noisy poses of it
-        x_S, x_D = (run.x_seen[-1][:m], run.x_seen[-1][m:]) if noisy else (st.x_S, st.x_D)
+        # what the dogs see of the frame just recorded: the truth, or the mocap's poses of it (a body
+        # it lost: its last pose, a sheep's predicted over its age, as a dog node takes a frame)
+        stopped, age = False, np.zeros(m + len(s.dogs))
+        if noisy:
+            age = (stamp_ns(t) - last_key) * 1e-9
+            x_S, x_D, stopped = positions_seen(last[:m].copy(), last[m:].copy(), age, STALE_TIMEOUT, ctrl.model)
+        else:
+            x_S, x_D = st.x_S, st.x_D
         u_est = estimator.update(stamp_time(t), x_D)  # the frame's time as its stamp gives it
-        ctrl.observe(stamp_time(t), x_S, x_D)  # the herd learnt from the frame (estimation.herd: online)
+        ctrl.observe(stamp_time(t), x_S, x_D, age[:m] == 0)  # the herd learnt from it (estimation.herd: online)
         if ctrl.learner is not None:
             run.herd.append((t, *ctrl.learner.readable()))
         # The faithful controllers can ask for speeds near the float range (runaway feedback);
@@ -161,13 +175,17 @@ def simulate(
         else:
             with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
                 commands, _ = ctrl.step(x_S, x_D, u_est, None if nominal is None else nominal[k])
+            if stopped:  # a pose older than the stale timeout: every dog stops (a dog node does so)
+                commands = [ctrl.controller.command(np.zeros(2), QPStatus.FAILED, 0.0) for _ in commands]
         if any(c.nonfinite for c in commands) and not any(c.nonfinite for step in run.commands for c in step):
             run.notes.append(f"t={t:.3f}: first non-finite command (replaced by zero; see nonfinite_command_steps)")
         run.commands.append(commands)
         u_sent = velocities(commands, sent=True)
         if s.kinematics == "unicycle":
             # each dog's heading as its bridge reads it from the mocap pose (yaw, as a quaternion)
-            theta_read = np.array([heading_read_back(float(a)) for a in run.yaw[-1][m:]])
+            yaw_seen = np.where(np.isnan(run.yaw[-1][m:]), theta_last, run.yaw[-1][m:])  # a lost pose: the last
+            theta_last = yaw_seen
+            theta_read = np.array([heading_read_back(float(a)) for a in yaw_seen])
             v, w = si_to_unicycle(u_sent, theta_read, s.lookahead)
             _, _, v, w, _ = unicycle_to_wheels(v, w, robot)
             command = np.stack([v, w], axis=1)

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
+# s: a pose older than this stops a dog (dog_node's stale_timeout by default; herding.positions_seen)
+STALE_TIMEOUT = 1.0
+
 
 def stamp_ns(t: float) -> int:
     """A time in seconds as a header stamp holds it: whole nanoseconds, rounded."""

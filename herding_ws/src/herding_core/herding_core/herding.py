@@ -45,6 +45,22 @@ def predict_sheep(
     return x
 
 
+def positions_seen(
+    x_S: np.ndarray, x_D: np.ndarray, age: np.ndarray, stale_timeout: float, model: SheepModel | None
+) -> tuple[np.ndarray, np.ndarray, bool]:
+    """The positions a dog acts on in a frame where some bodies' poses are ``age`` (m + n,) seconds
+    old (0: of this frame; a body the mocap lost in it keeps its last pose), and whether it stops:
+    a pose older than ``stale_timeout`` stops it; below that a stale sheep is predicted by its
+    model over its pose's age (``model`` None, before the first command: as it was seen), a stale
+    dog is held. The dog node and the in-process engine (world.dropout) both take a frame so."""
+    m = x_S.shape[0]
+    stale = age > 0
+    stopped = bool(stale.any()) and float(age.max()) > stale_timeout
+    if stale.any() and not stopped and model is not None:
+        x_S = predict_sheep(x_S, x_D, stale[:m], age[:m], model)
+    return x_S, x_D, stopped
+
+
 V = TypeVar("V")
 
 

@@ -104,6 +104,7 @@ class WorldSettings:
     pose_noise: tuple[float, float] = (0.0, 0.0)  # std of the mocap's Gaussian noise: position (m), yaw (rad)
     seed: int = 0  # of the noise and latency: a frame's are drawn from (seed, its stamp), the same in every engine
     latency: tuple[float, float] = (0.0, 0.0)  # s: how old a frame's poses are when the dogs get it: mean, jitter (std)
+    dropout: float = 0.0  # the probability that a body is missing from a frame (after frame 0; seeded per frame)
     # (t, ((gain, factor), ...)): at t (s) the herd's gains are multiplied by these factors
     change: tuple[float, tuple[tuple[str, float], ...]] | None = None
 
@@ -460,6 +461,9 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
         sc.done()
         c.done()
         change = (at, scale)
+    dropout = w.number("dropout", 0.0, nonneg=True)
+    if dropout >= 1.0:
+        w.fail(f"a probability below 1, got {dropout:g}", "world.dropout")
     lt = _Reader(w.source, "world.latency", w.raw("latency", {}))
     latency = (lt.number("mean", 0.0, nonneg=True), lt.number("jitter", 0.0, nonneg=True))
     lt.done()
@@ -469,7 +473,7 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
             "world.latency",
         )
     w.done()
-    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency, change)
+    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency, dropout, change)
 
 
 def _estimation(e: _Reader, duration: float) -> EstimationSettings:
@@ -701,6 +705,8 @@ def world_overlay(s: Scenario) -> dict[str, Any]:
         out["pose_noise"] = {"position": w.pose_noise[0], "yaw": w.pose_noise[1]}
     if any(w.latency):
         out["latency"] = {"mean": w.latency[0], "jitter": w.latency[1]}
+    if w.dropout:
+        out["dropout"] = w.dropout
     if w.change is not None:
         out["change"] = {"t": w.change[0], "scale": dict(w.change[1])}
     if w.seed:

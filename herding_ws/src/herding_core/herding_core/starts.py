@@ -43,6 +43,7 @@ class Ranges:
     pose_noise: float = 0.0  # m: std of the mocap's noise on positions (world.pose_noise.position; seeded per start)
     latency: float = 0.0  # s: how old each frame's poses are when the dogs get it (world.latency.mean)
     latency_jitter: float = 0.0  # s: its jitter (world.latency.jitter; seeded per start)
+    dropout: float = 0.0  # the probability that a body is missing from a frame (world.dropout; seeded per start)
     world_scale_range: tuple[float, float] | None = None  # each gain of the world's herd times a factor drawn per start
     # what the controllers know of the herd: the scenario's gains (fixed), learnt from the frames
     # (online: estimation.herd), or the world's own gains (oracle: the scenario's gains are the world's)
@@ -131,6 +132,8 @@ def _world(r: Ranges, seed: int) -> dict:
         out["pose_noise"] = {"position": r.pose_noise}
     if r.latency or r.latency_jitter:
         out["latency"] = {"mean": r.latency, "jitter": r.latency_jitter}
-    if r.pose_noise or r.latency_jitter:
-        out["seed"] = seed  # each start its own noise and jitter
+    if r.dropout:
+        out["dropout"] = r.dropout
+    if r.pose_noise or r.latency_jitter or r.dropout:
+        out["seed"] = seed  # each start its own noise, jitter and dropout
     return out

@@ -45,6 +45,18 @@ def mocap_noise(seed: int, key: int, n: int, position: float, yaw: float) -> tup
     return rng.normal(scale=position, size=(n, 2)), rng.normal(scale=yaw, size=n)
 
 
+def mocap_dropout(seed: int, key: int, n: int, p: float) -> np.ndarray:
+    """Which of n bodies the mocap has in the frame stamped ``key`` (ns), each lost with probability
+    ``p`` (world.dropout), drawn from (seed, key): the same in every engine. Frame 0 has every
+    body (the dogs fix their poles and assignment from it), and a frame never loses every body."""
+    present = np.ones(n, dtype=bool)
+    if p > 0 and key > 0:
+        present = np.random.default_rng([seed, key, 2]).random(n) >= p
+        if not present.any():
+            present[0] = True
+    return present
+
+
 @dataclass(frozen=True)
 class Latency:
     """Scenario key ``world.latency``: how old a frame's poses are when the dogs get it. The frame

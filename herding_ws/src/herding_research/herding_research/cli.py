@@ -35,6 +35,7 @@ RANGE_FLAGS: dict[str, tuple[object, str]] = {
     "pose_noise": (float, "the mocap's noise on positions, std in metres (seeded by each start's seed)"),
     "latency": (float, "each frame's poses are this many seconds old when the dogs get it"),
     "latency_jitter": (float, "the latency's Gaussian jitter, std in seconds (seeded by each start's seed)"),
+    "dropout": (float, "the probability that a body is missing from a frame (seeded by each start's seed)"),
     "world_scale_range": (
         "pair",
         "each of k_S, k_G, k_D of the world's herd times a factor drawn log-uniformly per start",

@@ -284,6 +284,10 @@ def with_world(scenario, args: argparse.Namespace):
                 f"{scenario.duration:g} s"
             )
         scenario = scenario.with_(world=replace(scenario.world, latency=(mean, jitter)))
+    if args.dropout is not None:
+        if not 0 <= args.dropout < 1.0:
+            raise ScenarioError(f"--dropout: a probability in [0, 1), got {args.dropout:g}")
+        scenario = scenario.with_(world=replace(scenario.world, dropout=args.dropout))
     if args.pose_noise is not None:
         if not 0 <= args.pose_noise <= 1.0:
             raise ScenarioError(f"--pose-noise: a std of 0 to 1 m, got {args.pose_noise:g}")
@@ -317,6 +321,10 @@ def describe_world(s) -> str:
         parts.append(f"mocap noise {w.pose_noise[0]:g} m, {w.pose_noise[1]:g} rad (seed {w.seed})")
     if any(w.latency):
         parts.append(f"frames {w.latency[0]:g} s old (jitter {w.latency[1]:g} s, seed {w.seed})")
+    if w.dropout:
+        parts.append(f"each body lost from a frame with probability {w.dropout:g} (seed {w.seed})")
+    if w.change is not None:
+        parts.append(f"at {w.change[0]:g} s the herd's " + ", ".join(f"{k} x {f:g}" for k, f in w.change[1]))
     return "; ".join(parts)
 
 
@@ -435,6 +443,12 @@ def add_world_flags(p: argparse.ArgumentParser) -> None:
         type=float,
         metavar="S",
         help="each frame's poses are S seconds old when the dogs get it (world.latency.mean)",
+    )
+    p.add_argument(
+        "--dropout",
+        type=float,
+        metavar="P",
+        help="each body is missing from a frame with probability P (world.dropout; seeded: world.seed)",
     )
     p.add_argument(
         "--latency-jitter",

@@ -126,7 +126,8 @@ class Monitor(HerdingNode):
         live_channels = [(MARKERS_TOPIC, MARKERS_TYPE)]  # what the live view will serve: (topic, type)
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
-        self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
+        # a recorder keeps the partial frames a newer one overtook (world.dropout, a lost marker)
+        self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync, keep_overtaken=True)
         self.zones = s.zones
         self.bag = BagWriter(self.out / "run.mcap") if self.record else None
         self._csv_fh = (self.out / "trajectory.csv").open("w", newline="")
@@ -267,6 +268,7 @@ class Monitor(HerdingNode):
     def on_pose(self, body: str, msg: MocapPose | None) -> None:
         frame = self.frames.add(body, msg)
         if frame is not None:
+            self.take_overtaken()
             self.on_frame(frame)
 
     def on_whole_frame(self, whole) -> None:
@@ -274,11 +276,20 @@ class Monitor(HerdingNode):
             self.get_logger().warning("dropped a malformed whole frame", throttle_duration_sec=1.0)
             return
         for frame in self.frames.add_frame(whole):
+            self.take_overtaken()
+            self.on_frame(frame)
+
+    def take_overtaken(self) -> None:
+        """The partial frames a newer frame overtook before their wait was over: recorded first, each
+        with the poses it had (a body it lacked: no row, its last position for the breach check)."""
+        for frame in self.frames.take_overtaken(self.x[-1] if self.x else None):
+            self.stale_frames += 1
             self.on_frame(frame)
 
     def flush_partial_frame(self) -> None:
         frame = self.frames.flush_partial(0.3)
         if frame is not None:
+            self.take_overtaken()
             self.stale_frames += 1
             self.on_frame(frame)
         if time.monotonic() - self.last_wall >= RECORDED_PERIOD:

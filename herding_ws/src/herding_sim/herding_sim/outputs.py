@@ -52,7 +52,8 @@ def write_summary(path: Path, summary: dict) -> None:
 def write_trajectory(path: Path, t, names, positions, yaws) -> None:
     """trajectory.csv: ``t,body,x,y,yaw``, one row per body per frame.
 
-    ``positions`` (K, N, 2), ``yaws`` (K, N) for the N bodies in ``names``.
+    ``positions`` (K, N, 2), ``yaws`` (K, N) for the N bodies in ``names``; a body without a pose in
+    a frame (NaN: the mocap lost it, world.dropout) has no row there.
     """
     with path.open("w", newline="") as fh:
         w = csv.writer(fh)
@@ -60,6 +61,8 @@ def write_trajectory(path: Path, t, names, positions, yaws) -> None:
         for k, tk in enumerate(t):
             for j, name in enumerate(names):
                 x, y = positions[k][j]
+                if not (math.isfinite(x) and math.isfinite(y)):
+                    continue
                 w.writerow([f"{tk:.4f}", name, f"{x:.6f}", f"{y:.6f}", f"{yaws[k][j]:.6f}"])
 
 

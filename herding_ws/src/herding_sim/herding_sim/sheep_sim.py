@@ -37,7 +37,7 @@ from herding_control.qos import FRAME_PUB_QOS, POSE_QOS, QUIET_PUB, liveliness_q
 from herding_control.subscriptions import watch_liveliness
 from herding_control.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
 from herding_core.integrate import IntegrationError
-from herding_core.world import mocap_noise, scenario_world
+from herding_core.world import mocap_dropout, mocap_noise, scenario_world
 from herding_msgs.msg import NamedPoseArray
 from herding_sim.faults import parse_windows
 from herding_sim.outputs import write_atomic
@@ -412,7 +412,11 @@ class SheepSim(HerdingNode):
             x, yaw = x + dx, yaw + dyaw
         msgs = []
         seen = []  # the bodies of this frame
+        # world.dropout: the bodies the mocap lost in this frame (the same as in-process, mocap_dropout)
+        present = mocap_dropout(self.noise_seed, key, len(x), self.scenario.world.dropout)
         for j, body in enumerate(self.sheep + self.dogs):
+            if not present[j]:
+                continue
             if any(b == body and t0 - 1e-9 <= t < t0 + d - 1e-9 for b, t0, d in self.freeze):
                 continue  # fault: this body's pose is not published (a marker lost by the mocap)
             if any(b == body and abs(t - t0) < 0.5 * self.scenario.dt / self.sub for b, t0, _ in self.nan):
