@@ -492,7 +492,7 @@ def _estimation(e: _Reader, duration: float) -> EstimationSettings:
         floor=e.number("floor", d.floor, positive=True),
         tighten=e.number("tighten", d.tighten, nonneg=True),
     )
-    if out.window > duration:
+    if out.window > duration and (out.online or e.has("window")):
         e.fail(f"{out.window:g} s is longer than the run ({duration:g} s)", "estimation.window")
     for k in ("cap_fraction", "floor"):
         if getattr(out, k) > 1:

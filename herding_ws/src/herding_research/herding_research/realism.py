@@ -47,7 +47,7 @@ KNOWN = {"fixed": "the scenario's gains", "online": "learnt online", "oracle": "
 
 
 def row_ranges(row: tuple, world: str, herd: str):
-    from herding_research.results import predict_ranges
+    from herding_research.modes import predict_ranges
 
     _id, _controller, n, m, v_D, v_S, mode, *_ = row
     return replace(predict_ranges(n, m, v_D, v_S, mode), herd=herd, **WORLDS[world][1])

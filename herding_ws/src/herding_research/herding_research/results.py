@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from herding_core.catalog import LIBRARY as SCEN
+from herding_research.modes import PREDICT_MODES, predict_ranges
 from herding_research.paths import FIGURES, ROOT
 from herding_research.prose import prose
 
@@ -421,20 +422,6 @@ PREDICT_ARENA = [
     "arena_robust_dual_2v3_goal_in_zone",
 ]
 PREDICT_TITLE = "## The predictive guard, and what is winnable"
-# The modes of the predict section, each a scenario key `robust` on the robust mode: the guard nominal,
-# the predictive guard above it, and the guard turned towards the herd's side of the zone.
-PREDICT_MODES: dict[str, tuple[tuple[str, object], ...]] = {
-    "robust": (("predict", False),),
-    "predictive": (("predict", True),),
-    "turned": (("herd_turn", 45.0),),
-}
-
-
-def predict_ranges(n: int, m: int, v_D: float, v_S: float, mode: str):
-    """herd sweep's ranges of a predict configuration (n dogs v m sheep, top speeds) in ``mode``."""
-    from herding_core.starts import Ranges
-
-    return Ranges(n_dogs=n, n_sheep=m, max_speed=v_D, sheep_max_speed=v_S, mode="robust", robust=PREDICT_MODES[mode])
 
 
 def in_bin(v: float, lo: float, hi: float | None) -> bool:
