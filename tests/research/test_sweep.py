@@ -227,3 +227,26 @@ def test_a_sweep_with_no_breach_and_one_all_breached_plots_its_intervals(tmp_pat
     ]
     sw.plot_comparison(rows, ["a", "b"], tmp_path / "comparison.png")
     assert (tmp_path / "comparison.png").stat().st_size > 0
+
+
+def test_a_sweep_runs_again_the_starts_that_failed_when_asked_and_keeps_their_rows(tmp_path):
+    """A run that failed (here: a row written as failed, as a crash in a worker writes it) is done for
+    a resumed sweep; with --retry-failed its row goes to runs_failed.csv and the start is run again."""
+    import csv
+
+    from herding_sim.cli import main
+
+    argv = ["sweep", "--out", str(tmp_path), "--runs", "2", "--jobs", "1", "--controllers", "one_to_one",
+            "--duration", "0.2"]  # fmt: skip
+    assert main(argv) == 0
+    rows = _rows(tmp_path)
+    rows[0]["status"], rows[0]["reason"] = "failed", "AttributeError: a bug since fixed"
+    with (tmp_path / "runs.csv").open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+    assert main(argv) == 0 and _rows(tmp_path)[0]["status"] == "failed"  # resumed: done
+    assert main([*argv, "--retry-failed"]) == 0
+    assert sorted(r["status"] for r in _rows(tmp_path)) == ["ok", "ok"]
+    with (tmp_path / "runs_failed.csv").open() as fh:
+        assert [r["reason"] for r in csv.DictReader(fh)] == ["AttributeError: a bug since fixed"]

@@ -104,7 +104,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
     try:
-        summ = sweep(ranges, controllers, args.runs, args.seed, out, args.jobs, args.engine, sys.stderr.isatty())
+        summ = sweep(
+            ranges,
+            controllers,
+            args.runs,
+            args.seed,
+            out,
+            args.jobs,
+            args.engine,
+            sys.stderr.isatty(),
+            args.retry_failed,
+        )
     except ValueError as e:  # an out folder whose runs.csv this sweep cannot append to
         print(f"herd: {e}", file=sys.stderr)
         return 2
@@ -195,6 +205,11 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
     sw.add_argument("--learn", dest="herd", action="store_const", const="online", help="the same as --herd online")
     sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
+    sw.add_argument(
+        "--retry-failed",
+        action="store_true",
+        help="run again the starts whose run failed (their rows are kept in runs_failed.csv)",
+    )
     sw.set_defaults(func=cmd_sweep)
 
 

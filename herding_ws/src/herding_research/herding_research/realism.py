@@ -89,7 +89,16 @@ def realism_data(work: Path, jobs: int, runs: int, rows: list[str] | None = None
             for herd in herds:
                 folder = cell_path(work, row, world, herd)
                 if measure and (rows is None or row[0] in rows):
-                    sweep(row_ranges(row, world, herd), [row[1]], n_runs, SEED, folder, jobs, progress=False)
+                    sweep(
+                        row_ranges(row, world, herd),
+                        [row[1]],
+                        n_runs,
+                        SEED,
+                        folder,
+                        jobs,
+                        progress=False,
+                        retry_failed=True,
+                    )
                 cell = read_cell(folder, n_runs)
                 if cell is not None:
                     cells[f"{world}/{herd}"] = cell

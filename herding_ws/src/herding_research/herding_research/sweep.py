@@ -133,6 +133,33 @@ def _done(path: Path) -> set[tuple[int, str]]:
     return {(int(r["seed"]), r["controller"]) for r in rows}
 
 
+def _set_failed_aside(path: Path) -> int:
+    """Move the failed rows of ``path`` to runs_failed.csv beside it (appended); how many."""
+    if not path.exists():
+        return 0
+    _done(path)  # today's columns
+    with path.open() as fh:
+        rows = list(csv.DictReader(fh))
+    failed = [r for r in rows if r["status"] == "failed"]
+    if not failed:
+        return 0
+    aside = path.with_name("runs_failed.csv")
+    new = not aside.exists()
+    with aside.open("a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        if new:
+            w.writeheader()
+        w.writerows(failed)
+    tmp = path.with_suffix(".csv.tmp")
+    with tmp.open("w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS)
+        w.writeheader()
+        w.writerows(r for r in rows if r["status"] != "failed")
+    tmp.replace(path)
+    print(f"herd sweep: {path}: {len(failed)} failed runs set aside in {aside.name}, to run again", file=sys.stderr)
+    return len(failed)
+
+
 def _num(v) -> float:
     try:
         x = float(v)
@@ -257,9 +284,16 @@ def sweep(
     jobs: int,
     engine: str = "in_process",
     progress: bool = True,
+    retry_failed: bool = False,
 ) -> list[dict]:
+    """Run the starts ``seed`` .. ``seed + runs - 1`` of ``ranges`` for each controller into
+    OUT/runs.csv, those it does not hold yet. ``retry_failed``: the rows of runs that failed (an
+    exception: a bug since fixed, a machine that ran out of something) are moved to
+    OUT/runs_failed.csv, kept there, and run again."""
     out.mkdir(parents=True, exist_ok=True)
     rows_path = out / "runs.csv"
+    if retry_failed:
+        _set_failed_aside(rows_path)
     done = _done(rows_path)
     (out / "ranges.json").write_text(json.dumps(asdict(ranges), indent=2) + "\n")
     todo = [(ranges, c, seed + i, engine) for i in range(runs) for c in controllers if (seed + i, c) not in done]
