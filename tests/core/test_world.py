@@ -199,3 +199,26 @@ def test_dropout_the_mocap_loses_bodies_and_the_dogs_act_on_their_last_poses():
     assert run.x_S[-1].tolist() != simulate(parse_scenario(_start(0, seed=7))).x_S[-1].tolist()
     with pytest.raises(ScenarioError, match=r"key 'world.dropout'"):
         parse_scenario(_start(0, dropout=1.0), "bad.yaml")
+
+
+def test_the_dogs_velocities_over_several_frames_average_the_mocaps_noise():
+    """estimation.dog_velocity_frames: a backward difference over k frames divides the noise by k
+    (Assumption 2's velocities from 2 mm of noise at 20 Hz: about 0.057 m/s rms over one frame)."""
+    from herding_core.estimation import VelocityEstimator
+
+    rng = np.random.default_rng(0)
+    truth = np.array([[0.3, -0.1]])
+    err = {}
+    for k in (1, 3):
+        est, e = VelocityEstimator(1, k), []
+        for j in range(400):
+            u = est.update(j * 0.05, truth * j * 0.05 + rng.normal(scale=0.002, size=(1, 2)))
+            if j > k:
+                e.append(u - truth)
+        err[k] = float(np.sqrt(np.mean(np.square(e))))
+    assert 0.05 < err[1] < 0.065 and err[3] < 0.4 * err[1]
+    s = parse_scenario({**_start(0), "estimation": {"dog_velocity_frames": 3}})
+    assert s.estimation.dog_velocity_frames == 3 and not s.estimation.online
+    for bad in (0, 2.5):
+        with pytest.raises(ScenarioError, match=r"key 'estimation.dog_velocity_frames'"):
+            parse_scenario({**_start(0), "estimation": {"dog_velocity_frames": bad}}, "bad.yaml")

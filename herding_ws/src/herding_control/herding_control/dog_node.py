@@ -57,7 +57,7 @@ class DogNode(HerdingNode):
         self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
         self.dropped = 0  # garbage poses the assembler dropped, as last warned of
         self.ctrl: HerdingController | None = None  # built from the first frame (poles, assignment)
-        self.estimator = VelocityEstimator(len(self.dogs))
+        self.estimator = VelocityEstimator(len(self.dogs), s.estimation.dog_velocity_frames)
         self.liveness = Liveness(self.dogs, self.k, self.liveness_timeout)
         self.pending_events: list[str] = []
         self.graph_pieces = 1  # approach 2: pieces of the communication graph at the last command

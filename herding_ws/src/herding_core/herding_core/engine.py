@@ -150,7 +150,7 @@ def simulate(
     }
     if ctrl.dog_of is not None:
         run.assignment = {s.sheep[i].name: s.dogs[k].name for i, k in enumerate(ctrl.dog_of)}
-    estimator = VelocityEstimator(len(s.dogs))
+    estimator = VelocityEstimator(len(s.dogs), s.estimation.dog_velocity_frames)
     robot = Khepera()
     theta_last = run.yaw[0][m:]
     for k in range(s.steps):
@@ -158,7 +158,8 @@ def simulate(
         st = world.state
         # what the dogs see of the frame just recorded: the truth, or the mocap's poses of it (a body
         # it lost: its last pose, a sheep's predicted over its age, as a dog node takes a frame)
-        stopped, age = False, np.zeros(m + len(s.dogs))
+        stopped = False
+        age: np.ndarray = np.zeros(m + len(s.dogs))
         if noisy:
             age = (stamp_ns(t) - last_key) * 1e-9
             x_S, x_D, stopped = positions_seen(last[:m].copy(), last[m:].copy(), age, STALE_TIMEOUT, ctrl.model)

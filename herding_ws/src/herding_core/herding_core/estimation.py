@@ -22,19 +22,28 @@ def stamp_time(t: float) -> float:
 
 
 class VelocityEstimator:
-    """Backward difference of successive positions: u_l ~ (x_l(t) - x_l(t')) / (t - t').
+    """Backward difference of positions: u_l ~ (x_l(t) - x_l(t')) / (t - t'), t' the frame
+    ``frames`` back (scenario key ``estimation.dog_velocity_frames``; 1, the default: the last one).
 
-    Zero until two frames have been seen. Frames with a non-increasing stamp are ignored.
+    A difference over k frames divides the mocap's noise by k (2 mm at 20 Hz: +-0.06 m/s over one
+    frame, +-0.02 over three) and lags the velocity by (k - 1) / 2 frames. Zero until two frames
+    have been seen. Frames with a non-increasing stamp are ignored.
     """
 
-    def __init__(self, n: int):
-        self._x: np.ndarray | None = None
-        self._t: float | None = None
+    def __init__(self, n: int, frames: int = 1):
+        if frames < 1:
+            raise ValueError(f"a velocity is a difference over at least one frame, got {frames}")
+        self.frames = frames
+        self._past: list[tuple[float, np.ndarray]] = []
         self.u = np.zeros((n, 2))
 
     def update(self, t: float, x_D: np.ndarray) -> np.ndarray:
-        if self._t is not None and t > self._t and self._x is not None:
-            self.u = (x_D - self._x) / (t - self._t)
-        if self._t is None or t > self._t:
-            self._x, self._t = np.array(x_D, dtype=float), t
+        if self._past and t <= self._past[-1][0]:
+            return self.u
+        self._past.append((t, np.array(x_D, dtype=float)))
+        if len(self._past) > self.frames + 1:
+            del self._past[0]
+        if len(self._past) > 1:
+            t0, x0 = self._past[0]
+            self.u = (self._past[-1][1] - x0) / (t - t0)
         return self.u

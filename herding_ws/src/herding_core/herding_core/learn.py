@@ -70,6 +70,8 @@ class EstimationSettings:
     # robust mode: the rows are tightened by this many std of the estimate (HerdingController.tightened);
     # 0, the default: certainty equivalence, which measured better (docs/PAPER.md, "Learning the herd")
     tighten: float = 0.0
+    # the dogs' velocities (Assumption 2): a backward difference over this many frames (1: the last)
+    dog_velocity_frames: int = 1
 
     @property
     def online(self) -> bool:

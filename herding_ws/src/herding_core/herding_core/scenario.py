@@ -491,7 +491,10 @@ def _estimation(e: _Reader, duration: float) -> EstimationSettings:
         cap_fraction=e.number("cap_fraction", d.cap_fraction, positive=True),
         floor=e.number("floor", d.floor, positive=True),
         tighten=e.number("tighten", d.tighten, nonneg=True),
+        dog_velocity_frames=int(e.number("dog_velocity_frames", d.dog_velocity_frames, positive=True)),
     )
+    if out.dog_velocity_frames != e.data.get("dog_velocity_frames", out.dog_velocity_frames):
+        e.fail("must be a whole number of frames", "estimation.dog_velocity_frames")
     if out.window > duration and (out.online or e.has("window")):
         e.fail(f"{out.window:g} s is longer than the run ({duration:g} s)", "estimation.window")
     for k in ("cap_fraction", "floor"):
