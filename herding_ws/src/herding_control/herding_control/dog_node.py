@@ -19,7 +19,7 @@ from std_msgs.msg import Empty
 
 from herding_control.cdr import MocapPose, WholeFrame, parse_twist, serialize_status, serialize_twist
 from herding_control.dual_link import DualLink
-from herding_control.frames import Frame, FrameAssembler
+from herding_control.frames import Frame
 from herding_control.lifecycle import HerdingNode, run_node
 from herding_control.nominals import NominalInbox
 from herding_control.params import dog_parameters
@@ -54,7 +54,7 @@ class DogNode(HerdingNode):
         senders = controller_class(self.scenario.controller).nominals_read([self.k], len(self.dogs))
         self.nominals = NominalInbox(len(self.dogs), senders, p["nominal.timeout"])
         self.nominal_frame: tuple[Frame, float] | None = None  # a frame waiting for them, since when
-        self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync)
+        self.frames = common.frame_assembler()
         self.dropped = 0  # garbage poses the assembler dropped, as last warned of
         self.ctrl: HerdingController | None = None  # built from the first frame (poles, assignment)
         self.estimator = VelocityEstimator(len(self.dogs), s.estimation.dog_velocity_frames)
@@ -231,6 +231,9 @@ class DogNode(HerdingNode):
         if not self.due(frame):
             return
         started = time.perf_counter()
+        for key, body, jump in self.frames.take_glitches():
+            self.event(f"a pose of {body} at t = {key * 1e-9:.2f} s lay {jump:.2f} m from its last, out of its reach: "
+                       "dropped as a glitch (the body taken as stale)")  # fmt: skip
         x_S, x_D, stopped = frame_positions(frame, self.sheep, self.stale_timeout, self.ctrl and self.ctrl.model)
         if stopped:
             age = max(frame.stale.values())

@@ -43,7 +43,14 @@ class FrameAssembler:
 
     MAX_PENDING = 64
 
-    def __init__(self, names: list[str], sync: str = "exact", keep_overtaken: bool = False):
+    def __init__(
+        self,
+        names: list[str],
+        sync: str = "exact",
+        keep_overtaken: bool = False,
+        reach: list[float] | None = None,
+        tolerance: float = 0.1,
+    ):
         if sync not in FRAME_SYNC:
             raise ValueError(f"frame sync must be one of {', '.join(FRAME_SYNC)}; got {sync!r}")
         self.names = list(names)
@@ -62,6 +69,15 @@ class FrameAssembler:
         # kept for ``take_overtaken`` (a dog acts on the newest frame; a recording loses none)
         self.keep_overtaken = keep_overtaken
         self._overtaken: list[tuple[int, dict[str, MocapPose]]] = []
+        # plausible poses only: a body's pose must be within reach[j] m/s x the time since its last
+        # accepted pose, plus ``tolerance`` m, of that pose (inf: any); else it is a glitch (a label
+        # swapped, a marker lost and found elsewhere), dropped and counted, the body stale
+        self.reach = np.full(len(self.names), np.inf) if reach is None else np.asarray(reach, float)
+        self.tolerance = tolerance
+        self._last_xy = np.full((len(self.names), 2), np.nan)  # the last accepted pose of each body
+        self._slot = {n: j for j, n in enumerate(self.names)}
+        self.glitches: dict[str, int] = {}  # body -> poses dropped as glitches
+        self.glitch_log: list[tuple[int, str, float]] = []  # (stamp, body, jump in m), since last taken
 
     @property
     def latest(self) -> dict[str, MocapPose]:
@@ -83,6 +99,8 @@ class FrameAssembler:
             self.dropped_nonfinite += 1
             return None
         key = msg.key
+        if key > self._key.get(name, -1) and not self._plausible(name, key, msg.x, msg.y):
+            return None
         if key == self._key[name]:
             return None  # the same pose again (a simulator re-sends frame 0 until everyone has it)
         if key < self._key[name]:
@@ -125,7 +143,9 @@ class FrameAssembler:
             and idx.min() >= 0
             and bool(whole.ok[idx].all())
             and max(self._key.values()) < key
+            and self._all_plausible(key, whole.xy[idx])
         ):
+            self._last_xy = np.array(whole.xy[idx], float)
             self._key.update(dict.fromkeys(self.names, key))
             self._latest_whole = (whole, idx)
             if self._pending or self._since:
@@ -138,6 +158,39 @@ class FrameAssembler:
                 frame = self.add(body, pose)
                 if frame is not None:
                     out.append(frame)
+        return out
+
+    def _step_limit(self, key: int) -> np.ndarray:
+        """How far each body may have moved since its last accepted pose, by the stamp ``key``."""
+        since = (key - np.array([self._key[n] for n in self.names], float)) * 1e-9
+        with np.errstate(invalid="ignore"):
+            return np.where(np.isfinite(self.reach), self.reach * since, np.inf) + self.tolerance
+
+    def _all_plausible(self, key: int, xy: np.ndarray) -> bool:
+        """Every body of a whole frame within reach (a first pose always is)."""
+        if not np.isfinite(self.reach).any():
+            return True
+        jump = np.hypot(*(np.asarray(xy, float) - self._last_xy).T)
+        return bool(np.all(~(jump > self._step_limit(key))))
+
+    def _plausible(self, name: str, key: int, x: float, y: float) -> bool:
+        """A body's pose within reach of its last accepted one; if so it is the last accepted now,
+        else a glitch, counted and logged."""
+        j = self._slot.get(name)
+        if j is None:
+            return True
+        if np.isfinite(self.reach[j]) and np.isfinite(self._last_xy[j, 0]):
+            jump = math.hypot(x - self._last_xy[j, 0], y - self._last_xy[j, 1])
+            if jump > float(self._step_limit(key)[j]):
+                self.glitches[name] = self.glitches.get(name, 0) + 1
+                self.glitch_log.append((key, name, jump))
+                return False
+        self._last_xy[j] = (x, y)
+        return True
+
+    def take_glitches(self) -> list[tuple[int, str, float]]:
+        """The glitches dropped since last asked: (stamp, body, jump in m)."""
+        out, self.glitch_log = self.glitch_log, []
         return out
 
     def has_partial(self) -> bool:

@@ -76,6 +76,15 @@ COMMON = (
         choices=FRAME_SYNC,
     ),
     Param(
+        "glitch_tolerance",
+        0.1,
+        "Metres a body's pose may lie beyond its reach (its top speed, robot.max_speed or "
+        "robot.sheep_max_speed, times the time since its last accepted pose) before it is dropped as a "
+        "glitch and the body taken as stale (the dogs and the monitor); a body without a top speed: no check.",
+        lo=0.0,
+        hi=1e3,
+    ),
+    Param(
         "frame_topic",
         "",
         "Topic of whole mocap frames (herding_msgs/NamedPoseArray, one message per frame) to read in "

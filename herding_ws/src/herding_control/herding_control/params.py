@@ -3,6 +3,7 @@ name, and the parameters every node takes."""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from typing import Any
@@ -10,6 +11,7 @@ from typing import Any
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
+from herding_control.frames import FrameAssembler
 from herding_control.param_table import COMMON, DOG, Param
 from herding_core.registry import check_controller
 from herding_core.scenario import Scenario, ScenarioError, load_scenario, with_mode
@@ -67,6 +69,15 @@ class Common:
     mocap_prefix: str
     frame_sync: str
     frame_topic: str = ""  # whole frames (NamedPoseArray) in place of the per-body topics; "": those
+    glitch_tolerance: float = 0.1  # m beyond a body's reach before its pose is a glitch
+
+    def frame_assembler(self, keep_overtaken: bool = False) -> FrameAssembler:
+        """The frames of every body (sheep, then dogs) as this node reads them: its frame sync, and
+        each body's pose within its reach (its kind's top speed in the scenario; none: any)."""
+        s = self.scenario
+        reach = [s.sheep_max_speed or math.inf for _ in s.sheep] + [s.max_speed or math.inf for _ in s.dogs]
+        names = [b.name for b in s.sheep + s.dogs]
+        return FrameAssembler(names, self.frame_sync, keep_overtaken, reach, self.glitch_tolerance)
 
 
 def common_parameters(node: Node, need_name: bool = True) -> Common:
@@ -94,7 +105,7 @@ def common_parameters(node: Node, need_name: bool = True) -> Common:
     frame_topic = v["frame_topic"]
     if frame_topic and not frame_topic.startswith("/"):
         raise ParameterError(f"parameter 'frame_topic': must be an absolute topic name, got {frame_topic!r}")
-    return Common(scenario, name, prefix, v["frame_sync"], frame_topic)
+    return Common(scenario, name, prefix, v["frame_sync"], frame_topic, v["glitch_tolerance"])
 
 
 def dog_parameters(node: Node) -> tuple[Common, Scenario, dict[str, Any]]:

@@ -75,7 +75,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from herding_sim.faults import FaultError, parse_faults
 
     try:
-        faults = parse_faults(scenario, args.kill, args.drop, args.delay, args.freeze, args.nan)
+        faults = parse_faults(scenario, args.kill, args.drop, args.delay, args.freeze, args.nan, args.glitch, args.swap)
     except FaultError as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2
@@ -562,6 +562,12 @@ def main(argv: list[str] | None = None) -> int:
     f.add_argument("--delay", action="append", metavar="MOCAP:S", help="deliver every mocap frame S seconds late")
     f.add_argument("--freeze", action="append", metavar="BODY@T:D", help="stop publishing BODY's pose at T for D s")
     f.add_argument("--nan", action="append", metavar="BODY@T", help="publish a NaN pose of BODY at T")
+    f.add_argument(
+        "--glitch", action="append", metavar="BODY@T:M", help="publish BODY's pose at T M metres off (a mocap glitch)"
+    )
+    f.add_argument(
+        "--swap", action="append", metavar="A,B@T", help="exchange two bodies' poses for 0.5 s from T (swapped labels)"
+    )
     r.set_defaults(func=cmd_run)
     add_plugin_commands(sub)
     rc = sub.add_parser("recover", help="make an unclosed run.mcap (its recorder was killed) readable")

@@ -6,6 +6,8 @@
     --delay MOCAP:0.03       every mocap frame reaches the graph 0.03 s late
     --freeze sheep_2@5:1.5   that body's pose is not published from t = 5 s for 1.5 s
     --nan dog_0@8            that body's pose at the frame of t = 8 s is NaN
+    --glitch sheep_1@5:0.4   that body's pose at the frame of t = 5 s is 0.4 m off (+x): a glitch
+    --swap dog_0,sheep_2@8   those two bodies' poses exchanged for 0.5 s from t = 8 s (labels swapped)
 
 Times are simulated seconds. Each option may be given several times (``--delay`` once). Every
 spec is checked against the scenario before any process starts; a bad one is refused with a
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 from herding_core.scenario import Scenario
 
 DROPPABLE = ("/herding/dual",)
+SWAP_SECONDS = 0.5  # how long --swap exchanges two bodies' poses
 
 
 class FaultError(ValueError):
@@ -33,9 +36,11 @@ class Faults:
     delay: float = 0.0  # mocap latency, s
     freeze: tuple[tuple[str, float, float], ...] = ()  # (body, t, duration)
     nan: tuple[tuple[str, float], ...] = ()  # (body, t)
+    glitch: tuple[tuple[str, float, float], ...] = ()  # (body, t, displacement in m)
+    swap: tuple[tuple[str, str, float], ...] = ()  # (body, body, t): exchanged for SWAP_SECONDS
 
     def __bool__(self) -> bool:
-        return bool(self.kill or self.drop or self.delay or self.freeze or self.nan)
+        return bool(self.kill or self.drop or self.delay or self.freeze or self.nan or self.glitch or self.swap)
 
     def node_params(self, scenario: Scenario) -> dict[str, dict[str, object]]:
         """Parameters per launcher process name that inject the faults the nodes carry out."""
@@ -47,6 +52,10 @@ class Faults:
             sim["fault_freeze"] = ",".join(f"{b}@{t:g}:{d:g}" for b, t, d in self.freeze)
         if self.nan:
             sim["fault_nan"] = ",".join(f"{b}@{t:g}" for b, t in self.nan)
+        if self.glitch:
+            sim["fault_glitch"] = ",".join(f"{b}@{t:g}:{d:g}" for b, t, d in self.glitch)
+        if self.swap:
+            sim["fault_swap"] = ",".join(f"{a}+{b}@{t:g}:{SWAP_SECONDS:g}" for a, b, t in self.swap)
         if self.kill:  # the simulator holds each kill's frame until the launcher has done it
             sim["fault_kill"] = ",".join(f"{n}@{t:g}" for n, t in self.kill)
         if sim:
@@ -63,6 +72,8 @@ class Faults:
         out += [f"delay the mocap by {self.delay:g} s"] if self.delay else []
         out += [f"freeze {b} at t = {t:g} s for {d:g} s" for b, t, d in self.freeze]
         out += [f"NaN pose of {b} at t = {t:g} s" for b, t in self.nan]
+        out += [f"a pose of {b} {d:g} m off at t = {t:g} s" for b, t, d in self.glitch]
+        out += [f"{a} and {b} swapped for {SWAP_SECONDS:g} s from t = {t:g} s" for a, b, t in self.swap]
         return out
 
 
@@ -101,6 +112,8 @@ def parse_faults(
     delay: list[str] | None = None,
     freeze: list[str] | None = None,
     nan: list[str] | None = None,
+    glitch: list[str] | None = None,
+    swap: list[str] | None = None,
 ) -> Faults:
     bodies = [b.name for b in s.sheep + s.dogs]
     dogs = [d.name for d in s.dogs]
@@ -149,7 +162,22 @@ def parse_faults(
     for spec in nan or []:
         body, t = _split("--nan", spec, "@", "BODY@T, e.g. dog_0@8")
         nans.append((_body("--nan", spec, body, bodies), _time("--nan", spec, t, s)))
-    return Faults(tuple(kills), tuple(drops), lat, tuple(freezes), tuple(nans))
+    glitches = []
+    for spec in glitch or []:
+        body, rest = _split("--glitch", spec, "@", "BODY@T:METRES, e.g. sheep_1@5:0.4")
+        t, d = _split("--glitch", spec, ":", "BODY@T:METRES, e.g. sheep_1@5:0.4", rest)
+        off = _number("--glitch", spec, d, "a distance in metres")
+        if not (math.isfinite(off) and 0 < off <= 100):
+            raise FaultError(f"--glitch {spec!r}: the jump must be in (0, 100] m, got {d}")
+        glitches.append((_body("--glitch", spec, body, bodies), _time("--glitch", spec, t, s), off))
+    swaps = []
+    for spec in swap or []:
+        pair, t = _split("--swap", spec, "@", "BODY,BODY@T, e.g. dog_0,sheep_2@8")
+        a, b = _split("--swap", spec, ",", "BODY,BODY@T, e.g. dog_0,sheep_2@8", pair)
+        if a == b:
+            raise FaultError(f"--swap {spec!r}: two different bodies")
+        swaps.append((_body("--swap", spec, a, bodies), _body("--swap", spec, b, bodies), _time("--swap", spec, t, s)))
+    return Faults(tuple(kills), tuple(drops), lat, tuple(freezes), tuple(nans), tuple(glitches), tuple(swaps))
 
 
 def parse_windows(text: str, with_duration: bool) -> list[tuple[str, float, float]]:

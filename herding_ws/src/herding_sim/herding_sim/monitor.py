@@ -31,7 +31,6 @@ from herding_control.cdr import (
     parse_twist,
     read_frame,
 )
-from herding_control.frames import FrameAssembler
 from herding_control.lifecycle import HerdingNode, run_node
 from herding_control.params import ParameterError, common_parameters, declare_table
 from herding_control.qos import FRAME_HISTORY, LATCHED_QOS, QUIET_SUB
@@ -127,7 +126,7 @@ class Monitor(HerdingNode):
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
         # a recorder keeps the partial frames a newer one overtook (world.dropout, a lost marker)
-        self.frames = FrameAssembler(self.sheep + self.dogs, common.frame_sync, keep_overtaken=True)
+        self.frames = common.frame_assembler(keep_overtaken=True)
         self.zones = s.zones
         self.bag = BagWriter(self.out / "run.mcap") if self.record else None
         self._csv_fh = (self.out / "trajectory.csv").open("w", newline="")
@@ -306,6 +305,14 @@ class Monitor(HerdingNode):
             write_atomic(self.out / "recorded", text)
 
     def on_frame(self, frame) -> None:
+        for key, body, jump in self.frames.take_glitches():
+            self.fault_events.append(
+                {
+                    "t": round(key * 1e-9, 4),
+                    "body": body,
+                    "event": f"glitch: a pose {jump:.2f} m from its last, dropped",
+                }
+            )
         now = time.monotonic()
         if self.first_wall is None:
             self.first_wall = now
@@ -456,7 +463,11 @@ class Monitor(HerdingNode):
             (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0,
             fault_events=self.fault_events,
             frames_with_missing_poses=self.stale_frames,
-            dropped_poses={"nonfinite": self.frames.dropped_nonfinite, "out_of_order": self.frames.dropped_old},
+            dropped_poses={
+                "nonfinite": self.frames.dropped_nonfinite,
+                "out_of_order": self.frames.dropped_old,
+                "glitches": dict(self.frames.glitches),
+            },
             bag_messages=self.bag.count if self.bag is not None else 0,
         ).to_dict()
 

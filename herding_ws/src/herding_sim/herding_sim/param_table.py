@@ -69,6 +69,8 @@ SHEEP_SIM = (
     ),
     Param("fault_freeze", "", "Fault: 'body@t:d,...' poses not published in [t, t+d)."),
     Param("fault_nan", "", "Fault: 'body@t,...' a NaN pose at t."),
+    Param("fault_glitch", "", "Fault: 'body@t:metres,...' the pose at t that far off (+x)."),
+    Param("fault_swap", "", "Fault: 'body+body@t:d,...' the two bodies' poses exchanged in [t, t+d)."),
     Param("fault_kill", "", "Fault: 'process@t,...' the launcher kills at t; the frame is held for it."),
 )
 

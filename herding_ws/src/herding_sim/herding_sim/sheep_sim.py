@@ -83,15 +83,20 @@ class SheepSim(HerdingNode):
         try:
             self.freeze = parse_windows(p["fault_freeze"], True)
             self.nan = parse_windows(p["fault_nan"], False)
+            self.glitch = parse_windows(p["fault_glitch"], True)  # (body, t, metres)
+            self.swap = [(*pair.split("+", 1), t, d) for pair, t, d in parse_windows(p["fault_swap"], True)]
             kills = parse_windows(p["fault_kill"], False)
             self.kills = sorted(((name, t) for name, t, _ in kills), key=lambda x: x[1])
         except ValueError:
             raise ParameterError(
-                "parameters 'fault_freeze'/'fault_nan': expected 'body@t:d,...' / 'body@t,...'"
+                "parameters 'fault_freeze'/'fault_nan'/'fault_glitch'/'fault_swap': expected 'body@t:d,...' / "
+                "'body@t,...' / 'body@t:metres,...' / 'body+body@t:d,...'"
             ) from None
-        for body, *_ in self.freeze + self.nan:
+        named = [b for b, *_ in self.freeze + self.nan + self.glitch] + [b for a, b, *_ in self.swap]
+        named += [a for a, *_ in self.swap]
+        for body in named:
             if body not in bodies:
-                raise ParameterError(f"parameters 'fault_freeze'/'fault_nan': no body {body!r} in the scenario")
+                raise ParameterError(f"parameters 'fault_*': no body {body!r} in the scenario")
 
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
@@ -410,6 +415,15 @@ class SheepSim(HerdingNode):
         if any(self.noise):  # the same noise for the same frame as the in-process engine (mocap_noise)
             dx, dyaw = mocap_noise(self.noise_seed, key, len(x), *self.noise)
             x, yaw = x + dx, yaw + dyaw
+        half = 0.5 * self.scenario.dt / self.sub
+        names = self.sheep + self.dogs
+        for body, t0, metres in self.glitch:  # fault: one frame with the body a distance off
+            if abs(t - t0) < half:
+                x[names.index(body), 0] += metres
+        for a, b, t0, d in self.swap:  # fault: two bodies' labels swapped for a while
+            if t0 - 1e-9 <= t < t0 + d - 1e-9:
+                i, j = names.index(a), names.index(b)
+                x[[i, j]], yaw[[i, j]] = x[[j, i]], yaw[[j, i]]
         msgs = []
         seen = []  # the bodies of this frame
         # world.dropout: the bodies the mocap lost in this frame (the same as in-process, mocap_dropout)
