@@ -146,3 +146,26 @@ def test_the_dogs_of_one_process_share_a_frames_rows_and_guard_nominal():
     lone_rows = lone.rows(s.x_S0, s.x_D0)
     np.testing.assert_array_equal(lone_rows.A, pa.rows.A)
     np.testing.assert_array_equal(lone.nominal(s.x_S0, s.x_D0, lone_rows).u, pa.u_nom)
+
+
+def test_a_dog_that_comes_back_takes_back_its_first_sheep_and_a_late_dog_builds_the_same_controller():
+    """Approach 1: a dead dog's sheep go to the others; when it is alive again it holds the sheep
+    first assigned to it, and a controller built late from the herd's start (what a restarted dog
+    does, /herding/start) has the poles and assignment of one that never stopped."""
+    s = load_scenario(SCENARIOS / "paper_3v3.yaml").with_(controller="one_to_one", mode="robust", max_speed=0.8)
+    s = s.with_(sheep_max_speed=0.2)
+    ctrl = HerdingController(s)
+    first = ctrl.dog_of.copy()
+    k = int(first[0])
+    x_S, x_D = s.x_S0 + 0.3, s.x_D0 - 0.2  # the herd has moved on since the first frame
+    alive = np.ones(len(s.dogs), dtype=bool)
+    alive[k] = False
+    gone = ctrl.set_alive(alive, x_S, x_D)
+    assert ctrl.assigned(k) == [] and any("goes to" in e for e in gone)
+    back = ctrl.set_alive(np.ones(len(s.dogs), dtype=bool), x_S, x_D)
+    np.testing.assert_array_equal(ctrl.dog_of, first)
+    returned = [e for e in back if "back to" in e]
+    assert len(returned) == int((first == k).sum()) and all(e.endswith(f"back to {s.dogs[k].name}") for e in returned)
+    late = HerdingController(s, s.x_S0, s.x_D0)  # built at t > 0 from the start's positions
+    np.testing.assert_array_equal(late.dog_of, first)
+    assert (late.poles.p1, late.poles.p2) == (ctrl.poles.p1, ctrl.poles.p2)

@@ -161,6 +161,11 @@ def test_a_nan_pose_is_dropped_and_no_node_publishes_a_non_finite_command(tmp_pa
         (["--freeze", "sheep_0@1"], "expected BODY@T:DURATION"),
         (["--freeze", "wolf@1:1"], "no body 'wolf'"),
         (["--nan", "sheep_0@x"], "'x' is not a time"),
+        (["--restart", "dog_9@1:2"], "--restart 'dog_9@1:2': no process 'dog_9'"),
+        (["--restart", "dog_0@2:1"], "the start (t = 1 s) must come after the kill (t = 2 s)"),
+        (["--restart", "dog_0@1"], "expected NAME@T_KILL:T_START"),
+        (["--restart", "dog_0@1:2", "--kill", "dog_0@3"], "dog_0_controller killed more than once"),
+        (["--restart", "monitor@1:2"], "ends the run"),
     ],
 )
 def test_bad_fault_options_are_refused_before_anything_starts(args, message, tmp_path):

@@ -20,6 +20,7 @@ from std_msgs.msg import Empty
 from herding_control.cdr import MocapPose, WholeFrame, parse_twist, serialize_status, serialize_twist
 from herding_control.dual_link import DualLink
 from herding_control.frames import Frame
+from herding_control.herd_start import HerdStart
 from herding_control.lifecycle import HerdingNode, run_node
 from herding_control.nominals import NominalInbox
 from herding_control.params import dog_parameters
@@ -72,6 +73,7 @@ class DogNode(HerdingNode):
             TwistStamped, setpoint_topic(self.name), COMMAND_PUB_QOS, event_callbacks=QUIET_PUB
         )
         self.status_pub = self.create_publisher(DogStatus, STATUS_TOPIC, STATUS_QOS, event_callbacks=QUIET_PUB)
+        self.herd_start = HerdStart(self, self.sheep, self.dogs)  # a dog that starts late builds from it
         # Never written: DDS asserts its liveliness; the other dogs (and the simulator) watch it.
         self.alive_pub = self.create_publisher(
             Empty, alive_topic(self.name), liveliness_qos(self.liveness_timeout), event_callbacks=QUIET_PUB
@@ -196,6 +198,7 @@ class DogNode(HerdingNode):
         ok = all_matched(self, self.setpoint_pub)
         ok = ok and all(self.liveness.reported.get(r) is True for r in range(len(self.dogs)) if r != self.k)
         ok = ok and (self.dual is None or self.dual.matched())
+        ok = ok and self.herd_start.ready(len(self.dogs) - 1)
         waited = time.monotonic() - self.created
         if not ok and waited > READY_TIMEOUT:
             self.get_logger().warning(f"answering although not every reader matched after {waited:.1f} s")
@@ -240,11 +243,7 @@ class DogNode(HerdingNode):
             warn = f"poses of {sorted(frame.stale)} are {age:.2f} s old (> stale_timeout): stopping"
             self.get_logger().warning(warn, throttle_duration_sec=1.0)
         if self.ctrl is None:
-            self.ctrl = HerdingController(self.scenario, x_S, x_D)
-            self.get_logger().info(
-                f"poles p1 = {self.ctrl.poles.p1:.4g}, p2 = {self.ctrl.poles.p2:.4g}"
-                + (f"; holds {self.assigned()}" if self.ctrl.dog_of is not None else "")
-            )
+            self.build(frame, x_S, x_D)
         self.event(self.liveness.update(self.ctrl, x_S, x_D))
         u_est = self.estimator.update(frame.t, x_D)
         self.ctrl.observe(frame.t, x_S, x_D, np.array([b not in frame.stale for b in self.sheep]))
@@ -266,6 +265,23 @@ class DogNode(HerdingNode):
             self.dual.start(frame, problem)
         else:
             self.publish(self.ctrl.command(problem, [self.k])[0])
+
+    def build(self, frame: Frame, x_S: np.ndarray, x_D: np.ndarray) -> None:
+        """The controller, from the herd's start where another dog wrote one (this dog comes late:
+        restarted), else from this first frame, which it then writes as the herd's."""
+        start = self.herd_start.start
+        key, x_S0, x_D0 = (frame.key, x_S, x_D) if start is None else start
+        self.ctrl = HerdingController(self.scenario, x_S0, x_D0)
+        self.herd_start.publish(key, x_S0, x_D0)
+        if key != frame.key:
+            self.event(
+                f"{self.name} joins at t = {frame.t:.2f} s: poles and assignment from the herd's start "
+                f"(t = {key * 1e-9:.2f} s)"
+            )
+        self.get_logger().info(
+            f"poles p1 = {self.ctrl.poles.p1:.4g}, p2 = {self.ctrl.poles.p2:.4g}"
+            + (f"; holds {self.assigned()}" if self.ctrl.dog_of is not None else "")
+        )
 
     def event(self, what: str | None) -> None:
         """An event for the next status (DogStatus.events), and the log."""

@@ -14,6 +14,9 @@ STATUS_TOPIC = "/herding/status"
 MARKERS_TOPIC = "/herding/markers"
 
 
+START_TOPIC = "/herding/start"  # latched: the positions the dogs built their controllers from (herd_start.py)
+
+
 WORLD_FRAME = "world"
 
 

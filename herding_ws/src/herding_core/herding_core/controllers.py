@@ -387,7 +387,8 @@ class OneToOne(Controller):
     robust mode on arrival time). A dog that holds no sheep commands zero (robust: its nominal).
     When a dog dies, each of its sheep goes to the live dog that can reach it soonest; a dog
     may then hold several sheep and solves all their rows together (eq. 14 with several
-    half-planes).
+    half-planes). A dog that comes back (a restarted process) takes back the sheep first
+    assigned to it: the assignment a dog rebuilds from the herd's first frame.
     """
 
     name = "one_to_one"
@@ -406,6 +407,7 @@ class OneToOne(Controller):
             self._dog_of = assign_by_arrival(x_D0, x_S0, clear, rb.max_speed, v_S)
         else:
             self._dog_of = assign_sheep_to_dogs(x_D0, x_S0)
+        self.first_dog_of = self._dog_of.copy()  # the first frame's: a dog that comes back takes its own back
         self.robust = rb
         self.qps = [SlackQP(robust_form(rb)) for _ in range(self.n)] if rb else []
 
@@ -414,11 +416,16 @@ class OneToOne(Controller):
         return self._dog_of
 
     def set_alive(self, alive: np.ndarray, x_S: np.ndarray, x_D: np.ndarray) -> list[str]:
+        back = np.asarray(alive, dtype=bool) & ~self.alive
         super().set_alive(alive, x_S, x_D)
         s = self.setup.scenario
         names, sheep = [d.name for d in s.dogs], [b.name for b in s.sheep]
         v = self.robust.max_speed if self.robust and self.robust.max_speed else 1.0
         out = []
+        for i in np.flatnonzero(back[self.first_dog_of] & (self._dog_of != self.first_dog_of)):
+            k = int(self.first_dog_of[i])
+            out.append(f"{sheep[i]} (of {names[self._dog_of[i]]}) back to {names[k]}")
+            self._dog_of[i] = k
         for i in np.flatnonzero(~self.alive[self._dog_of]):
             t = np.linalg.norm(x_D - x_S[i], axis=1) / v
             t[~self.alive] = np.inf

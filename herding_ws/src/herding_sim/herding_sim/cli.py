@@ -75,7 +75,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     from herding_sim.faults import FaultError, parse_faults
 
     try:
-        faults = parse_faults(scenario, args.kill, args.drop, args.delay, args.freeze, args.nan, args.glitch, args.swap)
+        faults = parse_faults(
+            scenario, args.kill, args.drop, args.delay, args.freeze, args.nan, args.glitch, args.swap, args.restart
+        )
     except FaultError as e:
         print(f"herd: {e}", file=sys.stderr)
         return 2
@@ -86,7 +88,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         print("herd: --animate draws a figure: it does not combine with --no-plots", file=sys.stderr)
         return 2
     if args.compose and faults.kill:
-        print("herd: --kill needs a process per dog (leave out --compose)", file=sys.stderr)
+        print("herd: --kill and --restart need a process per dog (leave out --compose)", file=sys.stderr)
         return 2
     if args.live is not None and args.engine != "ros":
         print("herd: --live serves the ROS graph (--engine ros)", file=sys.stderr)
@@ -558,6 +560,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     f = r.add_argument_group("faults (ROS graph only; times in simulated seconds; see herding_sim/faults.py)")
     f.add_argument("--kill", action="append", metavar="NAME@T", help="SIGKILL a dog's controller (or a bridge) at T")
+    f.add_argument(
+        "--restart",
+        action="append",
+        metavar="NAME@T1:T2",
+        help="SIGKILL a dog's controller (or a bridge) at T1 and start it again at T2, as a respawn would",
+    )
     f.add_argument("--drop", action="append", metavar="TOPIC:P", help="drop each /herding/dual message with P")
     f.add_argument("--delay", action="append", metavar="MOCAP:S", help="deliver every mocap frame S seconds late")
     f.add_argument("--freeze", action="append", metavar="BODY@T:D", help="stop publishing BODY's pose at T for D s")

@@ -2,6 +2,8 @@
 
     --kill dog_1@10          SIGKILL that dog's controller process at t = 10 s (or any process
                              of the run by its name: dog_1_bridge, ...)
+    --restart dog_1@10:12    kill that process at t = 10 s and start it again at t = 12 s, as a
+                             respawn would (a dog's controller, or a bridge: dog_1_bridge)
     --drop /herding/dual:0.2 every dog ignores each multiplier message with probability 0.2
     --delay MOCAP:0.03       every mocap frame reaches the graph 0.03 s late
     --freeze sheep_2@5:1.5   that body's pose is not published from t = 5 s for 1.5 s
@@ -38,6 +40,7 @@ class Faults:
     nan: tuple[tuple[str, float], ...] = ()  # (body, t)
     glitch: tuple[tuple[str, float, float], ...] = ()  # (body, t, displacement in m)
     swap: tuple[tuple[str, str, float], ...] = ()  # (body, body, t): exchanged for SWAP_SECONDS
+    restart: tuple[tuple[str, float], ...] = ()  # (process name, t): started again (its kill is in ``kill``)
 
     def __bool__(self) -> bool:
         return bool(self.kill or self.drop or self.delay or self.freeze or self.nan or self.glitch or self.swap)
@@ -58,6 +61,8 @@ class Faults:
             sim["fault_swap"] = ",".join(f"{a}+{b}@{t:g}:{SWAP_SECONDS:g}" for a, b, t in self.swap)
         if self.kill:  # the simulator holds each kill's frame until the launcher has done it
             sim["fault_kill"] = ",".join(f"{n}@{t:g}" for n, t in self.kill)
+        if self.restart:  # and each restart's, until the process is back in the graph
+            sim["fault_restart"] = ",".join(f"{n}@{t:g}" for n, t in self.restart)
         if sim:
             out["sheep_sim"] = sim
         for topic, p in self.drop:
@@ -68,6 +73,7 @@ class Faults:
 
     def describe(self) -> list[str]:
         out = [f"kill {n} at t = {t:g} s" for n, t in self.kill]
+        out += [f"start {n} again at t = {t:g} s" for n, t in self.restart]
         out += [f"drop {p:.0%} of {topic}" for topic, p in self.drop]
         out += [f"delay the mocap by {self.delay:g} s"] if self.delay else []
         out += [f"freeze {b} at t = {t:g} s for {d:g} s" for b, t, d in self.freeze]
@@ -114,20 +120,41 @@ def parse_faults(
     nan: list[str] | None = None,
     glitch: list[str] | None = None,
     swap: list[str] | None = None,
+    restart: list[str] | None = None,
 ) -> Faults:
     bodies = [b.name for b in s.sheep + s.dogs]
     dogs = [d.name for d in s.dogs]
     processes = ["monitor", "sheep_sim"] + [f"{d}_{k}" for d in dogs for k in ("controller", "bridge")]
-    kills = []
-    for spec in kill or []:
-        name, t = _split("--kill", spec, "@", "NAME@T, e.g. dog_1@10")
+
+    def process(opt: str, spec: str, name: str) -> str:
         proc = f"{name}_controller" if name in dogs else name
         if proc not in processes:
             known = ", ".join(dogs + processes)
-            raise FaultError(f"--kill {spec!r}: no process {name!r} (known: {known})")
+            raise FaultError(f"{opt} {spec!r}: no process {name!r} (known: {known})")
         if proc in ("monitor", "sheep_sim"):
-            raise FaultError(f"--kill {spec!r}: killing {proc} ends the run, not a fault it can survive")
-        kills.append((proc, _time("--kill", spec, t, s)))
+            raise FaultError(f"{opt} {spec!r}: killing {proc} ends the run, not a fault it can survive")
+        return proc
+
+    kills, restarts = [], []
+    for spec in kill or []:
+        name, t = _split("--kill", spec, "@", "NAME@T, e.g. dog_1@10")
+        kills.append((process("--kill", spec, name), _time("--kill", spec, t, s)))
+    for spec in restart or []:
+        form = "NAME@T_KILL:T_START, e.g. dog_1@10:12"
+        name, rest = _split("--restart", spec, "@", form)
+        t_kill, t_back = _split("--restart", spec, ":", form, rest)
+        proc = process("--restart", spec, name)
+        t0, t1 = _time("--restart", spec, t_kill, s), _time("--restart", spec, t_back, s)
+        if t1 <= t0:
+            raise FaultError(
+                f"--restart {spec!r}: the start (t = {t_back} s) must come after the kill (t = {t_kill} s)"
+            )
+        kills.append((proc, t0))
+        restarts.append((proc, t1))
+    killed = [k[0] for k in kills]
+    twice = sorted({n for n in killed if killed.count(n) > 1})
+    if twice:
+        raise FaultError(f"--kill/--restart: {', '.join(twice)} killed more than once (one kill per process)")
     drops = []
     for spec in drop or []:
         topic, p = _split("--drop", spec, ":", "TOPIC:P, e.g. /herding/dual:0.2")
@@ -177,7 +204,9 @@ def parse_faults(
         if a == b:
             raise FaultError(f"--swap {spec!r}: two different bodies")
         swaps.append((_body("--swap", spec, a, bodies), _body("--swap", spec, b, bodies), _time("--swap", spec, t, s)))
-    return Faults(tuple(kills), tuple(drops), lat, tuple(freezes), tuple(nans), tuple(glitches), tuple(swaps))
+    return Faults(
+        tuple(kills), tuple(drops), lat, tuple(freezes), tuple(nans), tuple(glitches), tuple(swaps), tuple(restarts)
+    )
 
 
 def parse_windows(text: str, with_duration: bool) -> list[tuple[str, float, float]]:

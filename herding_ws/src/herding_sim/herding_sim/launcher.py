@@ -67,6 +67,7 @@ class Proc:
     name: str
     popen: subprocess.Popen
     essential: bool = True
+    argv: tuple[str, ...] = ()  # how it was started (a restart starts it so again)
 
 
 def _teardown_watchdog(log: Path) -> str | None:
@@ -193,7 +194,7 @@ class Graph:
             return None
         (t0, a), (t1, b) = self.cpu_first, self.cpu_last
         frames = (t1 - t0) / self.s.dt
-        return {k: round(1e3 * (b[k] - a[k]) / frames, 3) for k in b if k in a}
+        return {k: round(1e3 * (b[k] - a[k]) / frames, 3) for k in b if k in a and b[k] >= a[k]}  # not a restarted one
 
     def start(
         self,
@@ -210,13 +211,27 @@ class Graph:
             argv = self.netns.prefix(host) + argv
         for k, v in {**params, **self.extra.get(name, {})}.items():
             argv += ["-p", f"{k}:={v}"]
-        log = (self.logs / f"{name}.log").open("w")
-        p = subprocess.Popen(
-            argv, env=self.env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
-        )
-        proc = Proc(name, p)
+        proc = Proc(name, self._popen(name, argv, "w"), argv=tuple(argv))
         self.procs.append(proc)
         return proc
+
+    def _popen(self, name: str, argv: list[str], mode: str) -> subprocess.Popen:
+        log = (self.logs / f"{name}.log").open(mode)
+        return subprocess.Popen(
+            argv, env=self.env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
+        )
+
+    def restart(self, name: str, t: float) -> None:
+        """Start a process of the run that has exited again, as it was started (as a respawn
+        does); its log goes on in the same file."""
+        proc = next(p for p in self.procs if p.name == name)
+        if proc.popen.poll() is None:
+            self.events.append(f"fault not injected: {name} was still running at t = {t:.2f} s (not started again)")
+            return
+        with (self.logs / f"{name}.log").open("a") as log:
+            log.write(f"--- started again by the launcher at t = {t:.2f} s ---\n")
+        proc.popen = self._popen(name, list(proc.argv), "a")
+        self.events.append(f"fault injected: {name} started again at t = {t:.2f} s")
 
     def launch(self) -> None:
         s = self.s
@@ -396,6 +411,7 @@ def _run_graph(
             params.setdefault(name, {}).update(ps)
     g = Graph(scenario, scenario_path, out, clock, params, animate, overrides, compose, lab, poses, plots, nominal)
     kills = sorted(faults.kill, key=lambda k: k[1]) if faults else []
+    restarts = sorted(faults.restart, key=lambda k: k[1]) if faults else []
     reported: set[str] = set()
     wall0 = time.monotonic()
     how = "completed"
@@ -424,8 +440,8 @@ def _run_graph(
             if (out / "sim_summary.json").exists():  # it has ended the run; stopped below, once recorded
                 break
             t_sim = _sim_time(out)
-            if clock == "lockstep":  # the simulator holds the kill's frame until it is done
-                t_held = _do_held_kills(out, g, kills)
+            if clock == "lockstep":  # the simulator holds the kill's (restart's) frame until it is done
+                t_held = _do_held_faults(out, g, kills, restarts, reported)
                 t_sim = t_held if t_held is not None else t_sim
             while clock != "lockstep" and kills and t_sim is not None and t_sim >= kills[0][1]:
                 name, t_kill = kills.pop(0)
@@ -433,6 +449,10 @@ def _run_graph(
                 if victim.popen.poll() is None:
                     os.killpg(victim.popen.pid, signal.SIGKILL)
                     g.events.append(f"fault injected: SIGKILL to {name} at t = {t_sim:.2f} s (asked for {t_kill:g} s)")
+            while clock != "lockstep" and restarts and t_sim is not None and t_sim >= restarts[0][1]:
+                name, _t = restarts.pop(0)
+                g.restart(name, t_sim)
+                reported.discard(name)
             for p in g.lost():
                 if p.name not in reported:
                     reported.add(p.name)
@@ -526,9 +546,12 @@ def _wait_for_recorder(
         time.sleep(0.02)
 
 
-def _do_held_kills(out: Path, g: Graph, kills: list[tuple[str, float]]) -> float | None:
-    """Lockstep kills: the simulator holds frame T (out/hold: "T name,..."); kill those processes,
-    wait until they are gone, and confirm (out/hold.done). Returns T once done, else None."""
+def _do_held_faults(
+    out: Path, g: Graph, kills: list[tuple[str, float]], restarts: list[tuple[str, float]], reported: set[str]
+) -> float | None:
+    """Lockstep kills and restarts: the simulator holds frame T (out/hold: "T name,+name,...",
+    "+" a restart); kill those processes and wait until they are gone, start those again, and
+    confirm (out/hold.done). Returns T once done, else None."""
     try:
         stamp, names = (out / "hold").read_text().split()
     except (OSError, ValueError):
@@ -538,6 +561,11 @@ def _do_held_kills(out: Path, g: Graph, kills: list[tuple[str, float]]) -> float
         return None
     t = float(stamp)
     for name in names.split(","):
+        if name.startswith("+"):
+            restarts[:] = [k for k in restarts if k[0] != name[1:]]
+            g.restart(name[1:], t)
+            reported.discard(name[1:])
+            continue
         victim = next((p for p in g.procs if p.name == name), None)
         kills[:] = [k for k in kills if k[0] != name]
         if victim is None or victim.popen.poll() is not None:

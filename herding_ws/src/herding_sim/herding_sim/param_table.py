@@ -72,6 +72,7 @@ SHEEP_SIM = (
     Param("fault_glitch", "", "Fault: 'body@t:metres,...' the pose at t that far off (+x)."),
     Param("fault_swap", "", "Fault: 'body+body@t:d,...' the two bodies' poses exchanged in [t, t+d)."),
     Param("fault_kill", "", "Fault: 'process@t,...' the launcher kills at t; the frame is held for it."),
+    Param("fault_restart", "", "Fault: 'process@t,...' the launcher starts again at t; the frame is held for it."),
 )
 
 MONITOR = (

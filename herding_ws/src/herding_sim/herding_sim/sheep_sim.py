@@ -44,6 +44,10 @@ from herding_sim.outputs import write_atomic
 from herding_sim.param_table import SHEEP_SIM
 
 HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
+# s a held frame waits, once DDS says a restarted process is back, for the other dogs to hear of it
+# the same way (their DDS discovery of the new process: up to 0.55 s measured here on a loaded machine)
+REJOIN_SETTLE = 2.0
+REJOIN_TIMEOUT = 30.0  # s a held frame waits for a restarted process to be back (then goes on without it)
 FRAME_ACK_WAIT = 10.0  # s the simulator waits at the end for its frames' reliable readers
 RESEND_FIRST = 0.5  # s between re-sends of frame 0 until every live dog has answered it
 SENT_KEPT = 256  # frames whose send time is kept, for the answers' latency
@@ -87,6 +91,8 @@ class SheepSim(HerdingNode):
             self.swap = [(*pair.split("+", 1), t, d) for pair, t, d in parse_windows(p["fault_swap"], True)]
             kills = parse_windows(p["fault_kill"], False)
             self.kills = sorted(((name, t) for name, t, _ in kills), key=lambda x: x[1])
+            restarts = parse_windows(p["fault_restart"], False)
+            self.restarts = sorted(((name, t) for name, t, _ in restarts), key=lambda x: x[1])
         except ValueError:
             raise ParameterError(
                 "parameters 'fault_freeze'/'fault_nan'/'fault_glitch'/'fault_swap': expected 'body@t:d,...' / "
@@ -274,10 +280,13 @@ class SheepSim(HerdingNode):
     def on_liveliness(self, table: dict[int, bool], k: int, alive: bool) -> None:
         before = table.get(k)
         table[k] = alive
+        what = "controller" if table is self.controller_alive else "command publisher"
         if before and not alive:
-            what = "controller" if table is self.controller_alive else "command publisher"
             self.fault_log.append(f"t = {max(self.k, 0) * self.scenario.dt:.2f} s: {self.dogs[k]}'s {what} is gone")
             self.get_logger().warning(self.fault_log[-1] + "; its robot holds still")
+        elif before is False and alive:
+            self.fault_log.append(f"t = {max(self.k, 0) * self.scenario.dt:.2f} s: {self.dogs[k]}'s {what} is back")
+            self.get_logger().info(self.fault_log[-1])
         if self.clock_mode == "lockstep":
             self.lockstep_check()
 
@@ -351,21 +360,33 @@ class SheepSim(HerdingNode):
             return False
         return True
 
-    # -- kills on time ---------------------------------------------------------------------
+    # -- kills and restarts on time -------------------------------------------------------
     def hold_for_kills(self, t: float) -> bool:
-        """Lockstep: before the frame of time t, the kills due by then. The frame is held (True)
-        until the launcher has confirmed them (hold.done) and DDS has reported the killed
-        processes gone, so that they take effect at this frame for everyone."""
-        due = [(name, t0) for name, t0 in self.kills if t0 <= t + 1e-9]
+        """Lockstep: before the frame of time t, the kills and restarts due by then. The frame is
+        held (True) until the launcher has confirmed them (hold.done) and DDS has reported the
+        killed processes gone and the restarted ones back, so that they take effect at this frame
+        for everyone."""
+        due = [name for name, t0 in self.kills if t0 <= t + 1e-9]
+        due += ["+" + name for name, t0 in self.restarts if t0 <= t + 1e-9]
         if not due or self.clock_mode != "lockstep" or not self.out_dir:
             return False
         if self.held_at is None:
             self.held_at = t
             self.hold_since = time.monotonic()
             self.hold_confirmed: float | None = None
-            write_atomic(Path(self.out_dir, "hold"), f"{t:.6f} {','.join(n for n, _ in due)}\n")
+            self.back_since: float | None = None
+            write_atomic(Path(self.out_dir, "hold"), f"{t:.6f} {','.join(due)}\n")
             self._hold_timer = self.create_timer(0.02, self.check_hold)
         return True
+
+    def _held_dogs(self, names: list[str]) -> dict[int, dict[int, bool]]:
+        """The dogs of these process names, each with the liveliness table that tells of it."""
+        out = {}
+        for n in names:
+            dog, kind = n.rsplit("_", 1)
+            if dog in self.dogs:
+                out[self.dogs.index(dog)] = self.controller_alive if kind == "controller" else self.command_alive
+        return out
 
     def check_hold(self) -> None:
         t = self.held_at
@@ -373,6 +394,7 @@ class SheepSim(HerdingNode):
             return
         now = time.monotonic()
         due = [name for name, t0 in self.kills if t0 <= t + 1e-9]
+        back = [name for name, t0 in self.restarts if t0 <= t + 1e-9]
         done = Path(self.out_dir, "hold.done")
         if self.hold_confirmed is None:
             if done.exists() and done.read_text().split()[:1] == [f"{t:.6f}"]:
@@ -380,17 +402,32 @@ class SheepSim(HerdingNode):
             elif now - self.hold_since < HOLD_TIMEOUT:
                 return
             else:
-                self.fault_log.append(f"t = {t:.2f} s: the launcher did not confirm the kill of {due}")
+                self.fault_log.append(f"t = {t:.2f} s: the launcher did not confirm the faults {due + back}")
                 self.hold_confirmed = now - HOLD_TIMEOUT  # go on at once
-        dogs = {self.dogs.index(n.rsplit("_", 1)[0]): n for n in due if n.rsplit("_", 1)[0] in self.dogs}
-        self.killed.update(dogs)
-        table = {k: self.controller_alive if n.endswith("_controller") else self.command_alive for k, n in dogs.items()}
-        gone = all(not table[k].get(k, True) for k in dogs)
+        killed = self._held_dogs(due)
+        self.killed.update(killed)
+        gone = all(not table.get(k, True) for k, table in killed.items())
         if not gone and now - self.hold_confirmed < 3.0:
             return  # the other dogs learn of it the same way, from DDS: give it the lease
+        returning = self._held_dogs(back)
+        if returning and self.back_since is None:
+            if not all(table.get(k, False) for k, table in returning.items()):
+                if now - self.hold_confirmed < REJOIN_TIMEOUT:
+                    return
+                self.fault_log.append(f"t = {t:.2f} s: {', '.join(back)} not back after {REJOIN_TIMEOUT:g} s")
+            self.back_since = now
+        if returning and now - self.back_since < REJOIN_SETTLE:
+            return  # the other dogs hear of it from DDS as this node did: give them the time to
+        for k in returning:
+            self.killed.discard(k)
+            self.unresponsive.discard(k)
         self._hold_timer.cancel()
         self.kills = [(n, t0) for n, t0 in self.kills if t0 > t + 1e-9]
-        self.fault_log.append(f"t = {t:.2f} s: frame held until {', '.join(due)} was killed")
+        self.restarts = [(n, t0) for n, t0 in self.restarts if t0 > t + 1e-9]
+        if due:
+            self.fault_log.append(f"t = {t:.2f} s: frame held until {', '.join(due)} was killed")
+        if back:
+            self.fault_log.append(f"t = {t:.2f} s: frame held until {', '.join(back)} was back")
         self.held_at = self.hold_confirmed = None
         self.publish_frame()
 
