@@ -36,12 +36,13 @@ def frames_of(scenario_file) -> int:
     return load_scenario(scenario_file).steps + 1
 
 
-def herd_run(tmp_path, scenario, *faults, timeout=240):
-    """`scripts/herd run --no-plots` as a user runs it; always ended by the test, with its process group."""
+def herd_run(tmp_path, scenario, *faults, timeout=240, env=None):
+    """`scripts/herd run --no-plots` as a user runs it (in ``env``, default a domain of its own);
+    always ended by the test, with its process group."""
     out = tmp_path / "out"
     p = subprocess.Popen(
         [sys.executable, "-m", "herding_sim.cli", "run", str(scenario), "--out", str(out), "--no-plots", *faults],
-        env=isolated_env(),
+        env=env or isolated_env(),
         stdout=subprocess.PIPE,
         stderr=subprocess.STDOUT,
         start_new_session=True,

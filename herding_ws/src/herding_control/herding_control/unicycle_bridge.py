@@ -5,6 +5,12 @@ setpoint comes); publishes /<robot>/cmd_vel (body frame, stamped with the setpoi
 /<robot>/wheel_speeds.
 With no setpoint for ``timeout`` seconds it commands zero. Its command writers appear once its
 pose and setpoint readers have matched a writer each (``open_when_read``).
+
+One writer: the setpoint belongs to the node that writes /<robot>/alive (its dog's controller).
+Once the graph shows another writer on it (``writers.WriterWatch``, named once in the log), the
+bridge takes only setpoints that answer a frame: stamped with a pose stamp it holds, the first
+answer of that frame, never an older frame's. A dog's setpoints always do; a teleop node's or a
+stray test's (stamped with its clock) never do, so the robot keeps following its dog.
 """
 
 from __future__ import annotations
@@ -27,6 +33,7 @@ from herding_control.params import common_parameters, declare_table
 from herding_control.qos import COMMAND_PUB_QOS, COMMAND_QOS, POSE_QOS, QUIET_PUB
 from herding_control.subscriptions import subscribe_mocap
 from herding_control.topics import cmd_vel_topic, setpoint_topic, wheel_topic
+from herding_control.writers import WriterWatch
 from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import WheelSpeeds
 
@@ -34,6 +41,12 @@ from herding_msgs.msg import WheelSpeeds
 # of the frames between two setpoints, at a mocap rate a few times the control rate, so that a
 # setpoint finds the heading of the frame it answers.
 POSE_QUEUE = 16
+# The setpoint reader keeps several: a reader's history is one queue for all its writers, and a
+# second writer (a teleop node at 50 Hz) would push the dog's setpoint out of a queue of one.
+SETPOINT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=COMMAND_QOS.reliability, durability=COMMAND_QOS.durability
+)
+PENDING_KEPT = 8  # strict: setpoints kept waiting for their frame's pose
 STOP_ACK_TIMEOUT = 1.0  # s a stop command at shutdown may take to be acknowledged by every reader
 POSE_QUEUE_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=POSE_QUEUE, reliability=POSE_QOS.reliability, durability=POSE_QOS.durability
@@ -55,7 +68,13 @@ class UnicycleBridge(HerdingNode):
         self.frame_sync = common.frame_sync
         self.yaw_at: OrderedDict[int, float] = OrderedDict()  # heading by pose stamp
         self.pose_key = -1
-        self.pending: PlanarTwist | None = None
+        # setpoints that overtook their frame's pose, by stamp: the latest only, or (strict) up to
+        # PENDING_KEPT, the furthest ahead dropped first (a writer stamping with its own clock is ahead)
+        self.pending: dict[int, PlanarTwist] = {}
+        self.writers = WriterWatch(self, setpoints=[self.name])
+        self.strict = False  # another node writes the setpoint: take only answers to frames
+        self.taken: tuple[int, float, float] | None = None  # strict: the last setpoint taken (key, vx, vy)
+        self.refused = 0  # setpoints refused as answering no frame (strict)
         self.stopped = True
         self.cmd_pub: Any = None
         self.wheel_pub: Any = None
@@ -63,10 +82,10 @@ class UnicycleBridge(HerdingNode):
         # the reader keeps the poses since (POSE_QUEUE), and wakes the bridge only while a
         # setpoint waits for its frame's pose (``on_demand``, LeanExecutor).
         self.pose_subs = [
-            on_demand(sub, lambda: self.pending is not None)
+            on_demand(sub, lambda: bool(self.pending))
             for sub in subscribe_mocap(self, common, [self.name], lambda _b, p: self.on_pose(p), qos=POSE_QUEUE_QOS)
         ]
-        self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, COMMAND_QOS, raw=True)
+        self.create_subscription(TwistStamped, setpoint_topic(self.name), self.on_raw_setpoint, SETPOINT_QOS, raw=True)
         # Every timeout / 2, not a 50 ms poll (20 wake-ups a second, each costing about as much as
         # a message here), and not a watchdog reset by every setpoint: rcl's timer reset wakes
         # the executor, an empty wake-up a frame. A robot stops timeout to 1.5 timeout after its
@@ -105,9 +124,12 @@ class UnicycleBridge(HerdingNode):
         self.yaw_at[key] = self.yaw
         while len(self.yaw_at) > 64:
             self.yaw_at.popitem(last=False)
-        if self.pending is not None and self.pending.key <= key:
-            pending, self.pending = self.pending, None
-            self.on_setpoint(pending)
+        for k in sorted(k for k in self.pending if k <= key):
+            pending = self.pending.pop(k)
+            if self.strict and k != key:
+                self.refuse(pending, "stamped with no frame's time")
+            else:
+                self.on_setpoint(pending)
 
     def on_raw_setpoint(self, raw: bytes) -> None:
         for sub in self.pose_subs:  # the poses that came since the last setpoint
@@ -128,7 +150,13 @@ class UnicycleBridge(HerdingNode):
         # that overtook its frame's pose waits for it (the simulator's lockstep relies on this).
         yaw = self.yaw_at.get(key)
         if yaw is None and self.frame_sync == "exact" and key > self.pose_key:
-            self.pending = msg
+            if not self.strict:
+                self.pending.clear()
+            self.pending[key] = msg
+            if len(self.pending) > PENDING_KEPT:
+                self.refuse(self.pending.pop(max(self.pending)), "stamped ahead of every frame")
+            return
+        if self.strict and not self.answers_a_frame(msg, yaw is not None):
             return
         if yaw is None:
             yaw = self.yaw
@@ -142,6 +170,35 @@ class UnicycleBridge(HerdingNode):
         v, w = si_to_unicycle(np.array([ux, uy]), np.array(yaw), self.d)
         self.send(key, float(v), float(w))
 
+    def answers_a_frame(self, msg: PlanarTwist, held: bool) -> bool:
+        """Strict (another writer on the setpoint): the setpoint answers a frame this bridge holds,
+        is the first answer to it (the dog's own answer sent again is the same), and is not an
+        older frame's than the last taken."""
+        if not held:
+            return self.refuse(msg, "stamped with no frame's time")
+        if self.taken is not None and msg.key < self.taken[0]:
+            return self.refuse(msg, "an older frame's")
+        if self.taken is not None and msg.key == self.taken[0] and (msg.vx, msg.vy) != self.taken[1:]:
+            return self.refuse(msg, "a second, different answer to a frame")
+        self.taken = (msg.key, msg.vx, msg.vy)
+        return True
+
+    def refuse(self, msg: PlanarTwist, why: str) -> bool:
+        self.refused += 1
+        self.get_logger().warning(
+            f"refused a setpoint {why} (t = {msg.key * 1e-9:.3f} s; {self.refused} so far): "
+            "another node writes this robot's setpoint",
+            throttle_duration_sec=2.0,
+        )
+        return False
+
+    def check_writers(self) -> None:
+        """Name, once, each node that writes this robot's setpoint and is not its dog's controller;
+        from then on take only setpoints that answer frames (``answers_a_frame``)."""
+        for _topic, event in self.writers.check():
+            self.strict = True
+            self.get_logger().warning(f"{event}: from now on only setpoints that answer a frame are taken")
+
     def send(self, key: int, v: float, w: float) -> None:
         """cmd_vel and the wheel speeds, stamped ``key`` ns (the setpoint's), in the robot's frame."""
         if self.cmd_pub is None:  # a setpoint and a pose came before the gate looked: open now
@@ -152,7 +209,9 @@ class UnicycleBridge(HerdingNode):
         self.wheel_pub.publish(serialize_wheels(key, self.name, float(left), float(right), *units, bool(saturated)))
 
     def check_timeout(self) -> None:
-        """Stop the robot once, when no setpoint was taken for ``timeout`` s."""
+        """Stop the robot once, when no setpoint was taken for ``timeout`` s; and look for
+        writers that do not belong (``check_writers``)."""
+        self.check_writers()
         if not self.stopped and time.monotonic() - self.last_setpoint >= self.timeout:
             self.get_logger().warning(f"no setpoint for {self.timeout:g} s: commanding zero")
             self.stopped = True

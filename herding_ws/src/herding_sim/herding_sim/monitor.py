@@ -45,6 +45,7 @@ from herding_control.topics import (
     setpoint_topic,
     wheel_topic,
 )
+from herding_control.writers import WriterWatch
 from herding_core.barrier import hdef
 from herding_core.summary import BreachLog, CommandRecord, summarize
 from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
@@ -84,6 +85,7 @@ RECORD_RELIABLE = QoSProfile(
 # each dog's writer (keep last 1000) bounds what a monitor that fell behind can still get.
 RECORD_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 RECORDED_PERIOD = 0.1  # s: partial frames are completed, and DIR/recorded written, this often
+WRITERS_PERIOD = 1.0  # s between looks at who writes the setpoints and the mocap (writers.py)
 
 
 def header_stamp_ns(raw: bytes, msg_type, default: int) -> int:
@@ -212,6 +214,10 @@ class Monitor(HerdingNode):
                 self.get_logger().error(f"live view off: {e}")
         self.publish_markers(static_only=True)
         self.create_timer(RECORDED_PERIOD, self.flush_partial_frame)
+        # writers that do not belong: on a dog's setpoint, a second on a pose topic or the frames
+        single = [pose_topic(common.mocap_prefix, b) for b in self.sheep + self.dogs]
+        self.writers = WriterWatch(self, self.dogs, single + ([common.frame_topic] if whole else []))
+        self.create_timer(WRITERS_PERIOD, self.check_writers)
         self._gate = self.create_timer(0.05, self._read_poses) if self.wait_for_writers > 0 else None
         if self._gate is None:
             self._read_poses()
@@ -344,6 +350,12 @@ class Monitor(HerdingNode):
             t0 = time.thread_time()  # this thread's CPU: not DDS's or the live view's threads meanwhile
             self.publish_markers()
             self._markers_cost = time.thread_time() - t0
+
+    def check_writers(self) -> None:
+        """Name each writer that does not belong (``WriterWatch``) once, as a fault event."""
+        for topic, event in self.writers.check():
+            self.get_logger().warning(event)
+            self.fault_events.append({"t": round(self.t[-1], 4) if self.t else 0.0, "topic": topic, "event": event})
 
     def on_status(self, msg: StatusFields | None) -> None:
         if msg is None:
