@@ -184,6 +184,30 @@ def test_a_herd_whose_gains_change_mid_run():
             parse_scenario(_start(0, change=change), "bad.yaml")
 
 
+def test_a_herd_whose_goal_moves_every_period():
+    """world.goal_moves: every `every` s the herd's goal moves to the next point, in turn and round
+    again (a long run whose herd keeps working). The run is the one without it up to the first
+    move; with a gains change too, both hold from their times."""
+    moves = {"every": 1.0, "to": [[2.0, 2.0], [-2.0, 1.0]]}
+    s = parse_scenario(_start(0, goal_moves=moves, change={"t": 1.5, "scale": {"k_D": 0.5}}))
+    assert s.world.goal_moves == (1.0, ((2.0, 2.0), (-2.0, 1.0))) and world_overlay(s)["goal_moves"] == moves
+    changes = s.world_models()
+    assert [t for t, _ in changes] == [1.0, 1.5] + [float(j) for j in range(2, int(np.ceil(s.duration)))]
+    assert [tuple(m.x_G) for t, m in changes[:4]] == [(2.0, 2.0), (2.0, 2.0), (-2.0, 1.0), (2.0, 2.0)]
+    assert changes[0][1].gains.k_D == s.gains.k_D and changes[1][1].gains.k_D == 0.5 * s.gains.k_D
+    moved, steady = simulate(s), simulate(parse_scenario(_start(0)))
+    k = moved.t.index(1.0)
+    assert all(np.array_equal(a, b) for a, b in zip(moved.x_S[: k + 1], steady.x_S[: k + 1], strict=True))
+    assert not np.allclose(moved.x_S[k + 10], steady.x_S[k + 10])
+    for bad, key in [({"every": 0, "to": [[0, 0]]}, "world.goal_moves.every"),
+                     ({"every": 999, "to": [[0, 0]]}, "world.goal_moves.every"),
+                     ({"every": 1.0}, "world.goal_moves.to"), ({"every": 1.0, "to": []}, "world.goal_moves.to"),
+                     ({"every": 1.0, "to": [[0, "x"]]}, "world.goal_moves.to"),
+                     ({"every": 1.0, "to": [[0, 0]], "colour": 1}, "world.goal_moves.colour")]:  # fmt: skip
+        with pytest.raises(ScenarioError, match=rf"key '{key}'"):
+            parse_scenario(_start(0, goal_moves=bad), "bad.yaml")
+
+
 def test_dropout_the_mocap_loses_bodies_and_the_dogs_act_on_their_last_poses():
     """world.dropout: each body is missing from a frame with that probability (seeded; frame 0 is
     whole). The dogs act on a lost body's last pose (a sheep's predicted over its age), as a dog

@@ -107,6 +107,9 @@ class WorldSettings:
     dropout: float = 0.0  # the probability that a body is missing from a frame (after frame 0; seeded per frame)
     # (t, ((gain, factor), ...)): at t (s) the herd's gains are multiplied by these factors
     change: tuple[float, tuple[tuple[str, float], ...]] | None = None
+    # (every, ((x, y), ...)): every `every` s the herd's goal moves to the next of these points, in
+    # turn and round again (a long run whose herd keeps working: scripts/bench soak)
+    goal_moves: tuple[float, tuple[tuple[float, float], ...]] | None = None
 
     @property
     def is_model(self) -> bool:
@@ -148,18 +151,39 @@ class Scenario:
         the controllers know of the herd."""
         return SHEEP_MODELS[self.sheep_model](self.gains, self.x_G, self.sheep_max_speed)
 
-    def world_sheep_model(self, changed: bool = False) -> SheepModel:
+    def world_sheep_model(self, changed: bool = False, goal: Sequence[float] | None = None) -> SheepModel:
         """The herd the simulator moves: the model, with what ``world`` says differs; with
-        ``changed``, after world.change."""
+        ``changed``, after world.change; with ``goal``, walking there (world.goal_moves)."""
         w = self.world
         gains = w.gains or self.gains
         if changed and w.change is not None:
             gains = replace(gains, **{k: getattr(gains, k) * f for k, f in w.change[1]})
+        if goal is None:
+            goal = w.goal if w.goal is not None else self.goal
         return SHEEP_MODELS[self.sheep_model](
             gains,
-            np.array(w.goal if w.goal is not None else self.goal, dtype=float),
+            np.array(goal, dtype=float),
             w.sheep_max_speed if w.sheep_max_speed is not None else self.sheep_max_speed,
         )
+
+    def world_models(self) -> list[tuple[float, SheepModel]]:
+        """The herd's changes within the run, in time order: (t, the herd the simulator moves from
+        t on), from world.change (its gains) and world.goal_moves (its goal); [] for a steady herd."""
+        w = self.world
+        times = set()
+        if w.change is not None:
+            times.add(w.change[0])
+        if w.goal_moves is not None:
+            every = w.goal_moves[0]
+            times.update(j * every for j in range(1, math.ceil(self.duration / every)) if j * every < self.duration)
+        out = []
+        for t in sorted(times):
+            goal = None
+            if w.goal_moves is not None and t >= w.goal_moves[0] - 1e-9:
+                every, points = w.goal_moves
+                goal = points[(math.floor(t / every + 1e-9) - 1) % len(points)]
+            out.append((t, self.world_sheep_model(w.change is not None and t >= w.change[0], goal)))
+        return out
 
     def with_world_scale(self, scale: dict[str, float]) -> Scenario:
         """The scenario whose world's herd has the model's gains times ``scale`` (gain name ->
@@ -461,6 +485,27 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
         sc.done()
         c.done()
         change = (at, scale)
+    goal_moves = None
+    if w.has("goal_moves"):
+        g = _Reader(w.source, "world.goal_moves", w.raw("goal_moves"))
+        every = g.number("every", positive=True)
+        if every >= duration:
+            g.fail(
+                f"every {every:g} s: the goal would never move within the run ({duration:g} s)",
+                "world.goal_moves.every",
+            )
+        points = g.raw("to", required=True)
+        if not isinstance(points, list) or not points:
+            g.fail("a list of points [x, y], at least one", "world.goal_moves.to")
+        pts = []
+        for j, p in enumerate(points):
+            ok = isinstance(p, (list, tuple)) and len(p) == 2
+            ok = ok and all(isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) for v in p)
+            if not ok:
+                g.fail(f"point {j}: expected [x, y] of finite numbers, got {p!r}", "world.goal_moves.to")
+            pts.append((float(p[0]), float(p[1])))
+        g.done()
+        goal_moves = (every, tuple(pts))
     dropout = w.number("dropout", 0.0, nonneg=True)
     if dropout >= 1.0:
         w.fail(f"a probability below 1, got {dropout:g}", "world.dropout")
@@ -473,7 +518,7 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
             "world.latency",
         )
     w.done()
-    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency, dropout, change)
+    return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency, dropout, change, goal_moves)
 
 
 def _estimation(e: _Reader, duration: float) -> EstimationSettings:
@@ -712,6 +757,8 @@ def world_overlay(s: Scenario) -> dict[str, Any]:
         out["dropout"] = w.dropout
     if w.change is not None:
         out["change"] = {"t": w.change[0], "scale": dict(w.change[1])}
+    if w.goal_moves is not None:
+        out["goal_moves"] = {"every": w.goal_moves[0], "to": [list(p) for p in w.goal_moves[1]]}
     if w.seed:
         out["seed"] = w.seed
     return out

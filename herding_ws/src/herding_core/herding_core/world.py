@@ -116,7 +116,7 @@ class World:
         sheep_lag: float = 0.0,
         latency: Latency | None = None,
         frame_period: float | None = None,
-        change: tuple[float, SheepModel] | None = None,
+        changes: list[tuple[float, SheepModel]] | None = None,
     ) -> None:
         self.state = WorldState(
             np.array(x_S, float).reshape(-1, 2), np.array(x_D, float).reshape(-1, 2), np.array(theta, float).reshape(-1)
@@ -138,19 +138,18 @@ class World:
             raise ValueError("a world with latency needs the period of its frames")
         self._start = _copy(self.state)
         self._captured: dict[int, WorldState] = {}
-        self.change = change  # (t, the herd's model from t on): world.change
+        self.changes = list(changes or [])  # (t, the herd's model from t on), in time order: world.change, goal_moves
 
     def advance(self, T: float, command: np.ndarray) -> None:
         """Integrate over T seconds. ``command``: (n, 2) velocities, or (n, 2) of (v, omega).
         With ``latency``, the integration stops at every capture time of a frame inside the
-        period and keeps the state there (``seen``); with ``change``, at the time the herd's gains
-        change."""
+        period and keeps the state there (``seen``); with ``changes``, at each time the herd
+        changes."""
         t0, t1 = self.t, self.t + T
         # the instants inside the period where the integration stops: the herd's change of gains
         # (world.change) and, with latency, every capture time of a frame (its state is kept)
         stops: list[tuple[float, int | None]] = []
-        if self.change is not None and t0 + 1e-9 < self.change[0] < t1 - 1e-9:
-            stops.append((self.change[0], None))
+        stops += [(t, None) for t, _ in self.changes if t0 + 1e-9 < t < t1 - 1e-9]
         if self.latency is not None:
             stops += [(tau, key) for key, tau in self._captures(t0, t1) if tau > t0 + 1e-9]  # at t0: kept before
         stops.sort(key=lambda s: s[0])
@@ -170,13 +169,12 @@ class World:
         for tau, key in stops:
             if tau >= t1 - 1e-9 and key is not None:
                 self._captured[key] = _copy(self.state)
-        if self.change is not None and abs(self.change[0] - t1) <= 1e-9:
+        if self.changes and abs(self.changes[0][0] - t1) <= 1e-9:
             self._switch()
 
     def _switch(self) -> None:
-        """world.change: the herd's gains change now."""
-        assert self.change is not None
-        self.model, self.change = self.change[1], None
+        """world.change, world.goal_moves: the herd changes now (its next change)."""
+        self.model = self.changes.pop(0)[1]
 
     def _captures(self, t0: float, t1: float) -> list[tuple[int, float]]:
         """(stamp, capture time) of the frames captured within [t0, t1], by capture time."""
@@ -258,7 +256,15 @@ def scenario_world(s: Scenario, theta0: ArrayLike, frame_period: float) -> World
     ``world``), from its start; ``frame_period`` (s): the spacing of the frames it publishes."""
     w = s.world
     latency = Latency(w.latency[0], w.latency[1], w.seed) if any(w.latency) else None
-    change = None if w.change is None else (w.change[0], s.world_sheep_model(changed=True))
     return World(
-        s.x_S0, s.x_D0, theta0, s.world_sheep_model(), s.zones, s.kinematics, w.sheep_lag, latency, frame_period, change
+        s.x_S0,
+        s.x_D0,
+        theta0,
+        s.world_sheep_model(),
+        s.zones,
+        s.kinematics,
+        w.sheep_lag,
+        latency,
+        frame_period,
+        s.world_models(),
     )
