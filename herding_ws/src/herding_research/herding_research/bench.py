@@ -21,6 +21,9 @@
 - live: what serving the run to a Foxglove client costs it.
 - predict: the predictive guard (robust.predict) through the graph at 20 Hz realtime: each
   dog's whole step at p50 / p99 beside the same step in-process.
+- soak: 5 v 5 through the graph at 20 Hz realtime for --minutes (30), the herd's goal moved
+  every --goal-every s: RSS and CPU per process, missed commands, the bag's size and whether it
+  reads (herding_research/soak.py).
 Speed goals are read off these figures; no test asserts them.
 """
 
@@ -1368,9 +1371,12 @@ def main() -> int:
     p.add_argument(
         "parts",
         nargs="*",
-        help="core, graph, transport, callbacks, dual_qos, realtime, scale, sparse, live, predict "
+        help="core, graph, transport, callbacks, dual_qos, realtime, scale, sparse, live, predict, soak "
         "(default: core, graph)",
     )
+    p.add_argument("--minutes", type=float, default=30.0, help="soak: minutes of wall time (realtime 20 Hz)")
+    p.add_argument("--goal-every", type=float, default=120.0, help="soak: seconds between the herd's goal moves")
+    p.add_argument("--soak-out", help="soak: keep the run's folder here")
     p.add_argument("--scale-sizes", default="20,50", help="n = m for the composed graph figures")
     p.add_argument("--controllers", default=",".join(CONTROLLERS), help="controllers of the realtime figures")
     p.add_argument("--compose", type=int, default=10, help="dogs per process in the scale figures")
@@ -1393,7 +1399,19 @@ def main() -> int:
     p.add_argument("--out", default=str(ROOT / "bench" / "results.json"))
     a = p.parse_args()
     a.parts = a.parts or ["core", "graph"]
-    parts = ("core", "graph", "transport", "callbacks", "dual_qos", "scale", "realtime", "sparse", "live", "predict")
+    parts = (
+        "core",
+        "graph",
+        "transport",
+        "callbacks",
+        "dual_qos",
+        "scale",
+        "realtime",
+        "sparse",
+        "live",
+        "predict",
+        "soak",
+    )
     unknown = sorted(set(a.parts) - set(parts))
     if unknown:
         p.error(f"unknown part(s) {', '.join(unknown)}: choose from {', '.join(parts)}")
@@ -1434,6 +1452,11 @@ def main() -> int:
         results["live"] = bench_live()
     if "predict" in a.parts:  # issue 14: the predictive guard's step in the graph
         results["predict"] = bench_predict()
+    if "soak" in a.parts:  # issue 36: a long run's memory, missed commands and bag
+        from herding_research.soak import print_soak, run_soak
+
+        results["soak"] = run_soak(a.minutes, a.goal_every, Path(a.soak_out) if a.soak_out else None)
+        print_soak(results["soak"])
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwritten: {out_path}")

@@ -29,6 +29,7 @@ from herding_sim.netns import LabNetwork
 from herding_sim.outputs import write_atomic
 
 STACK_WAIT = 0.5  # s a stuck process is given to write them before it is killed
+RESOURCE_EVERY = 10.0  # s of wall time between the samples of summary.json's ``resources``
 # What faulthandler's watchdog writes as it ends a process (run_node arms it for the DDS teardown,
 # process.TEARDOWN_TIMEOUT, after close() has written everything the node owes).
 WATCHDOG_MARK = re.compile(rb"Timeout \((\d+:\d\d:\d\d(?:\.\d+)?)\)!")
@@ -165,6 +166,13 @@ class Graph:
         self.cpu_first: tuple[float, dict[str, float]] | None = None  # (sim time, CPU s per process)
         self.cpu_last: tuple[float, dict[str, float]] | None = None
         self.network: dict | None = None  # --netns: the namespaces and the bytes on each link
+        # every RESOURCE_EVERY s of wall time: the simulated time, each process's RSS (MB) and CPU
+        # (s), and run.mcap's size (summary.json ``resources``: a long run's growth, scripts/bench soak)
+        self.resources: dict[str, list] = {"t": [], "wall_s": [], "bag_bytes": []}
+        self.rss_series: dict[str, list[float | None]] = {}
+        self.cpu_series: dict[str, list[float | None]] = {}
+        self._resources_at: float | None = None
+        self._wall0 = time.monotonic()
 
     def sample_memory(self, sim_time: float | None = None) -> None:
         """Peak resident memory of every node process (Linux /proc), MB; and, once frames flow
@@ -172,11 +180,12 @@ class Graph:
         at the latest, for the CPU each costs per frame (``cpu_per_frame_ms``)."""
         tick = os.sysconf("SC_CLK_TCK")
         cpu: dict[str, float] = {}
+        rss: dict[str, float] = {}
         for p in self.procs:
             try:
                 for line in Path(f"/proc/{p.popen.pid}/status").read_text().splitlines():
                     if line.startswith("VmRSS:"):
-                        mb = int(line.split()[1]) / 1024.0
+                        rss[p.name] = mb = int(line.split()[1]) / 1024.0
                         self.peak_rss_mb[p.name] = max(self.peak_rss_mb.get(p.name, 0.0), mb)
                 stat = Path(f"/proc/{p.popen.pid}/stat").read_text().rsplit(")", 1)[1].split()
                 cpu[p.name] = (int(stat[11]) + int(stat[12])) / tick
@@ -186,6 +195,25 @@ class Graph:
             if self.cpu_first is None:
                 self.cpu_first = (sim_time, cpu)
             self.cpu_last = (sim_time, cpu)
+            now = time.monotonic()
+            if self._resources_at is None or now - self._resources_at >= RESOURCE_EVERY - 0.05:
+                self._resources_at = now
+                self._sample_resources(sim_time, now, rss, cpu)
+
+    def _sample_resources(self, sim_time: float, now: float, rss: dict[str, float], cpu: dict[str, float]) -> None:
+        r = self.resources
+        k = len(r["t"])
+        r["t"].append(round(sim_time, 3))
+        r["wall_s"].append(round(now - self._wall0, 3))
+        try:
+            r["bag_bytes"].append((self.out / "run.mcap").stat().st_size)
+        except OSError:
+            r["bag_bytes"].append(None)
+        for name in {p.name for p in self.procs}:
+            for series, now_value, digits in ((self.rss_series, rss, 1), (self.cpu_series, cpu, 2)):
+                column = series.setdefault(name, [None] * k)
+                v = now_value.get(name)
+                column.append(None if v is None else round(v, digits))
 
     def cpu_per_frame_ms(self) -> dict[str, float] | None:
         """Each process's CPU (ms) per control frame between the first and the latest sample of
@@ -623,6 +651,7 @@ def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> di
     summary["processes"] = {p.name: p.popen.returncode for p in g.procs}
     summary["peak_rss_mb"] = {k: round(v, 1) for k, v in g.peak_rss_mb.items()}
     summary["cpu_per_frame_ms"] = g.cpu_per_frame_ms()
+    summary["resources"] = {"every_s": RESOURCE_EVERY, **g.resources, "rss_mb": g.rss_series, "cpu_s": g.cpu_series}
     summary["ros_domain_id"] = int(g.env["ROS_DOMAIN_ID"])
     if g.network is not None:
         summary["network"] = g.network

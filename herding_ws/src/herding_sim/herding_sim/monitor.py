@@ -63,6 +63,7 @@ from herding_sim.outputs import (
     write_summary,
 )
 from herding_sim.param_table import MONITOR
+from herding_sim.runlog import RunLog
 
 # Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
 # reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
@@ -135,16 +136,12 @@ class Monitor(HerdingNode):
         self._csv = csv.writer(self._csv_fh)
         self._csv.writerow(["t", "body", "x", "y", "yaw"])
         self._csv_fh.flush()
-        self.t: list[float] = []
-        self.keys: list[int] = []
-        self.yaws: list[np.ndarray] = []
-        self.x: list[np.ndarray] = []
-        self.h: list[np.ndarray] = []
+        # the frames and commands, on disk as they come (the summary's and the figures' input)
+        h_size = len(self.sheep) * len(s.zone_radii)
+        self.log = RunLog(self.out / ".runlog", len(self.frames.names), h_size)
         self.breach_log = BreachLog(s)  # who got in, when: drawn in the scene (summary.json has the same)
         self.inside = np.zeros(len(self.sheep), dtype=bool)  # which sheep the last frame shows inside a zone
         self.scene_key: int | None = None  # the frame of the last scene drawn
-        self.speeds: dict[int, np.ndarray] = {}
-        self.commands: list[CommandRecord] = []  # one per dog status: the summary's input
         self.stale_frames = 0  # frames completed without some body's pose (faults)
         self.fault_events: list[dict] = []
         self.first_wall: float | None = None
@@ -287,7 +284,7 @@ class Monitor(HerdingNode):
     def take_overtaken(self) -> None:
         """The partial frames a newer frame overtook before their wait was over: recorded first, each
         with the poses it had (a body it lacked: no row, its last position for the breach check)."""
-        for frame in self.frames.take_overtaken(self.x[-1] if self.x else None):
+        for frame in self.frames.take_overtaken(self.log.recent[-1][2] if self.log.recent else None):
             self.stale_frames += 1
             self.on_frame(frame)
 
@@ -305,7 +302,7 @@ class Monitor(HerdingNode):
         (JSON, replaced whole), for the launcher to wait on at the end of a run: written once
         frames have stopped for RECORDED_PERIOD (while they flow nobody reads it, and a write costs
         CPU)."""
-        text = json.dumps({"frame": self.t[-1] if self.t else None, "status": self.status_t, "statuses": self.status_n})
+        text = json.dumps({"frame": self.log.last_t, "status": self.status_t, "statuses": self.status_n})
         if text != self._recorded:
             self._recorded = text
             write_atomic(self.out / "recorded", text)
@@ -324,16 +321,12 @@ class Monitor(HerdingNode):
             self.first_wall = now
         self.last_wall = now
         m = len(self.sheep)
-        self.h.append(hdef(frame.x[:m], self.zones, self.scenario.r))
+        self.log.add_frame(frame.t, frame.key, frame.x, frame.yaw, hdef(frame.x[:m], self.zones, self.scenario.r))
         before = len(self.breach_log)
         self.inside = self.breach_log.add(frame.t, frame.x[:m])
         if len(self.breach_log) > before:  # a sheep seen inside a zone for the first time: say so now
             for e in self.breach_log.entries()[before:]:
                 self.get_logger().warning(f"breach: {e['sheep']} is inside zone {e['zone']} at t = {e['t_in']:.2f} s")
-        self.t.append(frame.t)
-        self.keys.append(frame.key)
-        self.x.append(frame.x)
-        self.yaws.append(frame.yaw)
         yaw = frame.yaw
         for j, name in enumerate(self.frames.names):
             if name in frame.stale:
@@ -355,7 +348,8 @@ class Monitor(HerdingNode):
         """Name each writer that does not belong (``WriterWatch``) once, as a fault event."""
         for topic, event in self.writers.check():
             self.get_logger().warning(event)
-            self.fault_events.append({"t": round(self.t[-1], 4) if self.t else 0.0, "topic": topic, "event": event})
+            t = self.log.last_t
+            self.fault_events.append({"t": round(t, 4) if t is not None else 0.0, "topic": topic, "event": event})
 
     def on_status(self, msg: StatusFields | None) -> None:
         if msg is None:
@@ -368,7 +362,7 @@ class Monitor(HerdingNode):
         for e in msg.events:
             self.fault_events.append({"t": round(key * 1e-9, 4), "dog": msg.dog, "event": e})
         met = None if msg.barrier_met == DogStatus.BARRIER_UNKNOWN else msg.barrier_met == DogStatus.BARRIER_MET
-        self.commands.append(
+        self.log.add_command(
             CommandRecord(
                 step=key,
                 dog=k,
@@ -389,8 +383,6 @@ class Monitor(HerdingNode):
             self.herd.setdefault(key, (msg.herd_estimate, msg.herd_std))
         self.status_t[msg.dog] = max(self.status_t.get(msg.dog, -1.0), round(key * 1e-9, 6))
         self.status_n[msg.dog] = self.status_n.get(msg.dog, 0) + 1
-        speeds = self.speeds.setdefault(key, np.zeros(len(self.dogs)))
-        speeds[k] = msg.commanded_speed
         self.assigned[msg.dog] = list(msg.assigned_sheep)
 
     # -- markers --------------------------------------------------------------------------
@@ -401,7 +393,7 @@ class Monitor(HerdingNode):
         where each sheep that got in was first seen inside. Stamped with the frame. ``final``: the
         last frame's scene, into the bag only (the node is closing: its topic may be gone)."""
         s = self.scenario
-        key = self.keys[-1] if self.keys and not static_only else 0
+        key = self.log.last_key if self.log.recent and not static_only else 0
         marks: list[Mark] = []
         ring = np.linspace(0.0, 2.0 * np.pi, 49)
         for z, (c, R) in enumerate(zip(s.zone_centers, s.zone_radii, strict=True)):
@@ -410,10 +402,10 @@ class Monitor(HerdingNode):
             buffer = np.column_stack([c[0] + rb * np.cos(ring), c[1] + rb * np.sin(ring)])
             marks.append(Mark("buffers", z, LINE_STRIP, (0.2, 0.7, 0.3, 0.8), (0.01, 0.0, 0.0), points=buffer))
         marks.append(Mark("goal", 0, SPHERE, (0.55, 0.0, 0.0, 0.9), (0.12, 0.12, 0.12), tuple(s.goal)))
-        if not static_only and self.x:
+        if not static_only and self.log.recent:
             m = len(self.sheep)
-            x, yaw = self.x[-1], self.yaws[-1]
-            trail = np.array(self.x[-60:])[::-3][::-1]  # the last 60 frames (3 s at 20 Hz), every 3rd
+            x, yaw = self.log.recent[-1][2:]
+            trail = np.array([r[2] for r in self.log.recent])[::-3][::-1]  # the last 3 s at 20 Hz, every 3rd
             for j, name in enumerate(self.frames.names):
                 rgba = (
                     (0.15, 0.4, 0.85, 1.0)
@@ -458,19 +450,21 @@ class Monitor(HerdingNode):
             self.live.send(MARKERS_TOPIC, MARKERS_TYPE, raw, key)
 
     # -- end ------------------------------------------------------------------------------
-    def summary(self) -> dict:
+    def summary(self, frames: np.ndarray, commands: list[CommandRecord]) -> dict:
+        """The run summary from the whole run (``RunLog.frames``, ``RunLog.commands``)."""
         s = self.scenario
         m = len(self.sheep)
-        x = np.array(self.x).reshape(len(self.t), len(self.frames.names), 2)
-        sim_time = self.t[-1] if self.t else 0.0
-        completed = bool(self.t) and sim_time >= s.duration - 0.5 * s.dt
+        t = frames["t"].tolist()
+        x = frames["x"]
+        sim_time = t[-1] if t else 0.0
+        completed = bool(t) and sim_time >= s.duration - 0.5 * s.dt
         return summarize(
             s,
             "ros",
-            self.t,
+            t,
             x[:, :m],
             x[:, m:],
-            self.commands,
+            commands,
             "completed" if completed else self.ended_by,
             (self.last_wall - self.first_wall) if self.first_wall is not None else 0.0,
             fault_events=self.fault_events,
@@ -488,43 +482,48 @@ class Monitor(HerdingNode):
             return
         self.closed = True
         if self.bag is not None:
-            if self.keys and self.scene_key != self.keys[-1]:
+            if self.log.recent and self.scene_key != self.log.last_key:
                 self.publish_markers(final=True)  # the bag's last scene is the run's last frame
             self.bag.close()
         if self.live is not None:
             self.get_logger().info(f"live view: {self.live.sent} messages sent, {self.scenes} scenes built")
             self.live.close()
         self._csv_fh.close()
-        summary = self.summary()
+        frames, commands = self.log.frames(), self.log.commands()
+        summary = self.summary(frames, commands)
         outputs = ["summary.json", "trajectory.csv"] + (["run.mcap"] if self.bag is not None else [])
         # the learnt herd after frames 0 .. K-1 (those commanded for), as an in-process run records it
-        acted = set(self.keys[:-1])
+        keys, t, h = frames["key"].tolist(), frames["t"].tolist(), frames["h"]
+        acted = set(keys[:-1])
         herd = sorted((key, v) for key, v in self.herd.items() if key in acted)
         if herd:
             t_herd = [key * 1e-9 for key, _ in herd]
             write_herd(self.out / "herd.csv", t_herd, [v for _, (v, _) in herd], [sd for _, (_, sd) in herd])
             outputs.append("herd.csv")
-        if len(self.t) > 1 and self.plots:
+        if len(t) > 1 and self.plots:
             m = len(self.sheep)
-            x = np.array(self.x)
+            x = frames["x"]
             # commanded speeds in answer to frames 0 .. K-1, NaN where no status was heard
+            by_key: dict[int, np.ndarray] = {}
+            for c in commands:
+                by_key.setdefault(c.step, np.zeros(len(self.dogs)))[c.dog] = c.speed_asked
             nan = np.full(len(self.dogs), np.nan)
-            speeds = np.array([self.speeds.get(k, nan) for k in self.keys[:-1]])
+            speeds = np.array([by_key.get(k, nan) for k in keys[:-1]])
             try:
                 plots = plot_run(
                     self.out,
                     self.scenario,
-                    self.t,
+                    t,
                     x[:, :m],
                     x[:, m:],
-                    self.h,
+                    h.reshape(len(t), m, -1),
                     speeds,
                     "  (BREACHED)" if summary["breached"] else "",
                 )
-                yaw = np.array(self.yaws)[:, m:] if self.yaws else None
-                plots.append(plot_snapshots(self.out, self.scenario, self.t, x[:, :m], x[:, m:], yaw))
+                yaw = frames["yaw"][:, m:]
+                plots.append(plot_snapshots(self.out, self.scenario, t, x[:, :m], x[:, m:], yaw))
                 if self.animate:
-                    plots.append(animate_run(self.out, self.scenario, self.t, x[:, :m], x[:, m:]))
+                    plots.append(animate_run(self.out, self.scenario, t, x[:, :m], x[:, m:]))
                 if herd:
                     values = [v for _, (v, _) in herd]
                     stds = [sd for _, (_, sd) in herd]
@@ -534,6 +533,7 @@ class Monitor(HerdingNode):
                 summary["plot_error"] = str(e)
         summary["outputs"] = outputs
         write_summary(self.out / "summary.json", summary)
+        self.log.close()  # run.mcap and trajectory.csv hold the run
 
 
 def main() -> None:

@@ -22,6 +22,8 @@ from __future__ import annotations
 import json
 import math
 import time
+from array import array
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -53,7 +55,7 @@ RESEND_FIRST = 0.5  # s between re-sends of frame 0 until every live dog has ans
 SENT_KEPT = 256  # frames whose send time is kept, for the answers' latency
 
 
-def latency_figures(seconds: list[float]) -> dict[str, float | int | None]:
+def latency_figures(seconds: Sequence[float]) -> dict[str, float | int | None]:
     """p50, p99 and max (ms) of latencies given in seconds, and how many (None where there are none)."""
     if not seconds:
         return {"p50": None, "p99": None, "max": None, "n": 0}
@@ -153,7 +155,7 @@ class SheepSim(HerdingNode):
         # dog's first command answering it, as the simulator (the robots' side) receives them:
         # the latency of the whole loop, dog and bridge included, whoever records the run.
         self.sent_at: dict[int, float] = {}
-        self.answer_latency: list[float] = []
+        self.answer_latency = array("d")  # 8 bytes each, not a list's 32: an hours-long run keeps them all
         self._answered_key: dict[int, int] = {}
         self.resend = lambda: None
         self.mocap_frames = 0  # pose frames published (a re-sent frame 0 counts once)
