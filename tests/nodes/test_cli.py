@@ -122,8 +122,9 @@ def test_the_run_summary_counts_the_frames_the_monitor_never_took_in(tmp_path):
 
     s = load_scenario(SCENARIOS / "paper_2v2.yaml")
     g = SimpleNamespace(
-        events=[], procs=[], peak_rss_mb={}, cpu_per_frame_ms=lambda: None, env={"ROS_DOMAIN_ID": "7"}, network=None
-    )
+        events=[], procs=[], peak_rss_mb={}, cpu_per_frame_ms=lambda: None, env={"ROS_DOMAIN_ID": "7"}, network=None,
+        resources_summary=lambda: {},
+    )  # fmt: skip
     (tmp_path / "summary.json").write_text(json.dumps({"frames": 794, "breached": False}))
     (tmp_path / "sim_summary.json").write_text(json.dumps({"frames": 801, "mocap_frames": 801}))
     assert _merge(tmp_path, s, "completed", g, 1.0)["frames_not_recorded"] == 7

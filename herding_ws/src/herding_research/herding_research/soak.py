@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 GROWTH_GOAL_MB = 10.0  # RSS growth per process after the first minute
-LINEAR_GOAL = 0.10  # the bag's growth rate in the second half within 10 % of the first half's
+LINEAR_GOAL = 0.10  # the bag's growth rate in the last third within 10 % of the first third's
 FIRST_MINUTE = 60.0  # s of simulated time before which a process's memory is still settling
 
 
@@ -75,7 +75,7 @@ def soak_figures(summary: dict, bag: dict) -> dict:
             "cpu_per_frame_ms": (summary.get("cpu_per_frame_ms") or {}).get(name),
         }
     size = [(float(t[k]), b) for k in later for b in [(res.get("bag_bytes") or [])[k]] if b is not None]
-    rates = _half_rates(size)
+    rates = _third_rates(size)
     sim = summary.get("simulator") or {}
     growth = [p["rss_growth_mb"] for p in procs.values() if p["rss_growth_mb"] is not None]
     out = {
@@ -95,23 +95,25 @@ def soak_figures(summary: dict, bag: dict) -> dict:
         "no missed command": out["missed_commands"] == 0,
         f"RSS growth <= {GROWTH_GOAL_MB:g} MB per process after the first minute": bool(growth)
         and max(growth) <= GROWTH_GOAL_MB,
-        f"bag size linear in time (rate within {LINEAR_GOAL:.0%} half to half)": rates["linear"],
+        f"bag size linear in time (rate within {LINEAR_GOAL:.0%}, first third to last)": rates["linear"],
         "bag opens in the standard reader": bool(bag.get("readable")),
     }
     return out
 
 
-def _half_rates(size: list[tuple[float, int]]) -> dict:
-    """The bag's growth (bytes/s) over the first and the second half of the samples after the
-    first minute; linear when they are within LINEAR_GOAL of each other."""
-    if len(size) < 5:
-        return {"first_half": None, "second_half": None, "linear": False}
+def _third_rates(size: list[tuple[float, int]]) -> dict:
+    """The bag's growth (bytes/s) over the first and the last third of the samples after the first
+    minute; linear when they are within LINEAR_GOAL of each other. (Its messages come at a fixed
+    rate; the bytes vary with what zstd makes of them, a herd at work against one at rest, so
+    the thirds must span several of the goal's moves.)"""
+    if len(size) < 7:
+        return {"first_third": None, "last_third": None, "linear": False}
     t, b = np.array([s[0] for s in size]), np.array([s[1] for s in size], dtype=float)
-    mid = len(t) // 2
-    r1 = (b[mid] - b[0]) / (t[mid] - t[0])
-    r2 = (b[-1] - b[mid]) / (t[-1] - t[mid])
+    a, z = len(t) // 3, len(t) - 1 - len(t) // 3
+    r1 = (b[a] - b[0]) / (t[a] - t[0])
+    r2 = (b[-1] - b[z]) / (t[-1] - t[z])
     ok = bool(r1 > 0 and r2 > 0 and abs(r2 - r1) <= LINEAR_GOAL * r1)
-    return {"first_half": round(float(r1), 1), "second_half": round(float(r2), 1), "linear": ok}
+    return {"first_third": round(float(r1), 1), "last_third": round(float(r2), 1), "linear": ok}
 
 
 def run_soak(minutes: float, goal_every: float = 120.0, out: Path | None = None) -> dict:
@@ -151,8 +153,8 @@ def print_soak(f: dict) -> None:
         )
     bag, rates = f["bag"], f["bag_bytes_per_s"]
     print(f"  run.mcap: {bag.get('bytes', 0) / 1e6:.1f} MB, readable {bag.get('readable')}, "
-          f"{bag.get('messages')} messages; growing {_num(rates['first_half'])}, "
-          f"then {_num(rates['second_half'])} bytes/s")  # fmt: skip
+          f"{bag.get('messages')} messages; growing {_num(rates['first_third'])}, "
+          f"at the end {_num(rates['last_third'])} bytes/s")  # fmt: skip
     for goal, met in f["goals"].items():
         print(f"  goal: {goal}: {'met' if met else 'NOT met'}")
 

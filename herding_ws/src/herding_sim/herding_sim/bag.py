@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ament_index_python.packages import get_package_share_directory
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 from rosidl_adapter.parser import parse_message_string
 
 _SEP = "=" * 80
@@ -54,7 +54,15 @@ class BagWriter:
     def __init__(self, path: Path, chunk_size: int = 64 * 1024):
         self.path = Path(path)
         self._fh = self.path.open("wb")
-        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        # No message indexes (optional in MCAP: readers find messages through the chunk indexes):
+        # the writer keeps every chunk's index until the end, and with one offset per channel in it
+        # a chunk's index cost 3 KB, 0.45 MB a minute at 5 v 5 (scripts/bench soak); without them, 0.2 KB.
+        self._writer = Writer(
+            self._fh,
+            chunk_size=chunk_size,
+            compression=CompressionType.ZSTD,
+            index_types=IndexType.ALL & ~IndexType.MESSAGE,
+        )
         self._writer.start(profile="ros2", library="herding_sim")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}

@@ -200,6 +200,10 @@ class Graph:
                 self._resources_at = now
                 self._sample_resources(sim_time, now, rss, cpu)
 
+    def resources_summary(self) -> dict:
+        """summary.json's ``resources``: the samples of ``sample_memory``, every RESOURCE_EVERY s."""
+        return {"every_s": RESOURCE_EVERY, **self.resources, "rss_mb": self.rss_series, "cpu_s": self.cpu_series}
+
     def _sample_resources(self, sim_time: float, now: float, rss: dict[str, float], cpu: dict[str, float]) -> None:
         r = self.resources
         k = len(r["t"])
@@ -651,7 +655,7 @@ def _merge(out: Path, scenario: Scenario, how: str, g: Graph, wall: float) -> di
     summary["processes"] = {p.name: p.popen.returncode for p in g.procs}
     summary["peak_rss_mb"] = {k: round(v, 1) for k, v in g.peak_rss_mb.items()}
     summary["cpu_per_frame_ms"] = g.cpu_per_frame_ms()
-    summary["resources"] = {"every_s": RESOURCE_EVERY, **g.resources, "rss_mb": g.rss_series, "cpu_s": g.cpu_series}
+    summary["resources"] = g.resources_summary()
     summary["ros_domain_id"] = int(g.env["ROS_DOMAIN_ID"])
     if g.network is not None:
         summary["network"] = g.network
