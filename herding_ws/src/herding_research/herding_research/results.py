@@ -1755,6 +1755,10 @@ def render(data: dict) -> str:
         from herding_research.realism import render_realism
 
         doc += render_realism(data["realism"])
+    if "soak" in data:
+        from herding_research.soak import render_soak
+
+        doc += render_soak(data["soak"])
     doc += render_reading(data)
     doc += [f"_Generated in {data['seconds']:.0f} s._", ""]
     return "\n".join(doc)
@@ -1789,6 +1793,15 @@ def update_section(
         data[section], render_one, title = sparse_data(), render_sparse, SPARSE_TITLE
     elif section == "graph":
         data[section], render_one, title = graph_data(ROOT / "bench" / "results.json"), render_graph, GRAPH_TITLE
+    elif section == "soak":
+        from herding_research import soak
+
+        bench = json.loads((ROOT / "bench" / "results.json").read_text())
+        if "soak" not in bench:
+            print("results: --section soak renders scripts/bench soak's figures: run that first", file=sys.stderr)
+            return 2
+        data[section] = {**bench["soak"], "date": bench.get("dates", {}).get("soak")}
+        render_one, title = soak.render_soak, soak.TITLE
     elif section == "realism":
         from herding_research import realism
 
@@ -1840,12 +1853,13 @@ def main() -> int:
     p.add_argument("--predict-runs", type=int, default=300, help="seeded starts per configuration, predict section")
     p.add_argument(
         "--section",
-        choices=("library", "sparse", "predict", "witness", "graph", "realism"),
+        choices=("library", "sparse", "predict", "witness", "graph", "realism", "soak"),
         help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md "
         "(library: the scenario library's runs, and the reading of them at the end; witness: a witness searched "
         "for on every start every mode of a predict configuration breached, into the predict section; "
         "graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals; "
-        "realism: worlds unlike the model, the herd fixed, learnt online or known, resumed from WORK/realism/)",
+        "realism: worlds unlike the model, the herd fixed, learnt online or known, resumed from WORK/realism/; "
+        "soak: render the figures scripts/bench soak measured into bench/results.json)",
     )
     p.add_argument("--realism-runs", type=int, default=300, help="realism section: starts per row (R2: a third)")
     p.add_argument("--rows", help="realism section: the rows to sweep now, comma-separated (R1, R2, R3; default all)")

@@ -161,3 +161,51 @@ def print_soak(f: dict) -> None:
 
 def _num(v: float | None) -> str:
     return "-" if v is None or (isinstance(v, float) and math.isnan(v)) else f"{v:g}"
+
+
+TITLE = "## A long day in the arena: the 30-minute soak"
+
+
+def render_soak(f: dict) -> list[str]:
+    """RESULTS.md's soak section from ``scripts/bench soak``'s figures (bench/results.json)."""
+    met = lambda ok: "yes" if ok else "**no**"  # noqa: E731
+    bag, rates = f["bag"], f["bag_bytes_per_s"]
+    lines = [
+        TITLE,
+        "",
+        f"`scripts/bench soak --minutes {f['minutes']:g}` ({f.get('date', 'date not recorded')}): 5 dogs v 5 sheep, "
+        "approach 1 robust (dogs 0.8, sheep 0.2 m/s), the whole graph (12 processes) at 20 Hz of wall time, the "
+        f"herd's goal moved every {f['goal_every_s']:g} s (`world.goal_moves`: out of the zone, and into it "
+        f"again) so that the dogs keep working. {f['frames']} frames, {f['fault_events']} fault events, "
+        f"breached: {f['breached']}.",
+        "",
+        "| goal (issue 36) | measured | met |",
+        "|---|---|---|",
+        f"| no missed command | {f['missed_commands']} missed | {met(f['missed_commands'] == 0)} |",
+        f"| RSS growth <= {GROWTH_GOAL_MB:g} MB per process after the first minute | at most "
+        f"{_num(f['max_rss_growth_mb'])} MB | {met(f['goals'][next(k for k in f['goals'] if k.startswith('RSS'))])} |",
+        f"| bag size linear in time | {_num(rates['first_third'])} bytes/s in the first third, "
+        f"{_num(rates['last_third'])} in the last | {met(rates['linear'])} |",
+        f"| the bag opens in the standard reader | {bag.get('bytes', 0) / 1e6:.1f} MB, "
+        f"{bag.get('messages')} messages read by `mcap.reader` | {met(bag.get('readable'))} |",
+        "",
+        "| process | RSS after 1 min (MB) | RSS at the end (MB) | growth (MB) | CPU (s) | CPU a frame (ms) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, p in f["processes"].items():
+        lines.append(
+            f"| {name} | {_num(p['rss_first_minute_mb'])} | {_num(p['rss_end_mb'])} | {_num(p['rss_growth_mb'])} | "
+            f"{_num(p['cpu_s'])} | {_num(p['cpu_per_frame_ms'])} |"
+        )
+    lines += [
+        "",
+        "Before this was measured, the monitor kept every frame and every status in Python lists and the MCAP "
+        "writer kept a message index per channel for every chunk until the end: together about 3.7 MB a minute "
+        "at 5 v 5 (a 2-minute soak: the monitor +3.2 MB after its first minute; the chunk indexes alone "
+        "0.45 MB a minute). The monitor now keeps its run on disk as it comes (`herding_sim/runlog.py`) and "
+        "run.mcap carries no message indexes (optional in MCAP: readers go by the chunk indexes). The bag's "
+        "bytes follow what zstd makes of the messages, which come at a fixed rate: a herd at work compresses "
+        "less well than one at rest.",
+        "",
+    ]
+    return lines
