@@ -24,7 +24,7 @@ FIRST_MINUTE = 60.0  # s of simulated time before which a process's memory is st
 def soak_scenario(minutes: float, goal_every: float = 120.0) -> dict:
     """The soak's scenario: the benchmarks' 5 v 5 (the goal in the zone) with the herd's goal
     moved every ``goal_every`` s, out of the zone and back."""
-    from herding_research.bench import make_robust, nvn_scenario
+    from herding_research.bench_scenarios import make_robust, nvn_scenario
 
     data = nvn_scenario(5, "one_to_one", 60.0 * minutes)
     make_robust(data)
