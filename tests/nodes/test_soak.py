@@ -1,13 +1,16 @@
 """A 2-minute soak through the whole graph at 20 Hz realtime (issue 36; the 30-minute figures are
 `scripts/bench soak`, docs/RESULTS.md): no missed command, no process's memory growing, and a bag
-the standard MCAP reader opens whole."""
+the standard MCAP reader opens whole.
+
+Not in the default suite (it runs for minutes, and the suite must stay well inside CI's 15):
+`scripts/stress`, or `scripts/test -m stress`."""
 
 import pytest
 from test_graph import isolated  # noqa: F401 - the fixture: a DDS domain of its own
 
 from herding_research.soak import GROWTH_GOAL_MB, run_soak
 
-pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytestmark = [pytest.mark.ros, pytest.mark.slow, pytest.mark.stress]
 
 
 @pytest.mark.usefixtures("isolated")
