@@ -34,16 +34,24 @@ class WriterWatch:
         self.setpoints = list(setpoints)
         self.single = list(single)
         self.reported: set[tuple[str, str]] = set()  # (topic, node) already named
+        # dog -> the nodes seen writing its /<dog>/alive; topic -> the nodes seen writing it (kept once gone)
+        self.owners: dict[str, set[str]] = {}
+
+    def writers(self, topic: str) -> list[Any]:
+        """The topic's writers whose node the graph already knows (an endpoint is seen before its
+        node's name: such a writer is judged at a later look)."""
+        return [i for i in self.node.get_publishers_info_by_topic(topic) if not i.node_name.startswith("_NODE_")]
 
     def check(self) -> list[tuple[str, str]]:
         """(topic, event) for each writer not seen before that does not belong."""
         out = []
         for dog in self.setpoints:
             topic = setpoint_topic(dog)
-            own = {node_path(i) for i in self.node.get_publishers_info_by_topic(alive_topic(dog))}
-            if not own:  # the dog's controller not seen yet (or gone): whose the setpoint is, is unknown
+            own = self.owners.setdefault(dog, set())
+            own.update(node_path(i) for i in self.writers(alive_topic(dog)))
+            if not own:  # the dog's controller not seen yet: whose the setpoint is, is unknown
                 continue
-            for info in self.node.get_publishers_info_by_topic(topic):
+            for info in self.writers(topic):
                 who = node_path(info)
                 if who in own or (topic, who) in self.reported:
                     continue
@@ -51,7 +59,9 @@ class WriterWatch:
                 mine = ", ".join(sorted(own))
                 out.append((topic, f"a writer that does not belong on {topic}: node {who} (the dog's own: {mine})"))
         for topic in self.single:
-            writers = sorted({node_path(i) for i in self.node.get_publishers_info_by_topic(topic)})
+            seen = self.owners.setdefault(topic, set())  # every node seen writing it (a writer gone counts)
+            seen.update(node_path(i) for i in self.writers(topic))
+            writers = sorted(seen)
             if len(writers) > 1 and any((topic, w) not in self.reported for w in writers):
                 self.reported.update((topic, w) for w in writers)
                 out.append((topic, f"{len(writers)} writers on {topic}, which one should write: {', '.join(writers)}"))

@@ -319,6 +319,7 @@ class Monitor(HerdingNode):
         now = time.monotonic()
         if self.first_wall is None:
             self.first_wall = now
+            self.check_writers()  # the graph is whole at frame 0 (the simulator waited for it)
         self.last_wall = now
         m = len(self.sheep)
         self.log.add_frame(frame.t, frame.key, frame.x, frame.yaw, hdef(frame.x[:m], self.zones, self.scenario.r))
@@ -489,6 +490,10 @@ class Monitor(HerdingNode):
             self.get_logger().info(f"live view: {self.live.sent} messages sent, {self.scenes} scenes built")
             self.live.close()
         self._csv_fh.close()
+        try:  # a last look at who writes: a short run may have ended between two
+            self.check_writers()
+        except Exception as e:
+            self.get_logger().warning(f"no last look at the writers: {e}")
         frames, commands = self.log.frames(), self.log.commands()
         summary = self.summary(frames, commands)
         outputs = ["summary.json", "trajectory.csv"] + (["run.mcap"] if self.bag is not None else [])
