@@ -20,12 +20,13 @@ from herding_core.starts import Ranges, random_scenario
 pytestmark = pytest.mark.ros  # starts DDS participants
 
 
-def _scenario(tmp_path, controller="one_to_one", seed=100, n_dogs=3, n_sheep=3, duration=6.0, mode="robust"):
-    data = random_scenario(
-        Ranges(n_dogs=n_dogs, n_sheep=n_sheep, mode=mode, max_speed=0.8, sheep_max_speed=0.2, duration=duration),
-        controller,
-        seed,
-    )
+def _scenario(
+    tmp_path, controller="one_to_one", seed=100, n_dogs=3, n_sheep=3, duration=6.0, mode="robust",
+    kinematics="single_integrator",
+):  # fmt: skip
+    ranges = Ranges(n_dogs=n_dogs, n_sheep=n_sheep, mode=mode, max_speed=0.8, sheep_max_speed=0.2, duration=duration,
+                    kinematics=kinematics)  # fmt: skip
+    data = random_scenario(ranges, controller, seed)
     f = tmp_path / f"{controller}_{seed}.yaml"
     f.write_text(yaml.safe_dump(data))
     return f

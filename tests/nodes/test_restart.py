@@ -8,10 +8,7 @@ first command answers the current frame. In lockstep the run is the same run twi
 
 import numpy as np
 import pytest
-import yaml
 from test_faults import _bag, _scenario, frames_of, herd_run
-
-from herding_core.starts import Ranges, random_scenario
 
 pytestmark = pytest.mark.ros  # starts DDS participants
 
@@ -26,6 +23,16 @@ def _stamp(m) -> float:
 
 def _trajectory(out) -> list[list[str]]:
     return [r.split(",") for r in (out / "trajectory.csv").read_text().splitlines()[1:]]
+
+
+def _still_while_gone_then_driven(out) -> None:
+    """dog_1's robot stands still from the kill to the restart, and is driven again after it."""
+    rows = _trajectory(out)
+    dog_1 = {round(float(t), 6): (float(x), float(y)) for t, b, x, y, _ in rows if b == "dog_1"}
+    gone = np.array([xy for t, xy in dog_1.items() if T_KILL <= t <= T_BACK])
+    moved = np.array([xy for t, xy in dog_1.items() if T_BACK <= t <= T_BACK + 0.5])
+    assert len(gone) >= 25 and np.ptp(gone, axis=0).max() < 1e-12
+    assert np.ptp(moved, axis=0).max() > 1e-3
 
 
 @pytest.mark.parametrize("controller", ["one_to_one", "centralized", "dual_subgradient"])
@@ -67,35 +74,18 @@ def test_a_restarted_dog_rejoins_the_herd_and_the_run_is_the_same_twice(controll
                 d: sorted(m.neighbours) for d, m in last_before.items()
             }
         # its robot stands still while it is gone, and is driven again once it is back
-        rows = _trajectory(out)
-        dog_1 = {round(float(t), 6): (float(x), float(y)) for t, b, x, y, _ in rows if b == "dog_1"}
-        gone = np.array([xy for t, xy in dog_1.items() if T_KILL <= t <= T_BACK])
-        moved = np.array([xy for t, xy in dog_1.items() if T_BACK <= t <= T_BACK + 0.5])
-        assert len(gone) >= 25 and np.ptp(gone, axis=0).max() < 1e-12
-        assert np.ptp(moved, axis=0).max() > 1e-3
+        _still_while_gone_then_driven(out)
         runs.append((out / "trajectory.csv").read_text())
     assert runs[0] == runs[1]  # lockstep: the same run twice, the restart included
 
 
 def test_a_restarted_bridge_stops_its_robot_while_gone_and_drives_it_again(tmp_path):
-    data = random_scenario(
-        Ranges(n_dogs=3, n_sheep=3, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=4.0,
-               kinematics="unicycle"),
-        "one_to_one",
-        100,
-    )  # fmt: skip
-    f = tmp_path / "unicycle.yaml"
-    f.write_text(yaml.safe_dump(data))
+    f = _scenario(tmp_path, duration=4.0, kinematics="unicycle")
     code, text, summary, out = herd_run(tmp_path, f, "--restart", f"dog_1_bridge@{T_KILL:g}:{T_BACK:g}")
     assert code == 0, text
     assert summary["ended"] == "completed" and summary["frames"] == frames_of(f)
     assert f"fault injected: dog_1_bridge started again at t = {T_BACK:.2f} s" in summary["events"]
     assert not summary["fault_events"]  # the controllers never stopped: nothing for them to say
-    rows = _trajectory(out)
-    dog_1 = {round(float(t), 6): (float(x), float(y)) for t, b, x, y, _ in rows if b == "dog_1"}
-    gone = np.array([xy for t, xy in dog_1.items() if T_KILL <= t <= T_BACK])
-    moved = np.array([xy for t, xy in dog_1.items() if T_BACK <= t <= T_BACK + 0.5])
-    assert len(gone) >= 25 and np.ptp(gone, axis=0).max() < 1e-12
-    assert np.ptp(moved, axis=0).max() > 1e-3
+    _still_while_gone_then_driven(out)
     cmd = [m for t, m in _bag(out) if t == "/dog_1/cmd_vel"]
     assert cmd and min(_stamp(m) for m in cmd if _stamp(m) > T_KILL) == pytest.approx(T_BACK)

@@ -5,12 +5,10 @@ import time
 
 import numpy as np
 import pytest
-import yaml
 from rosgraph import ros_processes
-from test_faults import _bag, herd_run
+from test_faults import _bag, _scenario, herd_run
 
 from herding_control.topics import pose_topic, setpoint_topic
-from herding_core.starts import Ranges, random_scenario
 
 pytestmark = pytest.mark.ros  # starts DDS participants
 
@@ -49,14 +47,7 @@ def _wheels(out) -> list[tuple]:
 
 
 def test_a_rogue_setpoint_writer_changes_nothing_and_is_named(tmp_path):
-    data = random_scenario(
-        Ranges(n_dogs=3, n_sheep=3, mode="robust", max_speed=0.8, sheep_max_speed=0.2, duration=3.0,
-               kinematics="unicycle"),
-        "one_to_one",
-        100,
-    )  # fmt: skip
-    f = tmp_path / "unicycle.yaml"
-    f.write_text(yaml.safe_dump(data))
+    f = _scenario(tmp_path, duration=3.0, kinematics="unicycle")
     code, text, clean, clean_out = herd_run(tmp_path / "clean", f)
     assert code == 0, text
     with ros_processes(tmp_path) as procs:
