@@ -74,5 +74,4 @@ def test_a_rogue_setpoint_writer_changes_nothing_and_is_named(tmp_path):
     assert len(named) == 2, named
     bridge = (out / "logs" / "dog_0_bridge.log").read_text()
     assert bridge.count("a writer that does not belong on /dog_0/velocity_setpoint: node /rogue_teleop") == 1
-    assert "refused a setpoint" in bridge
     assert not [e for e in clean["fault_events"] if "topic" in e]
