@@ -54,7 +54,7 @@ def test_the_realism_section_reads_its_cells_where_they_stopped_and_checks_its_g
     cell("exact", "online", [1001, 1003], 4)
     cell("herd", "fixed", [1000, 1001, 1002], 4)
     cell("herd", "online", [], 3)  # stopped part way
-    d = realism.realism_data(tmp_path, 1, runs=4, measure=False)
+    d = realism.realism_data(tmp_path, None, runs=4, measure=False)
     r1 = d["rows"][0]
     assert r1["cells"]["herd/online"] == {"runs": 3, "failed": 0, "breached": 0, "breached_seeds": [], "worst": 0.2}
     text = "\n".join(realism.render_realism(d))

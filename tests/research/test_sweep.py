@@ -9,6 +9,7 @@ import pytest
 from herding_core.scenario import ScenarioError, parse_scenario
 from herding_core.starts import Ranges, random_scenario
 from herding_research import sweep as sw
+from herding_research.executor import InProcess
 
 
 def _rows(out):
@@ -29,7 +30,7 @@ def test_random_starts_are_seeded_valid_scenarios():
 def test_sweep_writes_rows_summary_and_figure_and_resumes(tmp_path):
     r = Ranges(n_dogs=2, n_sheep=2, duration=2.0, goal=(0.0, 0.0))
     ctrls = ["centralized", "dual_subgradient"]
-    summ = sw.sweep(r, ctrls, runs=3, seed=100, out=tmp_path, jobs=2, progress=False)
+    summ = sw.sweep(r, ctrls, runs=3, seed=100, out=tmp_path, executor=InProcess(), progress=False)
     rows = _rows(tmp_path)
     assert len(rows) == 6 and {(int(x["seed"]), x["controller"]) for x in rows} == {
         (s, c) for s in (100, 101, 102) for c in ctrls
@@ -38,7 +39,7 @@ def test_sweep_writes_rows_summary_and_figure_and_resumes(tmp_path):
     assert [s["controller"] for s in summ] == ctrls and all(s["runs"] == 3 for s in summ)
     assert (tmp_path / "summary.csv").exists() and (tmp_path / "comparison.png").stat().st_size > 0
     # a second call with more runs only runs the new seeds
-    sw.sweep(r, ctrls, runs=4, seed=100, out=tmp_path, jobs=1, progress=False)
+    sw.sweep(r, ctrls, runs=4, seed=100, out=tmp_path, executor=InProcess(), progress=False)
     rows2 = _rows(tmp_path)
     assert len(rows2) == 8
     assert rows2[:6] == rows
@@ -49,7 +50,7 @@ def test_a_row_says_who_got_in_first_and_when(tmp_path):
     from herding_core.engine import simulate
 
     r = Ranges(n_dogs=1, n_sheep=2, duration=3.0, goal=(0.0, 0.0), sheep_radius=(0.7, 0.8), dog_radius=(3.0, 3.2))
-    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, jobs=1, progress=False)
+    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, executor=InProcess(), progress=False)
     for row in _rows(tmp_path):
         got = simulate(parse_scenario(random_scenario(r, "centralized", int(row["seed"])))).summary()["breaches"]
         assert got, "the start walks its sheep into the zone"
@@ -64,14 +65,14 @@ def test_an_earlier_sweeps_rows_are_kept_and_a_foreign_file_is_refused(tmp_path)
     import csv
 
     r = Ranges(n_dogs=2, n_sheep=2, duration=0.5)
-    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, jobs=1, progress=False)
+    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, executor=InProcess(), progress=False)
     rows = _rows(tmp_path)
     old = [f for f in sw.FIELDS if f not in ("breaches", "first_t_in", "first_sheep_in")]
     with (tmp_path / "runs.csv").open("w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=old)
         w.writeheader()
         w.writerows({k: x[k] for k in old} for x in rows[:1])
-    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, jobs=1, progress=False)
+    sw.sweep(r, ["centralized"], runs=2, seed=0, out=tmp_path, executor=InProcess(), progress=False)
     again = _rows(tmp_path)
     assert [x["seed"] for x in again] == ["0", "1"]
     assert {k: again[0][k] for k in old} == {k: rows[0][k] for k in old} and again[0]["breaches"] == ""
@@ -83,7 +84,7 @@ def test_an_earlier_sweeps_rows_are_kept_and_a_foreign_file_is_refused(tmp_path)
     foreign.mkdir()
     (foreign / "runs.csv").write_text("seed,controller,colour\n0,centralized,red\n")
     with pytest.raises(ValueError, match="colour"):
-        sw.sweep(r, ["centralized"], runs=1, seed=0, out=foreign, jobs=1, progress=False)
+        sw.sweep(r, ["centralized"], runs=1, seed=0, out=foreign, executor=InProcess(), progress=False)
     assert sorted(x.name for x in foreign.iterdir()) == ["runs.csv"]
 
 
@@ -138,7 +139,7 @@ def test_a_failing_run_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
         runs=3,
         seed=0,
         out=tmp_path,
-        jobs=1,
+        executor=InProcess(),
         progress=False,
     )
     rows = {int(x["seed"]): x for x in _rows(tmp_path)}

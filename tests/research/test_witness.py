@@ -1,6 +1,7 @@
 """What is winnable, from the other side of the bound: a witness (a dog trajectory within the speed
 limits under which no sheep gets in), searched for offline and checked on the simulator's world."""
 
+import csv
 import json
 from dataclasses import replace
 
@@ -192,3 +193,34 @@ def test_herd_winnable_prints_the_bound_and_writes_the_search(tmp_path, capsys):
     assert np.load(out / "velocities.npy").shape == (30, 1, 2)  # what herd run --nominal takes
     assert herd(["winnable", "paper_2v2"]) == 2  # faithful: no top speed to reason on
     assert "needs robot.max_speed" in capsys.readouterr().err
+
+
+def test_herd_winnable_searches_every_breached_start_of_a_sweep_and_resumes(tmp_path, capsys, monkeypatch):
+    """`herd winnable --search --sweep DIR`: a witness looked for on each start the sweep breached, its
+    record in DIR/witness.jsonl as it ends and a held witness's velocities beside it; a second call
+    searches nothing again. A sweep without a top speed is refused by name."""
+    from herding_research import sweep as sw
+    from herding_research import witness
+    from herding_research.executor import InProcess
+
+    real = witness.find_witness
+    monkeypatch.setattr(witness, "find_witness", lambda s, *a, **k: real(s, (CHEAP,)))  # in-process: --jobs 1
+    sw.sweep(P2, ["centralized"], 1, 15, tmp_path, InProcess(), progress=False)  # breached
+    breached = [r for r in csv.DictReader((tmp_path / "runs.csv").open()) if r["breached"] == "True"]
+    assert [int(r["seed"]) for r in breached] == [15]
+    assert herd(["winnable", "--search", "--sweep", str(tmp_path), "--jobs", "1"]) == 0
+    out, err = capsys.readouterr()
+    assert "1 breached starts, 0 searched before, 1 to search" in err
+    assert "centralized: 1 breached starts searched: 1 winnable" in out
+    (record,) = map(json.loads, (tmp_path / "witness.jsonl").read_text().splitlines())
+    assert record["seed"] == 15 and record["from"] == "centralized" and record["held"] is True
+    s = parse_scenario(random_scenario(P2, "centralized", 15))
+    assert simulate(s, replay=np.load(tmp_path / "witness" / "centralized" / "15.npy")).min_clearance > 0
+    assert herd(["winnable", "--search", "--sweep", str(tmp_path), "--jobs", "1"]) == 0
+    assert "1 searched before, 0 to search" in capsys.readouterr().err
+    assert len((tmp_path / "witness.jsonl").read_text().splitlines()) == 1
+    faithful = tmp_path / "faithful"
+    sw.sweep(Ranges(n_dogs=1, n_sheep=1, duration=0.5), ["centralized"], 1, 0, faithful, InProcess(), progress=False)
+    assert herd(["winnable", "--search", "--sweep", str(faithful), "--jobs", "1"]) == 2
+    assert "no top speed (max_speed)" in capsys.readouterr().err
+    assert herd(["winnable", "paper_2v2", "--search", "--sweep", str(tmp_path)]) == 2  # one or the other

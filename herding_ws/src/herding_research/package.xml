@@ -12,6 +12,8 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
+  <exec_depend>python3-bokeh-pip</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

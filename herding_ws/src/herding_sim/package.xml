@@ -25,6 +25,7 @@
   <exec_depend>python3-mcap-ros2-support-pip</exec_depend>
   <!-- The live view (the monitor parameter live_port): `pip install foxglove-sdk`. -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

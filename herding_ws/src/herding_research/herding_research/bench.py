@@ -1340,9 +1340,10 @@ def main() -> int:
     p.add_argument(
         "parts",
         nargs="*",
-        help="core, graph, transport, callbacks, dual_qos, realtime, scale, sparse, live, predict, soak "
+        help="core, graph, transport, callbacks, dual_qos, realtime, scale, sparse, live, predict, soak, sweep "
         "(default: core, graph)",
     )
+    p.add_argument("--starts", type=int, default=200, help="sweep: seeded starts per way of running them")
     p.add_argument("--minutes", type=float, default=30.0, help="soak: minutes of wall time (realtime 20 Hz)")
     p.add_argument("--goal-every", type=float, default=120.0, help="soak: seconds between the herd's goal moves")
     p.add_argument("--soak-out", help="soak: keep the run's folder here")
@@ -1380,6 +1381,7 @@ def main() -> int:
         "live",
         "predict",
         "soak",
+        "sweep",
     )
     unknown = sorted(set(a.parts) - set(parts))
     if unknown:
@@ -1426,6 +1428,11 @@ def main() -> int:
 
         results["soak"] = run_soak(a.minutes, a.goal_every, Path(a.soak_out) if a.soak_out else None)
         print_soak(results["soak"])
+    if "sweep" in a.parts:  # issue 37: a sweep on a local Dask cluster against the pool it replaced
+        from herding_research.bench_sweep import bench_sweep, print_sweep
+
+        results["sweep"] = bench_sweep(a.starts)
+        print_sweep(results["sweep"])
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(results, indent=2) + "\n")
     print(f"\nwritten: {out_path}")

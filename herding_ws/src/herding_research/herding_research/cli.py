@@ -54,6 +54,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from herding_core.registry import CONTROLLERS
     from herding_core.scenario import ScenarioError, parse_gain_scale
     from herding_core.starts import Ranges, draw_world_scale
+    from herding_research.executor import ExecutorError, open_executor
     from herding_research.sweep import print_table, sweep
 
     controllers = [c.strip() for c in args.controllers.split(",") if c.strip()]
@@ -98,32 +99,46 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"herd: {e}", file=sys.stderr)
         return 2
     out = Path(args.out)
+    try:
+        executor = open_executor(args.jobs, args.scheduler)
+    except ValueError as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    where = "one at a time (graph runs)" if args.engine == "ros" else executor.name
     print(
         f"herd: sweep of {args.runs} seeded starts x {len(controllers)} controllers ({ranges.n_dogs} dogs v "
-        f"{ranges.n_sheep} sheep, {args.engine}, {args.jobs} jobs) -> {out}",
+        f"{ranges.n_sheep} sheep, {args.engine}, {where}) -> {out}",
         file=sys.stderr,
     )
     try:
-        summ = sweep(
-            ranges,
-            controllers,
-            args.runs,
-            args.seed,
-            out,
-            args.jobs,
-            args.engine,
-            sys.stderr.isatty(),
-            args.retry_failed,
-        )
+        with executor:
+            summ = sweep(ranges, controllers, args.runs, args.seed, out, executor, args.engine, None, args.retry_failed)
+    except ExecutorError as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
     except ValueError as e:  # an out folder whose runs.csv this sweep cannot append to
         print(f"herd: {e}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"\nherd: interrupted; every finished run is in {out / 'runs.csv'}: run again to resume", file=sys.stderr)
+        return 130
     print_table(summ)
     return 0
 
 
 def cmd_winnable(args: argparse.Namespace) -> int:
     import json
+
+    if args.sweep is not None:
+        if not args.search or args.scenario or args.mode or args.max_speed is not None or args.out:
+            print(
+                "herd: --sweep DIR searches the breached starts of a sweep: give it with --search, and without a "
+                "scenario, --mode, --max-speed or --out (the sweep's ranges set them; the records go in DIR)",
+                file=sys.stderr,
+            )
+            return 2
+        return winnable_sweep(Path(args.sweep), args.jobs, args.scheduler)
+    args.scenario = args.scenario or DEFAULT_SCENARIO
 
     from herding_core.catalog import resolve
     from herding_core.registry import check_controller
@@ -170,6 +185,95 @@ def cmd_winnable(args: argparse.Namespace) -> int:
     return 0
 
 
+def winnable_sweep(folder: Path, jobs: int, scheduler: str | None) -> int:
+    """`herd winnable --search --sweep DIR`: a witness searched for on every start the sweep in DIR
+    breached, each record appended to DIR/witness.jsonl as its search ends (resumed: the starts it
+    holds are not searched again); a held witness's velocities in DIR/witness/CONTROLLER/SEED.npy."""
+    import csv
+    import json
+
+    from herding_research.executor import ExecutorError, open_executor
+    from herding_research.sweep import read_ranges
+    from herding_research.witness import search_starts
+
+    try:
+        ranges = read_ranges(folder)
+        with (folder / "runs.csv").open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+    except (OSError, ValueError) as e:
+        print(f"herd: --sweep {folder}: {e}", file=sys.stderr)
+        return 2
+    if ranges.max_speed is None:
+        print(
+            f"herd: --sweep {folder}: its ranges give the dogs no top speed (max_speed), and a witness is a dog "
+            "trajectory within one: sweep with --max-speed",
+            file=sys.stderr,
+        )
+        return 2
+    breached = sorted(
+        {
+            (int(r["seed"]), r["controller"])
+            for r in rows
+            if r["status"] in ("ok", "completed") and r["breached"] == "True"
+        }
+    )
+    cache = folder / "witness.jsonl"
+    found = {}
+    if cache.exists():
+        for line in cache.read_text().splitlines():
+            rec = json.loads(line)
+            found[(int(rec["seed"]), rec["from"])] = rec
+    todo = [(ranges, sd, c, folder / "witness" / c) for sd, c in breached if (sd, c) not in found]
+    print(
+        f"herd: {folder}: {len(breached)} breached starts, {len(breached) - len(todo)} searched before, "
+        f"{len(todo)} to search (about half a minute each)",
+        file=sys.stderr,
+    )
+
+    def keep(rec: dict) -> None:
+        found[(rec["seed"], rec["from"])] = rec
+        with cache.open("a") as fh:
+            fh.write(json.dumps(rec) + "\n")
+
+    try:
+        with open_executor(jobs, scheduler) as ex:
+            failed = search_starts(todo, ex, keep)
+    except ExecutorError as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"\nherd: interrupted; every finished search is in {cache}: run again to resume", file=sys.stderr)
+        return 130
+    for c in sorted({c for _, c in breached}):
+        mine = [found[k] for k in breached if k[1] == c and k in found]
+        held = [r for r in mine if r["held"]]
+        print(
+            f"{c}: {len(mine)} breached starts searched: {len(held)} winnable (a witness holds them: the "
+            f"controller's failures), {len(mine) - len(held)} undecided"
+        )
+    if failed:
+        print(f"herd: {len(failed)} searches failed (named above); run again to search them again", file=sys.stderr)
+    print(f"herd: the records in {cache}", file=sys.stderr)
+    return 1 if failed else 0
+
+
+def add_executor_flags(p: argparse.ArgumentParser) -> None:
+    """--jobs and --scheduler: where the runs run (herding_research.executor)."""
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="runs at once, on a local Dask cluster of this many worker processes; 1 runs them in this "
+        "process (default: the cores, %(default)s)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask scheduler at ADDRESS (tcp://HOST:8786) instead, whose workers run this project "
+        "(default: $HERDING_SCHEDULER, if set)",
+    )
+
+
 def add_sweep(sub: argparse._SubParsersAction) -> None:
     """`herd sweep`."""
     sw = sub.add_parser("sweep", help="seeded random starts for each controller (resumable)")
@@ -203,7 +307,7 @@ def add_sweep(sub: argparse._SubParsersAction) -> None:
         "(robust.herd_turn)",
     )
     sw.add_argument("--learn", dest="herd", action="store_const", const="online", help="the same as --herd online")
-    sw.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="parallel runs (default: the cores)")
+    add_executor_flags(sw)
     sw.add_argument("--engine", choices=("in_process", "ros"), default="in_process")
     sw.add_argument(
         "--retry-failed",
@@ -220,10 +324,16 @@ def add_winnable(sub: argparse._SubParsersAction) -> None:
         help="whether a scenario's start is lost to any policy within the speed limits (the bound), and "
         "with --search whether a dog trajectory holds it (a witness)",
     )
-    wn.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="library name or path (default: %(default)s)")
+    wn.add_argument("scenario", nargs="?", help=f"library name or path (default: {DEFAULT_SCENARIO})")
     wn.add_argument("--search", action="store_true", help="search for a witness and write its run (needs max_speed)")
     wn.add_argument("--out", help="with --search: output folder (default: runs/NAME-witness-TIMESTAMP)")
     wn.add_argument("--mode", choices=("faithful", "robust"), help="override the scenario's mode")
     wn.add_argument("--max-speed", dest="max_speed", type=float, metavar="M_S", help="override robot.max_speed (m/s)")
     wn.add_argument("--no-plots", dest="plots", action="store_false", help="with --search: write no figures")
+    wn.add_argument(
+        "--sweep",
+        metavar="DIR",
+        help="with --search: search every start the herd sweep in DIR breached (resumable; DIR/witness.jsonl)",
+    )
+    add_executor_flags(wn)
     wn.set_defaults(func=cmd_winnable)

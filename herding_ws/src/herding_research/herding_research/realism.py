@@ -13,6 +13,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
+from herding_research.executor import Executor
 from herding_research.prose import prose
 
 TITLE = "## A world that is not the model"
@@ -76,7 +77,9 @@ def read_cell(folder: Path, runs: int) -> dict | None:
     }
 
 
-def realism_data(work: Path, jobs: int, runs: int, rows: list[str] | None = None, measure: bool = True) -> dict:
+def realism_data(
+    work: Path, ex: Executor | None, runs: int, rows: list[str] | None = None, measure: bool = True
+) -> dict:
     """Every cell of the section (those of ``rows``, default all, are swept first where
     ``measure``; the others are read as far as they have been measured)."""
     from herding_research.sweep import sweep
@@ -88,15 +91,14 @@ def realism_data(work: Path, jobs: int, runs: int, rows: list[str] | None = None
         for world, (_label, _keys, herds) in WORLDS.items():
             for herd in herds:
                 folder = cell_path(work, row, world, herd)
-                if measure and (rows is None or row[0] in rows):
+                if measure and ex is not None and (rows is None or row[0] in rows):
                     sweep(
                         row_ranges(row, world, herd),
                         [row[1]],
                         n_runs,
                         SEED,
                         folder,
-                        jobs,
-                        progress=False,
+                        ex,
                         retry_failed=True,
                     )
                 cell = read_cell(folder, n_runs)
@@ -234,17 +236,20 @@ def _errors_job(job: tuple[int, float | None, float | None]) -> dict:
 
 
 def parameter_errors(
-    runs: int = 100, jobs: int = 2, sheep_max_speed: float | None = 0.2, change: float | None = None
+    ex: Executor, runs: int = 100, sheep_max_speed: float | None = 0.2, change: float | None = None
 ) -> dict:
     """The learnt parameters against the world's at 3 s (k_S, k_G, and k_S / k_G: at the cap only the
     ratios are seen), k_D once a dog has been within 0.5 m of a sheep for 1 s, and with ``change`` the
     time k_D / k_G takes to come within 5 % of its value after k_D x 0.5 at that time."""
-    import multiprocessing
-
     import numpy as np
 
-    with multiprocessing.get_context("fork").Pool(jobs) as pool:
-        rows = pool.map(_errors_job, [(SEED + i, sheep_max_speed, change) for i in range(runs)])
+    def failed(job: tuple, error: BaseException) -> dict:
+        raise RuntimeError(f"parameter errors: seed {job[0]}: {type(error).__name__}: {error}") from error
+
+    rows = sorted(
+        ex.map(_errors_job, [(SEED + i, sheep_max_speed, change) for i in range(runs)], failed),
+        key=lambda r: r["seed"],
+    )
     out: dict[str, Any] = {"runs": runs, "sheep_max_speed": sheep_max_speed, "change": change}
     for key in rows[0]:
         if key == "seed":
@@ -265,8 +270,12 @@ if __name__ == "__main__":
 
     p = argparse.ArgumentParser(description="the learnt herd against the world's (issue 35's parameter goals)")
     p.add_argument("--runs", type=int, default=100)
-    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--jobs", type=int, default=2, help="runs at once (a local Dask cluster); 1: in this process")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run on instead")
     p.add_argument("--uncapped", action="store_true", help="sheep without a top speed (every gain observable)")
     p.add_argument("--change", type=float, help="k_D x 0.5 at this time (s)")
     a = p.parse_args()
-    print(json.dumps(parameter_errors(a.runs, a.jobs, None if a.uncapped else 0.2, a.change), indent=1))
+    from herding_research.executor import open_executor
+
+    with open_executor(a.jobs, a.scheduler) as ex:
+        print(json.dumps(parameter_errors(ex, a.runs, None if a.uncapped else 0.2, a.change), indent=1))

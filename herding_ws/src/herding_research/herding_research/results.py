@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from herding_core.catalog import LIBRARY as SCEN
+from herding_research.executor import Executor
 from herding_research.modes import PREDICT_MODES, predict_ranges
 from herding_research.paths import FIGURES, ROOT
 from herding_research.prose import prose
@@ -70,12 +71,12 @@ def library_data() -> list[dict]:
     return rows
 
 
-def sweep_data(title: str, ranges, controllers, runs: int, out: Path, jobs: int) -> dict:
+def sweep_data(title: str, ranges, controllers, runs: int, out: Path, ex: Executor) -> dict:
     from dataclasses import asdict
 
     from herding_research.sweep import sweep
 
-    summ = sweep(ranges, controllers, runs, 0, out, jobs, progress=sys.stderr.isatty())
+    summ = sweep(ranges, controllers, runs, 0, out, ex)
     FIGURES.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(out / "comparison.png", FIGURES / f"sweep_{out.name}.png")
     return {"title": title, "runs": runs, "ranges": asdict(ranges), "summary": summ, "figure": f"sweep_{out.name}.png"}
@@ -165,22 +166,24 @@ def breach_anatomy(ranges, controller: str, seeds: list[int]) -> dict:
     return {"n": len(t_b), "t": t_b, "d": d_b, "full": full}
 
 
-def robust_data(work: Path, jobs: int, scale: float) -> dict:
+def robust_data(work: Path, ex: Executor, scale: float) -> dict:
     """Each robust configuration in both modes on the same seeds, and the anatomy of the breaches left."""
     import csv
 
     from herding_core.starts import Ranges
     from herding_research.sweep import sweep
 
-    rows, anatomy = [], []
+    t0 = time.monotonic()
+    rows, anatomy, run_s = [], [], 0.0
     for label, controller, n, m, dt, v_D, v_S, runs in ROBUST_CONFIGS:
         runs = max(int(runs * scale), 10)
         for mode in ("faithful", "robust"):
             r = Ranges(n_dogs=n, n_sheep=m, dt=dt, max_speed=v_D, sheep_max_speed=v_S, mode=mode)
             out = work / "robust" / f"{label}_{mode}"
-            summ = sweep(r, [controller], runs, 0, out, jobs, progress=sys.stderr.isatty())[0]
+            summ = sweep(r, [controller], runs, 0, out, ex)[0]
             runs_csv = list(csv.DictReader((out / "runs.csv").open()))
             breached = [int(x["seed"]) for x in runs_csv if x["breached"] == "True" and int(x["seed"]) < runs]
+            run_s += sum(float(x["wall_time"] or 0.0) for x in runs_csv if int(x["seed"]) < runs)
             lost = sum(race_lost(r, controller, sd) for sd in breached)
             rows.append(
                 {
@@ -215,7 +218,17 @@ def robust_data(work: Path, jobs: int, scale: float) -> dict:
                             "at_top_speed": int(sum(a["full"])),
                         }
                     )
-    return {"rows": rows, "anatomy": anatomy}
+    # the wall time of this measurement (the rows it swept; rows resumed from WORK cost nothing), and
+    # the runs' own time summed, which is what one core would take
+    return {
+        "rows": rows,
+        "anatomy": anatomy,
+        "scale": scale,
+        "wall_s": round(time.monotonic() - t0, 1),
+        "run_s": round(run_s, 1),
+        "executor": ex.name,
+        "date": time.strftime("%Y-%m-%d"),
+    }
 
 
 def robust_figure(data: dict) -> str:
@@ -429,7 +442,7 @@ def in_bin(v: float, lo: float, hi: float | None) -> bool:
 
 
 def predict_data(
-    work: Path, jobs: int, runs: int, modes: Sequence[str] = tuple(PREDICT_MODES), keep: dict | None = None
+    work: Path, ex: Executor, runs: int, modes: Sequence[str] = tuple(PREDICT_MODES), keep: dict | None = None
 ) -> dict:
     """Each configuration in every mode of PREDICT_MODES on the same seeds; every breached start put
     to the winnability bound (herding_research.winnable); the arena scenarios in every mode.
@@ -470,7 +483,7 @@ def predict_data(
             r = predict_ranges(n, m, v_D, v_S, mode)
             out = work / "predict" / f"{label}_{mode}"
             t0 = time.perf_counter()
-            summ = sweep(r, [controller], runs_here, 0, out, jobs, progress=sys.stderr.isatty())[0]
+            summ = sweep(r, [controller], runs_here, 0, out, ex)[0]
             got = [x for x in csv.DictReader((out / "runs.csv").open()) if int(x["seed"]) < runs_here]
             breached = sorted(int(x["seed"]) for x in got if x["breached"] == "True")
             wall = [float(x["wall_time"]) for x in got]
@@ -561,38 +574,26 @@ def _row_ranges(ranges: dict):
     return Ranges(**{**ranges, "robust": tuple(tuple(x) for x in ranges["robust"])})
 
 
-def _witness_job(job: tuple[dict, int, str, Path]) -> dict:
-    """One start's witness search (herding_research.witness), for a pool. A witness that holds keeps its
-    velocities in FOLDER/SEED.npy (the figure replays them instead of searching again)."""
-    from herding_core.scenario import parse_scenario
-    from herding_core.starts import random_scenario
-    from herding_research.witness import find_witness, start_trajectory
-
-    ranges, seed, controller, folder = job
-    w = find_witness(parse_scenario(random_scenario(_row_ranges(ranges), controller, seed), f"seed {seed}"))
-    if w.held and w.by == "search":
-        folder.mkdir(parents=True, exist_ok=True)
-        np.save(folder / f"{seed}.npy", start_trajectory(w.run))
-    return {"seed": seed, "from": controller, **w.record()}
-
-
 def _arena_witness_job(name: str) -> dict:
-    """A library scenario's witness search, for a pool."""
+    """A library scenario's witness search, for an executor."""
     from herding_core.scenario import load_scenario
     from herding_research.witness import find_witness
 
     return {"scenario": name, **find_witness(load_scenario(SCEN / f"{name}.yaml")).record()}
 
 
-def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = None) -> dict:
+def _arena_failed(name: str, error: BaseException) -> dict:
+    raise RuntimeError(f"witness: the search on {name} failed: {type(error).__name__}: {error}") from error
+
+
+def witness_data(predict: dict, work: Path, ex: Executor, figures: Path | None = None) -> dict:
     """A witness searched for (herding_research.witness) on every start that every mode of a
     configuration breached, from the robust mode's run; the arena scenarios too. The starts of
     configurations that differ only in their controller are the same, and searched once. Each
     answer is kept in WORK/witness/ (delete it to redo). Needs the predict section's rows."""
-    import multiprocessing as mp
     from dataclasses import asdict
 
-    from herding_research.witness import SEARCHES
+    from herding_research.witness import SEARCHES, search_starts
 
     folder = work / "witness"
     folder.mkdir(parents=True, exist_ok=True)
@@ -613,18 +614,18 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
         ranges = rows[(label, "robust")]["ranges"]
         todo += [(ranges, sd, controller, key) for sd in both if sd not in by_start[key] and (key, sd) not in queued]
         queued |= {(key, sd) for sd in both}
-    if todo:
-        print(f"witness: {len(todo)} starts to search, {jobs} jobs", file=sys.stderr)
-        ctx = mp.get_context("fork")
-        with ctx.Pool(max(1, jobs)) as pool:
-            keys = {(j[1], j[2]): j[3] for j in todo}
-            jobs_ = [(*j[:3], folder / j[3]) for j in todo]
-            for k, rec in enumerate(pool.imap_unordered(_witness_job, jobs_), 1):
-                key = keys[(rec["seed"], rec["from"])]
-                by_start[key][rec["seed"]] = rec
-                with (folder / f"{key}.jsonl").open("a") as fh:
-                    fh.write(json.dumps(rec) + "\n")
-                print(f"  {k}/{len(todo)} {key} seed {rec['seed']}: {rec['verdict']}", file=sys.stderr)
+    keys = {(j[1], j[2]): j[3] for j in todo}
+
+    def keep(rec: dict) -> None:
+        key = keys[(rec["seed"], rec["from"])]
+        by_start[key][rec["seed"]] = rec
+        with (folder / f"{key}.jsonl").open("a") as fh:
+            fh.write(json.dumps(rec) + "\n")
+
+    jobs = [(_row_ranges(j[0]), j[1], j[2], folder / j[3]) for j in todo]
+    failed = search_starts(jobs, ex, keep, "witness")
+    if failed:
+        raise RuntimeError(f"witness: {len(failed)} searches failed (the others are kept): {failed[0]['failed']}")
     configs = {}
     for label, _controller, key, both in configs_here:
         found = by_start[key]
@@ -647,13 +648,11 @@ def witness_data(predict: dict, work: Path, jobs: int, figures: Path | None = No
     cache = folder / "arena.jsonl"
     arena = {x["scenario"]: x for x in map(json.loads, cache.read_text().splitlines())} if cache.exists() else {}
     missing = [name for name in PREDICT_ARENA if name not in arena]
-    if missing:
-        with mp.get_context("fork").Pool(max(1, min(jobs, len(missing)))) as pool:
-            for rec in pool.imap_unordered(_arena_witness_job, missing):
-                arena[rec["scenario"]] = rec
-                with cache.open("a") as fh:
-                    fh.write(json.dumps(rec) + "\n")
-                print(f"  {rec['scenario']}: {rec['verdict']}", file=sys.stderr)
+    for rec in ex.map(_arena_witness_job, missing, _arena_failed):
+        arena[rec["scenario"]] = rec
+        with cache.open("a") as fh:
+            fh.write(json.dumps(rec) + "\n")
+        print(f"  {rec['scenario']}: {rec['verdict']}", file=sys.stderr)
     arena = {name: arena[name] for name in PREDICT_ARENA}
     return {"configs": configs, "arena": arena, "searches": [asdict(x) for x in SEARCHES], "figure": shown}
 
@@ -1066,7 +1065,7 @@ def render_through_barrier(witness: dict, counts: list[dict]) -> list[str]:
 REPAIR = prose("repair")
 
 
-def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, Any]:
+def collect(runs: int, ex: Executor, work: Path, robust_scale: float) -> dict[str, Any]:
     """Every number of docs/RESULTS.md."""
     from herding_core.starts import Ranges
 
@@ -1102,9 +1101,9 @@ def collect(runs: int, jobs: int, work: Path, robust_scale: float) -> dict[str, 
             "3v3_goal_in_zone",
         ),
     ):
-        data["sweeps"].append(sweep_data(title, ranges, controllers, n, work / name, jobs))
+        data["sweeps"].append(sweep_data(title, ranges, controllers, n, work / name, ex))
     data["budget"] = budget_data(work / "3v3")
-    data["robust"] = robust_data(work, jobs, robust_scale)
+    data["robust"] = robust_data(work, ex, robust_scale)
     data["robust"]["figure"] = robust_figure(data["robust"])
     data["faults"] = fault_data(work)
     data["dual_rounds"] = dual_rounds_data()
@@ -1230,9 +1229,12 @@ def render_budget(b: dict) -> list[str]:
     ]
 
 
+ROBUST_TITLE = "## Robust mode against the paper's (faithful) mode"
+
+
 def render_robust(d: dict) -> list[str]:
     lines = [
-        "## Robust mode against the paper's (faithful) mode",
+        ROBUST_TITLE,
         "",
         prose("robust/1"),
         "",
@@ -1263,8 +1265,16 @@ def render_robust(d: dict) -> list[str]:
             f"{s['step_time_median_us']:.0f} | {r['race_lost']} of {r['breached']} |"
         )
     why = [prose("robust/2", a=a) for a in d["anatomy"]]
+    when = []
+    if d.get("wall_s") is not None:
+        when = [
+            "",
+            f"Measured on {d['date']} ({d['executor']}, runs at {d['scale']:g} of the full counts): "
+            f"{d['wall_s'] / 60:.0f} min of wall time; the runs' own times add up to {d['run_s'] / 3600:.1f} h.",
+        ]
     return [
         *lines,
+        *when,
         "",
         "Reproduce a row:",
         "",
@@ -1775,11 +1785,12 @@ def update_section(
     out: Path,
     section: str,
     work: Path,
-    jobs: int,
+    ex: Executor,
     runs: int,
     modes: Sequence[str] = (),
     realism_runs: int = 300,
     realism_rows: Sequence[str] | None = None,
+    robust_scale: float = 1.0,
 ) -> int:
     """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
     section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is.
@@ -1802,24 +1813,28 @@ def update_section(
             return 2
         data[section] = {**bench["soak"], "date": bench.get("dates", {}).get("soak")}
         render_one, title = soak.render_soak, soak.TITLE
+    elif section == "robust":
+        data[section] = robust_data(work, ex, robust_scale)
+        data[section]["figure"] = robust_figure(data[section])
+        render_one, title = render_robust, ROBUST_TITLE
     elif section == "realism":
         from herding_research import realism
 
         rows = list(realism_rows) if realism_rows else None
-        data[section] = realism.realism_data(work, jobs, realism_runs, rows)
+        data[section] = realism.realism_data(work, ex, realism_runs, rows)
         render_one, title = realism.render_realism, realism.TITLE
     elif section == "witness":  # a part of the predict section: it needs that section's rows
         if "predict" not in data:
             print(f"results: --section witness needs the predict section in {data_path}: run it first", file=sys.stderr)
             return 2
-        data["predict"]["witness"] = witness_data(data["predict"], work, jobs, out / "figures")
+        data["predict"]["witness"] = witness_data(data["predict"], work, ex, out / "figures")
         section, render_one, title = "predict", render_predict, PREDICT_TITLE
     else:
         witness = (data.get("predict") or {}).get("witness")
-        data[section] = predict_data(work, jobs, runs, modes or tuple(PREDICT_MODES), data.get("predict"))
+        data[section] = predict_data(work, ex, runs, modes or tuple(PREDICT_MODES), data.get("predict"))
         render_one, title = render_predict, PREDICT_TITLE
         if witness is not None:  # kept, and searched again for the starts now breached by every mode
-            data[section]["witness"] = witness_data(data[section], work, jobs, out / "figures")
+            data[section]["witness"] = witness_data(data[section], work, ex, out / "figures")
     if section == "library" and "predict" in data:  # the predict section's arena rows are library runs
         data["predict"]["arena"], data["predict"]["arena_bound"] = predict_arena_data()
     data_path.write_text(json.dumps(data, indent=1, default=float) + "\n")
@@ -1845,7 +1860,17 @@ def update_section(
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--runs", type=int, default=200, help="seeded starts per controller")
-    p.add_argument("--jobs", type=int, default=os.cpu_count() or 1)
+    p.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="runs at once, on a local Dask cluster of this many workers; 1: in this process (default: the cores)",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run on the Dask scheduler at ADDRESS (tcp://HOST:8786) instead (default: $HERDING_SCHEDULER, if set)",
+    )
     p.add_argument("--work", default=str(ROOT / "runs" / "results"), help="folder for the sweeps' rows")
     p.add_argument("--robust-scale", type=float, default=1.0, help="scale the robust sweeps' run counts")
     p.add_argument("--out", default=str(ROOT / "docs"), help="folder for RESULTS.md and results.json")
@@ -1853,9 +1878,10 @@ def main() -> int:
     p.add_argument("--predict-runs", type=int, default=300, help="seeded starts per configuration, predict section")
     p.add_argument(
         "--section",
-        choices=("library", "sparse", "predict", "witness", "graph", "realism", "soak"),
+        choices=("library", "sparse", "robust", "predict", "witness", "graph", "realism", "soak"),
         help="measure one section only, keep it in OUT/results.json and put it in place in OUT/RESULTS.md "
-        "(library: the scenario library's runs, and the reading of them at the end; witness: a witness searched "
+        "(library: the scenario library's runs, and the reading of them at the end; robust: the robust mode "
+        "against the faithful one, at --robust-scale of the full counts; witness: a witness searched "
         "for on every start every mode of a predict configuration breached, into the predict section; "
         "graph: render the figures scripts/bench measured into bench/results.json, against issue 11's goals; "
         "realism: worlds unlike the model, the herd fixed, learnt online or known, resumed from WORK/realism/; "
@@ -1881,14 +1907,30 @@ def main() -> int:
         modes = ("robust", *modes)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    if a.section:
-        rows = [x.strip() for x in (a.rows or "").split(",") if x.strip()] or None
-        return update_section(out, a.section, Path(a.work), a.jobs, a.predict_runs, modes, a.realism_runs, rows)
     if a.render_only:
         data = json.loads((out / "results.json").read_text())
-    else:
-        data = collect(a.runs, a.jobs, Path(a.work), a.robust_scale)
-        (out / "results.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
+        (out / "RESULTS.md").write_text(render(data))
+        print(f"written: {out / 'RESULTS.md'}")
+        return 0
+    from herding_research.executor import ExecutorError, open_executor
+
+    try:
+        with open_executor(a.jobs, a.scheduler) as ex:
+            if a.section:
+                rows = [x.strip() for x in (a.rows or "").split(",") if x.strip()] or None
+                return update_section(
+                    out, a.section, Path(a.work), ex, a.predict_runs, modes, a.realism_runs, rows, a.robust_scale
+                )
+            data = collect(a.runs, ex, Path(a.work), a.robust_scale)
+    except ExecutorError as e:
+        print(f"results: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(
+            f"\nresults: interrupted; every finished run is kept under {a.work}: run again to resume", file=sys.stderr
+        )
+        return 130
+    (out / "results.json").write_text(json.dumps(data, indent=1, default=float) + "\n")
     (out / "RESULTS.md").write_text(render(data))
     print(f"written: {out / 'RESULTS.md'}, {out / 'results.json'}")
     return 0

@@ -13,7 +13,6 @@ from __future__ import annotations
 import csv
 import json
 import math
-import multiprocessing as mp
 import os
 import sys
 import time
@@ -25,6 +24,8 @@ import numpy as np
 
 from herding_core.scenario import parse_scenario
 from herding_core.starts import Ranges, random_scenario
+from herding_research.executor import Executor, InProcess
+from herding_sim.progress import bar
 
 FIELDS = [
     "seed",
@@ -101,6 +102,20 @@ def run_one(job: tuple[Ranges, str, int, str]) -> dict:
             traceback.print_exc()
     row["wall_time"] = round(time.perf_counter() - t0, 3)
     return row
+
+
+def read_ranges(folder: Path) -> Ranges:
+    """The Ranges a sweep folder was swept with (its ranges.json), named if it has none."""
+    path = folder / "ranges.json"
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, ValueError) as e:
+        raise ValueError(f"{path}: not a herd sweep's ranges ({e})") from e
+
+    def frozen(v):  # JSON's lists as the tuples Ranges holds (robust, world_scale: pairs)
+        return tuple(frozen(x) for x in v) if isinstance(v, list) else v
+
+    return Ranges.from_mapping({k: frozen(v) for k, v in data.items()}, str(path))
 
 
 def _done(path: Path) -> set[tuple[int, str]]:
@@ -275,21 +290,30 @@ def plot_comparison(rows: list[dict], controllers: list[str], path: Path) -> Non
     plt.close(fig)
 
 
+def failed_row(job: tuple[Ranges, str, int, str], error: BaseException) -> dict:
+    """The row of a run that never returned one: its worker kept dying, or it raised past Dask's retries."""
+    _ranges, controller, seed, _engine = job
+    row = dict.fromkeys(FIELDS, "")
+    row.update(seed=seed, controller=controller, status="failed", reason=f"{type(error).__name__}: {error}"[:300])
+    return row
+
+
 def sweep(
     ranges: Ranges,
     controllers: list[str],
     runs: int,
     seed: int,
     out: Path,
-    jobs: int,
+    executor: Executor,
     engine: str = "in_process",
-    progress: bool = True,
+    progress: bool | None = None,
     retry_failed: bool = False,
 ) -> list[dict]:
     """Run the starts ``seed`` .. ``seed + runs - 1`` of ``ranges`` for each controller into
-    OUT/runs.csv, those it does not hold yet. ``retry_failed``: the rows of runs that failed (an
-    exception: a bug since fixed, a machine that ran out of something) are moved to
-    OUT/runs_failed.csv, kept there, and run again."""
+    OUT/runs.csv, those it does not hold yet, on ``executor`` (herding_research.executor); each row is
+    written as its run finishes. ``retry_failed``: the rows of runs that failed (an exception: a bug
+    since fixed, a machine that ran out of something) are moved to OUT/runs_failed.csv, kept there, and
+    run again. Runs through the ROS graph run one at a time here (each is a graph of processes)."""
     out.mkdir(parents=True, exist_ok=True)
     rows_path = out / "runs.csv"
     if retry_failed:
@@ -298,38 +322,23 @@ def sweep(
     (out / "ranges.json").write_text(json.dumps(asdict(ranges), indent=2) + "\n")
     todo = [(ranges, c, seed + i, engine) for i in range(runs) for c in controllers if (seed + i, c) not in done]
     new_file = not rows_path.exists()
-    total = len(todo)
-    with rows_path.open("a", newline="") as fh:
+    if engine == "ros":
+        executor = InProcess()
+    with rows_path.open("a", newline="") as fh, bar(len(todo), out.name, enabled=progress) as shown:
         w = csv.DictWriter(fh, fieldnames=FIELDS)
         if new_file:
             w.writeheader()
             fh.flush()
-        start = time.monotonic()
-
-        def record(row: dict, k: int) -> None:
+        if done:
+            shown.write(f"herd sweep: {out}: {len(done)} runs done earlier, {len(todo)} to run", file=sys.stderr)
+        breached = failed = 0
+        for row in executor.map(run_one, todo, failed_row):
             w.writerow(row)
             fh.flush()
-            if progress:
-                left = total - k
-                eta = (time.monotonic() - start) / k * left
-                bar = "#" * int(30 * k / max(total, 1))
-                sys.stderr.write(f"\r  [{bar:<30}] {k}/{total} runs, {left} left, ~{eta:.0f} s")
-                sys.stderr.flush()
-
-        if jobs <= 1 or engine == "ros":
-            for k, job in enumerate(todo, 1):
-                record(run_one(job), k)
-        else:
-            ctx = mp.get_context("fork")
-            with ctx.Pool(jobs) as pool:
-                try:
-                    for k, row in enumerate(pool.imap_unordered(run_one, todo), 1):
-                        record(row, k)
-                except KeyboardInterrupt:
-                    pool.terminate()
-                    raise
-        if progress and total:
-            sys.stderr.write("\n")
+            breached += str(row["breached"]) == "True"
+            failed += row["status"] == "failed"
+            shown.set_postfix(breached=breached, failed=failed, refresh=False)
+            shown.update()
     with rows_path.open() as fh:
         rows = [r for r in csv.DictReader(fh) if int(r["seed"]) < seed + runs and int(r["seed"]) >= seed]
     summ = summarize(rows, controllers)

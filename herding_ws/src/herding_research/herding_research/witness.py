@@ -11,17 +11,20 @@ lost one. No witness found proves nothing (``winnable.race_bound`` is the other 
 
 from __future__ import annotations
 
+import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
 from herding_core.engine import Run, simulate
-from herding_core.scenario import Scenario
+from herding_core.scenario import Scenario, parse_scenario
+from herding_core.starts import Ranges, random_scenario
 from herding_research.winnable import WitnessSearch, search_witness
 
-__all__ = ["SEARCHES", "Witness", "find_witness"]
+__all__ = ["SEARCHES", "Witness", "find_witness", "search_starts"]
 
 # The searches tried in turn until one holds. One: on the first 15 undecided 2 v 4 starts, two
 # more (corrections held 0.25 s, sigma 0.5; 1 s, sigma 0.6) held none that this one had not.
@@ -112,3 +115,51 @@ def find_witness(scenario: Scenario, searches: Sequence[WitnessSearch] = SEARCHE
     return Witness(
         held, "search", float(best.min_clearance), c0, best, len(tried), tried, time.perf_counter() - t0, through
     )
+
+
+# one start of a sweep to search: its ranges, seed, controller, and the folder that keeps a held
+# witness's velocities (FOLDER/SEED.npy, for `herd run --nominal` and the figures), or None
+StartJob = tuple[Ranges, int, str, Path | None]
+
+
+def search_start(job: StartJob) -> dict:
+    """A witness searched for on one start of a sweep: its record, with ``seed`` and ``from`` (the
+    controller whose run it starts from). Pure in the job, so it runs the same on any executor."""
+    ranges, seed, controller, folder = job
+    w = find_witness(parse_scenario(random_scenario(ranges, controller, seed), f"seed {seed}"))
+    if folder is not None and w.held and w.by == "search":
+        folder.mkdir(parents=True, exist_ok=True)
+        np.save(folder / f"{seed}.npy", start_trajectory(w.run))
+    return {"seed": seed, "from": controller, **w.record()}
+
+
+def search_failed(job: StartJob, error: BaseException) -> dict:
+    """The record of a search that raised (or whose worker kept dying): not a verdict, kept out of
+    the caches so that the next call searches that start again."""
+    _ranges, seed, controller, _folder = job
+    return {"seed": seed, "from": controller, "held": False, "failed": f"{type(error).__name__}: {error}"[:300]}
+
+
+def search_starts(
+    jobs: Sequence[StartJob], executor, record: Callable[[dict], None], desc: str = "witness"
+) -> list[dict]:
+    """Search every start of ``jobs`` on ``executor`` (herding_research.executor); ``record`` is given
+    each start's record as its search ends (a caller appends it to its cache there, so an interrupted
+    search keeps every finished start). Returns the failed ones' records."""
+    from herding_sim.progress import bar
+
+    failed = []
+    with bar(len(jobs), desc, unit="start") as shown:
+        held = 0
+        for rec in executor.map(search_start, jobs, search_failed):
+            if rec.get("failed"):
+                failed.append(rec)
+                shown.write(
+                    f"{desc}: seed {rec['seed']} ({rec['from']}): search failed: {rec['failed']}", file=sys.stderr
+                )
+            else:
+                record(rec)
+                held += bool(rec["held"])
+            shown.set_postfix(held=held, failed=len(failed), refresh=False)
+            shown.update()
+    return failed

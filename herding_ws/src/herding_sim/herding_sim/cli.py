@@ -14,23 +14,6 @@ from pathlib import Path
 DEFAULT_SCENARIO = "paper_2v2"
 
 
-def _progress(duration: float):
-    if not sys.stderr.isatty():
-        return None
-    last = [0.0]
-
-    def show(t: float) -> None:
-        now = time.monotonic()
-        if now - last[0] > 0.2 or t >= duration:
-            last[0] = now
-            sys.stderr.write(f"\r  sim time {t:6.2f} / {duration:.2f} s")
-            if t >= duration:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-    return show
-
-
 def _breaches_line(breaches: list[dict], shown: int = 3) -> str:
     """summary.json's ``breaches`` in a few words: who got in, when, how deep."""
     parts = [f"{b['sheep']} in at t = {b['t_in']:.2f} s, {-b['min_clearance']:.2f} m deep" for b in breaches[:shown]]
@@ -182,8 +165,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     else:
         from herding_core.engine import simulate
         from herding_sim.outputs import write_run
+        from herding_sim.progress import SimTime
 
-        run = simulate(scenario, progress=_progress(scenario.duration), nominal=nominal)
+        clock = SimTime(scenario.duration, f"{scenario.name} in-process")
+        try:
+            run = simulate(scenario, progress=clock, nominal=nominal)
+        finally:
+            clock.close()
         summary = write_run(run, out, animate=args.animate, plots=args.plots)
         code = 0 if run.ended == "completed" else 1
     if summary.get("breached") is None:

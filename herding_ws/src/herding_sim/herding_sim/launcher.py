@@ -16,7 +16,6 @@ import random
 import re
 import signal
 import subprocess
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -27,6 +26,7 @@ from herding_core.scenario import Scenario
 from herding_sim.bag import bag_is_complete, recover_bag
 from herding_sim.netns import LabNetwork
 from herding_sim.outputs import write_atomic
+from herding_sim.progress import SimTime
 
 STACK_WAIT = 0.5  # s a stuck process is given to write them before it is killed
 RESOURCE_EVERY = 10.0  # s of wall time between the samples of summary.json's ``resources``
@@ -353,10 +353,11 @@ def _sim_time(out: Path) -> float | None:
         return None
 
 
-def _progress_line(out: Path, duration: float) -> str | None:
+def _progress_t(out: Path) -> float | None:
+    """The simulated time sheep_sim last wrote to OUT/progress."""
     try:
         t, _ = (out / "progress").read_text().split()
-        return f"\r  sim time {float(t):6.2f} / {duration:.2f} s"
+        return float(t)
     except (OSError, ValueError):
         return None
 
@@ -454,7 +455,7 @@ def _run_graph(
         interrupted = True
 
     old = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
-    tty = sys.stderr.isatty()
+    clock_bar = SimTime(scenario.duration, f"{scenario.name} graph")
     limit = timeout if timeout is not None else 120.0 + 50.0 * scenario.duration
     last_sample = 0.0
     try:
@@ -505,11 +506,9 @@ def _run_graph(
             if time.monotonic() - last_sample > 1.0:
                 last_sample = time.monotonic()
                 g.sample_memory(_sim_time(out))
-            if tty:
-                line = _progress_line(out, scenario.duration)
-                if line:
-                    sys.stderr.write(line)
-                    sys.stderr.flush()
+            t_shown = _progress_t(out)
+            if t_shown is not None:
+                clock_bar(t_shown)
             time.sleep(0.1)
         if how == "completed":
             _wait_for_recorder(out, g, poses == "frame", lambda: interrupted)
@@ -519,8 +518,10 @@ def _run_graph(
             g.network = {**lab.describe(), "links": lab.link_bytes()}
         for sig, handler in old.items():
             signal.signal(sig, handler)
-        if tty:
-            sys.stderr.write("\n")
+        t_shown = _progress_t(out)
+        if t_shown is not None:
+            clock_bar(t_shown, force=True)
+        clock_bar.close()
     summary = _merge(out, scenario, how, g, time.monotonic() - wall0)
     bag = out / "run.mcap"
     if bag.exists() and not bag_is_complete(bag):  # the monitor did not close it (killed)
