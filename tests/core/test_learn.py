@@ -1,6 +1,8 @@
 """Dogs that learn the herd (scenario key ``estimation``, herding_core/learn.py): eq. (1)'s parameters
 fitted online from the frames, and the controllers acting on the estimate."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -130,6 +132,35 @@ def test_learning_is_off_by_default_and_the_model_follows_the_estimate():
     assert changed == [False] * 5 + [True] and ctrl.model is not before  # a window of 0.25 s ended
 
 
+def test_the_predictive_guard_keeps_the_prior_until_the_frames_reject_it():
+    """guard_prior c: the guard's rollouts take, parameter by parameter, the value nearest the prior
+    within c std of the estimate: the prior itself while it lies within, the estimate moved c std
+    towards it beyond; the rows keep the estimate itself. With c = 0 both are the estimate."""
+    est = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0)
+    d, sd = est.theta - est.theta0, np.sqrt(np.diag(est.P))
+    g = est.guarded()
+    for q in range(6):
+        if abs(d[q]) <= 2.0 * sd[q]:
+            assert g[q] == est.theta0[q]
+        else:
+            assert g[q] == pytest.approx(est.theta[q] - np.sign(d[q]) * 2.0 * sd[q])
+    assert (np.abs(d) > 2.0 * sd).any() and (g != est.theta).any()  # a gain the frames reject, moved less far
+    assert est.model().gains == est.model_at(est.theta).gains
+    assert est.guard_model().gains == est.model_at(g).gains
+    off = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0, guard_prior=0.0)
+    np.testing.assert_array_equal(off.guarded(), off.theta)
+
+
+def test_the_predictive_guard_of_a_learning_controller_rolls_out_the_guard_model():
+    data = random_scenario(replace(RANGES, robust=(("predict", True),)), "one_to_one", 1001)
+    data["estimation"] = {"herd": "online"}
+    s = parse_scenario(data)
+    ctrl = HerdingController(s)
+    for k in range(6):
+        ctrl.observe(k * 0.05, s.x_S0 + 0.01 * k, s.x_D0)
+    assert ctrl.model is ctrl.learner.model() and ctrl.predictor.model is ctrl.learner.guard_model()
+
+
 def test_estimation_keys_are_checked_by_name():
     for est, key in [
         ({"herd": "psychic"}, "estimation.herd"),
@@ -139,6 +170,7 @@ def test_estimation_keys_are_checked_by_name():
         ({"prior": -1}, "estimation.prior"),
         ({"tighten": -1}, "estimation.tighten"),
         ({"floor": 2.0}, "estimation.floor"),
+        ({"guard_prior": -1}, "estimation.guard_prior"),
     ]:
         data = random_scenario(RANGES, "one_to_one", 0)
         data["estimation"] = est

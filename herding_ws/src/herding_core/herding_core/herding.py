@@ -150,8 +150,8 @@ class HerdingController:
         if self.learner is None or not self.learner.observe(t, x_S, x_D, seen):
             return False
         self.model = self.learner.model()
-        if self.predictor is not None:
-            self.predictor.model = self.model
+        if self.predictor is not None:  # its rollouts move off the prior only on evidence (guard_prior)
+            self.predictor.model = self.learner.guard_model()
         return True
 
     # -- what the controller holds --------------------------------------------------------

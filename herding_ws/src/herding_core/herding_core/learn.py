@@ -72,6 +72,12 @@ class EstimationSettings:
     tighten: float = 0.0
     # the dogs' velocities (Assumption 2): a backward difference over this many frames (1: the last)
     dog_velocity_frames: int = 1
+    # the predictive guard's rollouts (robust.predict) keep each parameter of theta at the prior's
+    # value while the prior is within this many std of the estimate, and beyond take the value that
+    # many std from the estimate on the prior's side: the model nearest the prior that the frames
+    # do not reject. The barrier rows use the estimate itself. 0: the rollouts use it too
+    # (docs/PAPER.md, "Where learning did worse")
+    guard_prior: float = 2.0
 
     @property
     def online(self) -> bool:
@@ -168,6 +174,7 @@ class HerdEstimator:
         self.updates = 0  # windows fitted
         self.left_out = 0  # sheep-windows left out (at the speed cap, or a sheep not seen)
         self._model: SheepModel | None = None
+        self._guard_model: SheepModel | None = None
         self.kept: list | None = None  # every measurement and the estimate it was taken at (a fit's check)
 
     def observe(self, t: float, x_S: np.ndarray, x_D: np.ndarray, seen: np.ndarray | None = None) -> bool:
@@ -245,7 +252,7 @@ class HerdEstimator:
                 self.kept.extend((h, z, var, self.theta) for h, z, var in rows)
             self.theta, self.P = _kalman_update(theta, self.P.tolist(), rows)
         self.updates += 1
-        self._model = None
+        self._model = self._guard_model = None
 
     # -- what the controllers read ------------------------------------------------------
     def information(self) -> np.ndarray:
@@ -269,10 +276,27 @@ class HerdEstimator:
         return Boids(gains, x_G, self.v_max)
 
     def model(self) -> SheepModel:
-        """The herd model at the current estimate."""
+        """The herd model at the current estimate: the barrier rows' and the guard nominal's."""
         if self._model is None:
             self._model = self.model_at(self.theta)
         return self._model
+
+    def guarded(self) -> np.ndarray:
+        """The theta of the predictive guard's rollouts: with ``guard_prior`` c, parameter by
+        parameter, the value nearest the prior within c std of the estimate (the estimate's distance
+        from the prior soft-thresholded at c std); with c = 0 the estimate."""
+        c = self.settings.guard_prior
+        if c <= 0.0:
+            return self.theta
+        d = self.theta - self.theta0
+        band = c * np.sqrt(np.maximum(np.diag(self.P), 0.0))
+        return self.theta0 + np.sign(d) * np.maximum(np.abs(d) - band, 0.0)
+
+    def guard_model(self) -> SheepModel:
+        """The herd model of the predictive guard's rollouts (``guarded``)."""
+        if self._guard_model is None:
+            self._guard_model = self.model_at(self.guarded())
+        return self._guard_model
 
     def sigma_points(self, kappa: float) -> list[np.ndarray]:
         """theta +- kappa sqrt(lambda_q) v_q along each principal axis of P (12 points)."""

@@ -537,6 +537,7 @@ def _estimation(e: _Reader, duration: float) -> EstimationSettings:
         floor=e.number("floor", d.floor, positive=True),
         tighten=e.number("tighten", d.tighten, nonneg=True),
         dog_velocity_frames=int(e.number("dog_velocity_frames", d.dog_velocity_frames, positive=True)),
+        guard_prior=e.number("guard_prior", d.guard_prior, nonneg=True),
     )
     if out.dog_velocity_frames != e.data.get("dog_velocity_frames", out.dog_velocity_frames):
         e.fail("must be a whole number of frames", "estimation.dog_velocity_frames")

@@ -46,7 +46,7 @@ CODE_PACKAGES = ("herding_core", "herding_research")
 # samples the running thread every 10 ms, and the memory and system monitors and the event loop's tick
 # wake 10 to 50 times a second. Off or slowed, a run costs 4 % more than in the pool (scripts/bench
 # sweep). Set for a local cluster (its workers take the client's config); a lab's workers read their
-# own (DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False and so on, docs/RESEARCH.md).
+# own (DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED=False and so on: docs/DEVELOPING.md).
 QUIET_WORKERS = {
     "distributed.worker.profile.enabled": False,
     "distributed.worker.memory.monitor-interval": "5s",
