@@ -1269,8 +1269,9 @@ def render_robust(d: dict) -> list[str]:
     if d.get("wall_s") is not None:
         when = [
             "",
-            f"Measured on {d['date']} ({d['executor']}, runs at {d['scale']:g} of the full counts): "
-            f"{d['wall_s'] / 60:.0f} min of wall time; the runs' own times add up to {d['run_s'] / 3600:.1f} h.",
+            f"Measured on {d['date']} ({d['executor']}, "
+            + ("the full counts" if d["scale"] == 1 else f"{d['scale']:g} of the full counts")
+            + f"): {d['wall_s'] / 60:.0f} min of wall time; the runs' own times add up to {d['run_s'] / 3600:.1f} h.",
         ]
     return [
         *lines,
