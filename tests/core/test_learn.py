@@ -136,7 +136,7 @@ def test_the_predictive_guard_keeps_the_prior_until_the_frames_reject_it():
     """guard_prior c: the guard's rollouts take, parameter by parameter, the value nearest the prior
     within c std of the estimate: the prior itself while it lies within, the estimate moved c std
     towards it beyond; the rows keep the estimate itself. With c = 0 both are the estimate."""
-    est = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0)
+    est = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0, guard_prior=2.0)
     d, sd = est.theta - est.theta0, np.sqrt(np.diag(est.P))
     g = est.guarded()
     for q in range(6):
@@ -144,11 +144,12 @@ def test_the_predictive_guard_keeps_the_prior_until_the_frames_reject_it():
             assert g[q] == est.theta0[q]
         else:
             assert g[q] == pytest.approx(est.theta[q] - np.sign(d[q]) * 2.0 * sd[q])
-    assert (np.abs(d) > 2.0 * sd).any() and (g != est.theta).any()  # a gain the frames reject, moved less far
+    assert (np.abs(d) <= 2.0 * sd).any() and (np.abs(d) > 2.0 * sd).any()  # one of each here
     assert est.model().gains == est.model_at(est.theta).gains
     assert est.guard_model().gains == est.model_at(g).gains
     off = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0, guard_prior=0.0)
     np.testing.assert_array_equal(off.guarded(), off.theta)
+    assert EstimationSettings().guard_prior == 3.0  # the default, measured on R2 (docs/PAPER.md)
 
 
 def test_the_predictive_guard_of_a_learning_controller_rolls_out_the_guard_model():

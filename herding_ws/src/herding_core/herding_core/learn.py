@@ -77,7 +77,7 @@ class EstimationSettings:
     # many std from the estimate on the prior's side: the model nearest the prior that the frames
     # do not reject. The barrier rows use the estimate itself. 0: the rollouts use it too
     # (docs/PAPER.md, "Where learning did worse")
-    guard_prior: float = 2.0
+    guard_prior: float = 3.0
 
     @property
     def online(self) -> bool:
