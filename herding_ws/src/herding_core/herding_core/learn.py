@@ -76,7 +76,7 @@ class EstimationSettings:
     # value while the prior is within this many std of the estimate, and beyond take the value that
     # many std from the estimate on the prior's side: the model nearest the prior that the frames
     # do not reject. The barrier rows use the estimate itself. 0: the rollouts use it too
-    # (docs/PAPER.md, "Where learning did worse")
+    # (docs/PAPER.md, "Where learning did worse: the predictive guard")
     guard_prior: float = 3.0
 
     @property
