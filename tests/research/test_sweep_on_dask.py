@@ -207,3 +207,18 @@ def test_the_backend_follows_jobs_and_the_scheduler(monkeypatch):
     with pytest.raises(ValueError, match="--jobs 0"):
         monkeypatch.delenv("HERDING_SCHEDULER")
         open_executor(0)
+
+
+def test_a_task_on_a_worker_of_another_version_is_refused_by_name(monkeypatch):
+    """A worker that joins after the cluster was checked (an autoscaling deployment's) and runs other
+    sources gives no row of its own: its task raises, naming the worker, and becomes a failed row."""
+    from herding_research import executor
+
+    class Worker:
+        address = "tcp://10.0.0.7:40001"
+
+    monkeypatch.setattr("distributed.get_worker", lambda: Worker())
+    here = executor.code_fingerprint()
+    assert executor.run_checked(lambda job: job * 2, here, 21) == 42
+    with pytest.raises(ExecutorError, match=r"worker tcp://10\.0\.0\.7:40001 runs another version of herding_core"):
+        executor.run_checked(lambda job: job * 2, "0" * 16, 21)

@@ -14,11 +14,13 @@ A run is a pure function of its job (ranges, controller, seed, mode): the same j
 any backend. Results come back as each run finishes, so a caller writes each row once it is done. A task
 whose worker dies is run again elsewhere (Dask reschedules it, up to three deaths); one that raises
 becomes ``on_error``'s row. The workers run the project installed on their machine; nothing is shipped to
-them but the job, and a worker whose copy of the core differs from this one's is refused by name.
+them but the job, and a worker whose copy of the core differs from this one's is refused by name (when
+the cluster is reached, and by every task it is given if it joins later).
 """
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -86,6 +88,27 @@ def code_fingerprint() -> str:
             h.update(str(path.relative_to(root)).encode())
             h.update(path.read_bytes())
     return h.hexdigest()[:16]
+
+
+@functools.cache
+def _fingerprint_here() -> str:
+    return code_fingerprint()
+
+
+def run_checked(fn: Callable[[J], R], fingerprint: str, job: J) -> R:
+    """``fn(job)`` on a worker whose sources are those of ``fingerprint``; on another, an error that
+    names the worker (its row says so: a worker that joined after the cluster was checked, from
+    another checkout, gives no row of its own)."""
+    here = _fingerprint_here()
+    if here != fingerprint:
+        from distributed import get_worker
+
+        raise ExecutorError(
+            f"worker {get_worker().address} runs another version of {' and '.join(CODE_PACKAGES)} (sources "
+            f"{here}, the client's {fingerprint}): it joined after the cluster was checked; start it from the same "
+            "checkout"
+        )
+    return fn(job)
 
 
 def worker_modules() -> dict[str, bool]:
@@ -165,15 +188,15 @@ class Dask:
         return self._client
 
     def _check_workers(self) -> None:
-        """Every worker there now runs the sources this process runs (a worker that joins later is not
-        checked: start a lab's workers from the same checkout)."""
+        """Every worker there now runs the sources this process runs (a worker that joins later, as an
+        autoscaling deployment's do, is checked by each task it is given: ``run_checked``)."""
         if not self._client.scheduler_info(n_workers=-1).get("workers"):
             print(f"herd: {self.name}: no workers yet; waiting {WORKER_WAIT:g} s for one", file=sys.stderr)
             try:
                 self._client.wait_for_workers(1, timeout=WORKER_WAIT)
             except TimeoutError as e:
                 raise ExecutorError(f"{self.name}: no worker joined in {WORKER_WAIT:g} s") from e
-        here = code_fingerprint()
+        here = _fingerprint_here()
         try:
             theirs = self._client.run(code_fingerprint)
         except Exception as e:  # a worker that cannot import the project at all
@@ -194,7 +217,13 @@ class Dask:
         from dask.distributed import as_completed
 
         client = self.client()
-        futures = client.map(fn, list(jobs), pure=True, retries=RETRIES)
+        from dask.base import tokenize
+
+        fingerprint = _fingerprint_here()
+        checked = functools.partial(run_checked, fn, fingerprint)
+        name = getattr(fn, "__name__", "run")  # the dashboard's name for the tasks: the run's, not the check's
+        keys = [f"{name}-{tokenize(name, fingerprint, job)}" for job in jobs]
+        futures = client.map(checked, list(jobs), key=keys, retries=RETRIES)
         job_of = {f.key: job for f, job in zip(futures, jobs, strict=True)}
         try:
             for future in as_completed(futures):
