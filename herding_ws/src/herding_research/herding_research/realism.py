@@ -26,11 +26,15 @@ ROWS: list[tuple[str, str, int, int, float, float, str, str, float]] = [
     ("R3", "centralized", 2, 4, 0.8, 0.2, "turned", "2 v 4 centralized, turned, 0.8 / 0.2 m/s", 1.0),
 ]
 MISMATCH = (("k_S", 2.0), ("k_G", 2.0), ("k_D", 0.3))
+# a herd a millionth off the model: how many starts a row's outcome flips on a change no estimate can
+# avoid (the floor under "learning on against off: the same breaches")
+NUDGE = (("k_S", 1 + 1e-6), ("k_D", 1 - 1e-6))
 ARENA = {"pose_noise": 0.002, "latency": 0.05, "sheep_lag": 0.2}
 # the worlds (Ranges keys), and what the controllers may know in each (the oracle only where the
 # world's gains are not the scenario's)
 WORLDS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
     "exact": ("the model itself", {}, ("fixed", "online")),
+    "nudged": ("the model, k_S x (1 + 1e-6), k_D x (1 - 1e-6)", {"world_scale": NUDGE}, ("fixed",)),
     "herd": ("k_S x 2, k_G x 2, k_D x 0.3", {"world_scale": MISMATCH}, ("fixed", "online", "oracle")),
     "drawn": (
         "each gain x [1/3, 3], drawn per start",
@@ -78,20 +82,34 @@ def read_cell(folder: Path, runs: int) -> dict | None:
 
 
 def realism_data(
-    work: Path, ex: Executor | None, runs: int, rows: list[str] | None = None, measure: bool = True
+    work: Path,
+    ex: Executor | None,
+    runs: int,
+    rows: list[str] | None = None,
+    measure: bool = True,
+    worlds: list[str] | None = None,
+    recorded: dict | None = None,
 ) -> dict:
-    """Every cell of the section (those of ``rows``, default all, are swept first where
-    ``measure``; the others are read as far as they have been measured)."""
+    """Every cell of the section. Those of ``rows`` and ``worlds`` (default all) are swept first where
+    ``measure``; every other cell is read from its folder as far as it has been measured there, or
+    else kept as ``recorded`` (the section as results.json holds it), so that measuring a row or a
+    world on a machine without the other cells' folders loses none of them."""
     from herding_research.sweep import sweep
 
+    unknown = sorted(set(worlds or ()) - set(WORLDS))
+    if unknown:
+        raise ValueError(f"realism: unknown worlds {', '.join(unknown)} (known: {', '.join(WORLDS)})")
+    before = {r["id"]: r for r in (recorded or {}).get("rows", [])}
     out: dict[str, Any] = {"seed": SEED, "runs": runs, "rows": []}
     for row in ROWS:
         n_runs = max(1, round(runs * row[8]))
+        kept = before.get(row[0], {}).get("cells", {}) if before.get(row[0], {}).get("runs") == n_runs else {}
         cells = {}
         for world, (_label, _keys, herds) in WORLDS.items():
             for herd in herds:
                 folder = cell_path(work, row, world, herd)
-                if measure and ex is not None and (rows is None or row[0] in rows):
+                chosen = (rows is None or row[0] in rows) and (worlds is None or world in worlds)
+                if measure and ex is not None and chosen:
                     sweep(
                         row_ranges(row, world, herd),
                         [row[1]],
@@ -101,7 +119,7 @@ def realism_data(
                         ex,
                         retry_failed=True,
                     )
-                cell = read_cell(folder, n_runs)
+                cell = read_cell(folder, n_runs) or kept.get(f"{world}/{herd}")
                 if cell is not None:
                     cells[f"{world}/{herd}"] = cell
         out["rows"].append({"id": row[0], "label": row[7], "controller": row[1], "runs": n_runs, "cells": cells})
@@ -148,13 +166,12 @@ def goals(d: dict) -> list[tuple[str, str, str]]:
         a, b = r["cells"].get("exact/online"), r["cells"].get("exact/fixed")
         if a and b:
             differ = len(set(a["breached_seeds"]) ^ set(b["breached_seeds"]))
-            out.append(
-                (
-                    f"{r['id']}, exact world, learning on against off",
-                    "the same breaches, +-1 start",
-                    f"{differ} starts differ of {min(a['runs'], b['runs'])}",
-                )
-            )
+            measured = f"{differ} starts differ of {min(a['runs'], b['runs'])}"
+            c = r["cells"].get("nudged/fixed")
+            if c:  # the same controller, the herd a millionth off: the flips no estimate can avoid
+                nudged = len(set(c["breached_seeds"]) ^ set(b["breached_seeds"]))
+                measured += f" (the gains fixed, the herd a millionth off the model: {nudged} differ)"
+            out.append((f"{r['id']}, exact world, learning on against off", "the same breaches, +-1 start", measured))
     return out
 
 

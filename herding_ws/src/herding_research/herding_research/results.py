@@ -1792,6 +1792,7 @@ def update_section(
     realism_runs: int = 300,
     realism_rows: Sequence[str] | None = None,
     robust_scale: float = 1.0,
+    realism_worlds: Sequence[str] | None = None,
 ) -> int:
     """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
     section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is.
@@ -1822,7 +1823,14 @@ def update_section(
         from herding_research import realism
 
         rows = list(realism_rows) if realism_rows else None
-        data[section] = realism.realism_data(work, ex, realism_runs, rows)
+        data[section] = realism.realism_data(
+            work,
+            ex,
+            realism_runs,
+            rows,
+            worlds=list(realism_worlds) if realism_worlds else None,
+            recorded=data.get(section),
+        )
         render_one, title = realism.render_realism, realism.TITLE
     elif section == "witness":  # a part of the predict section: it needs that section's rows
         if "predict" not in data:
@@ -1891,6 +1899,11 @@ def main() -> int:
     p.add_argument("--realism-runs", type=int, default=300, help="realism section: starts per row (R2: a third)")
     p.add_argument("--rows", help="realism section: the rows to sweep now, comma-separated (R1, R2, R3; default all)")
     p.add_argument(
+        "--worlds",
+        help="realism section: the worlds to sweep now, comma-separated (exact, nudged, herd, drawn, arena, all; "
+        "default all); the other cells are kept as results.json records them",
+    )
+    p.add_argument(
         "--modes",
         help="predict section: the modes to sweep, comma-separated (default: all of "
         + ", ".join(PREDICT_MODES)
@@ -1906,6 +1919,20 @@ def main() -> int:
         p.error(f"--modes: unknown {', '.join(bad)} (known: {', '.join(PREDICT_MODES)})")
     if modes and "robust" not in modes:
         modes = ("robust", *modes)
+    if (a.rows or a.worlds) and a.section != "realism":
+        p.error("--rows and --worlds are settings of --section realism")
+    if a.worlds:
+        from herding_research.realism import WORLDS
+
+        bad = [x for x in a.worlds.split(",") if x.strip() not in WORLDS]
+        if bad:
+            p.error(f"--worlds: unknown {', '.join(bad)} (known: {', '.join(WORLDS)})")
+    if a.rows:
+        from herding_research.realism import ROWS
+
+        bad = [x for x in a.rows.split(",") if x.strip() not in {r[0] for r in ROWS}]
+        if bad:
+            p.error(f"--rows: unknown {', '.join(bad)} (known: {', '.join(r[0] for r in ROWS)})")
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     if a.render_only:
@@ -1919,8 +1946,18 @@ def main() -> int:
         with open_executor(a.jobs, a.scheduler) as ex:
             if a.section:
                 rows = [x.strip() for x in (a.rows or "").split(",") if x.strip()] or None
+                worlds = [x.strip() for x in (a.worlds or "").split(",") if x.strip()] or None
                 return update_section(
-                    out, a.section, Path(a.work), ex, a.predict_runs, modes, a.realism_runs, rows, a.robust_scale
+                    out,
+                    a.section,
+                    Path(a.work),
+                    ex,
+                    a.predict_runs,
+                    modes,
+                    a.realism_runs,
+                    rows,
+                    a.robust_scale,
+                    worlds,
                 )
             data = collect(a.runs, ex, Path(a.work), a.robust_scale)
     except ExecutorError as e:
