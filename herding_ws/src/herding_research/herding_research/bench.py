@@ -1344,6 +1344,7 @@ def main() -> int:
         "(default: core, graph)",
     )
     p.add_argument("--starts", type=int, default=200, help="sweep: seeded starts per way of running them")
+    p.add_argument("--rounds", type=int, default=3, help="sweep: the pool and the cluster, this many times each")
     p.add_argument("--minutes", type=float, default=30.0, help="soak: minutes of wall time (realtime 20 Hz)")
     p.add_argument("--goal-every", type=float, default=120.0, help="soak: seconds between the herd's goal moves")
     p.add_argument("--soak-out", help="soak: keep the run's folder here")
@@ -1431,7 +1432,7 @@ def main() -> int:
     if "sweep" in a.parts:  # issue 37: a sweep on a local Dask cluster against the pool it replaced
         from herding_research.bench_sweep import bench_sweep, print_sweep
 
-        results["sweep"] = bench_sweep(a.starts)
+        results["sweep"] = bench_sweep(a.starts, repeat=a.rounds)
         print_sweep(results["sweep"])
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(json.dumps(results, indent=2) + "\n")

@@ -5,7 +5,9 @@ run) three ways in one sitting, through ``sweep.sweep`` each time, into folders 
 
 - ``--jobs 1``: in this process, the floor (what one core takes);
 - the process pool as it was before the executor (``multiprocessing`` fork pool, ``imap_unordered``);
-- a local Dask cluster of as many workers, started and closed inside the measurement.
+- a local Dask cluster of as many workers, started and closed inside the measurement;
+
+the last two in turn, a few times over (``repeat``).
 
 The rows of the three must be the same (timings aside). The scheduler's own cost per run is measured
 apart, on tasks that do nothing.
@@ -16,6 +18,7 @@ from __future__ import annotations
 import csv
 import multiprocessing as mp
 import os
+import statistics
 import tempfile
 import time
 from collections.abc import Callable, Iterator, Sequence
@@ -56,31 +59,50 @@ def _rows(folder: Path) -> tuple[dict, float]:
     return same, sum(float(r["wall_time"]) for r in rows)
 
 
-def bench_sweep(starts: int = 200, workers: int | None = None) -> dict:
+def _timed(key: str, make: Callable, folder: Path, starts: int) -> tuple[dict, dict]:
+    """One sweep of ``starts`` through the executor ``make()`` into ``folder``: its figures, its rows."""
+    t0 = time.perf_counter()
+    ex = make()
+    try:
+        sweep(RANGES, ["one_to_one"], starts, 0, folder, ex, progress=False)
+    finally:
+        ex.close()
+    wall = time.perf_counter() - t0
+    rows, run_s = _rows(folder)
+    print(f"  {key:>14}: {wall:6.1f} s wall, runs {run_s / starts * 1e3:.0f} ms each", flush=True)
+    return {"wall_s": round(wall, 2), "run_s": round(run_s, 2), "run_mean_s": round(run_s / starts, 4)}, rows
+
+
+def bench_sweep(starts: int = 200, workers: int | None = None, repeat: int = 3) -> dict:
+    """``--jobs 1`` once (the floor), then the pool and the local cluster one after the other
+    ``repeat`` times: this machine's speed drifts by several per cent over minutes (a virtual
+    machine's neighbours), so the goal is judged on the median of the paired ratios, and their
+    spread is printed beside it."""
     workers = workers or os.cpu_count() or 1
-    out: dict = {"starts": starts, "workers": workers, "ranges": "3 v 3 approach 1 robust 0.8 / 0.2, 15 s"}
-    rows = {}
+    out: dict = {
+        "starts": starts,
+        "workers": workers,
+        "repeat": repeat,
+        "ranges": "3 v 3 approach 1 robust 0.8 / 0.2, 15 s",
+    }
     with tempfile.TemporaryDirectory() as tmp:
-        for key, make in (
-            ("jobs_1", InProcess),
-            ("pool", lambda: ForkPool(workers)),
-            ("local_cluster", lambda: Dask(workers=workers)),
-        ):
-            folder = Path(tmp) / key
-            t0 = time.perf_counter()
-            ex = make()
-            try:
-                sweep(RANGES, ["one_to_one"], starts, 0, folder, ex, progress=False)  # type: ignore[arg-type]
-            finally:
-                ex.close()
-            wall = time.perf_counter() - t0
-            rows[key], run_s = _rows(folder)
-            out[key] = {"wall_s": round(wall, 2), "run_s": round(run_s, 2), "run_mean_s": round(run_s / starts, 4)}
-            print(f"  {key:>14}: {wall:6.1f} s wall, runs {run_s / starts * 1e3:.0f} ms each", flush=True)
-    out["same_rows"] = rows["jobs_1"] == rows["pool"] == rows["local_cluster"]
-    out["cluster_over_pool"] = round(out["local_cluster"]["wall_s"] / out["pool"]["wall_s"], 3)
-    out["pool_over_jobs_1"] = round(out["pool"]["wall_s"] / out["jobs_1"]["wall_s"], 3)
-    out["run_cluster_over_pool"] = round(out["local_cluster"]["run_s"] / out["pool"]["run_s"], 3)
+        out["jobs_1"], reference = _timed("jobs_1", InProcess, Path(tmp) / "jobs_1", starts)
+        same = True
+        for key in ("pool", "local_cluster"):
+            out[key] = []
+        for i in range(repeat):
+            for key, make in (("pool", lambda: ForkPool(workers)), ("local_cluster", lambda: Dask(workers=workers))):
+                figures, rows = _timed(key, make, Path(tmp) / f"{key}_{i}", starts)
+                out[key].append(figures)
+                same = same and rows == reference
+    out["same_rows"] = same
+    ratios = [c["wall_s"] / p["wall_s"] for p, c in zip(out["pool"], out["local_cluster"], strict=True)]
+    run_ratios = [c["run_s"] / p["run_s"] for p, c in zip(out["pool"], out["local_cluster"], strict=True)]
+    out["cluster_over_pool"] = round(statistics.median(ratios), 3)
+    out["cluster_over_pool_each"] = [round(r, 3) for r in ratios]
+    out["run_cluster_over_pool"] = round(statistics.median(run_ratios), 3)
+    out["run_cluster_over_pool_each"] = [round(r, 3) for r in run_ratios]
+    out["pool_over_jobs_1"] = round(statistics.median(p["wall_s"] for p in out["pool"]) / out["jobs_1"]["wall_s"], 3)
     # the scheduler's cost per task, apart from any run: a cluster's start, tasks that do nothing, its close
     t0 = time.perf_counter()
     ex = Dask(workers=workers)
@@ -101,19 +123,21 @@ def bench_sweep(starts: int = 200, workers: int | None = None) -> dict:
 
 def print_sweep(d: dict) -> None:
     print(
-        f"\nsweep: {d['starts']} starts ({d['ranges']}), {d['workers']} workers; the same rows all three ways: "
-        f"{d['same_rows']}"
+        f"\nsweep: {d['starts']} starts ({d['ranges']}), {d['workers']} workers, the pool and the cluster "
+        f"{d['repeat']} times each, in turn; the same rows every way: {d['same_rows']}"
     )
     print(f"{'':>16} {'wall (s)':>9} {'x jobs 1':>9} {'run mean (ms)':>14}")
-    for key in ("jobs_1", "pool", "local_cluster"):
-        r = d[key]
-        print(
-            f"{key:>16} {r['wall_s']:>9.1f} {r['wall_s'] / d['jobs_1']['wall_s']:>9.2f} {r['run_mean_s'] * 1e3:>14.0f}"
-        )
+    floor = d["jobs_1"]["wall_s"]
+    print(f"{'jobs_1':>16} {floor:>9.1f} {1.0:>9.2f} {d['jobs_1']['run_mean_s'] * 1e3:>14.0f}")
+    for key in ("pool", "local_cluster"):
+        for r in d[key]:
+            print(f"{key:>16} {r['wall_s']:>9.1f} {r['wall_s'] / floor:>9.2f} {r['run_mean_s'] * 1e3:>14.0f}")
     ok = "met" if d["cluster_over_pool"] <= 1.10 else "MISSED"
+    each = ", ".join(f"{r:.3f}" for r in d["cluster_over_pool_each"])
+    runs = ", ".join(f"{r:.3f}" for r in d["run_cluster_over_pool_each"])
     print(
-        f"local cluster / pool: {d['cluster_over_pool']:.3f} of the wall time (goal <= 1.10: {ok}); a run in a Dask "
-        f"worker takes {d['run_cluster_over_pool']:.3f} of its time in the pool"
+        f"local cluster / pool: {d['cluster_over_pool']:.3f} of the wall time, the median of {each} (goal <= 1.10: "
+        f"{ok}); a run in a Dask worker takes {d['run_cluster_over_pool']:.3f} of its time in the pool ({runs})"
     )
     s = d["scheduler"]
     print(
