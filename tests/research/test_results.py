@@ -55,6 +55,7 @@ def test_the_realism_section_reads_its_cells_where_they_stopped_and_checks_its_g
     cell("herd", "fixed", [1000, 1001, 1002], 4)
     cell("herd", "online", [], 3)  # stopped part way
     cell("nudged", "fixed", [1001, 1002], 4)
+    cell("nudged", "oracle", [1001, 1003, 1000, 1002], 4)
     d = realism.realism_data(tmp_path, None, runs=4, measure=False)
     r1 = d["rows"][0]
     assert r1["cells"]["herd/online"] == {"runs": 3, "failed": 0, "breached": 0, "breached_seeds": [], "worst": 0.2}
@@ -62,7 +63,8 @@ def test_the_realism_section_reads_its_cells_where_they_stopped_and_checks_its_g
     assert "| k_S x 2, k_G x 2, k_D x 0.3 | 3 (75.0 %) | 0 (0.0 %) (of 3 so far) | not measured |" in text
     goals = {a: c for a, _, c in realism.goals(d)}
     assert goals["R1, exact world, learning on against off"] == (
-        "1 starts differ of 4 (the gains fixed, the herd a millionth off the model: 1 differ)"
+        "1 starts differ of 4; the herd a millionth off the model: 1 differ; the controller's gains a millionth off "
+        "the herd: 2 differ"
     )
     assert goals["R1, k_S x 2, k_G x 2, k_D x 0.3, learnt online"] == "0.0 % of 3"
 
@@ -88,7 +90,7 @@ def test_measuring_one_world_keeps_the_cells_recorded_elsewhere(tmp_path):
     assert r1["cells"]["exact/fixed"] == exact and r1["cells"]["herd/fixed"] == exact
     assert r1["cells"]["nudged/fixed"]["runs"] == 2  # measured now, into its folder
     assert (realism.cell_path(tmp_path, realism.ROWS[0], "nudged", "fixed") / "runs.csv").exists()
-    assert set(r1["cells"]) == {"exact/fixed", "herd/fixed", "nudged/fixed"}
+    assert set(r1["cells"]) == {"exact/fixed", "herd/fixed", "nudged/fixed", "nudged/oracle"}
     assert r2["cells"] == {} and r3["cells"] == {}  # R3 was recorded at 7 starts, not this section's 2
     with pytest.raises(ValueError, match="unknown worlds nope"):
         realism.realism_data(tmp_path, None, 2, worlds=["nope"])

@@ -26,15 +26,16 @@ ROWS: list[tuple[str, str, int, int, float, float, str, str, float]] = [
     ("R3", "centralized", 2, 4, 0.8, 0.2, "turned", "2 v 4 centralized, turned, 0.8 / 0.2 m/s", 1.0),
 ]
 MISMATCH = (("k_S", 2.0), ("k_G", 2.0), ("k_D", 0.3))
-# a herd a millionth off the model: how many starts a row's outcome flips on a change no estimate can
-# avoid (the floor under "learning on against off: the same breaches")
+# a herd a millionth off the model (the gains fixed), and a model a millionth off the herd (the
+# controller given the nudged herd's gains, against the gains fixed): how many starts a row's outcome
+# flips on a change no estimate can avoid (the floor under "learning on against off: the same breaches")
 NUDGE = (("k_S", 1 + 1e-6), ("k_D", 1 - 1e-6))
 ARENA = {"pose_noise": 0.002, "latency": 0.05, "sheep_lag": 0.2}
 # the worlds (Ranges keys), and what the controllers may know in each (the oracle only where the
 # world's gains are not the scenario's)
 WORLDS: dict[str, tuple[str, dict[str, Any], tuple[str, ...]]] = {
     "exact": ("the model itself", {}, ("fixed", "online")),
-    "nudged": ("the model, k_S x (1 + 1e-6), k_D x (1 - 1e-6)", {"world_scale": NUDGE}, ("fixed",)),
+    "nudged": ("the model, k_S x (1 + 1e-6), k_D x (1 - 1e-6)", {"world_scale": NUDGE}, ("fixed", "oracle")),
     "herd": ("k_S x 2, k_G x 2, k_D x 0.3", {"world_scale": MISMATCH}, ("fixed", "online", "oracle")),
     "drawn": (
         "each gain x [1/3, 3], drawn per start",
@@ -167,10 +168,15 @@ def goals(d: dict) -> list[tuple[str, str, str]]:
         if a and b:
             differ = len(set(a["breached_seeds"]) ^ set(b["breached_seeds"]))
             measured = f"{differ} starts differ of {min(a['runs'], b['runs'])}"
-            c = r["cells"].get("nudged/fixed")
-            if c:  # the same controller, the herd a millionth off: the flips no estimate can avoid
+            # the flips no estimate can avoid: the herd a millionth off the controller's model (the
+            # gains fixed), or the controller's model a millionth off the herd (given the nudged gains)
+            c, o = r["cells"].get("nudged/fixed"), r["cells"].get("nudged/oracle")
+            if c:
                 nudged = len(set(c["breached_seeds"]) ^ set(b["breached_seeds"]))
-                measured += f" (the gains fixed, the herd a millionth off the model: {nudged} differ)"
+                measured += f"; the herd a millionth off the model: {nudged} differ"
+            if c and o:
+                model = len(set(c["breached_seeds"]) ^ set(o["breached_seeds"]))
+                measured += f"; the controller's gains a millionth off the herd: {model} differ"
             out.append((f"{r['id']}, exact world, learning on against off", "the same breaches, +-1 start", measured))
     return out
 
@@ -213,6 +219,7 @@ def _errors_job(job: tuple[int, float | None, float | None]) -> dict:
     truth = s.world_sheep_model().gains
     t = np.array([h[0] for h in run.herd])
     v = np.array([h[1] for h in run.herd])
+    sd = np.array([h[2] for h in run.herd])  # the estimator's own std: what the frames so far tell
     j = {n: NAMES.index(n) for n in NAMES}
 
     def rel(k: int, name: str, want: float) -> float:
@@ -239,6 +246,9 @@ def _errors_job(job: tuple[int, float | None, float | None]) -> dict:
         "seed": seed,
         "k_S_3s": rel(k3, "k_S", truth.k_S),
         "k_G_3s": rel(k3, "k_G", truth.k_G),
+        # the estimate's std at 3 s over the truth: under 2.5 %, a 5 % error is a 2-std one
+        "k_S_std_3s": float(sd[k3, j["k_S"]] / truth.k_S),
+        "k_G_std_3s": float(sd[k3, j["k_G"]] / truth.k_G),
         "k_S/k_G_3s": rel_ratio(k3, "k_S", truth.k_S / truth.k_G),
         "goal_3s_m": float(np.hypot(v[k3, j["x_G"]] - s.goal[0], v[k3, j["y_G"]] - s.goal[1])),
         "k_D_near": None if kD is None else rel(kD, "k_D", truth.k_D),
@@ -274,7 +284,11 @@ def parameter_errors(
         vals = [r[key] for r in rows if r[key] is not None]
         out[key] = {
             "measured": len(vals),
-            "within_5pct": float(np.mean([x <= 0.05 for x in vals])) if vals and key != "goal_3s_m" else None,
+            "within_5pct": (
+                float(np.mean([x <= 0.05 for x in vals])) if vals and key != "goal_3s_m" and "std" not in key else None
+            ),
+            # of the std's: the share of runs whose estimate could claim 5 % at 2 std
+            "under_2.5pct": float(np.mean([x <= 0.025 for x in vals])) if vals and "std" in key else None,
             "median": float(np.median(vals)) if vals else None,
             "p95": float(np.quantile(vals, 0.95)) if vals else None,
         }
