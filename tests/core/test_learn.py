@@ -10,7 +10,7 @@ from herding_core.barrier import Zones
 from herding_core.dynamics import Boids, SheepGains, boids_regressor, boids_theta, sheep_dynamics
 from herding_core.engine import simulate
 from herding_core.herding import HerdingController
-from herding_core.learn import EstimationSettings, HerdEstimator, readable
+from herding_core.learn import CAP_MODELS, EstimationSettings, HerdEstimator, readable
 from herding_core.scenario import ScenarioError, parse_scenario
 from herding_core.starts import Ranges, random_scenario
 from herding_core.world import World
@@ -97,6 +97,38 @@ def test_at_the_speed_cap_a_window_is_a_heading_and_says_nothing_of_scale():
     np.testing.assert_allclose(est.theta, est.theta0, rtol=1e-3, atol=1e-5)  # not 2 theta_0: the headings agree
 
 
+def test_the_saturated_fit_is_the_linear_one_below_the_cap():
+    """``cap_model: saturated`` fits every window with the capped eq. (1): where no sheep comes near
+    the cap it is the linear fit itself (a cap of 10 m/s here)."""
+    true = SheepGains(k_S=0.8, k_G=0.3, k_D=0.2)
+    ests = {m: HerdEstimator(PRIOR, GOAL, 10.0, EstimationSettings(pose_noise=1e-3, cap_model=m)) for m in CAP_MODELS}
+    for t, x_S, x_D in _frames(true, 0.001, 3.0):
+        for est in ests.values():
+            est.observe(t, x_S, x_D)
+    a, b = ests["heading"], ests["saturated"]
+    assert a.updates == b.updates == 12 and a.left_out == b.left_out == 0
+    # the same to 1e-5 (P to 1e-4): the trapezoid's own error (each window's variance) is taken at the estimate
+    # after the window's drift to the prior by the saturated fit, before it by the heading fit
+    np.testing.assert_allclose(b.theta, a.theta, rtol=1e-5, atol=1e-9)
+    np.testing.assert_allclose(b.P, a.P, rtol=1e-4, atol=1e-8)
+    assert np.abs(b.theta - a.theta0).max() > 0.05  # and it did learn
+
+
+def test_the_saturated_fit_at_the_cap_says_nothing_of_scale_either():
+    """Capped sheep, every gain doubled: the capped model's Jacobian has nothing along theta, so the
+    saturated fit keeps the prior's scale as the heading fit does, and explains the windows as well."""
+    true = SheepGains(k_S=2 * PRIOR.k_S, k_G=2 * PRIOR.k_G, k_D=2 * PRIOR.k_D)
+    est = HerdEstimator(PRIOR, GOAL, 0.2, EstimationSettings(cap_model="saturated"))
+    world = World(
+        [[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, GOAL, 0.2), Zones.of([[0, 0]], [0.6])
+    )
+    for k in range(61):
+        est.observe(k * 0.05, world.state.x_S, world.state.x_D)
+        world.advance(0.05, np.zeros((1, 2)))
+    assert est.updates == 12 and est.left_out == 0
+    np.testing.assert_allclose(est.theta, est.theta0, rtol=1e-3, atol=1e-5)
+
+
 def test_readable_is_the_gains_and_goal():
     theta = boids_theta(SheepGains(0.7, 1.3, 0.2, 0.35), np.array([1.0, -2.0]))
     value, std = readable(theta, np.zeros((6, 6)))
@@ -172,6 +204,7 @@ def test_estimation_keys_are_checked_by_name():
         ({"tighten": -1}, "estimation.tighten"),
         ({"floor": 2.0}, "estimation.floor"),
         ({"guard_prior": -1}, "estimation.guard_prior"),
+        ({"cap_model": "clairvoyant"}, "estimation.cap_model"),
     ]:
         data = random_scenario(RANGES, "one_to_one", 0)
         data["estimation"] = est

@@ -26,7 +26,11 @@ of it); otherwise only
 its heading, an angle measurement whose gradient is normal to theta (a heading is the same for
 c theta: it never moves the gains' scale, only their ratios and the goal); a window of a slow
 sheep that the estimate puts over the cap fits neither and is left out. A window partly at the
-cap taken whole would pull the scale down (a sheep slowed by the cap read as a weak pull).
+cap taken whole would pull the scale down (a sheep slowed by the cap read as a weak pull). That is
+``cap_model: heading``, the default. ``cap_model: saturated`` fits every window with the capped
+model itself instead: the trapezoid of sat(Phi theta) over the frames, linearized at the estimate;
+at the cap its Jacobian v_max / |f| (I - u u^T) Phi has nothing along theta either, and a window
+partly at the cap is fitted as it was.
 
 **The prior** is the scenario's gains and goal, with a stated confidence: relative standard
 deviations of k_S, k_G, k_D (``prior``), of R_S (``prior_R_S``), and of the goal in metres
@@ -66,6 +70,10 @@ class EstimationSettings:
     pose_noise: float = 0.002  # m: the mocap's position noise, as the dogs assume it
     model_error: float = 0.01  # m/s: std of what eq. (1) does not explain (lag, integration)
     cap_fraction: float = 0.9  # a sheep-window at this fraction of the sheep's top speed gives only its heading
+    # the sheep's speed cap in the fit: "heading" (a window near the cap gives only its heading), or
+    # "saturated" (every window fits eq. (1) with the cap itself, linearized at the estimate; measured
+    # against heading in docs/PAPER.md, "Dogs that learn the herd")
+    cap_model: str = "heading"
     floor: float = 0.1  # the model's gains are held above this fraction of the prior's
     # robust mode: the rows are tightened by this many std of the estimate (HerdingController.tightened);
     # 0, the default: certainty equivalence, which measured better (docs/PAPER.md, "Learning the herd")
@@ -85,6 +93,7 @@ class EstimationSettings:
 
 
 HERD_MODES = ("fixed", "online")
+CAP_MODELS = ("heading", "saturated")
 
 
 def prior_covariance(gains: SheepGains, x_G: np.ndarray, st: EstimationSettings) -> np.ndarray:
@@ -222,6 +231,9 @@ class HerdEstimator:
             steps = np.hypot(*np.moveaxis(np.diff(X, axis=0), -1, 0)) / dt[:, None]  # (w - 1, m) frame to frame
             capped = np.maximum(observed, steps.max(axis=0)) >= st.cap_fraction * self.v_max
             seen &= capped | (predicted <= self.v_max)
+        saturated = self.v_max is not None and st.cap_model == "saturated"
+        if saturated:  # every sheep seen throughout the window is fitted, capped or not
+            seen = np.all(np.isfinite(np.stack([f[2] for f in frames])), axis=(0, 2, 3))
         self.left_out += int((~seen).sum())
         # the parameters' drift towards the prior over the window (Ornstein-Uhlenbeck)
         phi = math.exp(-span / st.forget)
@@ -229,7 +241,11 @@ class HerdEstimator:
         self.P = phi**2 * self.P + (1.0 - phi**2) * self.P0
         # scalar measurements (h, z, var): z - h (theta - theta_prior_to_update) is each one's innovation
         theta, rows = self.theta.tolist(), []
+        sat_rows = self._saturated_rows(frames, y, seen) if saturated else {}
         for i in np.flatnonzero(seen):
+            if saturated:
+                rows += sat_rows[int(i)]
+                continue
             Hi, yi = H[i].tolist(), y[i].tolist()
             g = [_dot(Hi[0], theta), _dot(Hi[1], theta)]
             if capped[i]:
@@ -253,6 +269,33 @@ class HerdEstimator:
             self.theta, self.P = _kalman_update(theta, self.P.tolist(), rows)
         self.updates += 1
         self._model = self._guard_model = None
+
+    def _saturated_rows(self, frames: list, y: np.ndarray, seen: np.ndarray) -> dict[int, list]:
+        """Per sheep, two rows fitting its displacement with the capped eq. (1): the trapezoid of
+        sat(Phi theta) over the window, linearized at the estimate (at the cap the Jacobian is
+        v_max / |f| (I - u u^T) Phi: nothing along theta, so a capped window never moves the scale)."""
+        t = np.array([f[0] for f in frames])
+        dt = np.diff(t)
+        Phi = np.nan_to_num(np.stack([f[2] for f in frames]))  # (w, m, 2, 6)
+        f = np.einsum("wmab,b->wma", Phi, self.theta)  # (w, m, 2)
+        speed = np.hypot(f[..., 0], f[..., 1])
+        over = speed > self.v_max
+        scale = np.where(over, self.v_max / np.maximum(speed, 1e-12), 1.0)
+        u = f / np.maximum(speed, 1e-12)[..., None]
+        g = f * scale[..., None]
+        proj = np.eye(2) - np.where(over[..., None, None], u[..., :, None] * u[..., None, :], 0.0)
+        J = scale[..., None, None] * np.einsum("wmac,wmcb->wmab", proj, Phi)
+        G = np.einsum("w,wma->ma", dt, 0.5 * (g[1:] + g[:-1]))
+        Jt = np.einsum("w,wmab->mab", dt, 0.5 * (J[1:] + J[:-1]))
+        coarse = list(range(0, len(frames), 2)) + ([len(frames) - 1] if (len(frames) - 1) % 2 else [])
+        Gc = np.einsum("w,wma->ma", np.diff(t[coarse]), 0.5 * (g[coarse][1:] + g[coarse][:-1]))
+        quad = (G - Gc) / 3.0
+        out = {}
+        for i in np.flatnonzero(seen):
+            var = self.r + float(quad[i] @ quad[i])
+            Ji, zi = Jt[i].tolist(), (y[i] - G[i]).tolist()
+            out[int(i)] = [(Ji[0], zi[0], var), (Ji[1], zi[1], var)]
+        return out
 
     # -- what the controllers read ------------------------------------------------------
     def information(self) -> np.ndarray:

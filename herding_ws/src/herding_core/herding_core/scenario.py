@@ -18,7 +18,7 @@ import yaml
 
 from herding_core.barrier import Zones, clearance
 from herding_core.dynamics import SHEEP_MODELS, SheepGains, SheepModel
-from herding_core.learn import HERD_MODES, EstimationSettings
+from herding_core.learn import CAP_MODELS, HERD_MODES, EstimationSettings
 
 MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
@@ -534,6 +534,7 @@ def _estimation(e: _Reader, duration: float) -> EstimationSettings:
         pose_noise=e.number("pose_noise", d.pose_noise, positive=True),
         model_error=e.number("model_error", d.model_error, positive=True),
         cap_fraction=e.number("cap_fraction", d.cap_fraction, positive=True),
+        cap_model=e.string("cap_model", d.cap_model, choices=CAP_MODELS),
         floor=e.number("floor", d.floor, positive=True),
         tighten=e.number("tighten", d.tighten, nonneg=True),
         dog_velocity_frames=int(e.number("dog_velocity_frames", d.dog_velocity_frames, positive=True)),
