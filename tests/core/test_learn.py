@@ -10,7 +10,7 @@ from herding_core.barrier import Zones
 from herding_core.dynamics import Boids, SheepGains, boids_regressor, boids_theta, sheep_dynamics
 from herding_core.engine import simulate
 from herding_core.herding import HerdingController
-from herding_core.learn import CAP_MODELS, EstimationSettings, HerdEstimator, readable
+from herding_core.learn import CAP_MODELS, EstimationSettings, HerdEstimator, fit_herd, readable
 from herding_core.scenario import ScenarioError, parse_scenario
 from herding_core.starts import Ranges, random_scenario
 from herding_core.world import World
@@ -127,6 +127,28 @@ def test_the_saturated_fit_at_the_cap_says_nothing_of_scale_either():
         world.advance(0.05, np.zeros((1, 2)))
     assert est.updates == 12 and est.left_out == 0
     np.testing.assert_allclose(est.theta, est.theta0, rtol=1e-3, atol=1e-5)
+
+
+def test_a_fit_of_capped_sheep_tells_the_ratios_and_says_the_scale_is_not_told():
+    """Sheep at their cap the whole recording, k_S / k_G twice the scenario's and every gain three
+    times its scale: the fit names the scale not identifiable (k_S, k_G, k_D not alone) and gives
+    k_S / k_G with an interval that holds the truth; a recording of uncapped sheep tells the scale."""
+    true = SheepGains(k_S=6 * PRIOR.k_S, k_G=3 * PRIOR.k_G, k_D=3 * PRIOR.k_D)
+    world = World(
+        [[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, GOAL, 0.2), Zones.of([[0, 0]], [0.6])
+    )
+    frames = []
+    for k in range(61):
+        frames.append((k * 0.05, world.state.x_S.copy(), world.state.x_D.copy(), None))
+        world.advance(0.05, np.zeros((1, 2)))
+    fit = fit_herd(frames, PRIOR, GOAL, 0.2, pose_noise=0.001)
+    assert not fit.scale_identified and fit.scale_information < 0.5
+    identified = dict(zip(("k_S", "R_S", "k_G", "x_G", "y_G", "k_D"), fit.identified, strict=True))
+    assert not identified["k_S"] and not identified["k_G"] and not identified["k_D"]
+    (r_S, s_S), _ = fit.ratios
+    assert abs(r_S - true.k_S / true.k_G) < 1.96 * s_S  # 3 s of headings tell it loosely: inside its interval
+    uncapped = fit_herd(((t, x_S, x_D, None) for t, x_S, x_D in _frames(true, 0.001, 3.0)), PRIOR, GOAL, None, 0.001)
+    assert uncapped.scale_identified and uncapped.identified[[0, 2]].all()
 
 
 def test_readable_is_the_gains_and_goal():

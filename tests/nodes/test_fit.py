@@ -84,3 +84,30 @@ def test_fit_refuses_what_it_cannot_read_by_name(tmp_path):
     assert r.returncode == 2 and "no such file" in r.stderr
     r = herd("fit", str(tmp_path))
     assert r.returncode == 2 and "names no scenario" in r.stderr
+
+
+def test_a_capped_herds_report_and_overlay_give_its_ratios_at_the_scenarios_scale(tmp_path):
+    """Sheep at their cap throughout: the report says the gains' scale is not identifiable and gives
+    k_S / k_G; the overlay keeps the scenario's k_G and gives k_S as that ratio times it."""
+    from herding_core.barrier import Zones
+    from herding_core.dynamics import Boids, SheepGains
+    from herding_core.learn import fit_herd
+    from herding_core.world import World
+    from herding_sim.fit import describe, overlay
+
+    prior, goal = SheepGains(), np.array([-1.5, 0.0])
+    true = SheepGains(k_S=3.0, k_G=3.0, k_D=0.3)
+    world = World([[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, goal, 0.2),
+                  Zones.of([[0, 0]], [0.6]))  # fmt: skip
+    frames = []
+    for k in range(61):
+        frames.append((k * 0.05, world.state.x_S.copy(), world.state.x_D.copy(), None))
+        world.advance(0.05, np.zeros((1, 2)))
+    fit = fit_herd(frames, prior, goal, 0.2, pose_noise=0.001)
+    names = {"k_S": prior.k_S, "R_S": prior.R_S, "k_G": prior.k_G, "x_G": goal[0], "y_G": goal[1], "k_D": prior.k_D}
+    text = "\n".join(describe(fit, names))
+    assert "the gains' scale: not identifiable from this recording" in text
+    assert f"k_S / k_G = {fit.ratios[0][0]:.4g}" in text and "k_S : not identifiable alone" in text
+    o = overlay(fit, tmp_path / "s.yaml", prior.k_G)
+    assert "k_G" not in o.get("gains", {})  # the scenario's scale stays
+    assert abs(o["gains"]["k_S"] - fit.ratios[0][0] * prior.k_G) < 1e-12

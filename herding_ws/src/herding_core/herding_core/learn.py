@@ -185,6 +185,9 @@ class HerdEstimator:
         self._model: SheepModel | None = None
         self._guard_model: SheepModel | None = None
         self.kept: list | None = None  # every measurement and the estimate it was taken at (a fit's check)
+        # with ``kept``: the Fisher information of the rows that measured a displacement whole (not a
+        # heading alone): what the recording tells of the gains' common scale (``fit_herd``)
+        self.speed_information = np.zeros((6, 6))
 
     def observe(self, t: float, x_S: np.ndarray, x_D: np.ndarray, seen: np.ndarray | None = None) -> bool:
         """Take the frame at t (s). ``seen`` (m,) bool: the sheep whose pose this frame carries (a
@@ -263,6 +266,8 @@ class HerdEstimator:
             else:
                 var = self.r + float(quad[i] @ quad[i])
                 rows += [(Hi[0], yi[0] - g[0], var), (Hi[1], yi[1] - g[1], var)]
+                if self.kept is not None:
+                    self.speed_information += (H[i].T @ H[i]) / var
         if rows:
             if self.kept is not None:
                 self.kept.extend((h, z, var, self.theta) for h, z, var in rows)
@@ -373,12 +378,24 @@ class HerdFit:
     left_out: int
     frames: int
     spread: float = 1.0  # the residuals' rms over the noise assumed (std and intervals are widened by it when > 1)
+    # how much the recording told of the gains' common scale (theta's own direction): sheep at their
+    # top speed move the same for every multiple c theta, so a capped herd's recording tells their
+    # ratios and the goal, not k_S, k_G and k_D themselves
+    scale_information: float = 1.0
+    # k_S / k_G and k_D / k_G, and their std: what a recording of a capped herd does tell
+    ratios: tuple[tuple[float, float], tuple[float, float]] = ((math.nan, math.nan), (math.nan, math.nan))
 
     IDENTIFIED = 0.5
+    SCALED = ("k_S", "k_G", "k_D")  # the parameters that scale with theta (R_S and the goal are ratios)
+
+    @property
+    def scale_identified(self) -> bool:
+        return self.scale_information >= self.IDENTIFIED
 
     @property
     def identified(self) -> np.ndarray:
-        return self.information >= self.IDENTIFIED
+        scaled = np.array([n in self.SCALED for n in NAMES])
+        return (self.information >= self.IDENTIFIED) & (self.scale_identified | ~scaled)
 
     def interval(self, z: float = 1.959964) -> tuple[np.ndarray, np.ndarray]:
         """The 95 % interval of each parameter (z std either side)."""
@@ -419,4 +436,18 @@ def fit_herd(
     _, std0 = readable(est.theta0, est.P0)
     with np.errstate(invalid="ignore", divide="ignore"):
         info = np.clip(1.0 - (std / std0) ** 2, 0.0, 1.0)
-    return HerdFit(value, std, np.nan_to_num(info), est.updates, est.left_out, count, spread)
+    # the gains' common scale (the direction of c theta): told only by the windows whose
+    # displacement was measured whole; a heading's gradient is normal to theta (the estimator's)
+    d = est.theta / np.linalg.norm(est.theta)
+    prior_d = float(d @ est.P0 @ d)
+    told = float(d @ est.speed_information @ d) / spread**2
+    scale_info = float(np.clip(1.0 - 1.0 / (1.0 + prior_d * told), 0.0, 1.0))
+    th = est.theta  # THETA: k_S is theta[0], k_G theta[2], k_D theta[5]
+    ratios = []
+    for a in (0, 5):
+        g = np.zeros(6)
+        g[a], g[2] = 1.0 / th[2], -th[a] / th[2] ** 2  # the gradient of theta[a] / theta[2]
+        ratios.append((float(th[a] / th[2]), float(spread * math.sqrt(max(g @ est.P @ g, 0.0)))))
+    return HerdFit(
+        value, std, np.nan_to_num(info), est.updates, est.left_out, count, spread, scale_info, (ratios[0], ratios[1])
+    )

@@ -233,7 +233,7 @@ def cmd_fit(args: argparse.Namespace) -> int:
     for line in describe(fit, prior):
         print(line)
     out = Path(args.out) if args.out else run.parent / "fit.yaml"
-    out.write_text(yaml.safe_dump(overlay(fit, Path(path)), sort_keys=False))
+    out.write_text(yaml.safe_dump(overlay(fit, Path(path), prior["k_G"]), sort_keys=False))
     lo, hi = fit.interval()
     report = {
         name: {"value": float(fit.value[j]), "std": float(fit.std[j]), "interval_95": [float(lo[j]), float(hi[j])],
@@ -241,6 +241,11 @@ def cmd_fit(args: argparse.Namespace) -> int:
         for j, name in enumerate(NAMES)
     }  # fmt: skip
     report["frames"], report["windows"], report["left_out"] = fit.frames, fit.windows, fit.left_out
+    report["scale"] = {"information": fit.scale_information, "identified": fit.scale_identified}
+    report["ratios"] = {
+        name: {"value": r, "std": sd, "interval_95": [r - 1.959964 * sd, r + 1.959964 * sd]}
+        for name, (r, sd) in zip(("k_S/k_G", "k_D/k_G"), fit.ratios, strict=True)
+    }
     out.with_suffix(".json").write_text(json.dumps(report, indent=2) + "\n")
     print(f"herd: the fitted herd as a scenario overlay: {out} (and {out.with_suffix('.json').name})", file=sys.stderr)
     return 0

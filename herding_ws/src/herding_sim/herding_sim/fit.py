@@ -120,8 +120,22 @@ def describe(fit: HerdFit, prior: dict[str, float]) -> list[str]:
             f"  the residuals are {fit.spread:.1f} x the noise assumed: the herd is not eq. (1) at these frames as "
             "well as assumed (lag, close encounters, another model); the intervals are widened by that much"
         )
+    info = dict(zip(NAMES, fit.information, strict=True))
+    if not fit.scale_identified:
+        (r_S, s_S), (r_D, s_D) = fit.ratios
+        out.append(
+            f"  the gains' scale: not identifiable from this recording ({100 * fit.scale_information:.0f} % of the "
+            "prior's variance along theta explained): sheep at their top speed move alike for every multiple of "
+            "k_S, k_G and k_D, so only their ratios are told"
+        )
+        if info["k_S"] >= fit.IDENTIFIED:
+            out.append(f"  k_S / k_G = {r_S:.4g}  (95 % {r_S - 1.96 * s_S:.4g} .. {r_S + 1.96 * s_S:.4g})")
+        if info["k_D"] >= fit.IDENTIFIED:
+            out.append(f"  k_D / k_G = {r_D:.4g}  (95 % {r_D - 1.96 * s_D:.4g} .. {r_D + 1.96 * s_D:.4g})")
     for j, name in enumerate(NAMES):
-        if fit.identified[j]:
+        if not fit.identified[j] and name in fit.SCALED and info[name] >= fit.IDENTIFIED:
+            out.append(f"  {name:4s}: not identifiable alone (the scale): in the overlay at the scenario's k_G")
+        elif fit.identified[j]:
             out.append(
                 f"  {name:4s} = {fit.value[j]:.4g}  (95 % {lo[j]:.4g} .. {hi[j]:.4g}; "
                 f"the scenario's {prior[name]:.4g}; {100 * fit.information[j]:.0f} % of the prior's variance explained)"
@@ -134,10 +148,17 @@ def describe(fit: HerdFit, prior: dict[str, float]) -> list[str]:
     return out
 
 
-def overlay(fit: HerdFit, base: Path) -> dict:
-    """A scenario overlay with the fitted gains and goal (only the identifiable ones) on ``base``."""
+def overlay(fit: HerdFit, base: Path, prior_k_G: float | None = None) -> dict:
+    """A scenario overlay with the fitted gains and goal (only the identifiable ones) on ``base``.
+    Where the recording told the gains' ratios but not their scale (a capped herd), k_S and k_D are
+    given as those ratios times ``prior_k_G``, the scenario's k_G, which stays as it was."""
     v, ok = dict(zip(NAMES, fit.value, strict=True)), dict(zip(NAMES, fit.identified, strict=True))
     gains = {k: float(v[k]) for k in ("k_S", "k_G", "k_D", "R_S") if ok[k]}
+    if not fit.scale_identified and prior_k_G is not None:  # the ratios told, at the scenario's scale
+        info = dict(zip(NAMES, fit.information, strict=True))
+        for k, (ratio, _std) in zip(("k_S", "k_D"), fit.ratios, strict=True):
+            if info[k] >= fit.IDENTIFIED:
+                gains[k] = float(ratio * prior_k_G)
     out: dict = {"base": str(base.resolve())}
     if gains:
         out["gains"] = gains
