@@ -9,6 +9,7 @@ import sys
 
 import pytest
 from rosgraph import isolated_env
+from test_graph import run_events
 
 from conftest import SCENARIOS
 
@@ -41,7 +42,7 @@ def test_the_graph_moves_the_worlds_herd_as_the_in_process_engine_does(tmp_path)
     b = (tmp_path / "alone" / "trajectory.csv").read_text()
     assert a.count("\n") == b.count("\n") > 60 and a == b
     summary = json.loads((tmp_path / "graph" / "summary.json").read_text())
-    assert summary["events"] == [] and summary["fault_events"] == []
+    assert run_events(summary) == [] and summary["fault_events"] == []
     plain = _herd(str(scenario), "--engine", "in_process", "--out", str(tmp_path / "model"))
     assert plain.returncode == 0 and (tmp_path / "model" / "trajectory.csv").read_text() != b  # the world mattered
 
@@ -68,7 +69,7 @@ def test_dogs_that_learn_the_herd_hold_a_start_lost_with_fixed_gains_and_the_gra
         a, b = (tmp_path / "graph" / name).read_text(), (tmp_path / "alone" / name).read_text()
         assert a.count("\n") > 290 and a == b, name
     summary = json.loads((tmp_path / "graph" / "summary.json").read_text())
-    assert not summary["breached"] and summary["events"] == [] and "herd.csv" in summary["outputs"]
+    assert not summary["breached"] and run_events(summary) == [] and "herd.csv" in summary["outputs"]
     fixed = _herd(str(scenario), *world[:-1], "--engine", "in_process", "--out", str(tmp_path / "fixed"))
     assert fixed.returncode == 0 and json.loads((tmp_path / "fixed" / "summary.json").read_text())["breached"]
 
