@@ -92,5 +92,24 @@ def test_measuring_one_world_keeps_the_cells_recorded_elsewhere(tmp_path):
     assert (realism.cell_path(tmp_path, realism.ROWS[0], "nudged", "fixed") / "runs.csv").exists()
     assert set(r1["cells"]) == {"exact/fixed", "herd/fixed", "nudged/fixed", "nudged/oracle"}
     assert r2["cells"] == {} and r3["cells"] == {}  # R3 was recorded at 7 starts, not this section's 2
+    # after a change to the estimator only its cells are measured again: --known online
+    k = realism.realism_data(
+        tmp_path / "k", InProcess(), 2, ["R1"], worlds=["nudged"], recorded=recorded, known=["oracle"]
+    )
+    assert set(k["rows"][0]["cells"]) == {"exact/fixed", "herd/fixed", "nudged/oracle"}
     with pytest.raises(ValueError, match="unknown worlds nope"):
         realism.realism_data(tmp_path, None, 2, worlds=["nope"])
+    with pytest.raises(ValueError, match="unknown herd knowledge guessed"):
+        realism.realism_data(tmp_path, None, 2, known=["guessed"])
+
+
+def test_the_realism_cells_to_sweep_are_checked_by_name(tmp_path):
+    def results(*args: str) -> subprocess.CompletedProcess:
+        cmd = [sys.executable, "-m", "herding_research.results", "--out", str(tmp_path), *args]
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+    bad = results("--section", "realism", "--known", "online,guessed")
+    assert bad.returncode == 2 and "--known: unknown guessed (known: fixed, online, oracle)" in bad.stderr
+    bad = results("--section", "library", "--known", "online")
+    assert bad.returncode == 2 and "--rows, --worlds and --known are settings of --section realism" in bad.stderr
+    assert not (tmp_path / "results.json").exists()

@@ -90,16 +90,21 @@ def realism_data(
     measure: bool = True,
     worlds: list[str] | None = None,
     recorded: dict | None = None,
+    known: list[str] | None = None,
 ) -> dict:
-    """Every cell of the section. Those of ``rows`` and ``worlds`` (default all) are swept first where
-    ``measure``; every other cell is read from its folder as far as it has been measured there, or
-    else kept as ``recorded`` (the section as results.json holds it), so that measuring a row or a
-    world on a machine without the other cells' folders loses none of them."""
+    """Every cell of the section. Those of ``rows``, ``worlds`` and ``known`` (what the controllers
+    know: fixed, online, oracle; default all) are swept first where ``measure``; every other cell
+    is read from its folder as far as it has been measured there, or else kept as ``recorded``
+    (the section as results.json holds it), so that measuring a row or a world on a machine
+    without the other cells' folders loses none of them."""
     from herding_research.sweep import sweep
 
     unknown = sorted(set(worlds or ()) - set(WORLDS))
     if unknown:
         raise ValueError(f"realism: unknown worlds {', '.join(unknown)} (known: {', '.join(WORLDS)})")
+    unknown = sorted(set(known or ()) - set(KNOWN))
+    if unknown:
+        raise ValueError(f"realism: unknown herd knowledge {', '.join(unknown)} (known: {', '.join(KNOWN)})")
     before = {r["id"]: r for r in (recorded or {}).get("rows", [])}
     out: dict[str, Any] = {"seed": SEED, "runs": runs, "rows": []}
     for row in ROWS:
@@ -109,7 +114,11 @@ def realism_data(
         for world, (_label, _keys, herds) in WORLDS.items():
             for herd in herds:
                 folder = cell_path(work, row, world, herd)
-                chosen = (rows is None or row[0] in rows) and (worlds is None or world in worlds)
+                chosen = (
+                    (rows is None or row[0] in rows)
+                    and (worlds is None or world in worlds)
+                    and (known is None or herd in known)
+                )
                 if measure and ex is not None and chosen:
                     sweep(
                         row_ranges(row, world, herd),
@@ -196,9 +205,10 @@ def render_realism(d: dict) -> list[str]:
 
 
 # -- the learnt parameters against the truth (`python -m herding_research.realism errors`) -----------
-def _errors_job(job: tuple[int, float | None, float | None]) -> dict:
+def _errors_job(job: tuple[int, float | None, float | None, tuple]) -> dict:
     """One start of R1's ranges (3 v 3 approach 1 robust, dogs 0.8 m/s), the world's herd k_S x 2,
-    k_G x 2, k_D x 0.3, 1 mm mocap noise, the dogs learning; ``change``: k_D x 0.5 at that time."""
+    k_G x 2, k_D x 0.3, 1 mm mocap noise, the dogs learning; ``change``: k_D x 0.5 at that time;
+    ``estimation``: (key, value) pairs over the scenario key ``estimation``'s defaults."""
     import numpy as np
 
     from herding_core.engine import simulate
@@ -206,12 +216,12 @@ def _errors_job(job: tuple[int, float | None, float | None]) -> dict:
     from herding_core.scenario import parse_scenario
     from herding_core.starts import Ranges, random_scenario
 
-    seed, sheep_max_speed, change = job
+    seed, sheep_max_speed, change, estimation = job
     ranges = Ranges(
         max_speed=0.8, sheep_max_speed=sheep_max_speed, mode="robust", world_scale=MISMATCH, pose_noise=0.001
     )
     data = random_scenario(replace(ranges, herd="online"), "one_to_one", seed)
-    data["estimation"] = {"herd": "online", "pose_noise": 0.001}
+    data["estimation"] = {"herd": "online", "pose_noise": 0.001, **dict(estimation)}
     if change is not None:
         data["world"]["change"] = {"t": change, "scale": {"k_D": 0.5}}
     s = parse_scenario(data)
@@ -263,7 +273,11 @@ def _errors_job(job: tuple[int, float | None, float | None]) -> dict:
 
 
 def parameter_errors(
-    ex: Executor, runs: int = 100, sheep_max_speed: float | None = 0.2, change: float | None = None
+    ex: Executor,
+    runs: int = 100,
+    sheep_max_speed: float | None = 0.2,
+    change: float | None = None,
+    estimation: dict[str, Any] | None = None,
 ) -> dict:
     """The learnt parameters against the world's at 3 s (k_S, k_G, and k_S / k_G: at the cap only the
     ratios are seen), k_D once a dog has been within 0.5 m of a sheep for 1 s, and with ``change`` the
@@ -273,11 +287,18 @@ def parameter_errors(
     def failed(job: tuple, error: BaseException) -> dict:
         raise RuntimeError(f"parameter errors: seed {job[0]}: {type(error).__name__}: {error}") from error
 
+    pairs = tuple(sorted((estimation or {}).items()))
+
     rows = sorted(
-        ex.map(_errors_job, [(SEED + i, sheep_max_speed, change) for i in range(runs)], failed),
+        ex.map(_errors_job, [(SEED + i, sheep_max_speed, change, pairs) for i in range(runs)], failed),
         key=lambda r: r["seed"],
     )
-    out: dict[str, Any] = {"runs": runs, "sheep_max_speed": sheep_max_speed, "change": change}
+    out: dict[str, Any] = {
+        "runs": runs,
+        "sheep_max_speed": sheep_max_speed,
+        "change": change,
+        "estimation": dict(pairs),
+    }
     for key in rows[0]:
         if key == "seed":
             continue
@@ -305,8 +326,24 @@ if __name__ == "__main__":
     p.add_argument("--scheduler", metavar="ADDRESS", help="a Dask scheduler to run on instead")
     p.add_argument("--uncapped", action="store_true", help="sheep without a top speed (every gain observable)")
     p.add_argument("--change", type=float, help="k_D x 0.5 at this time (s)")
+    p.add_argument(
+        "--estimation",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a key of the scenario's estimation section, over its default (forget=100); repeatable",
+    )
     a = p.parse_args()
+    settings: dict[str, Any] = {}
+    for item in a.estimation:
+        key, sep, value = item.partition("=")
+        if not sep:
+            p.error(f"--estimation {item!r}: give KEY=VALUE")
+        try:
+            settings[key] = float(value)
+        except ValueError:
+            settings[key] = value
     from herding_research.executor import open_executor
 
     with open_executor(a.jobs, a.scheduler) as ex:
-        print(json.dumps(parameter_errors(ex, a.runs, None if a.uncapped else 0.2, a.change), indent=1))
+        print(json.dumps(parameter_errors(ex, a.runs, None if a.uncapped else 0.2, a.change, settings), indent=1))

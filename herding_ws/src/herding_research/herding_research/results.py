@@ -1793,6 +1793,7 @@ def update_section(
     realism_rows: Sequence[str] | None = None,
     robust_scale: float = 1.0,
     realism_worlds: Sequence[str] | None = None,
+    realism_known: Sequence[str] | None = None,
 ) -> int:
     """Measure ``section`` alone; its numbers go into results.json, its text replaces its own
     section of RESULTS.md (or goes before "Reading these numbers"). The rest is left as it is.
@@ -1830,6 +1831,7 @@ def update_section(
             rows,
             worlds=list(realism_worlds) if realism_worlds else None,
             recorded=data.get(section),
+            known=list(realism_known) if realism_known else None,
         )
         render_one, title = realism.render_realism, realism.TITLE
     elif section == "witness":  # a part of the predict section: it needs that section's rows
@@ -1904,6 +1906,11 @@ def main() -> int:
         "default all); the other cells are kept as results.json records them",
     )
     p.add_argument(
+        "--known",
+        help="realism section: what the controllers know in the cells to sweep now, comma-separated (fixed, "
+        "online, oracle; default all): after a change to the estimator, --known online measures only its cells",
+    )
+    p.add_argument(
         "--modes",
         help="predict section: the modes to sweep, comma-separated (default: all of "
         + ", ".join(PREDICT_MODES)
@@ -1919,8 +1926,14 @@ def main() -> int:
         p.error(f"--modes: unknown {', '.join(bad)} (known: {', '.join(PREDICT_MODES)})")
     if modes and "robust" not in modes:
         modes = ("robust", *modes)
-    if (a.rows or a.worlds) and a.section != "realism":
-        p.error("--rows and --worlds are settings of --section realism")
+    if (a.rows or a.worlds or a.known) and a.section != "realism":
+        p.error("--rows, --worlds and --known are settings of --section realism")
+    if a.known:
+        from herding_research.realism import KNOWN
+
+        bad = [x for x in a.known.split(",") if x.strip() not in KNOWN]
+        if bad:
+            p.error(f"--known: unknown {', '.join(bad)} (known: {', '.join(KNOWN)})")
     if a.worlds:
         from herding_research.realism import WORLDS
 
@@ -1947,6 +1960,7 @@ def main() -> int:
             if a.section:
                 rows = [x.strip() for x in (a.rows or "").split(",") if x.strip()] or None
                 worlds = [x.strip() for x in (a.worlds or "").split(",") if x.strip()] or None
+                known = [x.strip() for x in (a.known or "").split(",") if x.strip()] or None
                 return update_section(
                     out,
                     a.section,
@@ -1958,6 +1972,7 @@ def main() -> int:
                     rows,
                     a.robust_scale,
                     worlds,
+                    known,
                 )
             data = collect(a.runs, ex, Path(a.work), a.robust_scale)
     except ExecutorError as e:
