@@ -63,7 +63,11 @@ class EstimationSettings:
 
     herd: str = "fixed"
     window: float = 0.25  # s: each update fits the displacement over this long (integral form)
-    forget: float = 10.0  # s: the parameters drift back to the prior on this time scale
+    # s: the parameters drift back to the prior on this time scale. Each window puts back
+    # 1 - exp(-2 window / forget) of the prior's variance (a 100 % prior), so this bounds how well the
+    # gains can be known: at 10 s the estimate's std at 3 s was 25-28 % whatever the frames told, at 300 s
+    # 6 % (docs/PAPER.md, "The parameters")
+    forget: float = 300.0
     prior: float = 1.0  # relative std of k_S, k_G, k_D in the prior
     prior_R_S: float = 0.25  # relative std of R_S
     prior_goal: float = 1.0  # m: std of each coordinate of the goal
