@@ -191,7 +191,10 @@ def test_a_scheduler_of_its_own_gives_the_same_rows(reference, tmp_path):
                 p.wait()
 
 
-def test_no_scheduler_there_is_an_error_that_names_it():
+def test_no_scheduler_there_is_an_error_that_names_it(monkeypatch):
+    from herding_research import executor
+
+    monkeypatch.setattr(executor, "CONNECT_TIMEOUT", 2.0)
     port = _free_port()  # nothing listens on it
     with pytest.raises(ExecutorError, match=f"tcp://127.0.0.1:{port}: cannot connect"):
         with Dask(address=f"tcp://127.0.0.1:{port}") as ex:

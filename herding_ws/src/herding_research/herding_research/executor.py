@@ -39,6 +39,7 @@ SCHEDULER_ENV = "HERDING_SCHEDULER"
 # distributed.scheduler.allowed-failures (3) deaths, before it is a failed row (KilledWorker).
 RETRIES = 0
 WORKER_WAIT = 60.0  # s: how long a scheduler without workers is waited for
+CONNECT_TIMEOUT = 15.0  # s: how long a scheduler that does not answer is tried
 # the packages a worker runs; their sources must be the same on every worker as here
 CODE_PACKAGES = ("herding_core", "herding_research")
 
@@ -179,7 +180,7 @@ class Dask:
                 )
                 self._client = Client(self._cluster)
             else:
-                self._client = Client(self.address, timeout="15s")
+                self._client = Client(self.address, timeout=f"{CONNECT_TIMEOUT:g}s")
         except (OSError, TimeoutError) as e:
             self.close()
             raise ExecutorError(f"{self.name}: cannot connect: {e}") from e
