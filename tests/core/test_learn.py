@@ -48,9 +48,11 @@ def _frames(true: SheepGains, noise: float, seconds: float, dogs_far: bool = Fal
         world.advance(dt, np.zeros((3, 2)) if dogs_far else u)
 
 
-def _fit(true: SheepGains, noise: float = 0.001, seconds: float = 6.0, dogs_far: bool = False, **settings):
+def _fit(
+    true: SheepGains, noise: float = 0.001, seconds: float = 6.0, dogs_far: bool = False, seed: int = 0, **settings
+):
     est = HerdEstimator(PRIOR, GOAL, None, EstimationSettings(pose_noise=max(noise, 1e-4), **settings))
-    for t, x_S, x_D in _frames(true, noise, seconds, dogs_far):
+    for t, x_S, x_D in _frames(true, noise, seconds, dogs_far, seed):
         est.observe(t, x_S, x_D)
     return est
 
@@ -64,6 +66,19 @@ def test_estimator_recovers_known_gains_from_frames():
     assert np.all(err[[0, 2, 5]] / truth[[0, 2, 5]] < 0.1), value  # k_S, k_G, k_D within 10 %
     assert np.all(err < 3.0 * std + 1e-3), (value, std)  # and the variance says how far it may be
     assert est.updates == 24 and est.left_out == 0
+
+
+def test_the_defaults_learn_the_gains_within_5_percent_in_3_s():
+    """Issue 35's goal where the frames can tell it (sheep under their cap): 1 mm noise, 3 s, the
+    estimator's defaults. Forgetting at 10 s put back a 22 % std every window and missed it (the
+    std at 3 s 25-28 %: docs/PAPER.md, "The parameters")."""
+    true = SheepGains(k_S=1.0, k_G=2.0, k_D=0.03)  # the realism rows' herd: k_S x 2, k_G x 2, k_D x 0.3
+    for seed in range(5):
+        value, std = _fit(true, seconds=3.0, seed=seed).readable()
+        for k, want in ((0, true.k_S), (2, true.k_G)):
+            assert abs(value[k] / want - 1.0) < 0.05 and std[k] / want < 0.1, (seed, value, std)
+    value, std = _fit(true, seconds=3.0, forget=10.0).readable()
+    assert std[0] / true.k_S > 0.2 and std[2] / true.k_G > 0.2  # what the old default could claim
 
 
 def test_k_D_is_not_moved_without_a_dog_near():

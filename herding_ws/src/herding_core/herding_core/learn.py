@@ -15,8 +15,10 @@ process towards the prior: between windows, theta <- theta_0 + phi (theta - thet
 P <- phi^2 P + (1 - phi^2) P_0, phi = exp(-window / forget). That is recursive least squares
 with forgetting in which forgetting can never wind the covariance up past the prior's: with no
 information on a parameter (k_D, while no dog is near a sheep: its regressor column is ~ 0),
-its estimate stays at the prior and its variance at the prior's, and a gain that changes mid-run
-is re-learnt on the time scale ``forget``.
+its estimate stays at the prior and its variance at the prior's. Each window puts back
+1 - phi^2 of the prior's variance, so ``forget`` also bounds how well a gain can be known; a gain
+that changes mid-run is re-learnt by the variance its parameter still has (docs/PAPER.md, "The
+parameters": more forgetting did not re-learn it faster).
 
 **The speed cap** is a known nonlinearity: a sheep at its top speed moves at v_max along f, and
 its displacement says nothing of |f|, but its heading is still f's. So a sheep's window gives its
