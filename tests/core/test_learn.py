@@ -202,10 +202,11 @@ def test_learning_is_off_by_default_and_the_model_follows_the_estimate():
 
 
 def test_the_predictive_guard_keeps_the_prior_until_the_frames_reject_it():
-    """guard_prior c: the guard's rollouts take, parameter by parameter, the value nearest the prior
-    within c std of the estimate: the prior itself while it lies within, the estimate moved c std
-    towards it beyond; the rows keep the estimate itself. With c = 0 both are the estimate."""
-    est = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0, guard_prior=2.0)
+    """guard_model learnt, guard_prior c: the guard's rollouts take, parameter by parameter, the value
+    nearest the prior within c std of the estimate: the prior itself while it lies within, the
+    estimate moved c std towards it beyond; the rows keep the estimate itself. With c = 0 both are
+    the estimate. By default (guard_model prior) the rollouts keep the prior whatever is learnt."""
+    est = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0, guard_model="learnt", guard_prior=2.0)
     d, sd = est.theta - est.theta0, np.sqrt(np.diag(est.P))
     g = est.guarded()
     for q in range(6):
@@ -216,9 +217,13 @@ def test_the_predictive_guard_keeps_the_prior_until_the_frames_reject_it():
     assert (np.abs(d) <= 2.0 * sd).any() and (np.abs(d) > 2.0 * sd).any()  # one of each here
     assert est.model().gains == est.model_at(est.theta).gains
     assert est.guard_model().gains == est.model_at(g).gains
-    off = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0, guard_prior=0.0)
+    off = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0, guard_model="learnt", guard_prior=0.0)
     np.testing.assert_array_equal(off.guarded(), off.theta)
-    assert EstimationSettings().guard_prior == 3.0  # the default, measured on R2 (docs/PAPER.md)
+    # the default, measured best on R2 (docs/PAPER.md): the rollouts keep the prior, the rows learn
+    est = _fit(SheepGains(k_S=0.8, k_G=0.3, k_D=0.2), forget=100.0)
+    assert EstimationSettings().guard_model == "prior" and np.all(np.abs(est.theta - est.theta0) > 0)
+    np.testing.assert_array_equal(est.guarded(), est.theta0)
+    assert est.guard_model().gains == est.model_at(est.theta0).gains
 
 
 def test_the_predictive_guard_of_a_learning_controller_rolls_out_the_guard_model():
@@ -242,6 +247,7 @@ def test_estimation_keys_are_checked_by_name():
         ({"floor": 2.0}, "estimation.floor"),
         ({"guard_prior": -1}, "estimation.guard_prior"),
         ({"cap_model": "clairvoyant"}, "estimation.cap_model"),
+        ({"guard_model": "oracle"}, "estimation.guard_model"),
     ]:
         data = random_scenario(RANGES, "one_to_one", 0)
         data["estimation"] = est

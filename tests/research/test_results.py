@@ -67,6 +67,20 @@ def test_the_realism_section_reads_its_cells_where_they_stopped_and_checks_its_g
         "the herd: 2 differ"
     )
     assert goals["R1, k_S x 2, k_G x 2, k_D x 0.3, learnt online"] == "0.0 % of 3"
+    # a cell learnt online says what the learning ran with: measured now, the estimator's defaults;
+    # the cells measured before that was recorded are named
+    from herding_research.executor import InProcess
+
+    now = realism.realism_data(tmp_path / "now", InProcess(), runs=1, rows=["R1"], worlds=["exact"], known=["online"])
+    assert now["rows"][0]["cells"]["exact/online"]["estimation"]["forget"] == 300.0
+    assert set(now["rows"][0]["cells"]) == {"exact/online"}
+    d["rows"][0]["cells"] = {
+        "exact/online": now["rows"][0]["cells"]["exact/online"],
+        "herd/online": r1["cells"]["herd/online"],
+    }
+    said = realism.settings_text(d)
+    assert said.startswith("window 0.25, forget 300, prior 1,") and said.endswith("(R1 exact); not recorded (R1 herd)")
+    assert "cap_model heading" in said and "dog_velocity_frames 1" in said
 
 
 def test_measuring_one_world_keeps_the_cells_recorded_elsewhere(tmp_path):

@@ -86,11 +86,15 @@ class EstimationSettings:
     tighten: float = 0.0
     # the dogs' velocities (Assumption 2): a backward difference over this many frames (1: the last)
     dog_velocity_frames: int = 1
-    # the predictive guard's rollouts (robust.predict) keep each parameter of theta at the prior's
-    # value while the prior is within this many std of the estimate, and beyond take the value that
-    # many std from the estimate on the prior's side: the model nearest the prior that the frames
-    # do not reject. The barrier rows use the estimate itself. 0: the rollouts use it too
-    # (docs/PAPER.md, "Where learning did worse: the predictive guard")
+    # the herd model of the predictive guard's rollouts (robust.predict): "prior", the default, the
+    # scenario's gains whatever is learnt (measured best on R2 in every world, the world's own gains
+    # among them); "learnt", the estimate softened by guard_prior. The barrier rows use the estimate
+    # either way (docs/PAPER.md, "Where learning did worse: the predictive guard")
+    guard_model: str = "prior"
+    # guard_model learnt: the rollouts keep each parameter of theta at the prior's value while the
+    # prior is within this many std of the estimate, and beyond take the value that many std from
+    # the estimate on the prior's side: the model nearest the prior that the frames do not reject.
+    # 0: the estimate itself
     guard_prior: float = 3.0
 
     @property
@@ -100,6 +104,7 @@ class EstimationSettings:
 
 HERD_MODES = ("fixed", "online")
 CAP_MODELS = ("heading", "saturated")
+GUARD_MODELS = ("prior", "learnt")
 
 
 def prior_covariance(gains: SheepGains, x_G: np.ndarray, st: EstimationSettings) -> np.ndarray:
@@ -336,9 +341,12 @@ class HerdEstimator:
         return self._model
 
     def guarded(self) -> np.ndarray:
-        """The theta of the predictive guard's rollouts: with ``guard_prior`` c, parameter by
-        parameter, the value nearest the prior within c std of the estimate (the estimate's distance
-        from the prior soft-thresholded at c std); with c = 0 the estimate."""
+        """The theta of the predictive guard's rollouts: with ``guard_model`` prior, the prior's; with
+        learnt and ``guard_prior`` c, parameter by parameter, the value nearest the prior within c std
+        of the estimate (the estimate's distance from the prior soft-thresholded at c std); with c = 0
+        the estimate."""
+        if self.settings.guard_model == "prior":
+            return self.theta0.copy()
         c = self.settings.guard_prior
         if c <= 0.0:
             return self.theta

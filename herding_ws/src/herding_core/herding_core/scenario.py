@@ -18,7 +18,7 @@ import yaml
 
 from herding_core.barrier import Zones, clearance
 from herding_core.dynamics import SHEEP_MODELS, SheepGains, SheepModel
-from herding_core.learn import CAP_MODELS, HERD_MODES, EstimationSettings
+from herding_core.learn import CAP_MODELS, GUARD_MODELS, HERD_MODES, EstimationSettings
 
 MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
@@ -538,6 +538,7 @@ def _estimation(e: _Reader, duration: float) -> EstimationSettings:
         floor=e.number("floor", d.floor, positive=True),
         tighten=e.number("tighten", d.tighten, nonneg=True),
         dog_velocity_frames=int(e.number("dog_velocity_frames", d.dog_velocity_frames, positive=True)),
+        guard_model=e.string("guard_model", d.guard_model, choices=GUARD_MODELS),
         guard_prior=e.number("guard_prior", d.guard_prior, nonneg=True),
     )
     if out.dog_velocity_frames != e.data.get("dog_velocity_frames", out.dog_velocity_frames):

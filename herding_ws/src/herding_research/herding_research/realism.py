@@ -130,10 +130,42 @@ def realism_data(
                         retry_failed=True,
                     )
                 cell = read_cell(folder, n_runs) or kept.get(f"{world}/{herd}")
+                if cell is not None and herd == "online":
+                    # what the learning ran with: measured now, this tree's defaults; else as recorded
+                    was = kept.get(f"{world}/{herd}", {}).get("estimation")
+                    e = estimator_settings() if measure and ex is not None and chosen else was
+                    cell = cell if e is None else {**cell, "estimation": e}
                 if cell is not None:
                     cells[f"{world}/{herd}"] = cell
         out["rows"].append({"id": row[0], "label": row[7], "controller": row[1], "runs": n_runs, "cells": cells})
     return out
+
+
+def estimator_settings() -> dict[str, Any]:
+    """The learning's settings a cell learnt online is measured with: the scenario key estimation's
+    defaults (``herd sweep --herd online`` sets only ``herd``)."""
+    from dataclasses import asdict
+
+    from herding_core.learn import EstimationSettings
+
+    return {k: v for k, v in asdict(EstimationSettings()).items() if k != "herd"}
+
+
+def settings_text(d: dict) -> str:
+    """The estimator's settings of the cells learnt online, as a sentence's end; the cells that were
+    measured with other settings, or before the settings were recorded, are named."""
+    groups: dict[str, list[str]] = {}
+    for r in d["rows"]:
+        for key, c in r["cells"].items():
+            if key.endswith("/online"):
+                e = c.get("estimation")
+                text = (
+                    ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in e.items()) if e else None
+                )
+                groups.setdefault(text or "not recorded", []).append(f"{r['id']} {key.split('/')[0]}")
+    if len(groups) <= 1:
+        return next(iter(groups), "none measured")
+    return "; ".join(f"{text} ({', '.join(cells)})" for text, cells in groups.items())
 
 
 def _cell_text(c: dict | None, of: int) -> str:
@@ -199,6 +231,7 @@ def render_realism(d: dict) -> list[str]:
             cells = [_cell_text(r["cells"].get(f"{world}/{h}"), r["runs"]) if h in herds else "-" for h in KNOWN]
             lines.append(f"| {label} | " + " | ".join(cells) + " |")
         lines.append("")
+    lines += [prose("realism/settings", settings=settings_text(d)), ""]
     lines += [prose("realism/2"), "", "| figure | goal | measured |", "| --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in goals(d)]
     return [*lines, ""]
