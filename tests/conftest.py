@@ -9,9 +9,10 @@ import pytest
 
 from herding_core.barrier import HerdingRows, Zones
 from herding_core.controllers import Controller, DogCommand, Problem, Setup
-from herding_core.dynamics import SheepGains
+from herding_core.dynamics import Boids, SheepGains
 from herding_core.registry import controller_class
 from herding_core.scenario import DualSettings, RobustSettings, Scenario, parse_scenario
+from herding_core.world import World
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -28,6 +29,18 @@ def pytest_collection_modifyitems(config, items):
 
 SCENARIOS = ROOT / "herding_ws" / "src" / "herding_core" / "herding_core" / "scenarios"
 PAPER_GAINS = SheepGains(k_S=0.5, k_G=1.0, k_D=0.1, R_S=0.4)
+
+
+def capped_frames(true: SheepGains, goal: np.ndarray):
+    """Three sheep of eq. (1) with gains ``true`` and goal ``goal``, at their cap of 0.2 m/s, and a
+    dog standing 0.4 m off: 3 s of exact frames at 20 Hz, (t, x_S, x_D). What a recording of a
+    capped herd tells (and does not) of its gains."""
+    world = World(
+        [[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, goal, 0.2), Zones.of([[0, 0]], [0.6])
+    )
+    for k in range(61):
+        yield k * 0.05, world.state.x_S.copy(), world.state.x_D.copy()
+        world.advance(0.05, np.zeros((1, 2)))
 
 
 def random_state(rng: np.random.Generator, m: int, n: int, min_sep: float = 0.3):

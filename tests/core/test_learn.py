@@ -6,6 +6,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from conftest import capped_frames
 from herding_core.barrier import Zones
 from herding_core.dynamics import Boids, SheepGains, boids_regressor, boids_theta, sheep_dynamics
 from herding_core.engine import simulate
@@ -102,12 +103,8 @@ def test_at_the_speed_cap_a_window_is_a_heading_and_says_nothing_of_scale():
     (a heading is the same for c theta), so a herd with every gain doubled looks like the prior."""
     est = HerdEstimator(PRIOR, GOAL, 0.2, EstimationSettings())
     true = SheepGains(k_S=2 * PRIOR.k_S, k_G=2 * PRIOR.k_G, k_D=2 * PRIOR.k_D)  # same headings as the prior
-    world = World(
-        [[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, GOAL, 0.2), Zones.of([[0, 0]], [0.6])
-    )
-    for k in range(61):
-        est.observe(k * 0.05, world.state.x_S, world.state.x_D)
-        world.advance(0.05, np.zeros((1, 2)))
+    for t, x_S, x_D in capped_frames(true, GOAL):
+        est.observe(t, x_S, x_D)
     assert est.updates == 12 and est.left_out == 0
     np.testing.assert_allclose(est.theta, est.theta0, rtol=1e-3, atol=1e-5)  # not 2 theta_0: the headings agree
 
@@ -134,12 +131,8 @@ def test_the_saturated_fit_at_the_cap_says_nothing_of_scale_either():
     saturated fit keeps the prior's scale as the heading fit does, and explains the windows as well."""
     true = SheepGains(k_S=2 * PRIOR.k_S, k_G=2 * PRIOR.k_G, k_D=2 * PRIOR.k_D)
     est = HerdEstimator(PRIOR, GOAL, 0.2, EstimationSettings(cap_model="saturated"))
-    world = World(
-        [[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, GOAL, 0.2), Zones.of([[0, 0]], [0.6])
-    )
-    for k in range(61):
-        est.observe(k * 0.05, world.state.x_S, world.state.x_D)
-        world.advance(0.05, np.zeros((1, 2)))
+    for t, x_S, x_D in capped_frames(true, GOAL):
+        est.observe(t, x_S, x_D)
     assert est.updates == 12 and est.left_out == 0
     np.testing.assert_allclose(est.theta, est.theta0, rtol=1e-3, atol=1e-5)
 
@@ -149,13 +142,7 @@ def test_a_fit_of_capped_sheep_tells_the_ratios_and_says_the_scale_is_not_told()
     times its scale: the fit names the scale not identifiable (k_S, k_G, k_D not alone) and gives
     k_S / k_G with an interval that holds the truth; a recording of uncapped sheep tells the scale."""
     true = SheepGains(k_S=6 * PRIOR.k_S, k_G=3 * PRIOR.k_G, k_D=3 * PRIOR.k_D)
-    world = World(
-        [[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, GOAL, 0.2), Zones.of([[0, 0]], [0.6])
-    )
-    frames = []
-    for k in range(61):
-        frames.append((k * 0.05, world.state.x_S.copy(), world.state.x_D.copy(), None))
-        world.advance(0.05, np.zeros((1, 2)))
+    frames = [(t, x_S, x_D, None) for t, x_S, x_D in capped_frames(true, GOAL)]
     fit = fit_herd(frames, PRIOR, GOAL, 0.2, pose_noise=0.001)
     assert not fit.scale_identified and fit.scale_information < 0.5
     identified = dict(zip(("k_S", "R_S", "k_G", "x_G", "y_G", "k_D"), fit.identified, strict=True))

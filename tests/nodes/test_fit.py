@@ -8,7 +8,7 @@ import sys
 import numpy as np
 import yaml
 
-from conftest import SCENARIOS
+from conftest import SCENARIOS, capped_frames
 
 
 def herd(*args):
@@ -89,20 +89,13 @@ def test_fit_refuses_what_it_cannot_read_by_name(tmp_path):
 def test_a_capped_herds_report_and_overlay_give_its_ratios_at_the_scenarios_scale(tmp_path):
     """Sheep at their cap throughout: the report says the gains' scale is not identifiable and gives
     k_S / k_G; the overlay keeps the scenario's k_G and gives k_S as that ratio times it."""
-    from herding_core.barrier import Zones
-    from herding_core.dynamics import Boids, SheepGains
+    from herding_core.dynamics import SheepGains
     from herding_core.learn import fit_herd
-    from herding_core.world import World
     from herding_sim.fit import describe, overlay
 
     prior, goal = SheepGains(), np.array([-1.5, 0.0])
     true = SheepGains(k_S=3.0, k_G=3.0, k_D=0.3)
-    world = World([[1.5, 0.3], [1.8, -0.4], [2.2, 0.2]], [[2.6, 0.0]], [0.0], Boids(true, goal, 0.2),
-                  Zones.of([[0, 0]], [0.6]))  # fmt: skip
-    frames = []
-    for k in range(61):
-        frames.append((k * 0.05, world.state.x_S.copy(), world.state.x_D.copy(), None))
-        world.advance(0.05, np.zeros((1, 2)))
+    frames = [(t, x_S, x_D, None) for t, x_S, x_D in capped_frames(true, goal)]
     fit = fit_herd(frames, prior, goal, 0.2, pose_noise=0.001)
     names = {"k_S": prior.k_S, "R_S": prior.R_S, "k_G": prior.k_G, "x_G": goal[0], "y_G": goal[1], "k_D": prior.k_D}
     text = "\n".join(describe(fit, names))

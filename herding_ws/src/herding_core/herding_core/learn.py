@@ -145,6 +145,12 @@ def readable(theta: np.ndarray, P: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return value, np.where(np.isfinite(value), std, math.nan)
 
 
+def _every_other(n: int) -> list[int]:
+    """Every other frame of a window of ``n``, its last always among them: the trapezoid on these
+    against the trapezoid on all is the rule's own error (Richardson)."""
+    return list(range(0, n, 2)) + ([n - 1] if (n - 1) % 2 else [])
+
+
 def _dot(a: list[float], b: list[float]) -> float:
     out = 0.0
     for x, y in zip(a, b, strict=True):
@@ -226,7 +232,7 @@ class HerdEstimator:
         H = np.einsum("w,wmab->mab", dt, 0.5 * (Phi[1:] + Phi[:-1]))  # trapezoid: (m, 2, 6)
         # the trapezoid's own error, from the same rule on every other frame (Richardson): where the
         # herd is stiff (sheep packed close, a dog close) a window's integral is known less well
-        coarse = list(range(0, len(frames), 2)) + ([len(frames) - 1] if (len(frames) - 1) % 2 else [])
+        coarse = _every_other(len(frames))
         dc = np.diff(t[coarse])
         Hc = np.einsum("w,wmab->mab", dc, 0.5 * (Phi[coarse][1:] + Phi[coarse][:-1]))
         quad = np.nan_to_num(np.einsum("mab,b->ma", H - Hc, self.theta) / 3.0)  # (m, 2) m
@@ -303,7 +309,7 @@ class HerdEstimator:
         J = scale[..., None, None] * np.einsum("wmac,wmcb->wmab", proj, Phi)
         G = np.einsum("w,wma->ma", dt, 0.5 * (g[1:] + g[:-1]))
         Jt = np.einsum("w,wmab->mab", dt, 0.5 * (J[1:] + J[:-1]))
-        coarse = list(range(0, len(frames), 2)) + ([len(frames) - 1] if (len(frames) - 1) % 2 else [])
+        coarse = _every_other(len(frames))
         Gc = np.einsum("w,wma->ma", np.diff(t[coarse]), 0.5 * (g[coarse][1:] + g[coarse][:-1]))
         quad = (G - Gc) / 3.0
         out = {}

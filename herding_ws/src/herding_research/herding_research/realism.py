@@ -114,12 +114,14 @@ def realism_data(
         for world, (_label, _keys, herds) in WORLDS.items():
             for herd in herds:
                 folder = cell_path(work, row, world, herd)
-                chosen = (
-                    (rows is None or row[0] in rows)
+                swept = (
+                    measure
+                    and ex is not None
+                    and (rows is None or row[0] in rows)
                     and (worlds is None or world in worlds)
                     and (known is None or herd in known)
                 )
-                if measure and ex is not None and chosen:
+                if swept:
                     sweep(
                         row_ranges(row, world, herd),
                         [row[1]],
@@ -133,7 +135,7 @@ def realism_data(
                 if cell is not None and herd == "online":
                     # what the learning ran with: measured now, this tree's defaults; else as recorded
                     was = kept.get(f"{world}/{herd}", {}).get("estimation")
-                    e = estimator_settings() if measure and ex is not None and chosen else was
+                    e = estimator_settings() if swept else was
                     cell = cell if e is None else {**cell, "estimation": e}
                 if cell is not None:
                     cells[f"{world}/{herd}"] = cell
