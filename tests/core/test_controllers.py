@@ -10,7 +10,7 @@ from conftest import PAPER_GAINS, make_controller, random_state, solve_rows
 from herding_core.assignment import assign_sheep_to_dogs, hungarian
 from herding_core.barrier import Zones, herding_rows
 from herding_core.controllers import Problem, QPStatus, min_norm_halfplanes, violation
-from herding_core.dual import DualAgent, solve_dual
+from herding_core.dual_subgradient import DualAgent, solve_dual
 from herding_core.dynamics import Boids
 from herding_core.graph import complete_graph, metropolis_weights
 from herding_core.scenario import DualSettings

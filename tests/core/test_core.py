@@ -101,6 +101,26 @@ def test_a_fourth_controller_is_one_class_and_one_registry_line(monkeypatch):
     assert run.summary()["qp_status_counts"]["solved"] == s.steps * len(s.dogs)
 
 
+def test_what_the_registry_says_of_a_controller_is_what_its_class_says():
+    """The graph's nodes ask the registry (they load no class); the classes say it for themselves."""
+    from herding_core.registry import distributed, one_dog_per_sheep
+
+    for name in CONTROLLERS:
+        cls = controller_class(name)
+        assert (distributed(name), one_dog_per_sheep(name)) == (cls.distributed, cls.one_dog_per_sheep), name
+    assert distributed("dual_subgradient") and one_dog_per_sheep("one_to_one")
+
+
+def test_a_controller_that_needs_a_dog_per_sheep_refuses_fewer_dogs_by_name():
+    from herding_core.registry import check_controller
+    from herding_core.scenario import ScenarioError
+
+    s = load_scenario(SCENARIOS / "underactuated_2v4.yaml")  # 2 dogs, 4 sheep
+    with pytest.raises(ScenarioError, match=r"key 'controller': one_to_one gives every sheep its own dog"):
+        check_controller(s.with_(controller="one_to_one"))
+    check_controller(s.with_(controller="centralized"))
+
+
 def test_unknown_controller_names_the_known_ones():
     with pytest.raises(KeyError, match="known: centralized, one_to_one, dual_subgradient"):
         controller_class("nope")

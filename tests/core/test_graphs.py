@@ -13,7 +13,7 @@ import pytest
 from conftest import PAPER_GAINS, make_controller, random_state, solve_rows, synthetic_scenario
 from herding_core.barrier import Zones, herding_rows
 from herding_core.controllers import Problem, QPStatus
-from herding_core.dual import DualAgent, RelayAgent, run_in_memory
+from herding_core.dual_subgradient import DualAgent, RelayAgent, run_in_memory
 from herding_core.dynamics import Boids
 from herding_core.graph import complete_graph, components, graph_adjacency, metropolis_weights
 from herding_core.robust import guard_targets, guard_velocity

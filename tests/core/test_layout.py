@@ -1,6 +1,8 @@
 """The house's layout, read from the code's own imports: the core stands below the nodes and
-imports no ROS, the product never imports the research tooling, and no modules import each other
-in a circle. The core also installs with plain pip and runs with ROS out of reach."""
+imports no ROS, the ROS wiring (herding_ros) below the dog side and the sim side, the product never
+imports the research tooling, no modules import each other in a circle, no two modules share a
+name, and no code outside the registry compares a controller's name. The core also installs with
+plain pip and runs with ROS out of reach."""
 
 from __future__ import annotations
 
@@ -15,10 +17,10 @@ import pytest
 from conftest import ROOT
 
 SRC = ROOT / "herding_ws" / "src"
-PACKAGES = ("herding_core", "herding_control", "herding_sim", "herding_research")
+PACKAGES = ("herding_core", "herding_ros", "herding_control", "herding_sim", "herding_research")
 # what a ROS-free module may not import: rclpy and the rest of the ROS client stack, messages
 ROS = ("rclpy", "rcl", "rmw", "rosidl", "ament_index_python", "builtin_interfaces", "rcl_interfaces")
-ROS_FREE_WIRE = ("herding_control.cdr", "herding_control.frames", "herding_control.topics", "herding_control.process")
+ROS_FREE_WIRE = ("herding_ros.cdr", "herding_ros.frames", "herding_ros.topics", "herding_ros.process_env")
 
 
 def _is_ros(name: str) -> bool:
@@ -67,6 +69,47 @@ def test_the_core_imports_no_ros_and_nothing_above_it():
     for mod in ROS_FREE_WIRE:  # the launcher and the in-process tools import these without rclpy
         bad = sorted(n for n in imports[mod] if _is_ros(n))
         assert not bad, f"{mod} imports {bad}"
+
+
+def test_the_ros_wiring_stands_below_the_dog_side_and_the_sim_side():
+    imports = module_imports()
+    wiring = {m: i for m, i in imports.items() if m.startswith("herding_ros")}
+    assert len(wiring) > 10
+    for mod, names in wiring.items():
+        bad = sorted(n for n in names if n.split(".")[0] in ("herding_control", "herding_sim", "herding_research"))
+        assert not bad, f"{mod} imports {bad}: the ROS wiring knows neither the dogs nor the simulator"
+    for mod, names in imports.items():  # the sim side stands on the wiring, never on the dog side's modules
+        if mod.startswith("herding_sim"):
+            bad = sorted(n for n in names if n.startswith("herding_control"))
+            assert not bad, f"{mod} imports {bad}"
+
+
+def test_no_two_modules_share_a_name():
+    by_name: dict[str, list[str]] = {}
+    for mod in module_imports():
+        if "." in mod:
+            by_name.setdefault(mod.rsplit(".", 1)[1], []).append(mod)
+    clashes = {name: mods for name, mods in by_name.items() if len(mods) > 1}
+    assert not clashes, f"modules of one name: {clashes}"
+
+
+def test_no_code_compares_a_controller_name_outside_the_registry():
+    """What a controller asks of the graph is asked of the registry (``registry.distributed``, ...),
+    so that a new controller is one class and one line there, and no node needs telling."""
+    from herding_core.registry import CONTROLLERS
+
+    names = set(CONTROLLERS)
+    offenders = []
+    for pkg in PACKAGES:
+        for f in sorted((SRC / pkg / pkg).rglob("*.py")):
+            if f.name == "registry.py" and pkg == "herding_core":
+                continue
+            for node in ast.walk(ast.parse(f.read_text(), str(f))):
+                if isinstance(node, ast.Compare) and any(isinstance(op, (ast.Eq, ast.NotEq)) for op in node.ops):
+                    sides = [node.left, *node.comparators]
+                    if any(isinstance(v, ast.Constant) and v.value in names for v in sides):
+                        offenders.append(f"{f.relative_to(SRC)}:{node.lineno}")
+    assert not offenders, f"a controller's name compared outside the registry: {offenders}"
 
 
 def test_the_product_never_imports_the_research_tooling():
@@ -136,7 +179,7 @@ class NoRos(importlib.abc.MetaPathFinder):
     def find_spec(self, name, path=None, target=None):
         top = name.split(".")[0]
         if top.startswith(("rclpy", "rcl", "rmw", "rosidl", "ament")) or top.endswith("_msgs") or top in (
-            "builtin_interfaces", "herding_control", "herding_sim", "herding_research"):
+            "builtin_interfaces", "herding_ros", "herding_control", "herding_sim", "herding_research"):
             raise ImportError(f"{{name}} is out of reach in this test")
 sys.meta_path.insert(0, NoRos())
 sys.path.insert(0, {str(target)!r})

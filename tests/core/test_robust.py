@@ -7,7 +7,7 @@ from conftest import PAPER_GAINS, SCENARIOS, make_controller, random_state, solv
 from herding_core.assignment import assign_sheep_to_dogs
 from herding_core.barrier import Zones, herding_rows
 from herding_core.controllers import violation
-from herding_core.dual import DualAgent, solve_dual
+from herding_core.dual_subgradient import DualAgent, solve_dual
 from herding_core.dynamics import Boids, saturate_model, sheep_dynamics, sheep_jacobians
 from herding_core.engine import simulate
 from herding_core.graph import complete_graph, metropolis_weights

@@ -102,12 +102,16 @@ def test_bad_values_are_refused_naming_the_key(path, value, key, words):
 
 
 def test_one_to_one_refuses_fewer_dogs_than_sheep():
+    """Refused where every reader of a scenario checks its controller (registry.check_controller:
+    `herd run`, each node, the engine), naming the file and the key."""
+    from herding_core.registry import check_controller
+
     data = copy.deepcopy(GOOD)
     data["sheep"].append({"name": "sheep_1", "position": [2.0, 1.3]})
-    with pytest.raises(ScenarioError, match="1 dogs for 2 sheep"):
-        parse_scenario(data, "few.yaml")
+    with pytest.raises(ScenarioError, match="^few.yaml: key 'controller': .*1 dogs for 2 sheep"):
+        check_controller(parse_scenario(data, "few.yaml"))
     data["controller"] = "centralized"
-    assert len(parse_scenario(data).sheep) == 2
+    assert len(check_controller(parse_scenario(data)).sheep) == 2
 
 
 def test_file_errors_name_the_file(tmp_path: Path):
@@ -184,3 +188,25 @@ def test_an_unknown_controller_is_refused_by_the_registry_naming_file_and_key():
     with pytest.raises(ScenarioError, match=r"^bad\.yaml: key 'controller': must be one of centralized, one_to_one"):
         scenario_controller(s)
     assert scenario_controller(s.with_(controller="one_to_one")).__name__ == "OneToOne"
+
+
+def test_world_keys_set_over_a_scenario_are_checked_as_the_files_are():
+    """`herd run --sheep-lag/--dropout/--latency/--pose-noise` set world keys over a scenario's:
+    a value the file would refuse is refused, naming the flag and the key."""
+    from herding_core.scenario import ScenarioError, load_scenario
+
+    s = load_scenario(SCENARIOS / "paper_2v2.yaml")
+    ok = s.with_world("--dropout", dropout=0.1, sheep_lag=0.2, latency=(0.05, 0.01), pose_noise=(0.002, 0.0))
+    assert (ok.world.dropout, ok.world.sheep_lag, ok.world.latency) == (0.1, 0.2, (0.05, 0.01))
+    for flag, change, why in (
+        ("--sheep-lag", {"sheep_lag": s.duration + 1}, "world.sheep_lag': .* longer than the run"),
+        ("--sheep-lag", {"sheep_lag": -0.1}, "world.sheep_lag': must be >= 0"),
+        ("--dropout", {"dropout": 1.0}, "world.dropout': a probability below 1"),
+        ("--latency", {"latency": (s.duration, 0.5)}, "world.latency': mean \\+ 4 jitter"),
+        ("--latency", {"latency": (0.1, -1.0)}, "world.latency': mean and jitter must be >= 0"),
+        ("--pose-noise", {"pose_noise": (-0.1, 0.0)}, "world.pose_noise': the stds must be >= 0"),
+    ):
+        with pytest.raises(ScenarioError, match=f"^{flag}: key '{why}"):
+            s.with_world(flag, **change)
+    with pytest.raises(ScenarioError, match="world key 'gains' cannot be set here"):
+        s.with_world("--x", gains=None)

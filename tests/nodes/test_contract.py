@@ -1,13 +1,13 @@
 """The contract document holds what the code declares. Every node declares its parameters from
-one table (``herding_control.param_table``, ``herding_sim.param_table``), and every row of those
+one table (``herding_control.dog_params``, ``herding_sim.sim_params``), and every row of those
 tables is in docs/INTERFACES.md's parameter tables, so that a user who reads it finds every knob.
 No DDS here: the tables are plain Python and the sources are read."""
 
 import ast
 
 from conftest import ROOT
-from herding_control import param_table as control
-from herding_sim import param_table as sim
+from herding_control import dog_params as control
+from herding_sim import sim_params as sim
 
 SRC = ROOT / "herding_ws" / "src"
 
@@ -31,7 +31,7 @@ def test_the_nodes_declare_parameters_only_from_their_tables():
     """One place declares: params.declare (from a table row). A node that called rclpy's
     declare_parameter itself would hold a parameter the contract test cannot see."""
     offenders = []
-    for package in ("herding_control", "herding_sim"):
+    for package in ("herding_ros", "herding_control", "herding_sim"):
         for f in sorted((SRC / package / package).glob("*.py")):
             if f.name == "params.py":
                 continue

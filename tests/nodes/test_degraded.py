@@ -8,13 +8,13 @@ import pytest
 from geometry_msgs.msg import PoseStamped
 
 from conftest import SCENARIOS
-from herding_control.cdr import sec_to_stamp, set_yaw
-from herding_control.frames import FrameAssembler
 from herding_core.controllers import QPStatus, violation
 from herding_core.graph import consensus_weights, graph_adjacency
 from herding_core.herding import HerdingController, predict_sheep, velocities
 from herding_core.scenario import load_scenario
 from herding_core.world import World
+from herding_ros.cdr import sec_to_stamp, set_yaw
+from herding_ros.frames import FrameAssembler
 
 
 def _s(controller, **kw):
@@ -147,7 +147,7 @@ def test_poses_are_read_and_written_as_rclpy_serializes_them(rng):
     which rclpy leaves uninitialized)."""
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from herding_control.cdr import MocapPose, parse_pose, serialize_pose, stamp_key
+    from herding_ros.cdr import MocapPose, parse_pose, serialize_pose, stamp_key
 
     for frame_id in ("world", "", "a", "mocap_frame_x", "vicon/world"):
         for _ in range(20):
@@ -175,8 +175,8 @@ def test_statuses_are_read_and_written_as_rclpy_serializes_them(rng):
     frame) agree with rclpy's message, field for field, for any contents."""
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from herding_control.cdr import StatusFields, parse_status, serialize_status
     from herding_msgs.msg import DogStatus
+    from herding_ros.cdr import StatusFields, parse_status, serialize_status
 
     def names(k: int) -> list[str]:
         return [f"dög_{int(rng.integers(0, 100))}" * int(rng.integers(1, 3)) for _ in range(k)]
@@ -280,8 +280,8 @@ def test_commands_are_read_and_written_as_rclpy_serializes_them(rng):
     from geometry_msgs.msg import TwistStamped
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from herding_control.cdr import PlanarTwist, parse_twist, serialize_twist, serialize_wheels
     from herding_msgs.msg import WheelSpeeds
+    from herding_ros.cdr import PlanarTwist, parse_twist, serialize_twist, serialize_wheels
 
     for frame_id in ("world", "", "a", "dog_12", "vicon/world"):
         for _ in range(40):
@@ -310,7 +310,7 @@ def test_a_whole_frame_judges_and_reads_every_body_as_one_pose_is_judged_and_rea
     """WholeFrame works out which poses are sound, the positions and the headings for all
     bodies at once; each equals, to the bit, what pose_is_finite and MocapPose.yaw say of that
     body alone: garbage (NaN, inf, far away, a quaternion off unit length) and empty frames too."""
-    from herding_control.cdr import MocapPose, WholeFrame, pose_is_finite
+    from herding_ros.cdr import MocapPose, WholeFrame, pose_is_finite
 
     for _ in range(2000):
         n = int(rng.integers(0, 12))
@@ -332,8 +332,8 @@ def test_whole_frames_are_read_and_written_as_rclpy_serializes_them(rng):
     with rclpy's for any names, frame ids and numbers of bodies (none included)."""
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from herding_control.cdr import MocapPose, read_frame, serialize_frame
     from herding_msgs.msg import NamedPose, NamedPoseArray
+    from herding_ros.cdr import MocapPose, read_frame, serialize_frame
 
     for frame_id in ("world", "", "a", "vicon/world"):
         for count in range(6):
@@ -367,7 +367,7 @@ def test_a_frame_read_by_the_last_frames_layout_is_read_as_if_field_by_field(rng
     (two numpy calls): the same stamp, names and poses, to the bit, as reading it field by field;
     and a frame that differs in any of them (a name of the same length, another frame_id length,
     a body more, a message cut short) is not taken for the last one."""
-    from herding_control import cdr
+    from herding_ros import cdr
 
     def fresh(raw: bytes):
         cdr._layout = None
@@ -405,7 +405,7 @@ def test_a_whole_frame_message_is_assembled_as_its_bodies_one_by_one(rng, sync):
     body in turn yields, frame for frame and counter for counter: whole, sound frames; a body
     missing, non-finite or out of range; a frame sent again; an older one; a frame begun body by
     body; bodies the assembler does not know; another order of names."""
-    from herding_control.cdr import read_frame, serialize_frame
+    from herding_ros.cdr import read_frame, serialize_frame
 
     names = ["sheep_0", "sheep_1", "dog_0", "dog_1"]
     whole, one_by_one = FrameAssembler(names, sync), FrameAssembler(names, sync)
@@ -463,8 +463,8 @@ def test_multiplier_messages_are_read_as_rclpy_deserializes_them(rng):
     included) and flags."""
     from rclpy.serialization import deserialize_message, serialize_message
 
-    from herding_control.cdr import parse_dual, serialize_dual
     from herding_msgs.msg import DualMultipliers
+    from herding_ros.cdr import parse_dual, serialize_dual
 
     def name() -> str:
         return "dog_" + "x" * int(rng.integers(0, 9)) + str(int(rng.integers(0, 100)))

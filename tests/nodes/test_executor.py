@@ -15,8 +15,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph import isolated_env
 
-from herding_control.executor import LeanExecutor, UnsupportedEntityError, on_demand, poll_only, take_queued
-from herding_control.qos import liveliness_qos
+from herding_ros.lean_executor import LeanExecutor, UnsupportedEntityError, on_demand, poll_only, take_queued
+from herding_ros.qos import liveliness_qos
 
 pytestmark = pytest.mark.ros  # starts DDS participants
 
@@ -153,7 +153,7 @@ def test_nodes_of_one_process_share_a_liveliness_watch(contexts):
     it come and go (compose: ten dogs watching 49 others hold 49 subscriptions, not 490)."""
     from std_msgs.msg import Empty
 
-    from herding_control.subscriptions import watch_liveliness
+    from herding_ros.subscriptions import watch_liveliness
 
     lean_ctx, other_ctx = contexts
     a = rclpy.create_node("watcher_a", context=lean_ctx)
@@ -202,7 +202,7 @@ def test_a_minimum_wake_interval_takes_what_arrives_meanwhile_in_one_wake_up(con
     """min_wake_interval (the monitor's): messages sent 1 ms apart are all taken, in order, in
     far fewer wake-ups than messages, each with the reception time DDS gave it (the message
     info), not the later time its callback ran; and the account says where the CPU went."""
-    from herding_control.executor import CallbackAccount
+    from herding_ros.lean_executor import CallbackAccount
 
     lean_ctx, other_ctx = contexts
     node = rclpy.create_node("recorder", context=lean_ctx)
@@ -247,7 +247,7 @@ def test_an_on_demand_subscription_wakes_the_executor_only_while_wanted(contexts
     """on_demand (a bridge's pose): while not wanted, its messages wait in its queue and never
     wake the executor; take_queued runs its callback on each of them, in order; once wanted,
     a message wakes the executor for it as for any subscription."""
-    from herding_control.executor import CallbackAccount
+    from herding_ros.lean_executor import CallbackAccount
 
     lean_ctx, other_ctx = contexts
     node = rclpy.create_node("taker", context=lean_ctx)

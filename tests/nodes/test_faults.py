@@ -292,7 +292,7 @@ def test_an_infeasible_qp_is_reported_and_the_run_goes_on_with_finite_commands(t
 
 STUCK_NODE = r"""
 import sys, time
-from herding_control.lifecycle import HerdingNode, run_node
+from herding_ros.node_runtime import HerdingNode, run_node
 
 class Stuck(HerdingNode):
     def __init__(self):
@@ -355,7 +355,7 @@ def test_a_node_whose_dds_teardown_hangs_leaves_on_its_own_with_its_stacks(tmp_p
     held then. run_node's watchdog writes every thread's stack into its log TEARDOWN_TIMEOUT after
     close(), and a C timer then ends the process with the status it would have had (0: it closed
     cleanly); the launcher's event says so."""
-    from herding_control.process import TEARDOWN_TIMEOUT
+    from herding_ros.process_env import TEARDOWN_TIMEOUT
 
     events, code, text, took = _stop_a_stuck_node(tmp_path, "teardown")
     assert TEARDOWN_TIMEOUT <= took < TEARDOWN_TIMEOUT + 2
@@ -373,7 +373,7 @@ def test_exit_later_ends_a_process_whose_main_thread_holds_the_gil_with_the_stat
     given, and it does nothing once cancelled."""
     code = (
         "import re, sys, time\n"
-        "from herding_control.process import exit_later\n"
+        "from herding_ros.process_env import exit_later\n"
         "cancel = exit_later(0.3, 7)\n"
         "if sys.argv[1] == 'cancel':\n"
         "    cancel(); time.sleep(0.6); print('lived'); sys.exit(0)\n"

@@ -7,8 +7,8 @@ def test_the_in_process_engine_steers_by_the_heading_a_bridge_reads_from_the_pos
     """heading_read_back is, to the bit, what a bridge reads back from the simulator's pose of a
     heading (its quaternion), and that is not always the heading itself: the engines agree only
     if the in-process one steers by the heading read back too."""
-    from herding_control.cdr import parse_pose, serialize_pose
     from herding_core.pose import heading_read_back
+    from herding_ros.cdr import parse_pose, serialize_pose
 
     rng = np.random.default_rng(1)
     yaws = np.concatenate([rng.uniform(-np.pi, np.pi, 2000), [0.0, -0.0, np.pi, -np.pi, np.pi / 2, 1e-300]])

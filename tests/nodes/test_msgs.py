@@ -82,6 +82,6 @@ def test_qp_status_numbers_are_the_status_message_constants():
     for st in QPStatus:
         assert getattr(DogStatus, f"STATUS_{st.name}") == int(st)
     assert {k for k in dir(DogStatus) if k.startswith("STATUS_")} == {f"STATUS_{st.name}" for st in QPStatus}
-    from herding_control.cdr import BARRIER_UNKNOWN
+    from herding_ros.cdr import BARRIER_UNKNOWN
 
     assert DogStatus.BARRIER_UNKNOWN == BARRIER_UNKNOWN  # the dog node writes the status without the message class

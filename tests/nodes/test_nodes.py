@@ -14,12 +14,12 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph import ros_processes, wait_for
 
 from conftest import ROOT, SCENARIOS
-from herding_control.cdr import sec_to_stamp, set_yaw
-from herding_control.qos import COMMAND_QOS, POSE_QOS
 from herding_core.herding import HerdingController, velocities
 from herding_core.scenario import load_scenario
 from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import DogStatus, NamedPose, NamedPoseArray, WheelSpeeds
+from herding_ros.cdr import sec_to_stamp, set_yaw
+from herding_ros.qos import COMMAND_QOS, POSE_QOS
 
 pytestmark = pytest.mark.ros  # starts DDS participants
 

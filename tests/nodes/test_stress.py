@@ -18,9 +18,9 @@ from rclpy.executors import SingleThreadedExecutor
 from rosgraph import Processes, isolated_env
 
 from conftest import SCENARIOS
-from herding_control.cdr import sec_to_stamp, set_yaw
-from herding_control.qos import COMMAND_QOS, POSE_QOS
 from herding_msgs.msg import WheelSpeeds
+from herding_ros.cdr import sec_to_stamp, set_yaw
+from herding_ros.qos import COMMAND_QOS, POSE_QOS
 
 pytestmark = [pytest.mark.ros, pytest.mark.stress]
 

@@ -8,7 +8,7 @@ import pytest
 from rosgraph import ros_processes
 from test_faults import _bag, _scenario, herd_run
 
-from herding_control.topics import pose_topic, setpoint_topic
+from herding_ros.topics import pose_topic, setpoint_topic
 
 pytestmark = pytest.mark.ros  # starts DDS participants
 

@@ -154,7 +154,7 @@ def test_unknown_range_keys_are_refused():
 
 def test_every_range_is_a_flag_of_herd_sweep(tmp_path, capsys):
     """A table row of docs/RESULTS.md is one command: every Ranges key but `robust` is a flag."""
-    from herding_research.cli import RANGE_FLAGS
+    from herding_research.commands import RANGE_FLAGS
     from herding_sim.cli import main
 
     assert set(RANGE_FLAGS) == set(Ranges.__dataclass_fields__) - {"robust"}

@@ -12,6 +12,7 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>herding_msgs</exec_depend>
   <exec_depend>herding_core</exec_depend>
+  <exec_depend>herding_ros</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -20,8 +20,8 @@ setup(
     entry_points={
         # the `herd` commands this package adds (herding_sim.cli finds them by this group)
         "herding.commands": [
-            "sweep = herding_research.cli:add_sweep",
-            "winnable = herding_research.cli:add_winnable",
+            "sweep = herding_research.commands:add_sweep",
+            "winnable = herding_research.commands:add_winnable",
         ],
     },
 )

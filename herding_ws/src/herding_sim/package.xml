@@ -13,7 +13,8 @@
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>herding_msgs</exec_depend>
   <exec_depend>herding_core</exec_depend>
-  <exec_depend>herding_control</exec_depend>
+  <exec_depend>herding_ros</exec_depend>
+  <exec_depend>herding_control</exec_depend>  <!-- the launcher starts its executables -->
   <exec_depend>ament_index_python</exec_depend>
   <!-- bag.py reads .msg files with rosidl's parser (rosidl_adapter.parser). -->
   <exec_depend>rosidl_adapter</exec_depend>

@@ -15,10 +15,10 @@ from __future__ import annotations
 from rclpy.parameter import Parameter
 
 from herding_control.dog_node import DogNode
-from herding_control.lifecycle import HerdingNode, run_node
-from herding_control.param_table import COMPOSE
-from herding_control.params import ParameterError, declare_table
+from herding_control.dog_params import COMPOSE
 from herding_control.unicycle_bridge import UnicycleBridge
+from herding_ros.node_runtime import HerdingNode, run_node
+from herding_ros.params import ParameterError, declare_table
 
 
 def build() -> list[HerdingNode]:

@@ -4,7 +4,7 @@ Subscribes to every body's mocap pose, and on each complete frame asks the core
 (``HerdingController``, the same object the in-process simulator drives) for this dog's command,
 then publishes /<dog>/velocity_setpoint stamped with the frame's time, and /herding/status.
 For approach 2 the core's agent does the rounds; this node only moves its messages between it
-and /herding/dual. Its parameters are ``param_table.DOG``.
+and /herding/dual. Its parameters are ``dog_params.DOG``.
 """
 
 from __future__ import annotations
@@ -17,23 +17,23 @@ import numpy as np
 from geometry_msgs.msg import TwistStamped
 from std_msgs.msg import Empty
 
-from herding_control.cdr import MocapPose, WholeFrame, parse_twist, serialize_status, serialize_twist
-from herding_control.dual_link import DualLink
-from herding_control.frames import Frame
 from herding_control.herd_start import HerdStart
-from herding_control.lifecycle import HerdingNode, run_node
+from herding_control.multiplier_exchange import MultiplierExchange
 from herding_control.nominals import NominalInbox
-from herding_control.params import dog_parameters
-from herding_control.qos import COMMAND_PUB_QOS, COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATUS_QOS, liveliness_qos
 from herding_control.step import StepContext, frame_positions
-from herding_control.subscriptions import all_matched, subscribe_mocap, watch_liveliness
-from herding_control.topics import STATUS_TOPIC, WORLD_FRAME, alive_topic, nominal_topic, setpoint_topic
 from herding_core.controllers import DogCommand, QPStatus
 from herding_core.estimation import VelocityEstimator
 from herding_core.graph import graph_event
 from herding_core.herding import HerdingController, Liveness, Pacer
-from herding_core.registry import controller_class
+from herding_core.registry import controller_class, distributed
 from herding_msgs.msg import DogStatus
+from herding_ros.cdr import MocapPose, WholeFrame, parse_twist, serialize_status, serialize_twist
+from herding_ros.frames import Frame
+from herding_ros.node_runtime import HerdingNode, run_node
+from herding_ros.params import dog_parameters
+from herding_ros.qos import COMMAND_PUB_QOS, COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATUS_QOS, liveliness_qos
+from herding_ros.subscriptions import all_matched, subscribe_mocap, watch_liveliness
+from herding_ros.topics import STATUS_TOPIC, WORLD_FRAME, alive_topic, nominal_topic, setpoint_topic
 
 READY_TIMEOUT = 10.0  # s a new dog waits for its readers to match before it answers anyway
 
@@ -97,7 +97,7 @@ class DogNode(HerdingNode):
         self.flush_timer = self.create_timer(min(0.05, self.pose_wait / 2), self.flush_partial_frame)
         self.flush_timer.cancel()
         # approach 2's messages between this dog's agent and /herding/dual
-        self.dual = DualLink(self) if self.scenario.controller == "dual_subgradient" else None
+        self.dual = MultiplierExchange(self) if distributed(self.scenario.controller) else None
         self.get_logger().info(
             f"{self.name}: {self.scenario.controller} ({self.scenario.mode}) on {s.name} ({len(self.dogs)} dogs, "
             f"{len(self.sheep)} sheep), poses from {common.frame_topic or common.mocap_prefix} "
@@ -190,7 +190,7 @@ class DogNode(HerdingNode):
         self.liveness.report(r, alive)
 
     def matched(self) -> bool:
-        """The setpoint (and Algorithm 1's rounds, ``DualLink.matched``) has matched in DDS every
+        """The setpoint (and Algorithm 1's rounds, ``MultiplierExchange.matched``) has matched in DDS every
         reader the graph knows of, and DDS has reported every other dog alive (so that its loss,
         later, is reported too)."""
         if self.ready:

@@ -15,11 +15,10 @@ import time
 from typing import Any
 
 import numpy as np
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from herding_control.qos import LATCHED_QOS, QUIET_PUB, QUIET_SUB
-from herding_control.topics import START_TOPIC, WORLD_FRAME
 from herding_msgs.msg import NamedPose, NamedPoseArray
+from herding_ros.qos import LATCHED_QOS, QUIET_PUB, QUIET_SUB, latched_reader_qos
+from herding_ros.topics import START_TOPIC, WORLD_FRAME
 
 START_GRACE = 0.25  # s a new dog waits, once it has matched every other dog's start writer, for a start
 
@@ -34,12 +33,7 @@ class HerdStart:
         self.start: tuple[int, np.ndarray, np.ndarray] | None = None  # (frame key, x_S0, x_D0), the earliest read
         self.matched_at: float | None = None
         self.pub = node.create_publisher(NamedPoseArray, START_TOPIC, LATCHED_QOS, event_callbacks=QUIET_PUB)
-        qos = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=len(dogs),  # one start from each writer
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        qos = latched_reader_qos(len(dogs))  # one start from each dog
         self.sub = node.create_subscription(NamedPoseArray, START_TOPIC, self.on_start, qos, event_callbacks=QUIET_SUB)
 
     def on_start(self, msg: NamedPoseArray) -> None:

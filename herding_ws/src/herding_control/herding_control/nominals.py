@@ -13,7 +13,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from herding_control.cdr import PlanarTwist
+from herding_ros.cdr import PlanarTwist
 
 
 class NominalInbox:

@@ -8,14 +8,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from herding_control.cdr import BARRIER_UNKNOWN, StatusFields
-from herding_control.frames import Frame
-from herding_control.topics import WORLD_FRAME
 from herding_core.controllers import DogCommand
 from herding_core.dynamics import SheepModel
 from herding_core.herding import positions_seen
 from herding_core.learn import NAMES
 from herding_core.scenario import Scenario
+from herding_ros.cdr import BARRIER_UNKNOWN, StatusFields
+from herding_ros.frames import Frame
+from herding_ros.topics import WORLD_FRAME
 
 
 @dataclass

@@ -23,34 +23,21 @@ from typing import Any
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 from rclpy.duration import Duration
-from rclpy.qos import HistoryPolicy, QoSProfile
 
-from herding_control.cdr import MocapPose, PlanarTwist, parse_twist, pose_is_finite, serialize_twist, serialize_wheels
-from herding_control.executor import on_demand, take_queued
-from herding_control.lifecycle import HerdingNode, run_node
-from herding_control.param_table import BRIDGE
-from herding_control.params import common_parameters, declare_table
-from herding_control.qos import COMMAND_PUB_QOS, COMMAND_QOS, POSE_QOS, QUIET_PUB
-from herding_control.subscriptions import subscribe_mocap
-from herding_control.topics import cmd_vel_topic, setpoint_topic, wheel_topic
-from herding_control.writers import WriterWatch
+from herding_control.dog_params import BRIDGE
 from herding_core.unicycle import Khepera, si_to_unicycle, unicycle_to_wheels, wheel_units
 from herding_msgs.msg import WheelSpeeds
+from herding_ros.cdr import MocapPose, PlanarTwist, parse_twist, pose_is_finite, serialize_twist, serialize_wheels
+from herding_ros.lean_executor import on_demand, take_queued
+from herding_ros.node_runtime import HerdingNode, run_node
+from herding_ros.params import common_parameters, declare_table
+from herding_ros.qos import COMMAND_PUB_QOS, POSE_QUEUE_QOS, QUIET_PUB, SETPOINT_QOS
+from herding_ros.subscriptions import subscribe_mocap
+from herding_ros.topics import cmd_vel_topic, setpoint_topic, wheel_topic
+from herding_ros.writers import WriterWatch
 
-# The bridge's pose reader keeps this many poses (best effort, as every pose reader): the poses
-# of the frames between two setpoints, at a mocap rate a few times the control rate, so that a
-# setpoint finds the heading of the frame it answers.
-POSE_QUEUE = 16
-# The setpoint reader keeps several: a reader's history is one queue for all its writers, and a
-# second writer (a teleop node at 50 Hz) would push the dog's setpoint out of a queue of one.
-SETPOINT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=COMMAND_QOS.reliability, durability=COMMAND_QOS.durability
-)
 PENDING_KEPT = 8  # strict: setpoints kept waiting for their frame's pose
 STOP_ACK_TIMEOUT = 1.0  # s a stop command at shutdown may take to be acknowledged by every reader
-POSE_QUEUE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=POSE_QUEUE, reliability=POSE_QOS.reliability, durability=POSE_QOS.durability
-)
 
 
 class UnicycleBridge(HerdingNode):

@@ -4,7 +4,7 @@ Every controller, in either mode, answers a ``Problem`` (one frame's barrier row
 dogs know) with a ``DogCommand`` per dog. A dog process asks for its own dog; the in-process
 simulator asks for all of them. The mode is a setting of the same class: ``faithful`` solves
 the paper's problem as printed, ``robust`` the same rows with the speed polygon, an exact slack
-and the guard nominal (``robust.py``). Approach 2 is in ``dual.py``; the names are in
+and the guard nominal (``robust.py``). Approach 2 is in ``dual_subgradient.py``; the names are in
 ``registry.py``.
 
 - ``Centralized``: the min-norm QP over all dogs, eq. (12), every dog applying its own block.
@@ -134,6 +134,7 @@ class Controller(ABC):
 
     name: ClassVar[str]
     distributed: ClassVar[bool] = False
+    one_dog_per_sheep: ClassVar[bool] = False  # every sheep needs a dog of its own (the scenario is refused otherwise)
     # Every dog's answer uses every dog's nominal (one joint QP): a dog must compute them all.
     shared_nominal: ClassVar[bool] = False
 
@@ -392,6 +393,7 @@ class OneToOne(Controller):
     """
 
     name = "one_to_one"
+    one_dog_per_sheep = True
 
     def __init__(self, setup: Setup):
         super().__init__(setup)

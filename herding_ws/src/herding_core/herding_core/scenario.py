@@ -23,7 +23,7 @@ from herding_core.learn import CAP_MODELS, GUARD_MODELS, HERD_MODES, EstimationS
 MODES = ("faithful", "robust")
 KINEMATICS = ("single_integrator", "unicycle")
 DUAL_STEPS = ("diminishing", "accelerated", "relay")
-DUAL_RELIABILITY = ("reliable", "best_effort")  # QoS of /herding/dual (herding_control.qos.dual_qos)
+DUAL_RELIABILITY = ("reliable", "best_effort")  # QoS of /herding/dual (herding_ros.qos.dual_qos)
 GRAPH_KINDS = ("complete", "ring", "path", "star")
 GAINS = tuple(f.name for f in fields(SheepGains))  # eq. (1)'s: k_S, k_G, k_D, R_S
 _NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
@@ -196,6 +196,17 @@ class Scenario:
                 raise ScenarioError(f"{self.source}: world scale: {k} must be scaled by a number > 0, got {f!r}")
         gains = replace(base, **{k: getattr(base, k) * f for k, f in scale.items()})
         return self.with_(world=replace(self.world, gains=gains))
+
+    def with_world(self, via: str = "", **changes: Any) -> Scenario:
+        """The scenario with these ``world`` keys set (sheep_lag, dropout, latency as (mean, jitter),
+        pose_noise as (position, yaw)), each checked as the scenario file's is. ScenarioError names
+        the key, and ``via`` (the command-line flag that set it, say) in place of the file."""
+        for key, value in changes.items():
+            if key not in _WORLD_OVERRIDES:
+                raise ScenarioError(f"{via or self.source}: world key {key!r} cannot be set here")
+            if why := _WORLD_OVERRIDES[key](value, self.duration):
+                raise ScenarioError(f"{via or self.source}: key 'world.{key}': {why}")
+        return self.with_(world=replace(self.world, **changes))
 
     def robust_settings(self) -> RobustSettings:
         """The robust controllers' settings (mode: robust); the top speed is robot.max_speed."""
@@ -460,14 +471,37 @@ def _gains(g: _Reader, defaults: SheepGains) -> SheepGains:
     return gains
 
 
+def _lag_refusal(lag: float, duration: float) -> str | None:
+    return f"{lag:g} s is longer than the run ({duration:g} s)" if lag > duration else None
+
+
+def _dropout_refusal(p: float) -> str | None:
+    return f"a probability below 1, got {p:g}" if p >= 1.0 else None
+
+
+def _latency_refusal(latency: tuple[float, float], duration: float) -> str | None:
+    reach = latency[0] + 4.0 * latency[1]
+    return f"mean + 4 jitter = {reach:g} s is longer than the run ({duration:g} s)" if reach > duration else None
+
+
+# world keys that a command line may set over a scenario's (Scenario.with_world), each checked as the
+# file's is: the value's refusal, or None
+_WORLD_OVERRIDES = {
+    "sheep_lag": lambda v, d: "must be >= 0" if v < 0 else _lag_refusal(v, d),
+    "dropout": lambda v, d: "must be >= 0" if v < 0 else _dropout_refusal(v),
+    "latency": lambda v, d: "mean and jitter must be >= 0" if min(v) < 0 else _latency_refusal(v, d),
+    "pose_noise": lambda v, d: "the stds must be >= 0" if min(v) < 0 else None,
+}
+
+
 def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSettings:
     """Scenario key ``world``: the simulated herd where it is not the model (``WorldSettings``)."""
     gains = _gains(_Reader(w.source, "world.gains", w.raw("gains")), model_gains) if w.has("gains") else None
     goal = w.point("goal") if w.has("goal") else None
     sheep_max_speed = w.optional_number("sheep_max_speed", positive=True)
     lag = w.number("sheep_lag", 0.0, nonneg=True)
-    if lag > duration:
-        w.fail(f"{lag:g} s is longer than the run ({duration:g} s)", "world.sheep_lag")
+    if why := _lag_refusal(lag, duration):
+        w.fail(why, "world.sheep_lag")
     pn = _Reader(w.source, "world.pose_noise", w.raw("pose_noise", {}))
     noise = (pn.number("position", 0.0, nonneg=True), pn.number("yaw", 0.0, nonneg=True))
     pn.done()
@@ -507,16 +541,13 @@ def _world(w: _Reader, model_gains: SheepGains, duration: float) -> WorldSetting
         g.done()
         goal_moves = (every, tuple(pts))
     dropout = w.number("dropout", 0.0, nonneg=True)
-    if dropout >= 1.0:
-        w.fail(f"a probability below 1, got {dropout:g}", "world.dropout")
+    if why := _dropout_refusal(dropout):
+        w.fail(why, "world.dropout")
     lt = _Reader(w.source, "world.latency", w.raw("latency", {}))
     latency = (lt.number("mean", 0.0, nonneg=True), lt.number("jitter", 0.0, nonneg=True))
     lt.done()
-    if latency[0] + 4.0 * latency[1] > duration:
-        w.fail(
-            f"mean + 4 jitter = {latency[0] + 4.0 * latency[1]:g} s is longer than the run ({duration:g} s)",
-            "world.latency",
-        )
+    if why := _latency_refusal(latency, duration):
+        w.fail(why, "world.latency")
     w.done()
     return WorldSettings(gains, goal, sheep_max_speed, lag, noise, int(seed), latency, dropout, change, goal_moves)
 
@@ -673,11 +704,6 @@ def _check_geometry(s: Scenario) -> None:
         raise ScenarioError(
             f"{src}: key 'sheep'/'dogs': {bodies[i].name} and {bodies[j].name} start "
             f"{dist[i, j]:.3g} m apart (less than {MIN_SEPARATION:g} m: on top of each other)"
-        )
-    if s.controller == "one_to_one" and len(s.dogs) < len(s.sheep):
-        raise ScenarioError(
-            f"{src}: key 'controller': one_to_one gives every sheep its own dog, but there are "
-            f"{len(s.dogs)} dogs for {len(s.sheep)} sheep"
         )
 
 

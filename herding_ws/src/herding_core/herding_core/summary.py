@@ -30,6 +30,7 @@ import numpy as np
 from herding_core.barrier import clearance, hdef
 from herding_core.controllers import DogCommand
 from herding_core.qp import QPStatus
+from herding_core.registry import distributed
 from herding_core.scenario import Scenario
 
 KNOWN_STATUS = {int(st) for st in QPStatus}
@@ -290,7 +291,7 @@ def summarize(
         solve_time_median_us=float(np.median(solve) * 1e6) if solve else 0.0,
         solve_time_p99_us=float(np.percentile(solve, 99) * 1e6) if solve else 0.0,
         iterations_median=float(np.median(iters)) if iters else 0.0,
-        dual_graph=describe_graph(s) if s.controller == "dual_subgradient" else None,
+        dual_graph=describe_graph(s) if distributed(s.controller) else None,
         graph_pieces_max=max((c.graph_pieces for c in commands), default=0),
         graph_split_steps=per_step(lambda c: c.graph_pieces > 1),
         own_nominal_steps=per_step(lambda c: bool(c.own_nominals)) if from_outside else None,

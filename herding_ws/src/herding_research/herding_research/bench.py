@@ -41,6 +41,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
+from herding_core.registry import distributed
 from herding_research.bench_scenarios import make_robust, nvn_scenario
 from herding_research.paths import ROOT
 
@@ -103,7 +104,7 @@ def bench_solvers(sizes, repeats: int) -> dict:
 
 def rounds_to(rows, W, step, ref, msgs0, K) -> dict[float, int]:
     """Rounds of Algorithm 1 until |u - u*| <= tol |u*| for tol = 1e-2, 1e-3 (K when never)."""
-    from herding_core.dual import DualAgent, solve_dual
+    from herding_core.dual_subgradient import DualAgent, solve_dual
     from herding_core.scenario import DualSettings
 
     n = rows.A.shape[1]
@@ -131,7 +132,7 @@ def fmt_rounds(r: float, cap: int) -> str:
 
 def bench_dual_rounds() -> dict:
     """Rounds of Algorithm 1 until its command is within 1e-2 / 1e-3 of eq. (12)'s, cold and warm."""
-    from herding_core.dual import DualAgent, solve_dual
+    from herding_core.dual_subgradient import DualAgent, solve_dual
     from herding_core.engine import simulate
     from herding_core.graph import consensus_weights, graph_adjacency
     from herding_core.herding import HerdingController
@@ -360,7 +361,7 @@ me, n, count, executor = int(sys.argv[1]), int(sys.argv[2]), int(sys.argv[3]), s
 rclpy.init()
 node = Node(f"bench_{me}" if me >= 0 else "recorder")
 if executor == "lean":
-    from herding_control.executor import LeanExecutor
+    from herding_ros.lean_executor import LeanExecutor
     ex = LeanExecutor()
 else:
     from rclpy.executors import SingleThreadedExecutor
@@ -410,9 +411,9 @@ ROUND_PEER = (
     PEER_PRELUDE
     + r"""
 rounds = count
-if len(sys.argv) > 5 and sys.argv[5] == "best_effort":  # as herding_control.qos.DUAL_QOS_BEST_EFFORT
+if len(sys.argv) > 5 and sys.argv[5] == "best_effort":  # as herding_ros.qos.DUAL_QOS_BEST_EFFORT
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
-else:  # as herding_control.qos.DUAL_QOS
+else:  # as herding_ros.qos.DUAL_QOS
     qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 pub = node.create_publisher(String, "/bench/round", qos)
@@ -622,7 +623,7 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
             if mode == "robust":
                 make_robust(data)
             ref = simulate(parse_scenario(data))
-            dual = c == "dual_subgradient"
+            dual = distributed(c)
             code, summary, lat = graph_run(
                 data, timeout=600, inspect=(lambda out: round_cost(out / "run.mcap")) if dual else None
             )
@@ -652,13 +653,11 @@ def bench_graph(sizes, controllers, duration: float) -> dict:
                 "latency_p50_ms": pct(lat, 50),
                 "latency_p99_ms": pct(lat, 99),
                 "steady_latency_p99_ms": pct(lat[1:], 99),
-                "dual_rounds_median": statuses if c == "dual_subgradient" else None,
+                "dual_rounds_median": statuses if distributed(c) else None,
                 "dual_ms_per_round": (
-                    summary.get("solve_time_median_us", 0) / 1e3 / statuses
-                    if c == "dual_subgradient" and statuses
-                    else None
+                    summary.get("solve_time_median_us", 0) / 1e3 / statuses if distributed(c) and statuses else None
                 ),
-                "dual_round_floor_ms": rounds_floor.get(n) if c == "dual_subgradient" else None,
+                "dual_round_floor_ms": rounds_floor.get(n) if distributed(c) else None,
                 # a round's cost by a line through (rounds, step time) of every status: round_cost
                 "dual_round_fit": summary.get("inspected") if dual else None,
                 "dog_peak_rss_mb": max(dog_mb) if dog_mb else None,
@@ -829,7 +828,7 @@ def closed_loop_states(n: int):
 def bench_sparse_rounds(sizes=(5, 10, 20), kinds=("ring", "path"), cap: int = 5000) -> dict:
     """Rounds until every dog's command is within 1e-3 (relative) of eq. (12)'s, closed-loop
     states, warm (the previous step's state) and cold: the relay against the paper's rule."""
-    from herding_core.dual import DualAgent, RelayAgent, run_in_memory, solve_dual
+    from herding_core.dual_subgradient import DualAgent, RelayAgent, run_in_memory, solve_dual
     from herding_core.graph import metropolis_weights
     from herding_core.scenario import DualSettings
 
@@ -890,7 +889,7 @@ def bench_sparse_rounds(sizes=(5, 10, 20), kinds=("ring", "path"), cap: int = 50
 def bench_sparse_loss(loss: float = 0.3, n: int = 5) -> dict:
     """Commands more than 0.1 m/s off eq. (12)'s when each multiplier message is lost with
     probability ``loss`` (in memory, one agent per dog, closed-loop states in order)."""
-    from herding_core.dual import make_agent, run_in_memory
+    from herding_core.dual_subgradient import make_agent, run_in_memory
     from herding_core.graph import metropolis_weights
     from herding_core.scenario import DualSettings
 

@@ -114,7 +114,7 @@ def run_checked(fn: Callable[[J], R], fingerprint: str, job: J) -> R:
 
 def worker_modules() -> dict[str, bool]:
     """What a worker process has imported of ROS (none is needed to run a start)."""
-    return {m: m in sys.modules for m in ("rclpy", "herding_control", "herding_msgs")}
+    return {m: m in sys.modules for m in ("rclpy", "herding_ros", "herding_control", "herding_msgs")}
 
 
 class InProcess:

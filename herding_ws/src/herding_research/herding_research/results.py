@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from herding_core.catalog import LIBRARY as SCEN
+from herding_core.registry import distributed
 from herding_research.executor import Executor
 from herding_research.modes import PREDICT_MODES, predict_ranges
 from herding_research.paths import FIGURES, ROOT
@@ -287,7 +288,7 @@ def _fault_run(work: Path, label: str, controller: str, n: int, m: int, cond: st
     cache = work / "faults" / label.replace(" ", "_") / f"{cond}_{seed}.json"
     if cache.exists():
         row = json.loads(cache.read_text())
-        if controller == "dual_subgradient" and "command_error" not in row:  # older cache: add it
+        if distributed(controller) and "command_error" not in row:  # older cache: add it
             run_dir = cache.parent / f"{cond}_{seed}"
             s = parse_scenario(yaml.safe_load((run_dir / "scenario.yaml").read_text()))
             row["command_error"] = _command_error(s, run_dir / "out")
@@ -319,7 +320,7 @@ def _fault_run(work: Path, label: str, controller: str, n: int, m: int, cond: st
         "faults": summary.get("faults", []),
         "fault_events": len(summary.get("fault_events", [])),
     }
-    if controller == "dual_subgradient":  # loss-free too: the error of the rounds themselves
+    if distributed(controller):  # loss-free too: the error of the rounds themselves
         row["command_error"] = _command_error(s, run_dir / "out")
     cache.write_text(json.dumps(row, indent=2) + "\n")
     return row
@@ -1668,7 +1669,7 @@ def render_graph(d: dict) -> list[str]:
         nm, c = key.split("/")[:2]
         loop = row.get("loop_latency_ms") or {}
         cpu = row.get("total_cpu_ms_per_frame")
-        dual = c == "dual_subgradient"
+        dual = distributed(c)
         met_lat = row["missed_commands"] == 0 and row["latency_p99_ms"] <= REALTIME_SETPOINT_P99_GOAL_MS
         step = "-" if not dual else ok(row["step_p99_ms"] <= REALTIME_DUAL_STEP_P99_GOAL_MS)
         lines.append(

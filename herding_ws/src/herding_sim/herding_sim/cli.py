@@ -257,7 +257,7 @@ def with_world(scenario, args: argparse.Namespace):
     (``estimation.herd: online``)."""
     from dataclasses import replace
 
-    from herding_core.scenario import ScenarioError, parse_gain_scale
+    from herding_core.scenario import parse_gain_scale
     from herding_core.starts import draw_world_scale
 
     if getattr(args, "learn", False):
@@ -266,29 +266,18 @@ def with_world(scenario, args: argparse.Namespace):
         scenario = scenario.with_world_scale(parse_gain_scale(args.world_scale))
     if args.world_scale_range:
         scenario = scenario.with_world_scale(draw_world_scale(*args.world_scale_range, scenario.world.seed))
-    if args.sheep_lag is not None:
-        if not 0 <= args.sheep_lag <= scenario.duration:
-            raise ScenarioError(f"--sheep-lag: must be 0 to the run's {scenario.duration:g} s, got {args.sheep_lag:g}")
-        scenario = scenario.with_(world=replace(scenario.world, sheep_lag=args.sheep_lag))
+    w = scenario.world
+    for flag, key, value in (
+        ("--sheep-lag", "sheep_lag", args.sheep_lag),
+        ("--dropout", "dropout", args.dropout),
+        ("--pose-noise", "pose_noise", None if args.pose_noise is None else (args.pose_noise, w.pose_noise[1])),
+    ):
+        if value is not None:
+            scenario = scenario.with_world(flag, **{key: value})
     if args.latency is not None or args.latency_jitter is not None:
-        mean = scenario.world.latency[0] if args.latency is None else args.latency
-        jitter = scenario.world.latency[1] if args.latency_jitter is None else args.latency_jitter
-        if not (0 <= mean and 0 <= jitter and mean + 4 * jitter <= scenario.duration):
-            raise ScenarioError(
-                f"--latency {mean:g} --latency-jitter {jitter:g}: must be >= 0, and mean + 4 jitter within the run's "
-                f"{scenario.duration:g} s"
-            )
-        scenario = scenario.with_(world=replace(scenario.world, latency=(mean, jitter)))
-    if args.dropout is not None:
-        if not 0 <= args.dropout < 1.0:
-            raise ScenarioError(f"--dropout: a probability in [0, 1), got {args.dropout:g}")
-        scenario = scenario.with_(world=replace(scenario.world, dropout=args.dropout))
-    if args.pose_noise is not None:
-        if not 0 <= args.pose_noise <= 1.0:
-            raise ScenarioError(f"--pose-noise: a std of 0 to 1 m, got {args.pose_noise:g}")
-        scenario = scenario.with_(
-            world=replace(scenario.world, pose_noise=(args.pose_noise, scenario.world.pose_noise[1]))
-        )
+        mean = w.latency[0] if args.latency is None else args.latency
+        jitter = w.latency[1] if args.latency_jitter is None else args.latency_jitter
+        scenario = scenario.with_world("--latency/--latency-jitter", latency=(mean, jitter))
     return scenario
 
 

@@ -21,9 +21,11 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from herding_core.registry import CONTROLLERS, distributed
 from herding_core.scenario import Scenario
+from herding_ros.topics import DUAL_TOPIC
 
-DROPPABLE = ("/herding/dual",)
+DROPPABLE = (DUAL_TOPIC,)
 SWAP_SECONDS = 0.5  # how long --swap exchanges two bodies' poses
 
 
@@ -66,7 +68,7 @@ class Faults:
         if sim:
             out["sheep_sim"] = sim
         for topic, p in self.drop:
-            if topic == "/herding/dual":
+            if topic == DUAL_TOPIC:
                 for d in scenario.dogs:
                     out.setdefault(f"{d.name}_controller", {})["fault_drop_dual"] = p
         return out
@@ -163,8 +165,9 @@ def parse_faults(
         prob = _number("--drop", spec, p, "a probability")
         if not 0.0 <= prob <= 1.0:
             raise FaultError(f"--drop {spec!r}: the probability must be in [0, 1], got {p}")
-        if s.controller != "dual_subgradient":
-            raise FaultError(f"--drop {spec!r}: {s.controller} exchanges no multipliers (dual_subgradient does)")
+        if not distributed(s.controller):
+            others = ", ".join(c for c in CONTROLLERS if distributed(c))
+            raise FaultError(f"--drop {spec!r}: {s.controller} exchanges no multipliers ({others} does)")
         drops.append((topic, prob))
     lat = 0.0
     if delay:

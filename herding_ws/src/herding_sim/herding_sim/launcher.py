@@ -21,8 +21,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from herding_control.process import PARENT_ENV, STACK_SIGNAL
 from herding_core.scenario import Scenario
+from herding_ros.process_env import PARENT_ENV, STACK_SIGNAL
+from herding_ros.topics import FRAME_TOPIC
 from herding_sim.bag import bag_is_complete, recover_bag
 from herding_sim.netns import LabNetwork
 from herding_sim.outputs import write_atomic
@@ -35,7 +36,6 @@ RESOURCE_EVERY = 10.0  # s of wall time between the samples of summary.json's ``
 WATCHDOG_MARK = re.compile(rb"Timeout \((\d+:\d\d:\d\d(?:\.\d+)?)\)!")
 # Whole mocap frames (herding_msgs/NamedPoseArray) from the simulator to the dogs: one message
 # per frame instead of one per body (the per-body topics stay, for the bridges and the bag).
-FRAME_TOPIC = "/herding/mocap_frames"
 POSES = ("frame", "per_body")  # how the dogs read the mocap
 NOMINAL_WAIT = 2.0  # s a frame waits for nominal_player's nominals (dog_node's nominal.wait)
 

@@ -17,10 +17,11 @@ import socket
 from collections.abc import Sequence
 from typing import Any
 
+from herding_ros.topics import MARKERS_TOPIC, STATUS_TOPIC
 from herding_sim.bag import message_definition
 
 DEFAULT_PORT = 8765
-LAYOUT_TOPICS = ("/herding/markers", "/herding/status")
+LAYOUT_TOPICS = (MARKERS_TOPIC, STATUS_TOPIC)
 
 
 class LiveViewError(RuntimeError):

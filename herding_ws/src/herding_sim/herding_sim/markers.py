@@ -14,7 +14,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from herding_control.cdr import CdrWriter
+from herding_ros.cdr import CdrWriter
 
 # visualization_msgs/Marker types and actions (Marker.msg)
 ARROW, CYLINDER, SPHERE, LINE_STRIP, LINE_LIST = 0, 3, 2, 4, 5

@@ -17,11 +17,14 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, TwistStamped
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from visualization_msgs.msg import MarkerArray
 
-from herding_control.cdr import (
+from herding_core.barrier import hdef
+from herding_core.registry import distributed
+from herding_core.summary import BreachLog, CommandRecord, summarize
+from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
+from herding_ros.cdr import (
     MocapPose,
     PlanarTwist,
     StatusFields,
@@ -31,10 +34,10 @@ from herding_control.cdr import (
     parse_twist,
     read_frame,
 )
-from herding_control.lifecycle import HerdingNode, run_node
-from herding_control.params import ParameterError, common_parameters, declare_table
-from herding_control.qos import FRAME_HISTORY, LATCHED_QOS, QUIET_SUB
-from herding_control.topics import (
+from herding_ros.node_runtime import HerdingNode, run_node
+from herding_ros.params import ParameterError, common_parameters, declare_table
+from herding_ros.qos import LATCHED_QOS, QUIET_SUB, RECORD_ALL, RECORD_BE, RECORD_RELIABLE, RECORD_ROUNDS_BE
+from herding_ros.topics import (
     DUAL_TOPIC,
     MARKERS_TOPIC,
     STATUS_TOPIC,
@@ -45,10 +48,7 @@ from herding_control.topics import (
     setpoint_topic,
     wheel_topic,
 )
-from herding_control.writers import WriterWatch
-from herding_core.barrier import hdef
-from herding_core.summary import BreachLog, CommandRecord, summarize
-from herding_msgs.msg import DogStatus, DualMultipliers, NamedPoseArray, WheelSpeeds
+from herding_ros.writers import WriterWatch
 from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
 from herding_sim.markers import ARROW, CYLINDER, LINE_LIST, LINE_STRIP, SPHERE, Mark, serialize_marker_array
@@ -62,29 +62,10 @@ from herding_sim.outputs import (
     write_herd,
     write_summary,
 )
-from herding_sim.param_table import MONITOR
 from herding_sim.runlog import RunLog
+from herding_sim.sim_params import MONITOR
 
-# Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
-# reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
-# the whole frames' and the statuses' (FRAME_HISTORY) are deep, the commands' keep the last one
-# (a robot must never be handed a stale command), so a stalled monitor's bag can lack commands.
-# A reader's depth (FRAME_HISTORY here) is shared by all the topic's writers: every dog's rounds
-# on /herding/dual (whose writers keep only the last 100 each); the statuses' reader keeps all.
-RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
-# Best-effort rounds (dual.reliability: best_effort) match only a best-effort reader: this one
-# is as deep as the reliable readers (every dog's rounds share it), unlike the poses' RECORD_BE.
-RECORD_ROUNDS_BE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.BEST_EFFORT
-)
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
-RECORD_RELIABLE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE
-)
-# The statuses of all dogs come on one topic: a reader's KEEP_LAST depth is shared by its writers
-# (a burst of two fast dogs' after a 1 s stall overflowed 1000), so this reader keeps all and
-# each dog's writer (keep last 1000) bounds what a monitor that fell behind can still get.
-RECORD_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 RECORDED_PERIOD = 0.1  # s: partial frames are completed, and DIR/recorded written, this often
 WRITERS_PERIOD = 1.0  # s between looks at who writes the setpoints and the mocap (writers.py)
 
@@ -200,7 +181,7 @@ class Monitor(HerdingNode):
             if self.record_nominal:
                 sub(TwistStamped, nominal_topic(d), RECORD_RELIABLE, writers=1)
         sub(DogStatus, STATUS_TOPIC, RECORD_ALL, self.on_status, parse_status, writers=n)
-        if s.controller == "dual_subgradient":
+        if distributed(s.controller):
             qos = RECORD_RELIABLE if s.dual.reliability == "reliable" else RECORD_ROUNDS_BE
             sub(DualMultipliers, DUAL_TOPIC, qos, writers=n)
         if live_port:  # once its channels are known: they exist before any client can connect

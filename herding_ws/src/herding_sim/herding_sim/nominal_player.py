@@ -22,15 +22,15 @@ import time
 
 from geometry_msgs.msg import TwistStamped
 
-from herding_control.cdr import MocapPose, WholeFrame, serialize_twist
-from herding_control.lifecycle import HerdingNode, run_node
-from herding_control.params import ParameterError, common_parameters, declare_table
-from herding_control.qos import COMMAND_PUB_QOS, QUIET_PUB
-from herding_control.subscriptions import subscribe_mocap
-from herding_control.topics import WORLD_FRAME, nominal_topic
 from herding_core.engine import load_velocities
 from herding_core.registry import controller_class
-from herding_sim.param_table import NOMINAL_PLAYER
+from herding_ros.cdr import MocapPose, WholeFrame, serialize_twist
+from herding_ros.node_runtime import HerdingNode, run_node
+from herding_ros.params import ParameterError, common_parameters, declare_table
+from herding_ros.qos import COMMAND_PUB_QOS, QUIET_PUB
+from herding_ros.subscriptions import subscribe_mocap
+from herding_ros.topics import WORLD_FRAME, nominal_topic
+from herding_sim.sim_params import NOMINAL_PLAYER
 
 READY_TIMEOUT = 10.0  # s to wait for the dogs' readers before playing anyway
 

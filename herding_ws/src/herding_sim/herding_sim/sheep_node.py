@@ -10,13 +10,13 @@ from __future__ import annotations
 import numpy as np
 from geometry_msgs.msg import TwistStamped
 
-from herding_control.cdr import MocapPose
-from herding_control.frames import FrameAssembler
-from herding_control.lifecycle import HerdingNode, run_node
-from herding_control.params import ParameterError, common_parameters
-from herding_control.qos import COMMAND_PUB_QOS
-from herding_control.subscriptions import subscribe_mocap
-from herding_control.topics import WORLD_FRAME, setpoint_topic
+from herding_ros.cdr import MocapPose
+from herding_ros.frames import FrameAssembler
+from herding_ros.node_runtime import HerdingNode, run_node
+from herding_ros.params import ParameterError, common_parameters
+from herding_ros.qos import COMMAND_PUB_QOS
+from herding_ros.subscriptions import subscribe_mocap
+from herding_ros.topics import WORLD_FRAME, setpoint_topic
 
 
 class SheepNode(HerdingNode):

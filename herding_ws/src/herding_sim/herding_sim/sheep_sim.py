@@ -32,18 +32,19 @@ from rclpy.duration import Duration
 from rclpy.event_handler import SubscriptionEventCallbacks
 from std_msgs.msg import Empty
 
-from herding_control.cdr import PlanarTwist, parse_twist, serialize_frame, serialize_pose, time_key
-from herding_control.lifecycle import HerdingNode, run_node
-from herding_control.params import ParameterError, common_parameters, declare_table
-from herding_control.qos import FRAME_PUB_QOS, POSE_QOS, QUIET_PUB, liveliness_qos
-from herding_control.subscriptions import watch_liveliness
-from herding_control.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
 from herding_core.integrate import IntegrationError
+from herding_core.registry import distributed
 from herding_core.world import mocap_dropout, mocap_noise, scenario_world
 from herding_msgs.msg import NamedPoseArray
+from herding_ros.cdr import PlanarTwist, parse_twist, serialize_frame, serialize_pose, time_key
+from herding_ros.node_runtime import HerdingNode, run_node
+from herding_ros.params import ParameterError, common_parameters, declare_table
+from herding_ros.qos import FRAME_PUB_QOS, POSE_QOS, QUIET_PUB, liveliness_qos
+from herding_ros.subscriptions import watch_liveliness
+from herding_ros.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
 from herding_sim.faults import parse_windows
 from herding_sim.outputs import write_atomic
-from herding_sim.param_table import SHEEP_SIM
+from herding_sim.sim_params import SHEEP_SIM
 
 HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
 # s a held frame waits, once DDS says a restarted process is back, for the other dogs to hear of it
@@ -192,7 +193,7 @@ class SheepSim(HerdingNode):
         short += [sub.topic_name for sub in self.command_subs if sub.get_publisher_count() < 1]
         # every dog's controller seen alive (DDS): a process still starting up does not lapse later
         short += [alive_topic(d) for k, d in enumerate(self.dogs) if not self.controller_alive.get(k, False)]
-        if s.controller == "dual_subgradient" and self.count_publishers(DUAL_TOPIC) < len(self.dogs):
+        if distributed(s.controller) and self.count_publishers(DUAL_TOPIC) < len(self.dogs):
             short.append(DUAL_TOPIC)
         waited = time.monotonic() - self.started_wall
         if short and waited < self.discovery_timeout:

@@ -13,7 +13,7 @@ from rclpy.qos import (
     qos_profile_sensor_data,
 )
 
-from herding_control.param_table import LIVENESS_LEASE
+from herding_ros.param_spec import LIVENESS_LEASE
 
 # docs/INTERFACES.md: mocap poses are sensor data (best effort, depth 1); commands reliable, depth 1.
 # Best effort asks nothing of a writer: no QoS is incompatible with it, so the pose readers and
@@ -104,9 +104,60 @@ def dual_qos(reliability: str) -> QoSProfile:
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
 
 
+# Best effort, the last message only: a reader there for its QoS events (a liveliness watch), not its messages.
+BEST_EFFORT_LAST = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+
+
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=1,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+# The recorder's readers (the monitor).
+# Deep queues: the monitor must not lose a message even when it is seconds behind the others. A
+# reliable writer keeps what the monitor has not acknowledged only as deep as its own history:
+# the whole frames' and the statuses' (FRAME_HISTORY) are deep, the commands' keep the last one
+# (a robot must never be handed a stale command), so a stalled monitor's bag can lack commands.
+# A reader's depth (FRAME_HISTORY here) is shared by all the topic's writers: every dog's rounds
+# on /herding/dual (whose writers keep only the last 100 each); the statuses' reader keeps all.
+RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.BEST_EFFORT)
+# Best-effort rounds (dual.reliability: best_effort) match only a best-effort reader: this one
+# is as deep as the reliable readers (every dog's rounds share it), unlike the poses' RECORD_BE.
+RECORD_ROUNDS_BE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.BEST_EFFORT
+)
+RECORD_RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE
+)
+# The statuses of all dogs come on one topic: a reader's KEEP_LAST depth is shared by its writers
+# (a burst of two fast dogs' after a 1 s stall overflowed 1000), so this reader keeps all and
+# each dog's writer (keep last 1000) bounds what a monitor that fell behind can still get.
+RECORD_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+
+# The unicycle bridge's readers.
+# The bridge's pose reader keeps this many poses (best effort, as every pose reader): the poses
+# of the frames between two setpoints, at a mocap rate a few times the control rate, so that a
+# setpoint finds the heading of the frame it answers.
+POSE_QUEUE = 16
+# The setpoint reader keeps several: a reader's history is one queue for all its writers, and a
+# second writer (a teleop node at 50 Hz) would push the dog's setpoint out of a queue of one.
+SETPOINT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=COMMAND_QOS.reliability, durability=COMMAND_QOS.durability
+)
+POSE_QUEUE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=POSE_QUEUE, reliability=POSE_QOS.reliability, durability=POSE_QOS.durability
+)
+
+
+def latched_reader_qos(writers: int) -> QoSProfile:
+    """A reader of a latched topic (LATCHED_QOS) with this many writers: the last message of each."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=writers,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )

@@ -15,7 +15,7 @@ from collections.abc import Callable
 PARENT_ENV = "HERDING_PARENT_PID"
 
 
-# rclpy's SingleThreadedExecutor in place of LeanExecutor (executor.py), for comparison or to
+# rclpy's SingleThreadedExecutor in place of LeanExecutor (lean_executor.py), for comparison or to
 # rule it out: HERDING_EXECUTOR=rclpy.
 EXECUTOR_ENV = "HERDING_EXECUTOR"
 

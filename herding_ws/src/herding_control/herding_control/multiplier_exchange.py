@@ -12,15 +12,15 @@ from __future__ import annotations
 import time
 from typing import Any
 
-from herding_control.cdr import dual_message, header_and_name, parse_dual, sender_prefix, serialize_dual_message
-from herding_control.qos import QUIET_PUB, dual_qos
-from herding_control.subscriptions import all_matched
-from herding_control.topics import DUAL_TOPIC, WORLD_FRAME
 from herding_core.dual_agent import DualMessage
 from herding_msgs.msg import DualMultipliers
+from herding_ros.cdr import dual_message, header_and_name, parse_dual, sender_prefix, serialize_dual_message
+from herding_ros.qos import QUIET_PUB, dual_qos
+from herding_ros.subscriptions import all_matched
+from herding_ros.topics import DUAL_TOPIC, WORLD_FRAME
 
 
-class DualLink:
+class MultiplierExchange:
     def __init__(self, node: Any) -> None:
         """``node``: the DogNode (its controller, frame step, pacer, and publish/on_frame)."""
         self.node = node

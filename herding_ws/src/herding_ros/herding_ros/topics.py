@@ -8,6 +8,10 @@ from __future__ import annotations
 DUAL_TOPIC = "/herding/dual"
 
 
+# whole mocap frames (NamedPoseArray): the simulator's alternative to a PoseStamped topic per body
+FRAME_TOPIC = "/herding/mocap_frames"
+
+
 STATUS_TOPIC = "/herding/status"
 
 

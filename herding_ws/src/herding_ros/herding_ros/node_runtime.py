@@ -1,5 +1,5 @@
-"""The lifecycle of a node process: init, build, spin, and a clean end on SIGINT or SIGTERM or
-when its launcher dies; profiling on request.
+"""A node process from start to end (not a ROS lifecycle node): init, build, spin, and a clean end on
+SIGINT or SIGTERM or when its launcher dies; profiling on request.
 """
 
 from __future__ import annotations
@@ -21,9 +21,9 @@ from rclpy.executors import Executor, ExternalShutdownException, SingleThreadedE
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from herding_control.executor import CallbackAccount, LeanExecutor
-from herding_control.params import ParameterError
-from herding_control.process import (
+from herding_ros.lean_executor import CallbackAccount, LeanExecutor
+from herding_ros.params import ParameterError
+from herding_ros.process_env import (
     CALLBACK_CPU_ENV,
     EXECUTOR_ENV,
     EXECUTORS,

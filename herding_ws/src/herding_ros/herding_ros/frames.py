@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from herding_control.cdr import MocapPose, WholeFrame, pose_is_finite
+from herding_ros.cdr import MocapPose, WholeFrame, pose_is_finite
 
 
 @dataclass

@@ -1,20 +1,20 @@
-"""Declaring a node's parameter table (``param_table``): descriptors with ranges, refusal by
+"""Declaring a node's parameter table (``param_spec.Param`` rows): descriptors with ranges, refusal by
 name, and the parameters every node takes."""
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.node import Node
 
-from herding_control.frames import FrameAssembler
-from herding_control.param_table import COMMON, DOG, Param
 from herding_core.registry import check_controller
 from herding_core.scenario import Scenario, ScenarioError, load_scenario, with_mode
+from herding_ros.frames import FrameAssembler
+from herding_ros.param_spec import COMMON, Param
 
 
 def descriptor(
@@ -81,7 +81,7 @@ class Common:
 
 
 def common_parameters(node: Node, need_name: bool = True) -> Common:
-    """The parameters every node takes (``param_table.COMMON``): ``scenario`` (file), ``name``
+    """The parameters every node takes (``param_spec.COMMON``): ``scenario`` (file), ``name``
     (body), how it reads the mocap, and the scenario's mode and top speed overridden."""
     v = declare_table(node, COMMON)
     path, name, prefix = v["scenario"], v["name"], v["mocap_prefix"]
@@ -106,23 +106,3 @@ def common_parameters(node: Node, need_name: bool = True) -> Common:
     if frame_topic and not frame_topic.startswith("/"):
         raise ParameterError(f"parameter 'frame_topic': must be an absolute topic name, got {frame_topic!r}")
     return Common(scenario, name, prefix, v["frame_sync"], frame_topic, v["glitch_tolerance"])
-
-
-def dog_parameters(node: Node) -> tuple[Common, Scenario, dict[str, Any]]:
-    """A dog node's parameters (``param_table.DOG`` on top of ``COMMON``): its common ones, the
-    scenario with the dog's overrides (the controller; Algorithm 1's settings, the graph and the QoS
-    staying the scenario's, which every dog and the recorder must share), and the values by name."""
-    common = common_parameters(node)
-    s = common.scenario
-    p = declare_table(node, DOG, s)
-    dual = replace(s.dual, **{k: p[f"dual.{k}"] for k in ("K_max", "tol", "step", "gamma0", "round_timeout")})
-    s = s.with_(controller=p["controller"] or s.controller, dual=dual)
-    if p["nominal.external"] and s.mode != "robust":
-        raise ParameterError(
-            "parameter 'nominal.external': a nominal from outside is the robust QP's; the scenario's "
-            f"mode is {s.mode} (set mode: robust)"
-        )
-    dogs = [b.name for b in s.dogs]
-    if common.name not in dogs:
-        raise ParameterError(f"parameter 'name': {common.name!r} is not a dog of the scenario ({', '.join(dogs)})")
-    return common, s, p

@@ -16,7 +16,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-from herding_control.topics import alive_topic, setpoint_topic
+from herding_ros.topics import alive_topic, setpoint_topic
 
 
 def node_path(info: Any) -> str:

@@ -12,17 +12,15 @@ from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.qos import (
-    HistoryPolicy,
     QoSProfile,
-    ReliabilityPolicy,
 )
 
-from herding_control.cdr import MocapPose, WholeFrame, parse_pose, read_frame
-from herding_control.executor import poll_only
-from herding_control.param_table import LIVENESS_LEASE
-from herding_control.params import Common
-from herding_control.qos import POSE_QOS, QUIET_SUB, liveliness_qos
-from herding_control.topics import pose_topic
+from herding_ros.cdr import MocapPose, WholeFrame, parse_pose, read_frame
+from herding_ros.lean_executor import poll_only
+from herding_ros.param_spec import LIVENESS_LEASE
+from herding_ros.params import Common
+from herding_ros.qos import BEST_EFFORT_LAST, POSE_QOS, QUIET_SUB, liveliness_qos
+from herding_ros.topics import pose_topic
 
 
 def subscribe_poses(
@@ -115,13 +113,12 @@ def watch_liveliness(
     watch = _watches.get(key)
     if watch is None or not watch.valid():
         watch = _watches[key] = _LivelinessWatch()
-        best_effort = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
         watch.subscription = poll_only(  # there for its liveliness events, not for messages
             node.create_subscription(
                 msg_type,
                 topic,
                 lambda _raw: None,
-                liveliness_qos(lease, best_effort),  # Fast DDS times a writer out by the reader's lease: the same
+                liveliness_qos(lease, BEST_EFFORT_LAST),  # Fast DDS times a writer out by the reader's lease: the same
                 raw=True,
                 event_callbacks=SubscriptionEventCallbacks(
                     liveliness=lambda info: watch.changed(info.alive_count > 0), use_default_callbacks=False

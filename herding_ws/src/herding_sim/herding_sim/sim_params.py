@@ -1,9 +1,9 @@
-"""Every parameter of the sim-side nodes, one table a node (``herding_control.param_table.Param``):
+"""Every parameter of the sim-side nodes, one table a node (``herding_ros.param_spec.Param``):
 docs/INTERFACES.md documents the same rows, and tests/nodes/test_contract.py holds the two together."""
 
 from __future__ import annotations
 
-from herding_control.param_table import Param, scenario_value
+from herding_ros.param_spec import Param, scenario_value
 
 CLOCKS = ("lockstep", "realtime")
 
