@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +16,17 @@ from herding_core.scenario import DualSettings, RobustSettings, Scenario, parse_
 from herding_core.world import World
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def pytest_configure(config):
+    """Under pytest-xdist, a worker's processes default to a ROS domain of its share, with localhost
+    discovery: a test that starts DDS without ``rosgraph.isolated_env`` (a `herd run` through the
+    graph) never meets another worker's."""
+    if "PYTEST_XDIST_WORKER" in os.environ:
+        from rosgraph import worker_domains
+
+        os.environ.setdefault("ROS_DOMAIN_ID", str(worker_domains()[-1]))
+        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 
 def pytest_collection_modifyitems(config, items):

@@ -15,14 +15,27 @@ from pathlib import Path
 _counter = itertools.count()
 
 
+DOMAINS = 100  # ROS domains 1 .. 100 (their DDS ports stay below Linux's ephemeral range)
+
+
+def worker_domains() -> range:
+    """The ROS domains this pytest process may use: all of them, or under pytest-xdist its worker's
+    share, so that tests running side by side never share a domain."""
+    count = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1"))
+    index = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw") or 0)
+    share = DOMAINS // max(count, 1)
+    return range(1 + index * share, 1 + (index + 1) * share)
+
+
 def isolated_env(extra: dict[str, str] | None = None) -> dict[str, str]:
     """The environment for a test's ROS processes: a domain of its own, localhost discovery only.
 
-    Domains are spread by the pytest process id and a counter so that concurrent test runs on
-    one machine do not see each other.
+    Domains are spread by the pytest process id and a counter, within this worker's share
+    (``worker_domains``), so that concurrent test runs on one machine do not see each other.
     """
     env = dict(os.environ)
-    domain = 1 + (os.getpid() * 7 + next(_counter)) % 100
+    domains = worker_domains()
+    domain = domains[(os.getpid() * 7 + next(_counter)) % len(domains)]
     env["ROS_DOMAIN_ID"] = str(domain)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     env.pop("ROS_LOCALHOST_ONLY", None)

@@ -108,7 +108,7 @@ def test_one_to_one_refuses_fewer_dogs_than_sheep():
 
     data = copy.deepcopy(GOOD)
     data["sheep"].append({"name": "sheep_1", "position": [2.0, 1.3]})
-    with pytest.raises(ScenarioError, match="^few.yaml: key 'controller': .*1 dogs for 2 sheep"):
+    with pytest.raises(ScenarioError, match=r"^few.yaml: key 'controller': .*1 dogs for 2 sheep"):
         check_controller(parse_scenario(data, "few.yaml"))
     data["controller"] = "centralized"
     assert len(check_controller(parse_scenario(data)).sheep) == 2

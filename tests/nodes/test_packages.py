@@ -22,3 +22,16 @@ def test_every_package_manifest_is_well_formed_and_the_workspace_installs_every_
         ("herding_sim", "sheep_node"),
     ):
         assert find_executable(package, exe).is_file()
+
+
+def test_every_module_of_every_package_imports():
+    """A module moved, or a name moved out of a module, breaks its importers at their first start:
+    every module imported here, so that it breaks here (a node process's import error is only its
+    log's last line)."""
+    import importlib
+    import pkgutil
+
+    for package in ("herding_core", "herding_ros", "herding_control", "herding_sim", "herding_research"):
+        top = importlib.import_module(package)
+        for info in pkgutil.walk_packages(top.__path__, f"{package}."):
+            importlib.import_module(info.name)

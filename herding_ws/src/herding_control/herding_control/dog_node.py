@@ -17,6 +17,7 @@ import numpy as np
 from geometry_msgs.msg import TwistStamped
 from std_msgs.msg import Empty
 
+from herding_control.dog_params import dog_parameters
 from herding_control.herd_start import HerdStart
 from herding_control.multiplier_exchange import MultiplierExchange
 from herding_control.nominals import NominalInbox
@@ -30,7 +31,6 @@ from herding_msgs.msg import DogStatus
 from herding_ros.cdr import MocapPose, WholeFrame, parse_twist, serialize_status, serialize_twist
 from herding_ros.frames import Frame
 from herding_ros.node_runtime import HerdingNode, run_node
-from herding_ros.params import dog_parameters
 from herding_ros.qos import COMMAND_PUB_QOS, COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATUS_QOS, liveliness_qos
 from herding_ros.subscriptions import all_matched, subscribe_mocap, watch_liveliness
 from herding_ros.topics import STATUS_TOPIC, WORLD_FRAME, alive_topic, nominal_topic, setpoint_topic

@@ -44,6 +44,7 @@ from herding_ros.subscriptions import watch_liveliness
 from herding_ros.topics import DUAL_TOPIC, WORLD_FRAME, alive_topic, cmd_vel_topic, pose_topic, setpoint_topic
 from herding_sim.faults import parse_windows
 from herding_sim.outputs import write_atomic
+from herding_sim.pose_faults import PoseFaultError, PoseFaults
 from herding_sim.sim_params import SHEEP_SIM
 
 HOLD_TIMEOUT = 30.0  # s a held frame waits for the launcher to confirm a kill
@@ -88,24 +89,17 @@ class SheepSim(HerdingNode):
         self.out_dir, self.noise_seed = p["out_dir"], p["seed"]
         bodies = [b.name for b in s.sheep + s.dogs]
         try:
-            self.freeze = parse_windows(p["fault_freeze"], True)
-            self.nan = parse_windows(p["fault_nan"], False)
-            self.glitch = parse_windows(p["fault_glitch"], True)  # (body, t, metres)
-            self.swap = [(*pair.split("+", 1), t, d) for pair, t, d in parse_windows(p["fault_swap"], True)]
             kills = parse_windows(p["fault_kill"], False)
             self.kills = sorted(((name, t) for name, t, _ in kills), key=lambda x: x[1])
             restarts = parse_windows(p["fault_restart"], False)
             self.restarts = sorted(((name, t) for name, t, _ in restarts), key=lambda x: x[1])
         except ValueError:
-            raise ParameterError(
-                "parameters 'fault_freeze'/'fault_nan'/'fault_glitch'/'fault_swap': expected 'body@t:d,...' / "
-                "'body@t,...' / 'body@t:metres,...' / 'body+body@t:d,...'"
-            ) from None
-        named = [b for b, *_ in self.freeze + self.nan + self.glitch] + [b for a, b, *_ in self.swap]
-        named += [a for a, *_ in self.swap]
-        for body in named:
-            if body not in bodies:
-                raise ParameterError(f"parameters 'fault_*': no body {body!r} in the scenario")
+            raise ParameterError("parameters 'fault_kill'/'fault_restart': expected 'name@t,...'") from None
+        try:
+            windows = {k: p[f"fault_{k}"] for k in ("freeze", "nan", "glitch", "swap")}
+            self.pose_faults = PoseFaults(bodies, 0.5 * s.dt / self.sub, **windows)
+        except PoseFaultError as e:
+            raise ParameterError(f"parameters 'fault_freeze'/'fault_nan'/'fault_glitch'/'fault_swap': {e}") from None
 
         self.sheep = [b.name for b in s.sheep]
         self.dogs = [b.name for b in s.dogs]
@@ -455,15 +449,7 @@ class SheepSim(HerdingNode):
         if any(self.noise):  # the same noise for the same frame as the in-process engine (mocap_noise)
             dx, dyaw = mocap_noise(self.noise_seed, key, len(x), *self.noise)
             x, yaw = x + dx, yaw + dyaw
-        half = 0.5 * self.scenario.dt / self.sub
-        names = self.sheep + self.dogs
-        for body, t0, metres in self.glitch:  # fault: one frame with the body a distance off
-            if abs(t - t0) < half:
-                x[names.index(body), 0] += metres
-        for a, b, t0, d in self.swap:  # fault: two bodies' labels swapped for a while
-            if t0 - 1e-9 <= t < t0 + d - 1e-9:
-                i, j = names.index(a), names.index(b)
-                x[[i, j]], yaw[[i, j]] = x[[j, i]], yaw[[j, i]]
+        self.pose_faults.distort(t, x, yaw)
         msgs = []
         seen = []  # the bodies of this frame
         # world.dropout: the bodies the mocap lost in this frame (the same as in-process, mocap_dropout)
@@ -471,10 +457,10 @@ class SheepSim(HerdingNode):
         for j, body in enumerate(self.sheep + self.dogs):
             if not present[j]:
                 continue
-            if any(b == body and t0 - 1e-9 <= t < t0 + d - 1e-9 for b, t0, d in self.freeze):
-                continue  # fault: this body's pose is not published (a marker lost by the mocap)
-            if any(b == body and abs(t - t0) < 0.5 * self.scenario.dt / self.sub for b, t0, _ in self.nan):
-                x[j] = np.nan  # fault: one garbage pose
+            if self.pose_faults.hidden(body, t):
+                continue
+            if self.pose_faults.garbage(body, t):
+                x[j] = np.nan
             # serialized here: a PoseStamped's Python-to-C conversion was a third of this node's time
             msgs.append((body, serialize_pose(key, WORLD_FRAME, float(x[j, 0]), float(x[j, 1]), float(yaw[j]))))
             seen.append(j)
