@@ -20,7 +20,7 @@ from std_msgs.msg import Empty
 from herding_control.dog_params import dog_parameters
 from herding_control.herd_start import HerdStart
 from herding_control.multiplier_exchange import MultiplierExchange
-from herding_control.nominals import NominalInbox
+from herding_control.nominals import NominalInbox, NominalWait
 from herding_control.step import StepContext, frame_positions
 from herding_core.controllers import DogCommand, QPStatus
 from herding_core.estimation import VelocityEstimator
@@ -32,7 +32,7 @@ from herding_ros.cdr import MocapPose, WholeFrame, parse_twist, serialize_status
 from herding_ros.frames import Frame
 from herding_ros.node_runtime import HerdingNode, run_node
 from herding_ros.qos import COMMAND_PUB_QOS, COMMAND_QOS, QUIET_PUB, QUIET_SUB, STATUS_QOS, liveliness_qos
-from herding_ros.subscriptions import all_matched, subscribe_mocap, watch_liveliness
+from herding_ros.subscriptions import all_matched, subscribe_mocap, watch_dogs
 from herding_ros.topics import STATUS_TOPIC, WORLD_FRAME, alive_topic, nominal_topic, setpoint_topic
 
 READY_TIMEOUT = 10.0  # s a new dog waits for its readers to match before it answers anyway
@@ -48,13 +48,13 @@ class DogNode(HerdingNode):
         self.liveness_timeout, self.pose_wait = p["liveness_timeout"], p["pose_wait"]
         self.stale_timeout, self.drop_dual = p["stale_timeout"], p["fault_drop_dual"]
         self.drop_rng = np.random.default_rng(p["seed"])
-        self.nominal_external, self.nominal_wait = p["nominal.external"], p["nominal.wait"]
+        self.nominal_external = p["nominal.external"]
         self.name, self.sheep, self.dogs = common.name, [b.name for b in s.sheep], [b.name for b in s.dogs]
         self.k = self.dogs.index(self.name)
         # the nominals this dog's QP takes: every dog's where the controller solves them jointly
         senders = controller_class(self.scenario.controller).nominals_read([self.k], len(self.dogs))
         self.nominals = NominalInbox(len(self.dogs), senders, p["nominal.timeout"])
-        self.nominal_frame: tuple[Frame, float] | None = None  # a frame waiting for them, since when
+        self.nominal_wait: NominalWait[Frame] = NominalWait(self.nominals, p["nominal.wait"])
         self.frames = common.frame_assembler()
         self.dropped = 0  # garbage poses the assembler dropped, as last warned of
         self.ctrl: HerdingController | None = None  # built from the first frame (poles, assignment)
@@ -78,13 +78,8 @@ class DogNode(HerdingNode):
         self.alive_pub = self.create_publisher(
             Empty, alive_topic(self.name), liveliness_qos(self.liveness_timeout), event_callbacks=QUIET_PUB
         )
-        for r, other in enumerate(self.dogs):
-            if other in p["colocated_dogs"] and r != self.k:
-                self.liveness.report(r, True)  # the same process: they live and die together
-            elif r != self.k:
-                watch_liveliness(
-                    self, Empty, alive_topic(other), lambda a, r=r: self.on_liveliness(r, a), self.liveness_timeout
-                )
+        for r in watch_dogs(self, self.dogs, self.k, p["colocated_dogs"], self.on_liveliness, self.liveness_timeout):
+            self.liveness.report(r, True)  # the same process: they live and die together
         subscribe_mocap(self, common, self.frames.names, self.on_pose, self.on_whole_frame)
         for r in senders if self.nominal_external else ():
             self.create_subscription(
@@ -138,7 +133,7 @@ class DogNode(HerdingNode):
 
     def pending(self) -> bool:
         """A partial frame, or a frame waiting for the graph or for its nominals."""
-        return self.waiting_frame is not None or self.nominal_frame is not None or self.frames.has_partial()
+        return self.waiting_frame is not None or self.nominal_wait.held is not None or self.frames.has_partial()
 
     def arm_flush(self) -> None:
         """Start the flush timer if a frame is pending (``pending``)."""
@@ -151,10 +146,8 @@ class DogNode(HerdingNode):
             frame, self.waiting_frame = self.waiting_frame, None
         if frame is not None:
             self.on_frame(frame)
-        waiting = self.nominal_frame
-        if waiting is not None and time.monotonic() - waiting[1] >= self.nominal_wait:
-            self.nominal_frame = None  # waited long enough: on with the nominals at hand
-            self.on_frame(waiting[0], nominals_waited=True)
+        if (held := self.nominal_wait.expired(time.monotonic())) is not None:
+            self.on_frame(held, nominals_waited=True)  # waited long enough: on with the nominals at hand
         if not self.pending():
             self.flush_timer.cancel()
 
@@ -165,10 +158,8 @@ class DogNode(HerdingNode):
                 f"dropped a malformed or non-finite nominal of {self.dogs[r]}", throttle_duration_sec=1.0
             )
             return
-        waiting = self.nominal_frame
-        if waiting is not None and self.nominals.stamped(waiting[0].key, self.alive()):
-            self.nominal_frame = None
-            self.on_frame(waiting[0], nominals_waited=True)
+        if (held := self.nominal_wait.stamped(self.alive())) is not None:
+            self.on_frame(held, nominals_waited=True)
 
     def alive(self) -> np.ndarray | None:
         """Which dogs this dog counts alive (None before its first frame)."""
@@ -177,12 +168,8 @@ class DogNode(HerdingNode):
     def external_nominal(self, frame: Frame) -> tuple[np.ndarray, list[str]]:
         """``NominalInbox.matrix`` for the frame, and the late senders by name (with a warning)."""
         u, late = self.nominals.matrix(frame.key, self.alive())
-        if late:
-            self.get_logger().warning(
-                f"no nominal within nominal.timeout ({self.nominals.timeout:g} s) of the frame at t = {frame.t:.2f} s "
-                f"from {', '.join(self.dogs[r] for r in late)}: the own nominal stands",
-                throttle_duration_sec=1.0,
-            )
+        if warning := self.nominals.late_warning(late, frame.t, self.dogs):
+            self.get_logger().warning(warning, throttle_duration_sec=1.0)
         return u, [self.dogs[r] for r in late]
 
     def on_liveliness(self, r: int, alive: bool) -> None:
@@ -225,12 +212,10 @@ class DogNode(HerdingNode):
             self.waiting_frame = frame
             self.arm_flush()
             return
-        if self.nominal_external and self.nominal_wait > 0 and not nominals_waited:
-            if not self.nominals.stamped(frame.key, self.alive()):  # a newer frame takes its place
-                self.nominal_frame = (frame, time.monotonic())
+        if self.nominal_external and not nominals_waited:  # a newer frame takes a held one's place
+            if self.nominal_wait.hold(frame, frame.key, self.alive(), time.monotonic()):
                 self.arm_flush()
                 return
-            self.nominal_frame = None
         if not self.due(frame):
             return
         started = time.perf_counter()

@@ -10,10 +10,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Generic, TypeVar
 
 import numpy as np
 
 from herding_ros.cdr import PlanarTwist
+
+F = TypeVar("F")
 
 
 class NominalInbox:
@@ -50,3 +53,45 @@ class NominalInbox:
             else:
                 late.append(r)
         return u, late
+
+    def late_warning(self, late: list[int], t: float, names: Sequence[str]) -> str | None:
+        """What a dog says when senders' nominals were late for the frame at time t (``matrix``)."""
+        if not late:
+            return None
+        return (
+            f"no nominal within nominal.timeout ({self.timeout:g} s) of the frame at t = {t:.2f} s "
+            f"from {', '.join(names[r] for r in late)}: the own nominal stands"
+        )
+
+
+class NominalWait(Generic[F]):
+    """``nominal.wait``: a frame held until every live sender's nominal stamped with it has come, or
+    ``wait`` seconds have passed (a newer frame takes the place of one held)."""
+
+    def __init__(self, inbox: NominalInbox, wait: float) -> None:
+        self.inbox, self.wait = inbox, wait
+        self.held: tuple[F, int, float] | None = None  # (frame, its key, since when)
+
+    def hold(self, frame: F, key: int, alive: np.ndarray | None, now: float) -> bool:
+        """Whether to hold ``frame`` (its nominals have not all come); False: act on it now."""
+        self.held = None
+        if self.wait > 0 and not self.inbox.stamped(key, alive):
+            self.held = (frame, key, now)
+        return self.held is not None
+
+    def stamped(self, alive: np.ndarray | None) -> F | None:
+        """The frame held, now that its nominals have all come (None: none held, or still short)."""
+        if self.held is None or not self.inbox.stamped(self.held[1], alive):
+            return None
+        return self._let_go()
+
+    def expired(self, now: float) -> F | None:
+        """The frame held, once it has waited ``wait`` (on with the nominals at hand)."""
+        if self.held is None or now - self.held[2] < self.wait:
+            return None
+        return self._let_go()
+
+    def _let_go(self) -> F:
+        assert self.held is not None
+        frame, self.held = self.held[0], None
+        return frame

@@ -20,7 +20,7 @@ from herding_ros.lean_executor import poll_only
 from herding_ros.param_spec import LIVENESS_LEASE
 from herding_ros.params import Common
 from herding_ros.qos import BEST_EFFORT_LAST, POSE_QOS, QUIET_SUB, liveliness_qos
-from herding_ros.topics import pose_topic
+from herding_ros.topics import alive_topic, pose_topic
 
 
 def subscribe_poses(
@@ -128,6 +128,25 @@ def watch_liveliness(
     elif watch.alive is not None:
         on_change(watch.alive)
     watch.callbacks.append(on_change)
+
+
+def watch_dogs(
+    node: Node, dogs: list[str], me: int, colocated: list[str], on_change: Callable[[int, bool], None], lease: float
+) -> list[int]:
+    """Watch every other dog's controller by the DDS liveliness of its /<dog>/alive writer
+    (``on_change(r, alive)``), but the dogs of this very process, which live and die with it:
+    those are returned, for the caller to count alive."""
+    from std_msgs.msg import Empty
+
+    together = []
+    for r, other in enumerate(dogs):
+        if r == me:
+            continue
+        if other in colocated:
+            together.append(r)
+        else:
+            watch_liveliness(node, Empty, alive_topic(other), lambda a, r=r: on_change(r, a), lease)
+    return together
 
 
 def all_matched(node: Node, publisher: Any, at_least: int = 1) -> bool:

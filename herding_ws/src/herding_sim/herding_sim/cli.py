@@ -9,7 +9,15 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from herding_core.scenario import Scenario
+    from herding_sim.faults import Faults
 
 DEFAULT_SCENARIO = "paper_2v2"
 
@@ -39,141 +47,140 @@ def add_plugin_commands(sub: argparse._SubParsersAction) -> None:
         ep.load()(sub)
 
 
-def cmd_run(args: argparse.Namespace) -> int:
+class UsageError(Exception):
+    """A scenario, a flag or a combination of flags that `herd run` refuses (exit status 2)."""
+
+
+@dataclass
+class RunPlan:
+    """What `herd run` runs, its flags checked: the scenario (its world and mode applied) and the
+    file the nodes read it from, the faults, the parameters every node is given, a planner's
+    nominals, and the output folder."""
+
+    scenario: Scenario
+    path: Path
+    faults: Faults
+    overrides: dict[str, object]
+    nominal: np.ndarray | None
+    out: Path
+
+
+def check_run_flags(args: argparse.Namespace) -> RunPlan:
+    """The run the flags ask for; UsageError naming what is refused."""
     from herding_core.catalog import resolve
     from herding_core.registry import check_controller
     from herding_core.scenario import ScenarioError, load_scenario, with_mode
+    from herding_sim.faults import FaultError, parse_faults
 
     try:
         path = resolve(args.scenario)
         scenario = with_world(with_mode(check_controller(load_scenario(path)), args.mode, args.max_speed), args)
     except (FileNotFoundError, ScenarioError) as e:
-        print(f"herd: {e}", file=sys.stderr)
-        return 2
+        raise UsageError(str(e)) from None
     overrides: dict[str, object] = {}
     if args.mode:
         overrides["mode"] = args.mode
     if args.max_speed is not None:
         overrides["max_speed"] = args.max_speed
-    from herding_sim.faults import FaultError, parse_faults
-
     try:
         faults = parse_faults(
             scenario, args.kill, args.drop, args.delay, args.freeze, args.nan, args.glitch, args.swap, args.restart
         )
     except FaultError as e:
-        print(f"herd: {e}", file=sys.stderr)
-        return 2
-    if args.compose < 0:
-        print("herd: --compose: dogs per process must be >= 0", file=sys.stderr)
-        return 2
-    if args.animate and not args.plots:
-        print("herd: --animate draws a figure: it does not combine with --no-plots", file=sys.stderr)
-        return 2
-    if args.compose and faults.kill:
-        print("herd: --kill and --restart need a process per dog (leave out --compose)", file=sys.stderr)
-        return 2
-    if args.live is not None and args.engine != "ros":
-        print("herd: --live serves the ROS graph (--engine ros)", file=sys.stderr)
-        return 2
-    if args.live is not None and not 0 < args.live < 65536:
-        print(f"herd: --live: a port is 1..65535, got {args.live}", file=sys.stderr)
-        return 2
-    if (args.netns or args.netem) and args.engine != "ros":
-        print("herd: --netns and --netem need the ROS graph (--engine ros)", file=sys.stderr)
-        return 2
-    if args.netem and not args.netns:
-        print("herd: --netem shapes the links of --netns: give both", file=sys.stderr)
-        return 2
-    if args.netns and args.compose:
-        print("herd: --netns puts each dog on a host of its own: leave out --compose", file=sys.stderr)
-        return 2
-    if faults and args.engine != "ros":
-        print("herd: fault options need the ROS graph (--engine ros)", file=sys.stderr)
-        return 2
+        raise UsageError(str(e)) from None
+    ros = args.engine == "ros"
+    for refused, why in (
+        (args.compose < 0, "--compose: dogs per process must be >= 0"),
+        (args.animate and not args.plots, "--animate draws a figure: it does not combine with --no-plots"),
+        (args.compose and faults.kill, "--kill and --restart need a process per dog (leave out --compose)"),
+        (args.live is not None and not ros, "--live serves the ROS graph (--engine ros)"),
+        (args.live is not None and not 0 < args.live < 65536, f"--live: a port is 1..65535, got {args.live}"),
+        ((args.netns or args.netem) and not ros, "--netns and --netem need the ROS graph (--engine ros)"),
+        (args.netem and not args.netns, "--netem shapes the links of --netns: give both"),
+        (args.netns and args.compose, "--netns puts each dog on a host of its own: leave out --compose"),
+        (faults and not ros, "fault options need the ROS graph (--engine ros)"),
+    ):
+        if refused:
+            raise UsageError(why)
     nominal = None
     if args.nominal:
         from herding_core.engine import load_velocities
 
         if scenario.mode != "robust":
-            print(
-                f"herd: --nominal: a nominal is the robust QP's; {scenario.name} is in {scenario.mode} mode "
-                "(add --mode robust)",
-                file=sys.stderr,
+            raise UsageError(
+                f"--nominal: a nominal is the robust QP's; {scenario.name} is in {scenario.mode} mode "
+                "(add --mode robust)"
             )
-            return 2
         try:
             nominal = load_velocities(scenario, args.nominal)
         except ValueError as e:
-            print(f"herd: --nominal: {e}", file=sys.stderr)
-            return 2
+            raise UsageError(f"--nominal: {e}") from None
     out = Path(args.out) if args.out else Path("runs") / f"{scenario.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-    print(
-        f"herd: {scenario.name} ({scenario.controller}, {len(scenario.dogs)} dogs v {len(scenario.sheep)} sheep, "
-        f"{scenario.duration:g} s, {scenario.mode}, {args.engine}) -> {out}",
-        file=sys.stderr,
-    )
-    if not scenario.world.is_model:
-        print(f"herd: the world is not the model: {describe_world(scenario)}", file=sys.stderr)
-    if args.learn:
-        print("herd: the dogs learn the herd from the frames (estimation.herd: online)", file=sys.stderr)
-    if args.engine == "ros" and (not scenario.world.is_model or args.learn):
-        path = write_overlay(scenario, path, out)  # the nodes read the scenario from a file: an overlay on it
-    if args.engine == "ros":
-        from herding_sim.launcher import run_graph
-        from herding_sim.netns import NetnsError
+    return RunPlan(scenario, path, faults, overrides, nominal, out)
 
-        if faults:
-            print(f"herd: faults: {'; '.join(faults.describe())}", file=sys.stderr)
-        extra: dict[str, dict] = {}
-        if args.mocap_rate:
-            extra["sheep_sim"] = {"mocap_rate": args.mocap_rate}
-        if args.live is not None:
-            from herding_sim.live import LiveViewError, check_port
 
-            try:
-                check_port("127.0.0.1", args.live)
-            except LiveViewError as e:
-                print(f"herd: --live: {e}", file=sys.stderr)
-                return 2
-            extra["monitor"] = {"live_port": args.live}
-            print(
-                f"herd: live view: connect Foxglove to ws://localhost:{args.live} "
-                "(layout: docs/foxglove_layout.json, or `scripts/herd layout NAME`)",
-                file=sys.stderr,
-            )
+def run_through_graph(plan: RunPlan, args: argparse.Namespace) -> tuple[int, dict]:
+    """The run through the ROS graph (launcher.run_graph): (exit status, summary)."""
+    from herding_sim.launcher import run_graph
+    from herding_sim.netns import NetnsError
+
+    if plan.faults:
+        print(f"herd: faults: {'; '.join(plan.faults.describe())}", file=sys.stderr)
+    extra: dict[str, dict] = {}
+    if args.mocap_rate:
+        extra["sheep_sim"] = {"mocap_rate": args.mocap_rate}
+    if args.live is not None:
+        from herding_sim.live import LiveViewError, check_port
+
         try:
-            code, summary = run_graph(
-                scenario,
-                path,
-                out,
-                clock=args.clock,
-                animate=args.animate,
-                faults=faults,
-                overrides=overrides,
-                extra_params=extra or None,
-                compose=args.compose,
-                netns=args.netns,
-                netem=args.netem,
-                poses=args.poses,
-                plots=args.plots,
-                nominal=Path(args.nominal) if nominal is not None else None,
-            )
-        except NetnsError as e:
-            print(f"herd: --netns: {e}", file=sys.stderr)
-            return 2
-    else:
-        from herding_core.engine import simulate
-        from herding_sim.outputs import write_run
-        from herding_sim.progress import SimTime
+            check_port("127.0.0.1", args.live)
+        except LiveViewError as e:
+            raise UsageError(f"--live: {e}") from None
+        extra["monitor"] = {"live_port": args.live}
+        print(
+            f"herd: live view: connect Foxglove to ws://localhost:{args.live} "
+            "(layout: docs/foxglove_layout.json, or `scripts/herd layout NAME`)",
+            file=sys.stderr,
+        )
+    try:
+        return run_graph(
+            plan.scenario,
+            plan.path,
+            plan.out,
+            clock=args.clock,
+            animate=args.animate,
+            faults=plan.faults,
+            overrides=plan.overrides,
+            extra_params=extra or None,
+            compose=args.compose,
+            netns=args.netns,
+            netem=args.netem,
+            poses=args.poses,
+            plots=args.plots,
+            nominal=Path(args.nominal) if plan.nominal is not None else None,
+        )
+    except NetnsError as e:
+        raise UsageError(f"--netns: {e}") from None
 
-        clock = SimTime(scenario.duration, f"{scenario.name} in-process")
-        try:
-            run = simulate(scenario, progress=clock, nominal=nominal)
-        finally:
-            clock.close()
-        summary = write_run(run, out, animate=args.animate, plots=args.plots)
-        code = 0 if run.ended == "completed" else 1
+
+def run_in_process(plan: RunPlan, args: argparse.Namespace) -> tuple[int, dict]:
+    """The run in this process (engine.simulate, the same core objects): (exit status, summary)."""
+    from herding_core.engine import simulate
+    from herding_sim.outputs import write_run
+    from herding_sim.progress import SimTime
+
+    s = plan.scenario
+    clock = SimTime(s.duration, f"{s.name} in-process")
+    try:
+        run = simulate(s, progress=clock, nominal=plan.nominal)
+    finally:
+        clock.close()
+    summary = write_run(run, plan.out, animate=args.animate, plots=args.plots)
+    return (0 if run.ended == "completed" else 1), summary
+
+
+def report_run(summary: dict, code: int, out: Path) -> None:
+    """The run's last lines: the verdict and its figures, warnings, and why it ended early."""
     if summary.get("breached") is None:
         verdict = "no result"
     else:
@@ -194,6 +201,32 @@ def cmd_run(args: argparse.Namespace) -> int:
     if code != 0:
         events = summary.get("events") or summary.get("notes") or []
         print(f"herd: run ended {summary.get('ended')}: {'; '.join(events)}", file=sys.stderr)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    """`herd run`: the flags checked, the run through the graph or in-process, its verdict."""
+    try:
+        plan = check_run_flags(args)
+        s = plan.scenario
+        print(
+            f"herd: {s.name} ({s.controller}, {len(s.dogs)} dogs v {len(s.sheep)} sheep, "
+            f"{s.duration:g} s, {s.mode}, {args.engine}) -> {plan.out}",
+            file=sys.stderr,
+        )
+        if not s.world.is_model:
+            print(f"herd: the world is not the model: {describe_world(s)}", file=sys.stderr)
+        if args.learn:
+            print("herd: the dogs learn the herd from the frames (estimation.herd: online)", file=sys.stderr)
+        if args.engine == "ros":
+            if not s.world.is_model or args.learn:  # the nodes read the scenario from a file: an overlay on it
+                plan.path = write_overlay(s, plan.path, plan.out)
+            code, summary = run_through_graph(plan, args)
+        else:
+            code, summary = run_in_process(plan, args)
+    except UsageError as e:
+        print(f"herd: {e}", file=sys.stderr)
+        return 2
+    report_run(summary, code, plan.out)
     return code
 
 

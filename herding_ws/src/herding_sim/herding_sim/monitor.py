@@ -9,7 +9,6 @@ records over the Foxglove WebSocket protocol (live.py).
 
 from __future__ import annotations
 
-import csv
 import json
 import struct
 import time
@@ -51,8 +50,9 @@ from herding_ros.topics import (
 from herding_ros.writers import WriterWatch
 from herding_sim.bag import BagWriter
 from herding_sim.live import LAYOUT_TOPICS, LiveView, LiveViewError
-from herding_sim.markers import ARROW, CYLINDER, LINE_LIST, LINE_STRIP, SPHERE, Mark, serialize_marker_array
+from herding_sim.markers import serialize_marker_array
 from herding_sim.outputs import (
+    TrajectoryCsv,
     animate_run,
     herd_truth,
     plot_herd,
@@ -63,6 +63,7 @@ from herding_sim.outputs import (
     write_summary,
 )
 from herding_sim.runlog import RunLog
+from herding_sim.scene import body_marks, static_marks
 from herding_sim.sim_params import MONITOR
 
 MARKERS_TYPE = "visualization_msgs/msg/MarkerArray"
@@ -113,10 +114,8 @@ class Monitor(HerdingNode):
         self.frames = common.frame_assembler(keep_overtaken=True)
         self.zones = s.zones
         self.bag = BagWriter(self.out / "run.mcap") if self.record else None
-        self._csv_fh = (self.out / "trajectory.csv").open("w", newline="")
-        self._csv = csv.writer(self._csv_fh)
-        self._csv.writerow(["t", "body", "x", "y", "yaw"])
-        self._csv_fh.flush()
+        self.trajectory = TrajectoryCsv(self.out / "trajectory.csv")
+        self.trajectory.flush()
         # the frames and commands, on disk as they come (the summary's and the figures' input)
         h_size = len(self.sheep) * len(s.zone_radii)
         self.log = RunLog(self.out / ".runlog", len(self.frames.names), h_size)
@@ -309,14 +308,8 @@ class Monitor(HerdingNode):
         if len(self.breach_log) > before:  # a sheep seen inside a zone for the first time: say so now
             for e in self.breach_log.entries()[before:]:
                 self.get_logger().warning(f"breach: {e['sheep']} is inside zone {e['zone']} at t = {e['t_in']:.2f} s")
-        yaw = frame.yaw
-        for j, name in enumerate(self.frames.names):
-            if name in frame.stale:
-                continue  # no pose of this body in this frame: no row (the frame's others are written)
-            self._csv.writerow(
-                [f"{frame.t:.4f}", name, f"{frame.x[j, 0]:.6f}", f"{frame.x[j, 1]:.6f}", f"{yaw[j]:.6f}"]
-            )
-        self._csv_fh.flush()
+        self.trajectory.frame(frame.t, self.frames.names, frame.x, frame.yaw, absent=frame.stale)
+        self.trajectory.flush()
         # Every marker_period of wall time, and never more than a fifth of the monitor's time:
         # a scene of hundreds of markers (50 v 50) takes tens of ms to build and serialize.
         if now - self._markers_at >= max(self.marker_period, MARKER_SHARE * self._markers_cost):
@@ -369,58 +362,16 @@ class Monitor(HerdingNode):
 
     # -- markers --------------------------------------------------------------------------
     def publish_markers(self, static_only: bool = False, final: bool = False) -> None:
-        """The scene on /herding/markers, also recorded and served live: zones and their
-        buffers, the goal, every body (dogs with their heading; a sheep inside a zone dark), short
-        trails, a line from each dog to each sheep it holds, each dog's commanded velocity, and
-        where each sheep that got in was first seen inside. Stamped with the frame. ``final``: the
-        last frame's scene, into the bag only (the node is closing: its topic may be gone)."""
+        """The scene (scene.py) on /herding/markers, also recorded and served live, stamped with the
+        frame. ``final``: the last frame's scene, into the bag only (the node is closing: its topic
+        may be gone)."""
         s = self.scenario
         key = self.log.last_key if self.log.recent and not static_only else 0
-        marks: list[Mark] = []
-        ring = np.linspace(0.0, 2.0 * np.pi, 49)
-        for z, (c, R) in enumerate(zip(s.zone_centers, s.zone_radii, strict=True)):
-            marks.append(Mark("zones", z, CYLINDER, (0.2, 0.7, 0.3, 0.4), (2 * R, 2 * R, 0.01), tuple(c)))
-            rb = R + s.r  # the barrier's buffer: h < 0 inside it (eq. 3)
-            buffer = np.column_stack([c[0] + rb * np.cos(ring), c[1] + rb * np.sin(ring)])
-            marks.append(Mark("buffers", z, LINE_STRIP, (0.2, 0.7, 0.3, 0.8), (0.01, 0.0, 0.0), points=buffer))
-        marks.append(Mark("goal", 0, SPHERE, (0.55, 0.0, 0.0, 0.9), (0.12, 0.12, 0.12), tuple(s.goal)))
+        marks = static_marks(s)
         if not static_only and self.log.recent:
-            m = len(self.sheep)
-            x, yaw = self.log.recent[-1][2:]
-            trail = np.array([r[2] for r in self.log.recent])[::-3][::-1]  # the last 3 s at 20 Hz, every 3rd
-            for j, name in enumerate(self.frames.names):
-                rgba = (
-                    (0.15, 0.4, 0.85, 1.0)
-                    if j >= m
-                    else (0.4, 0.0, 0.0, 1.0)
-                    if self.inside[j]
-                    else (0.85, 0.2, 0.2, 1.0)
-                )
-                position = (float(x[j, 0]), float(x[j, 1]))
-                marks.append(Mark("agents", j, SPHERE, rgba, (0.1, 0.1, 0.05), position, text=name))
-                marks.append(Mark("trails", j, LINE_STRIP, (*rgba[:3], 0.6), (0.015, 0.0, 0.0), points=trail[:, j]))
-            for k, dog in enumerate(self.dogs):
-                p = x[m + k]
-                if s.kinematics == "unicycle":  # shaft, head diameter and length
-                    tip = p + 0.15 * np.array([np.cos(yaw[m + k]), np.sin(yaw[m + k])])
-                    marks.append(Mark("headings", k, ARROW, (0.1, 0.2, 0.5, 1.0), (0.02, 0.05, 0.05), points=[p, tip]))
-                v = self.velocity.get(dog, (0.0, 0.0))  # drawn 1 m per m/s
-                arrow = [p, p + np.asarray(v, dtype=float)]
-                marks.append(Mark("velocities", k, ARROW, (0.95, 0.6, 0.1, 1.0), (0.015, 0.04, 0.04), points=arrow))
-                held = [
-                    q
-                    for sheep in self.assigned.get(dog, [])
-                    if sheep in self.sheep
-                    for q in (p, x[self.sheep.index(sheep)])
-                ]
-                marks.append(Mark("assignment", k, LINE_LIST, (0.5, 0.5, 0.5, 0.7), (0.008, 0.0, 0.0), points=held))
-            for n, e in enumerate(self.breach_log.entries()):  # where each sheep that got in was first seen inside
-                text = f"{e['sheep']} in at {e['t_in']:.2f} s"
-                marks.append(
-                    Mark(
-                        "breaches", n, SPHERE, (0.05, 0.05, 0.05, 0.9), (0.07, 0.07, 0.02), tuple(e["x_in"]), text=text
-                    )
-                )
+            entries = self.breach_log.entries()
+            names = self.frames.names
+            marks += body_marks(s, names, self.log.recent, self.inside, self.velocity, self.assigned, entries)
         raw = serialize_marker_array(key, WORLD_FRAME, marks)  # once, for the topic, the bag and the live view
         self.scene_key = key
         if not final:
@@ -470,7 +421,7 @@ class Monitor(HerdingNode):
         if self.live is not None:
             self.get_logger().info(f"live view: {self.live.sent} messages sent, {self.scenes} scenes built")
             self.live.close()
-        self._csv_fh.close()
+        self.trajectory.close()
         try:  # a last look at who writes: a short run may have ended between two
             self.check_writers()
         except Exception as e:

@@ -49,21 +49,43 @@ def write_summary(path: Path, summary: dict) -> None:
     write_atomic(path, json.dumps(_json_safe(summary), indent=2, sort_keys=False) + "\n")
 
 
-def write_trajectory(path: Path, t, names, positions, yaws) -> None:
-    """trajectory.csv: ``t,body,x,y,yaw``, one row per body per frame.
+class TrajectoryCsv:
+    """trajectory.csv: ``t,body,x,y,yaw``, one row per body per frame, written as frames come (the
+    monitor flushes it per frame, so that a run that ends abruptly keeps every frame seen). A body
+    without a pose in a frame (stale, or NaN: the mocap lost it, world.dropout) has no row there."""
 
-    ``positions`` (K, N, 2), ``yaws`` (K, N) for the N bodies in ``names``; a body without a pose in
-    a frame (NaN: the mocap lost it, world.dropout) has no row there.
-    """
-    with path.open("w", newline="") as fh:
-        w = csv.writer(fh)
-        w.writerow(["t", "body", "x", "y", "yaw"])
+    HEADER = ("t", "body", "x", "y", "yaw")
+
+    def __init__(self, path: Path) -> None:
+        self.fh = path.open("w", newline="")
+        self.w = csv.writer(self.fh)
+        self.w.writerow(self.HEADER)
+
+    def frame(self, t: float, names, x, yaw, absent=()) -> None:
+        """One frame: ``x`` (N, 2) and ``yaw`` (N,) of the bodies ``names``, but those ``absent``."""
+        for j, name in enumerate(names):
+            if name in absent:
+                continue
+            px, py = x[j]
+            if math.isfinite(px) and math.isfinite(py):
+                self.w.writerow([f"{t:.4f}", name, f"{px:.6f}", f"{py:.6f}", f"{yaw[j]:.6f}"])
+
+    def flush(self) -> None:
+        self.fh.flush()
+
+    def close(self) -> None:
+        self.fh.close()
+
+
+def write_trajectory(path: Path, t, names, positions, yaws) -> None:
+    """trajectory.csv (``TrajectoryCsv``) of a whole run: ``positions`` (K, N, 2), ``yaws`` (K, N) for
+    the N bodies in ``names``."""
+    out = TrajectoryCsv(path)
+    try:
         for k, tk in enumerate(t):
-            for j, name in enumerate(names):
-                x, y = positions[k][j]
-                if not (math.isfinite(x) and math.isfinite(y)):
-                    continue
-                w.writerow([f"{tk:.4f}", name, f"{x:.6f}", f"{y:.6f}", f"{yaws[k][j]:.6f}"])
+            out.frame(tk, names, positions[k], yaws[k])
+    finally:
+        out.close()
 
 
 def write_herd(path: Path, t, value, std) -> None:
