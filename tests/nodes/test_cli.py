@@ -181,7 +181,9 @@ def test_a_world_from_the_command_line_is_checked_like_a_scenario_key(tmp_path):
         (["--world-scale", "k_X=2"], "unknown gain 'k_X'"),
         (["--world-scale", "k_S"], "'k_S' is not GAIN=FACTOR"),
         (["--world-scale", "k_D=-1"], "k_D must be scaled by a number > 0"),
-        (["--sheep-lag", "-0.5"], "--sheep-lag: must be 0 to the run's 15 s"),
+        (["--sheep-lag", "-0.5"], "--sheep-lag: key 'world.sheep_lag': must be >= 0"),
+        (["--sheep-lag", "20"], "--sheep-lag: key 'world.sheep_lag': 20 s is longer than the run (15 s)"),
+        (["--dropout", "1"], "--dropout: key 'world.dropout': a probability below 1"),
     ]:
         r = herd("run", "paper_2v2", "--engine", "in_process", "--out", str(tmp_path / "x"), *args)
         assert r.returncode == 2 and words in r.stderr, (args, r.stderr)
