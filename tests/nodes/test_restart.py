@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 from test_faults import _bag, _scenario, frames_of, herd_run
 
-pytestmark = pytest.mark.ros  # starts DDS participants
+# serial: a restart waits a fixed 2 s for every DDS to hear of the process back; under a second
+# worker's load a dog heard it one frame late (scripts/test runs these alone)
+pytestmark = [pytest.mark.ros, pytest.mark.serial]  # starts DDS participants
 
 T_KILL, T_BACK = 1.5, 3.0
 RESTART = f"dog_1@{T_KILL:g}:{T_BACK:g}"

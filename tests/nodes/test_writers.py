@@ -10,7 +10,9 @@ from test_faults import _bag, _scenario, herd_run
 
 from herding_ros.topics import pose_topic, setpoint_topic
 
-pytestmark = pytest.mark.ros  # starts DDS participants
+# serial: the monitor names a rogue writer from looks at the graph once a second; timing that a
+# second worker's load shifts (scripts/test runs these alone)
+pytestmark = [pytest.mark.ros, pytest.mark.serial]  # starts DDS participants
 
 # A teleop node left running, or a stray test: zero setpoints at 50 Hz stamped with its own clock,
 # and a pose writer it never writes.
