@@ -101,7 +101,7 @@ def dual_qos(reliability: str) -> QoSProfile:
 
 # Statuses go to the recorder only: a deep history, like the frames', so that a monitor that fell
 # seconds behind still gets every one (the run summary's solve times and speeds come from them).
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE)
+STATUS_QOS = FRAME_PUB_QOS
 
 
 # Best effort, the last message only: a reader there for its QoS events (a liveliness watch), not its messages.
@@ -129,9 +129,7 @@ RECORD_BE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=R
 RECORD_ROUNDS_BE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.BEST_EFFORT
 )
-RECORD_RELIABLE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=FRAME_HISTORY, reliability=ReliabilityPolicy.RELIABLE
-)
+RECORD_RELIABLE = FRAME_PUB_QOS  # as deep as the deepest writer: the frames' and the statuses'
 # The statuses of all dogs come on one topic: a reader's KEEP_LAST depth is shared by its writers
 # (a burst of two fast dogs' after a 1 s stall overflowed 1000), so this reader keeps all and
 # each dog's writer (keep last 1000) bounds what a monitor that fell behind can still get.
@@ -156,8 +154,8 @@ POSE_QUEUE_QOS = QoSProfile(
 def latched_reader_qos(writers: int) -> QoSProfile:
     """A reader of a latched topic (LATCHED_QOS) with this many writers: the last message of each."""
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
+        history=LATCHED_QOS.history,
         depth=writers,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        reliability=LATCHED_QOS.reliability,
+        durability=LATCHED_QOS.durability,
     )

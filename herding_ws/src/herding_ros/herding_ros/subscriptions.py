@@ -14,6 +14,7 @@ from rclpy.node import Node
 from rclpy.qos import (
     QoSProfile,
 )
+from std_msgs.msg import Empty
 
 from herding_ros.cdr import MocapPose, WholeFrame, parse_pose, read_frame
 from herding_ros.lean_executor import poll_only
@@ -136,8 +137,6 @@ def watch_dogs(
     """Watch every other dog's controller by the DDS liveliness of its /<dog>/alive writer
     (``on_change(r, alive)``), but the dogs of this very process, which live and die with it:
     those are returned, for the caller to count alive."""
-    from std_msgs.msg import Empty
-
     together = []
     for r, other in enumerate(dogs):
         if r == me:
